@@ -1,0 +1,43 @@
+# Two commands for a new user: `make demo` and `make test`. Each sets up .venv when missing.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: setup test lint format demo up lock clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml constraints.txt
+	@dpkg -s libusb-1.0-0 >/dev/null 2>&1 || { apt-get update -q && apt-get install -y -q libusb-1.0-0; }
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade "pip>=24"
+	$(BIN)/pip install -q -c constraints.txt -e '.[dev]'
+	@touch $(STAMP)
+
+test: setup
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -q
+
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: setup
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+demo: setup
+	$(BIN)/shapegrasp demo
+
+up: setup
+	$(BIN)/shapegrasp up
+
+# Re-pin every dependency to what is installed now.
+lock: setup
+	{ echo "# Exact versions of every dependency, tested together (pip install -c constraints.txt)."; \
+	  echo "# Refresh: make lock"; \
+	  $(BIN)/pip freeze --exclude-editable | grep -v '^shapegrasp'; } > constraints.txt
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache

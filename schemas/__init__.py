@@ -1,0 +1,47 @@
+"""Every message that crosses a process boundary, as pydantic models.
+
+This package is the single source of truth for the wire format, as ROS `.msg` files are for
+ROS; `shapegrasp schemas export DIR` writes the same as JSON Schema for other languages.
+"""
+
+from .base import Empty, Message, Timing
+from .camera import CameraIntrinsics, RGBDFrame
+from .completion import CompletionRequest, CompletionResult
+from .errors import ErrorCode, ErrorReply
+from .events import EventKind, RunEvent
+from .geometry import PointCloud, Pose, TriangleMesh
+from .grasp import BUILTIN_GRIPPERS, GraspCandidate, QualityTerms
+from .membership import Health, ServiceInfo, Worker, Workers
+from .planner import ChunkResult, PlanChunk, PlanJob, PlannerParams, PlanResult
+from .runs import (
+    CompletionRecord,
+    IterationRecord,
+    RunAccepted,
+    RunRef,
+    RunRequest,
+    RunState,
+    RunStatus,
+    RunSubmission,
+    ShapeMetrics,
+    ShapeUpdate,
+    Source,
+)
+from .sensing import FreeSpace, FreeSpaceSource, TactilePatch, TactileReading
+
+MESSAGES: tuple[type[Message], ...] = (
+    CameraIntrinsics, ChunkResult, CompletionRecord, CompletionRequest, CompletionResult,
+    Empty, ErrorReply, FreeSpace, GraspCandidate, Health, IterationRecord, PlanChunk, PlanJob,
+    PlannerParams, PlanResult, PointCloud, Pose, QualityTerms, RGBDFrame, RunAccepted,
+    RunEvent, RunRef, RunRequest, RunStatus, RunSubmission, ServiceInfo, ShapeMetrics,
+    ShapeUpdate, TactilePatch, TactileReading, Timing, TriangleMesh, Worker, Workers,
+)  # fmt: skip
+
+__all__ = [
+    "BUILTIN_GRIPPERS", "MESSAGES", "CameraIntrinsics", "ChunkResult", "CompletionRecord",
+    "CompletionRequest", "CompletionResult", "Empty", "ErrorCode", "ErrorReply", "EventKind",
+    "FreeSpace", "FreeSpaceSource", "GraspCandidate", "Health", "IterationRecord", "Message",
+    "PlanChunk", "PlanJob", "PlanResult", "PlannerParams", "PointCloud", "Pose",
+    "QualityTerms", "RGBDFrame", "RunAccepted", "RunEvent", "RunRef", "RunRequest",
+    "RunState", "RunStatus", "RunSubmission", "ServiceInfo", "ShapeMetrics", "ShapeUpdate",
+    "Source", "TactilePatch", "TactileReading", "Timing", "TriangleMesh", "Worker", "Workers",
+]  # fmt: skip

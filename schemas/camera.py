@@ -1,0 +1,57 @@
+"""Camera frames: colour, depth in metres, intrinsics and the camera's pose in the world."""
+
+from __future__ import annotations
+
+from typing import Annotated, Self
+
+import numpy as np
+from pydantic import Field, PositiveFloat, model_validator
+
+from .arrays import ArraySpec
+from .base import Message
+from .geometry import Pose
+
+MAX_PIXELS = 4096 * 4096
+
+ColorImage = Annotated[np.ndarray, ArraySpec(("uint8",), (None, None, 3), 3 * MAX_PIXELS)]
+DepthImage = Annotated[
+    np.ndarray, ArraySpec(("float32", "float64"), (None, None), MAX_PIXELS, allow_nan=True)
+]
+"""Depth along the optical axis in metres; NaN or 0 where there is no measurement."""
+MaskImage = Annotated[np.ndarray, ArraySpec(("bool", "uint8"), (None, None), MAX_PIXELS)]
+
+
+class CameraIntrinsics(Message):
+    """Pinhole intrinsics in pixels (OpenCV convention: x right, y down, z forward)."""
+
+    width: int = Field(gt=0, le=4096)
+    height: int = Field(gt=0, le=4096)
+    fx: PositiveFloat
+    fy: PositiveFloat
+    cx: float
+    cy: float
+
+
+class RGBDFrame(Message):
+    """One RGB-D capture. `camera_pose` maps the optical frame into the world frame."""
+
+    color: ColorImage | None = None
+    depth: DepthImage
+    intrinsics: CameraIntrinsics
+    camera_pose: Pose
+    stamp: float = Field(0.0, description="capture time, seconds since the epoch")
+    mask: MaskImage | None = Field(
+        None, description="optional object mask from an external segmenter"
+    )
+
+    @model_validator(mode="after")
+    def _images_match_intrinsics(self) -> Self:
+        size = (self.intrinsics.height, self.intrinsics.width)
+        for name in ("depth", "color", "mask"):
+            image = getattr(self, name)
+            if image is not None and image.shape[:2] != size:
+                raise ValueError(
+                    f"{name} is {image.shape[1]}×{image.shape[0]} pixels but the intrinsics say "
+                    f"{size[1]}×{size[0]}"
+                )
+        return self

@@ -1,0 +1,80 @@
+"""Poses, point clouds and meshes (SI units, z up, quaternions x, y, z, w as in ROS)."""
+
+from __future__ import annotations
+
+import math
+from typing import Self
+
+import numpy as np
+from pydantic import Field, field_validator, model_validator
+
+from .base import Faces, Message, Points, Vector3
+
+UNIT_TOLERANCE = 1e-3
+
+
+class Pose(Message):
+    """A rigid transform: position in metres and orientation as a unit quaternion x, y, z, w."""
+
+    position: Vector3 = (0.0, 0.0, 0.0)
+    orientation: tuple[float, float, float, float] = Field(
+        (0.0, 0.0, 0.0, 1.0), description="unit quaternion x, y, z, w"
+    )
+
+    @field_validator("orientation")
+    @classmethod
+    def _unit_quaternion(cls, q: tuple[float, float, float, float]) -> tuple[float, ...]:
+        norm = math.sqrt(sum(c * c for c in q))
+        if abs(norm - 1.0) > UNIT_TOLERANCE:
+            raise ValueError(
+                f"quaternion norm is {norm:.6f}; a unit quaternion (x, y, z, w) is required"
+            )
+        return tuple(c / norm for c in q)
+
+    def matrix(self) -> np.ndarray:
+        """The 4×4 homogeneous matrix of this pose."""
+        x, y, z, w = self.orientation
+        rotation = np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+            ]
+        )
+        out = np.eye(4)
+        out[:3, :3] = rotation
+        out[:3, 3] = self.position
+        return out
+
+
+class PointCloud(Message):
+    """Points (and optional normals) in the frame named by `frame`."""
+
+    frame: str = Field("world", max_length=128)
+    points: Points
+    normals: Points | None = None
+
+    @model_validator(mode="after")
+    def _normals_match_points(self) -> Self:
+        if self.normals is not None and self.normals.shape != self.points.shape:
+            raise ValueError(
+                f"normals shape {self.normals.shape} differs from points shape {self.points.shape}"
+            )
+        return self
+
+
+class TriangleMesh(Message):
+    """A triangle mesh: vertices in metres, faces as indices into them."""
+
+    frame: str = Field("world", max_length=128)
+    vertices: Points
+    faces: Faces
+
+    @model_validator(mode="after")
+    def _faces_index_vertices(self) -> Self:
+        if self.faces.size and (self.faces.min() < 0 or self.faces.max() >= len(self.vertices)):
+            raise ValueError(
+                f"face indices span [{self.faces.min()}, {self.faces.max()}] but there are "
+                f"{len(self.vertices)} vertices"
+            )
+        return self

@@ -1,0 +1,38 @@
+"""Which services and workers are alive, and what each says about itself."""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from .base import Message
+
+
+class ServiceInfo(Message):
+    """The reply of `shapegrasp/info/{service}/{instance_id}`."""
+
+    service: str
+    instance_id: str
+    host: str
+    pid: int
+    version: str
+    started_at: float
+    operations: list[str] = Field(default_factory=list, description="key expressions served")
+
+
+class Worker(Message):
+    """One live member, from its liveliness token (and its info, when it answered)."""
+
+    service: str
+    instance_id: str
+    info: ServiceInfo | None = None
+
+
+class Workers(Message):
+    workers: list[Worker]
+
+
+class Health(Message):
+    status: str
+    version: str
+    runs: int = Field(ge=0)
+    members: int = Field(ge=0)

@@ -1,0 +1,58 @@
+"""Planner jobs, the chunks workers pull, and the merged result."""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from .base import Message, Timing
+from .geometry import Pose, TriangleMesh
+from .grasp import GraspCandidate, GripperRef
+
+
+class PlannerParams(Message):
+    samples: int = Field(300, ge=1, le=20_000, description="surface points sampled")
+    approach_distances: list[float] = Field(
+        default_factory=lambda: [0.10, 0.11, 0.12], min_length=1, max_length=16
+    )
+    rotations: int = Field(1, ge=1, le=16, description="rotations about the approach axis")
+    side_preference: bool = Field(False, description="add the T term")
+    object_mass: float = Field(0.2, gt=0.0, le=50.0, description="kg")
+    object_friction: float = Field(1.0, gt=0.0, le=10.0)
+    seed: int = Field(0, ge=0)
+
+
+class PlanJob(Message):
+    job_id: str = Field(min_length=1, max_length=64)
+    mesh: TriangleMesh
+    gripper: GripperRef
+    params: PlannerParams = Field(default_factory=PlannerParams)
+    chunk_size: int = Field(16, ge=1, le=1024)
+    first_k: int | None = Field(None, ge=1, description="answer once k good grasps are known")
+
+
+class PlanChunk(Message):
+    """Candidate palm poses leased to one worker until `lease_s` elapses."""
+
+    job_id: str
+    chunk_id: int = Field(ge=0)
+    poses: list[Pose] = Field(max_length=1024)
+    approach_distances: list[float] = Field(max_length=1024)
+    lease_s: float = Field(gt=0.0)
+
+
+class ChunkResult(Message):
+    job_id: str
+    chunk_id: int = Field(ge=0)
+    worker: str
+    grasps: list[GraspCandidate] = Field(max_length=1024)
+    simulate_s: float = Field(ge=0.0)
+
+
+class PlanResult(Message):
+    job_id: str
+    grasps: list[GraspCandidate] = Field(description="sorted by quality, best first")
+    candidates_generated: int = Field(ge=0)
+    candidates_simulated: int = Field(ge=0)
+    rejected_by_reason: dict[str, int] = Field(default_factory=dict)
+    chunks_by_worker: dict[str, int] = Field(default_factory=dict)
+    timing: Timing

@@ -1,0 +1,136 @@
+"""Runs of Algorithm 2: the request, its recorded iterations, its status and shape updates."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+from pydantic import Field, field_validator
+
+from .base import Message, Timing
+from .geometry import PointCloud, TriangleMesh
+from .grasp import GraspCandidate, GripperRef
+
+
+class Source(StrEnum):
+    """Information that may feed shape completion."""
+
+    visual = "visual"
+    camera_free_space = "camera_free_space"
+    gripper_free_space = "gripper_free_space"
+    tactile = "tactile"
+    wrist = "wrist"
+
+
+class RunState(StrEnum):
+    queued = "queued"
+    running = "running"
+    succeeded = "succeeded"
+    failed = "failed"
+    cancelled = "cancelled"
+
+    @property
+    def terminal(self) -> bool:
+        return self in (RunState.succeeded, RunState.failed, RunState.cancelled)
+
+
+class RunRequest(Message):
+    """One grasp-and-complete run in the simulated world (body of `POST /runs`)."""
+
+    object: str = Field(
+        min_length=1, max_length=4096, description="mesh (OBJ/STL/PLY) or URDF path"
+    )
+    gripper: GripperRef = "robotiq_2f85"
+    max_iters: int = Field(5, ge=1, le=20, description="R, the most grasp attempts")
+    sources: list[Source] = Field(
+        default_factory=lambda: [Source.visual, Source.gripper_free_space, Source.tactile],
+        min_length=1,
+        max_length=len(Source),
+    )
+    seed: int = Field(0, ge=0, le=2**31 - 1)
+    object_position: tuple[float, float] = Field((0.0, 0.0), description="x, y on the table, m")
+    object_yaw: float = Field(0.0, ge=-6.2832, le=6.2832, description="rad about z")
+    time_limit_s: float = Field(600.0, gt=0.0, le=86_400.0)
+
+    @field_validator("sources")
+    @classmethod
+    def _distinct_sources(cls, sources: list[Source]) -> list[Source]:
+        if len(set(sources)) != len(sources):
+            raise ValueError(f"sources repeat: {[s.value for s in sources]}")
+        return sources
+
+
+class ShapeMetrics(Message):
+    """Shape quality against ground truth (lengths in millimetres)."""
+
+    chamfer_mm: float = Field(ge=0.0)
+    hausdorff_mm: float = Field(ge=0.0)
+    jaccard: float = Field(ge=0.0, le=1.0)
+    precision: float = Field(ge=0.0, le=1.0)
+    recall: float = Field(ge=0.0, le=1.0)
+    f1: float = Field(ge=0.0, le=1.0)
+
+
+class CompletionRecord(Message):
+    """One completed shape of a run: where its files are and how good it is."""
+
+    mesh: str = Field(description="path of the OBJ")
+    cloud: str | None = Field(None, description="path of the PLY point cloud")
+    sources: list[Source]
+    metrics: ShapeMetrics | None = None
+
+
+class IterationRecord(Message):
+    """Attempt r of a run, recorded as it happens."""
+
+    iteration: int = Field(ge=1)
+    grasp_success: bool | None = None
+    grasp: GraspCandidate | None = None
+    planned: list[GraspCandidate] = Field(default_factory=list, max_length=20)
+    tactile_points: int = Field(0, ge=0)
+    free_space_points: int = Field(0, ge=0)
+    input_points: int = Field(0, ge=0)
+    mesh: str | None = Field(None, description="path of O_r")
+    metrics: ShapeMetrics | None = None
+    timing: Timing = Field(default_factory=lambda: Timing(total_s=0.0))
+
+
+class RunStatus(Message):
+    """Everything known about a run (`GET /runs/{id}`)."""
+
+    run_id: str
+    state: RunState
+    success: bool | None = None
+    request: RunRequest
+    created_at: float
+    updated_at: float
+    initial: CompletionRecord | None = None
+    iterations: list[IterationRecord] = Field(default_factory=list)
+    error: str | None = None
+    timing: Timing = Field(default_factory=lambda: Timing(total_s=0.0))
+
+
+class RunSubmission(Message):
+    """The control plane hands a stored run to an orchestrator."""
+
+    run_id: str = Field(min_length=1, max_length=64)
+    request: RunRequest
+
+
+class RunAccepted(Message):
+    run_id: str
+    orchestrator: str = Field(description="instance id of the orchestrator that took the run")
+    queue_position: int = Field(ge=0)
+
+
+class RunRef(Message):
+    run_id: str = Field(min_length=1, max_length=64)
+
+
+class ShapeUpdate(Message):
+    """Published on `shapegrasp/runs/{run_id}/shape` after every completion."""
+
+    run_id: str
+    iteration: int = Field(ge=0, description="0 for the visual-only O_0")
+    sources: list[Source]
+    mesh: TriangleMesh
+    cloud: PointCloud

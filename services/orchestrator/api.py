@@ -1,0 +1,275 @@
+"""The REST control plane (FastAPI): runs in, status, events and meshes out, workers listed.
+
+Runs are stored before anything else happens, so a run is never lost when this process or
+the orchestrator restarts; the stored run is then handed to an orchestrator over Zenoh.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import signal
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Annotated
+
+import trimesh
+import uvicorn
+from fastapi import BackgroundTasks, FastAPI, Header, Query, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
+from pydantic import BaseModel, Field
+
+from shapegrasp import __version__, keys
+from shapegrasp.errors import NotFound, ShapeGraspError
+from shapegrasp.schemas import (
+    Empty,
+    ErrorCode,
+    EventKind,
+    Health,
+    RunAccepted,
+    RunRef,
+    RunRequest,
+    RunState,
+    RunStatus,
+    RunSubmission,
+    ServiceInfo,
+    Worker,
+    Workers,
+)
+from shapegrasp.services.orchestrator.store import RunStore
+from shapegrasp.transport import NetworkConfig, Node
+
+OBJECT_SUFFIXES = (".obj", ".stl", ".ply", ".urdf")
+HTTP_STATUS = {
+    ErrorCode.invalid_request: 422,
+    ErrorCode.payload_too_large: 413,
+    ErrorCode.not_found: 404,
+    ErrorCode.conflict: 409,
+    ErrorCode.unreachable: 503,
+    ErrorCode.timeout: 504,
+    ErrorCode.infeasible: 422,
+    ErrorCode.internal: 500,
+}
+
+log = logging.getLogger(__name__)
+
+
+class ApiSettings(BaseModel):
+    data_dir: Path = Path("runs")
+    network: NetworkConfig = Field(default_factory=NetworkConfig)
+    orchestrator_timeout_s: float = 3.0
+    event_poll_s: float = 0.2
+
+
+class RunCreated(BaseModel):
+    run_id: str
+    state: RunState
+
+
+def checked_object_path(request: RunRequest) -> RunRequest:
+    """The request with `object` made absolute, or a 422 naming the field."""
+    path = Path(request.object).expanduser().resolve()
+    problem = None
+    if path.suffix.lower() not in OBJECT_SUFFIXES:
+        problem = f"object must be one of {', '.join(OBJECT_SUFFIXES)}, got {path.name!r}"
+    elif not path.is_file():
+        problem = f"object file {str(path)!r} does not exist"
+    if problem:
+        raise RequestValidationError(
+            [
+                {
+                    "type": "value_error",
+                    "loc": ("body", "object"),
+                    "msg": problem,
+                    "input": request.object,
+                }
+            ]
+        )
+    return request.model_copy(update={"object": str(path)})
+
+
+def create_app(settings: ApiSettings | None = None) -> FastAPI:
+    settings = settings or ApiSettings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        app.state.store = RunStore(settings.data_dir)
+        app.state.node = Node(settings.network)
+        try:
+            yield
+        finally:
+            app.state.node.close()
+
+    app = FastAPI(
+        title="ShapeGrasp",
+        version=__version__,
+        summary="Visuo-haptic shape completion and grasping, as distributed services.",
+        lifespan=lifespan,
+    )
+
+    def store(request: Request) -> RunStore:
+        return request.app.state.store
+
+    def node(request: Request) -> Node:
+        return request.app.state.node
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid_request(_: Request, error: RequestValidationError) -> JSONResponse:
+        """422 naming each bad field; the offending input is left out (it may be NaN)."""
+        detail = [{k: e[k] for k in ("type", "loc", "msg")} for e in error.errors()]
+        return JSONResponse({"detail": detail}, 422)
+
+    @app.exception_handler(ShapeGraspError)
+    async def typed_error(_: Request, error: ShapeGraspError) -> JSONResponse:
+        return JSONResponse(error.reply().model_dump(mode="json"), HTTP_STATUS[error.code])
+
+    def hand_over(request: Request, run_id: str, run: RunRequest) -> None:
+        try:
+            accepted = node(request).request(
+                keys.ORCHESTRATOR_SUBMIT,
+                RunSubmission(run_id=run_id, request=run),
+                RunAccepted,
+                timeout=settings.orchestrator_timeout_s,
+            )
+            log.info("run handed over", extra={"run_id": run_id, "to": accepted.orchestrator})
+        except ShapeGraspError as error:
+            store(request).append_event(
+                run_id,
+                EventKind.info,
+                f"not yet taken by an orchestrator ({error.message}); it waits in the queue",
+            )
+
+    @app.post("/runs", status_code=202, response_model=RunCreated)
+    def create_run(body: RunRequest, request: Request, tasks: BackgroundTasks) -> RunCreated:
+        """Validate and store a run, then hand it to an orchestrator; answers at once."""
+        status = store(request).create(checked_object_path(body))
+        tasks.add_task(hand_over, request, status.run_id, status.request)
+        return RunCreated(run_id=status.run_id, state=status.state)
+
+    @app.get("/runs", response_model=list[RunStatus])
+    def list_runs(
+        request: Request,
+        state: RunState | None = None,
+        limit: Annotated[int, Query(ge=1, le=10_000)] = 1000,
+    ) -> list[RunStatus]:
+        return store(request).list(state, limit)
+
+    @app.get("/runs/{run_id}", response_model=RunStatus)
+    def get_run(run_id: str, request: Request) -> RunStatus:
+        return store(request).get(run_id)
+
+    @app.post("/runs/{run_id}/cancel", response_model=RunStatus)
+    def cancel_run(run_id: str, request: Request) -> RunStatus:
+        """Stop a run at its next stage boundary (at once when it has not started)."""
+        status = store(request).get(run_id)
+        if status.state.terminal:
+            return status
+        try:
+            return node(request).request(
+                keys.ORCHESTRATOR_CANCEL,
+                RunRef(run_id=run_id),
+                RunStatus,
+                timeout=settings.orchestrator_timeout_s,
+            )
+        except ShapeGraspError as error:
+            if status.state != RunState.queued:
+                raise
+            runs = store(request)
+            runs.request_cancel(run_id)
+            runs.append_event(
+                run_id,
+                EventKind.state,
+                f"cancelled while queued ({error.message})",
+                state=RunState.cancelled,
+            )
+            return runs.save(status.model_copy(update={"state": RunState.cancelled}))
+
+    @app.get("/runs/{run_id}/events")
+    async def run_events(
+        run_id: str,
+        request: Request,
+        last_event_id: Annotated[int, Header(ge=0)] = 0,
+    ) -> StreamingResponse:
+        """Server-sent events: the run's stored events, then new ones, until it ends."""
+        runs = store(request)
+        runs.get(run_id)
+
+        async def stream() -> AsyncIterator[str]:
+            after = last_event_id
+            while True:
+                events = await asyncio.to_thread(runs.events, run_id, after)
+                for event in events:
+                    after = event.seq
+                    data = event.model_dump_json()
+                    yield f"id: {event.seq}\nevent: {event.kind.value}\ndata: {data}\n\n"
+                if not events and (await asyncio.to_thread(runs.get, run_id)).state.terminal:
+                    return
+                if await request.is_disconnected():
+                    return
+                await asyncio.sleep(settings.event_poll_s)
+
+        return StreamingResponse(
+            stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"}
+        )
+
+    @app.get("/runs/{run_id}/iterations/{iteration}/mesh", response_class=Response)
+    def iteration_mesh(
+        run_id: str,
+        iteration: int,
+        request: Request,
+        format: Annotated[str, Query(pattern="^(obj|ply)$")] = "obj",
+    ) -> Response:
+        """The completed mesh of iteration r (0 = the visual-only O_0) as OBJ or PLY."""
+        status = store(request).get(run_id)
+        if iteration == 0:
+            path = status.initial.mesh if status.initial else None
+        else:
+            found = [it.mesh for it in status.iterations if it.iteration == iteration]
+            path = found[0] if found else None
+        if path is None or not Path(path).is_file():
+            raise NotFound(f"run {run_id} has no mesh for iteration {iteration}")
+        media = {"obj": "model/obj", "ply": "application/ply"}[format]
+        if Path(path).suffix.lower() == f".{format}":
+            return FileResponse(path, media_type=media, filename=f"{run_id}_{iteration}.{format}")
+        data = trimesh.load(path, force="mesh").export(file_type=format)
+        return Response(data if isinstance(data, bytes) else data.encode(), media_type=media)
+
+    @app.get("/workers", response_model=Workers)
+    def workers(request: Request) -> Workers:
+        """Every live service instance and planner worker (from Zenoh liveliness)."""
+        zenoh = node(request)
+        infos = {
+            (i.service, i.instance_id): i
+            for i in zenoh.request_all(keys.ALL_INFO, Empty(), ServiceInfo, timeout=1.0)
+        }
+        return Workers(
+            workers=[
+                Worker(service=s, instance_id=i, info=infos.get((s, i)))
+                for s, i in zenoh.members(timeout=1.0)
+            ]
+        )
+
+    @app.get("/health", response_model=Health)
+    def health(request: Request) -> Health:
+        return Health(
+            status="ok",
+            version=__version__,
+            runs=store(request).count(),
+            members=len(node(request).members(timeout=0.5)),
+        )
+
+    return app
+
+
+def serve(settings: ApiSettings, host: str, port: int) -> int:
+    """Run the API with uvicorn until SIGINT/SIGTERM; a signalled stop exits 0."""
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        # uvicorn re-raises the stop signal once it has shut down; let that end quietly.
+        signal.signal(signum, lambda *_: None)
+    config = uvicorn.Config(
+        create_app(settings), host=host, port=port, log_config=None, log_level="warning"
+    )
+    uvicorn.Server(config).run()
+    return 0

@@ -1,0 +1,3 @@
+from shapegrasp.cli import main
+
+raise SystemExit(main())

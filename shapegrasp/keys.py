@@ -1,0 +1,26 @@
+"""The Zenoh key space of the design, in one place (prefix `shapegrasp/`)."""
+
+from __future__ import annotations
+
+PREFIX = "shapegrasp"
+
+ORCHESTRATOR_SUBMIT = f"{PREFIX}/orchestrator/submit"
+ORCHESTRATOR_CANCEL = f"{PREFIX}/orchestrator/cancel"
+ALL_INFO = f"{PREFIX}/info/**"
+ALL_SHAPES = f"{PREFIX}/runs/*/shape"
+
+
+def alive(service: str, instance_id: str) -> str:
+    return f"{PREFIX}/alive/{service}/{instance_id}"
+
+
+def info(service: str, instance_id: str) -> str:
+    return f"{PREFIX}/info/{service}/{instance_id}"
+
+
+def run_events(run_id: str) -> str:
+    return f"{PREFIX}/runs/{run_id}/events"
+
+
+def run_shape(run_id: str) -> str:
+    return f"{PREFIX}/runs/{run_id}/shape"

@@ -1,0 +1,133 @@
+"""The life of a service process: join the network, serve, announce liveliness, stop on signal."""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import os
+import signal
+import socket
+import threading
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+from shapegrasp import __version__, keys
+from shapegrasp.logs import configure_logging
+from shapegrasp.schemas import Empty, Message, ServiceInfo
+from shapegrasp.transport import NetworkConfig, Node
+
+SERVICES: dict[str, str] = {
+    "perception": "shapegrasp.services.perception.service:PerceptionService",
+    "completion": "shapegrasp.services.completion.service:CompletionService",
+    "planner": "shapegrasp.services.planner.service:PlannerService",
+    "robot_bridge": "shapegrasp.services.robot_bridge.service:RobotBridgeService",
+    "orchestrator": "shapegrasp.services.orchestrator.service:OrchestratorService",
+}
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ServiceContext:
+    """What every service is given: its node, its identity and where it may keep files."""
+
+    node: Node
+    instance_id: str
+    data_dir: Path
+    robot_id: str = "sim"
+
+
+Handler = Callable[[Any], Message]
+
+
+class Service:
+    """Base of the five services. A subclass names itself and lists its operations."""
+
+    name: ClassVar[str]
+
+    def __init__(self, context: ServiceContext) -> None:
+        self.context = context
+        self.started_at = time.time()
+
+    def operations(self) -> dict[str, tuple[type[Message], Handler]]:
+        """Key expression → (request model, handler) of every queryable this service serves."""
+        return {}
+
+    def info(self, _: Empty) -> ServiceInfo:
+        return ServiceInfo(
+            service=self.name,
+            instance_id=self.context.instance_id,
+            host=socket.gethostname(),
+            pid=os.getpid(),
+            version=__version__,
+            started_at=self.started_at,
+            operations=sorted(self.operations()),
+        )
+
+    def start(self) -> None:
+        node = self.context.node
+        for key, (request_model, handler) in self.operations().items():
+            node.serve(key, request_model, handler)
+        node.serve(keys.info(self.name, self.context.instance_id), Empty, self.info)
+        node.declare_alive(self.name, self.context.instance_id)
+
+    def stop(self) -> None:
+        """Release what the service holds; the node is closed after this."""
+
+
+def service_class(name: str) -> type[Service]:
+    if name not in SERVICES:
+        raise ValueError(f"unknown service {name!r}; one of {sorted(SERVICES)}")
+    module, _, cls = SERVICES[name].partition(":")
+    return getattr(importlib.import_module(module), cls)
+
+
+def new_instance_id(service: str) -> str:
+    return f"{service}-{socket.gethostname()}-{uuid.uuid4().hex[:8]}"
+
+
+def wait_for_stop_signal() -> int:
+    """Block until SIGTERM or SIGINT; returns the signal number."""
+    stop = threading.Event()
+    received: list[int] = []
+
+    def on_signal(signum: int, _frame: object) -> None:
+        received.append(signum)
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    # A signal may land on one of Zenoh's threads, which does not wake a blocked main thread:
+    # wake up regularly so that Python runs the handler.
+    while not stop.wait(0.2):
+        pass
+    return received[0]
+
+
+def run_service(
+    name: str,
+    network: NetworkConfig,
+    data_dir: Path,
+    instance_id: str | None = None,
+    robot_id: str = "sim",
+) -> int:
+    """The main of `shapegrasp worker NAME`: serve until SIGTERM/SIGINT, then stop cleanly."""
+    cls = service_class(name)
+    instance_id = instance_id or new_instance_id(name)
+    configure_logging(name, instance_id)
+    node = Node(network)
+    service = cls(ServiceContext(node, instance_id, data_dir, robot_id))
+    try:
+        service.start()
+        log.info("started", extra={"pid": os.getpid(), "zid": node.zid, "connect": network.connect})
+        signum = wait_for_stop_signal()
+        log.info("stopping", extra={"signal": signal.Signals(signum).name})
+    finally:
+        service.stop()
+        node.close()
+    log.info("stopped")
+    return 0

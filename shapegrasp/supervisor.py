@@ -1,0 +1,96 @@
+"""`shapegrasp up`: every service as its own process on this host, plus the REST API.
+
+The supervisor holds the rendezvous point of the embedded peer network (it listens on the
+Zenoh endpoint; every child connects to it and then meets the others directly), starts the
+children, and on SIGINT/SIGTERM stops them: SIGTERM first, SIGKILL after a grace period.
+Children also get SIGTERM from the kernel if the supervisor itself dies (PR_SET_PDEATHSIG).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from shapegrasp.runtime import SERVICES
+from shapegrasp.transport import NetworkConfig, Node
+
+PR_SET_PDEATHSIG = 1
+STOP_GRACE_S = 10.0
+
+log = logging.getLogger(__name__)
+
+
+def _die_with_parent() -> None:
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+@dataclass
+class Cluster:
+    """The processes of one host."""
+
+    data_dir: Path
+    zenoh_endpoint: str
+    api_host: str = "127.0.0.1"
+    api_port: int = 8000
+    services: tuple[str, ...] = tuple(SERVICES)
+    children: dict[str, subprocess.Popen] = field(default_factory=dict)
+
+    def commands(self) -> dict[str, list[str]]:
+        base = [sys.executable, "-m", "shapegrasp"]
+        common = ["--connect", self.zenoh_endpoint, "--data-dir", str(self.data_dir)]
+        out = {name: [*base, "worker", name, *common] for name in self.services}
+        out["api"] = [*base, "api", "--host", self.api_host, "--port", str(self.api_port), *common]
+        return out
+
+    def start(self) -> None:
+        for name, command in self.commands().items():
+            self.children[name] = subprocess.Popen(command, preexec_fn=_die_with_parent)
+            log.info("started", extra={"child": name, "pid": self.children[name].pid})
+
+    def exited(self) -> dict[str, int]:
+        return {n: p.returncode for n, p in self.children.items() if p.poll() is not None}
+
+    def stop(self, grace_s: float = STOP_GRACE_S) -> dict[str, int]:
+        """Stop every child; returns their exit codes."""
+        for child in self.children.values():
+            if child.poll() is None:
+                child.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + grace_s
+        for name, child in self.children.items():
+            try:
+                child.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                log.warning("killing after grace period", extra={"child": name})
+                child.kill()
+                child.wait()
+        return {name: child.returncode for name, child in self.children.items()}
+
+
+def run_up(cluster: Cluster) -> int:
+    """Run the cluster until SIGINT/SIGTERM; every child is gone when this returns."""
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    with Node(NetworkConfig(listen=[cluster.zenoh_endpoint])):
+        cluster.start()
+        print(
+            f"shapegrasp up: {len(cluster.children)} processes, Zenoh at {cluster.zenoh_endpoint}, "
+            f"API at http://{cluster.api_host}:{cluster.api_port} (docs at /docs). Ctrl-C stops.",
+            flush=True,
+        )
+        reported: set[str] = set()
+        while not stop.wait(0.5):
+            for name, code in cluster.exited().items():
+                if name not in reported:
+                    reported.add(name)
+                    log.error("child exited", extra={"child": name, "code": code})
+        codes = cluster.stop()
+    print(f"shapegrasp up: stopped {', '.join(f'{n}={c}' for n, c in codes.items())}", flush=True)
+    return 0

@@ -1,0 +1,74 @@
+"""Shared fixtures: free ports, real child processes that are always cleaned up."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from shapegrasp.transport import NetworkConfig, Node
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_until(predicate: Callable[[], object], timeout: float, what: str) -> object:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.1)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+@pytest.fixture
+def endpoint() -> str:
+    return f"tcp/127.0.0.1:{free_port()}"
+
+
+@pytest.fixture
+def hub(endpoint: str) -> Iterator[Node]:
+    """The rendezvous peer of a test network; other nodes connect to `endpoint`."""
+    with Node(NetworkConfig(listen=[endpoint])) as node:
+        yield node
+
+
+@pytest.fixture
+def node(hub: Node, endpoint: str) -> Iterator[Node]:
+    with Node(NetworkConfig(connect=[endpoint])) as node:
+        yield node
+
+
+@pytest.fixture
+def spawn(tmp_path: Path) -> Iterator[Callable[..., subprocess.Popen]]:
+    """Start `shapegrasp ARGS...` as a real process; every one is stopped at teardown."""
+    children: list[subprocess.Popen] = []
+
+    def start(*args: str, log_name: str = "child") -> subprocess.Popen:
+        log = open(tmp_path / f"{log_name}-{len(children)}.log", "wb")  # noqa: SIM115
+        child = subprocess.Popen(
+            [sys.executable, "-m", "shapegrasp", *args], stdout=log, stderr=subprocess.STDOUT
+        )
+        children.append(child)
+        return child
+
+    yield start
+    for child in children:
+        if child.poll() is None:
+            child.send_signal(signal.SIGTERM)
+    for child in children:
+        try:
+            child.wait(10)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()

@@ -1,0 +1,174 @@
+"""The real FastAPI app through httpx, with a real orchestrator process and a real SQLite file."""
+
+from __future__ import annotations
+
+import json
+import signal
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+import trimesh
+from fastapi.testclient import TestClient
+
+from shapegrasp.schemas import CompletionRecord, EventKind, Source
+from shapegrasp.services.orchestrator.api import ApiSettings, create_app
+from shapegrasp.services.orchestrator.store import RunStore
+from shapegrasp.transport import NetworkConfig
+
+from .conftest import free_port, wait_until
+
+
+@pytest.fixture
+def box(tmp_path: Path) -> Path:
+    path = tmp_path / "box.obj"
+    trimesh.creation.box((0.05, 0.05, 0.1)).export(path)
+    return path
+
+
+@pytest.fixture
+def orchestrator(hub, endpoint, spawn, tmp_path):
+    spawn("worker", "orchestrator", "--connect", endpoint, "--data-dir", str(tmp_path / "runs"))
+    wait_until(lambda: [m for m in hub.members() if m[0] == "orchestrator"], 20, "orchestrator")
+
+
+@pytest.fixture
+def client(hub, endpoint, tmp_path) -> Iterator[TestClient]:
+    settings = ApiSettings(data_dir=tmp_path / "runs", network=NetworkConfig(connect=[endpoint]))
+    with TestClient(create_app(settings)) as client:
+        yield client
+
+
+def events(client: TestClient, run_id: str) -> list[dict]:
+    with client.stream("GET", f"/runs/{run_id}/events") as response:
+        assert response.headers["content-type"].startswith("text/event-stream")
+        lines = [line for line in response.iter_lines() if line.startswith("data: ")]
+    return [json.loads(line.removeprefix("data: ")) for line in lines]
+
+
+def test_post_run_stores_it_and_hands_it_to_the_orchestrator(orchestrator, client, box):
+    response = client.post("/runs", json={"object": str(box), "gripper": "barrett", "seed": 3})
+    assert response.status_code == 202
+    run_id = response.json()["run_id"]
+    status = client.get(f"/runs/{run_id}").json()
+    assert status["state"] == "queued"
+    assert status["request"]["gripper"] == "barrett"
+    assert status["request"]["sources"] == ["visual", "gripper_free_space", "tactile"]
+    store = RunStore(client.app.state.store.data_dir)
+    accepted = wait_until(
+        lambda: [e for e in store.events(run_id) if e.kind == EventKind.accepted], 10, "accepted"
+    )
+    assert accepted[0].message.startswith("accepted by orchestrator-")
+    assert [r["run_id"] for r in client.get("/runs").json()] == [run_id]
+
+
+@pytest.mark.parametrize(
+    ("body", "field", "words"),
+    [
+        ({"object": "/no/such/box.obj"}, "object", "does not exist"),
+        ({"object": "box.obj", "gripper": "shovel"}, "gripper", "unknown gripper"),
+        ({"object": "box.obj", "max_iters": "three"}, "max_iters", "valid integer"),
+        ({"object": "box.obj", "max_iters": 99}, "max_iters", "less than or equal to 20"),
+        ({"object": "box.obj", "sources": []}, "sources", "at least 1"),
+        ({"object": "box.obj", "sources": ["smell"]}, "sources", "visual"),
+        ({"object": "x" * 5000 + ".obj"}, "object", "at most 4096"),
+        ({"object": "box.obj", "colour": "red"}, "colour", "Extra inputs"),
+    ],
+)
+def test_bad_run_requests_get_422_naming_the_field(client, body, field, words):
+    response = client.post("/runs", json=body)
+    assert response.status_code == 422
+    detail = response.json()["detail"]
+    assert any(field in d["loc"] and words in d["msg"] for d in detail), detail
+    assert client.get("/runs").json() == []
+
+
+def test_nan_in_the_body_is_a_422(client, box):
+    body = f'{{"object": "{box}", "object_position": [NaN, 0.0]}}'
+    response = client.post("/runs", content=body, headers={"content-type": "application/json"})
+    assert response.status_code == 422
+    assert "object_position" in response.json()["detail"][0]["loc"]
+
+
+def test_unknown_run_is_a_typed_404(client):
+    response = client.get("/runs/nope")
+    assert response.status_code == 404
+    assert response.json() == {"code": "not_found", "message": "no run 'nope'", "fields": []}
+
+
+def test_cancel_of_a_queued_run_ends_it_and_the_event_stream_shows_why(orchestrator, client, box):
+    run_id = client.post("/runs", json={"object": str(box)}).json()["run_id"]
+    store = RunStore(client.app.state.store.data_dir)
+    wait_until(lambda: len(store.events(run_id)) >= 2, 10, "hand-over")
+    cancelled = client.post(f"/runs/{run_id}/cancel")
+    assert cancelled.status_code == 200
+    assert cancelled.json()["state"] == "cancelled"
+    stream = events(client, run_id)
+    assert [e["kind"] for e in stream] == ["created", "accepted", "state"]
+    assert stream[-1]["state"] == "cancelled"
+    assert [e["seq"] for e in stream] == [1, 2, 3]
+
+
+def test_a_run_submitted_while_no_orchestrator_runs_is_taken_when_one_starts(
+    client, box, hub, endpoint, spawn, tmp_path
+):
+    run_id = client.post("/runs", json={"object": str(box)}).json()["run_id"]
+    store = RunStore(tmp_path / "runs")
+    wait_until(lambda: len(store.events(run_id)) >= 2, 10, "failed hand-over")
+    assert "waits in the queue" in store.events(run_id)[1].message
+    spawn("worker", "orchestrator", "--connect", endpoint, "--data-dir", str(tmp_path / "runs"))
+    wait_until(
+        lambda: [e for e in store.events(run_id) if e.kind == EventKind.accepted], 20, "pick-up"
+    )
+
+
+def test_iteration_mesh_is_served_as_obj_or_ply(client, box):
+    run_id = client.post("/runs", json={"object": str(box)}).json()["run_id"]
+    store = client.app.state.store
+    status = store.get(run_id)
+    record = CompletionRecord(mesh=str(box), sources=[Source.visual])
+    store.save(status.model_copy(update={"initial": record}))
+    obj = client.get(f"/runs/{run_id}/iterations/0/mesh")
+    assert obj.status_code == 200
+    assert obj.text.startswith(("#", "v ", "o "))
+    ply = client.get(f"/runs/{run_id}/iterations/0/mesh", params={"format": "ply"})
+    assert ply.content.startswith(b"ply")
+    assert client.get(f"/runs/{run_id}/iterations/1/mesh").status_code == 404
+    assert client.get(f"/runs/{run_id}/iterations/0/mesh?format=stl").status_code == 422
+
+
+def test_workers_and_health_list_live_members(orchestrator, client):
+    workers = client.get("/workers").json()["workers"]
+    assert [w["service"] for w in workers] == ["orchestrator"]
+    assert workers[0]["info"]["operations"] == [
+        "shapegrasp/orchestrator/cancel",
+        "shapegrasp/orchestrator/submit",
+    ]
+    assert client.get("/health").json()["members"] == 1
+
+
+def test_restarting_the_api_process_keeps_every_stored_run(hub, endpoint, spawn, tmp_path, box):
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    args = ("api", "--port", str(port), "--connect", endpoint, "--data-dir", str(tmp_path / "r"))
+
+    def up() -> bool:
+        try:
+            return httpx.get(f"{url}/health", timeout=1).status_code == 200
+        except httpx.TransportError:
+            return False
+
+    api = spawn(*args)
+    wait_until(up, 30, "API")
+    ids = [
+        httpx.post(f"{url}/runs", json={"object": str(box), "seed": s}).json()["run_id"]
+        for s in range(3)
+    ]
+    api.send_signal(signal.SIGTERM)
+    assert api.wait(10) == 0
+    spawn(*args)
+    wait_until(up, 30, "API after restart")
+    runs = httpx.get(f"{url}/runs").json()
+    assert [r["run_id"] for r in runs] == ids
+    assert [r["request"]["seed"] for r in runs] == [0, 1, 2]

@@ -1,0 +1,126 @@
+"""Typed messaging over real Zenoh sessions, in one process and across processes."""
+
+import json
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from shapegrasp import keys
+from shapegrasp.errors import Infeasible, InvalidRequest, ShapeGraspError, Unreachable
+from shapegrasp.schemas import Empty, ErrorCode, ErrorReply, PointCloud, ServiceInfo
+from shapegrasp.schemas.arrays import encode_array
+from shapegrasp.transport import NetworkConfig, Node
+
+from .conftest import wait_until
+
+ECHO = "shapegrasp/test/double"
+
+
+def double(cloud: PointCloud) -> PointCloud:
+    return PointCloud(points=cloud.points * 2)
+
+
+def cloud(n: int = 10) -> PointCloud:
+    return PointCloud(points=np.ones((n, 3), dtype=np.float32))
+
+
+def test_query_returns_the_typed_reply_of_a_queryable_on_another_node(hub, node, endpoint):
+    with Node(NetworkConfig(connect=[endpoint])) as caller:
+        node.serve(ECHO, PointCloud, double)
+        assert caller.wait_for(ECHO, 5.0)
+        reply = caller.request(ECHO, cloud(), PointCloud, 2.0)
+    assert reply.points.dtype == np.float32
+    assert float(reply.points.sum()) == 60.0
+
+
+def test_malformed_payload_gets_a_typed_error_naming_the_field_and_service_goes_on(hub, node):
+    node.serve(ECHO, PointCloud, double)
+    assert hub.wait_for(ECHO, 5.0)
+    replies = list(hub.session.get(ECHO, payload=b'{"points": {"dtype": "float32"}}', timeout=2))
+    assert replies[0].err is not None
+    assert b'"code":"invalid_request"' in replies[0].err.payload.to_bytes()
+    with pytest.raises(InvalidRequest, match="points") as error:
+        hub.request(ECHO, Empty(), PointCloud, 2.0)
+    assert error.value.fields == ["points"]
+    assert hub.request(ECHO, cloud(), PointCloud, 2.0).points.shape == (10, 3)
+
+
+def test_nan_and_wrong_types_over_the_wire_are_typed_errors(hub, node):
+    node.serve(ECHO, PointCloud, double)
+    assert hub.wait_for(ECHO, 5.0)
+    nan = json.dumps({"points": encode_array(np.array([[np.nan, 0.0, 0.0]]))}).encode()
+    wrong_type = cloud().model_dump_json().replace('"frame":"world"', '"frame":7').encode()
+    cases = ((nan, "points", "NaN"), (wrong_type, "frame", "string"), (b"{", "(body)", "JSON"))
+    for payload, field, words in cases:
+        reply = next(iter(hub.session.get(ECHO, payload=payload, timeout=2)))
+        error = ErrorReply.model_validate_json(reply.err.payload.to_bytes())
+        assert error.code == ErrorCode.invalid_request
+        assert error.fields == [field]
+        assert words in error.message
+
+
+def test_handler_errors_arrive_as_the_same_error_class(hub, node):
+    def refuse(_: PointCloud) -> PointCloud:
+        raise Infeasible("grasp below the table")
+
+    def crash(_: PointCloud) -> PointCloud:
+        raise ZeroDivisionError("division by zero")
+
+    node.serve("shapegrasp/test/refuse", PointCloud, refuse)
+    node.serve("shapegrasp/test/crash", PointCloud, crash)
+    assert hub.wait_for("shapegrasp/test/crash", 5.0)
+    with pytest.raises(Infeasible, match="grasp below the table"):
+        hub.request("shapegrasp/test/refuse", cloud(), PointCloud, 2.0)
+    with pytest.raises(ShapeGraspError, match="ZeroDivisionError") as error:
+        hub.request("shapegrasp/test/crash", cloud(), PointCloud, 2.0)
+    assert error.value.code == ErrorCode.internal
+
+
+def test_query_with_nobody_serving_fails_fast_as_unreachable(node):
+    start = time.monotonic()
+    with pytest.raises(Unreachable, match="no service answers shapegrasp/test/nobody"):
+        node.request("shapegrasp/test/nobody", cloud(), PointCloud, 5.0)
+    assert time.monotonic() - start < 5.0
+    assert not node.wait_for("shapegrasp/test/nobody", 0.2)
+
+
+def test_subscriber_receives_typed_messages_and_drops_invalid_ones(hub, node):
+    received: list[tuple[PointCloud, str]] = []
+    node.subscribe("shapegrasp/test/clouds/*", PointCloud, lambda m, k: received.append((m, k)))
+    time.sleep(0.3)
+    hub.session.put("shapegrasp/test/clouds/bad", b'{"points": 1}')
+    hub.publish("shapegrasp/test/clouds/good", cloud(4))
+    wait_until(lambda: received, 5, "a sample")
+    message, key = received[0]
+    assert key == "shapegrasp/test/clouds/good"
+    assert message.points.shape == (4, 3)
+    assert len(received) == 1
+
+
+def test_liveliness_lists_members_and_drops_them_when_their_node_closes(hub, endpoint):
+    member = Node(NetworkConfig(connect=[endpoint]))
+    member.declare_alive("planner", "w1")
+    wait_until(lambda: ("planner", "w1") in hub.members(), 5, "member to appear")
+    member.close()
+    wait_until(lambda: ("planner", "w1") not in hub.members(), 5, "member to leave")
+
+
+def test_worker_process_joins_answers_and_stops_cleanly_on_sigterm(hub, endpoint, spawn, tmp_path):
+    child = spawn(
+        "worker",
+        "planner",
+        "--connect",
+        endpoint,
+        "--instance-id",
+        "p1",
+        "--data-dir",
+        str(tmp_path),
+    )
+    wait_until(lambda: ("planner", "p1") in hub.members(), 20, "worker to join")
+    info = hub.request(keys.info("planner", "p1"), Empty(), ServiceInfo, 2.0)
+    assert (info.service, info.pid) == ("planner", child.pid)
+    child.send_signal(signal.SIGTERM)
+    assert child.wait(10) == 0
+    wait_until(lambda: ("planner", "p1") not in hub.members(), 5, "token to go")
