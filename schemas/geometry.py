@@ -7,6 +7,7 @@ from typing import Self
 
 import numpy as np
 from pydantic import Field, field_validator, model_validator
+from scipy.spatial.transform import Rotation
 
 from .base import Faces, Message, Points, Vector3
 
@@ -31,16 +32,15 @@ class Pose(Message):
             )
         return tuple(c / norm for c in q)
 
+    @classmethod
+    def from_matrix(cls, matrix: np.ndarray) -> Pose:
+        """The pose of a 4×4 rigid transform."""
+        quaternion = Rotation.from_matrix(matrix[:3, :3]).as_quat()
+        return cls(position=tuple(matrix[:3, 3]), orientation=tuple(quaternion))
+
     def matrix(self) -> np.ndarray:
         """The 4×4 homogeneous matrix of this pose."""
-        x, y, z, w = self.orientation
-        rotation = np.array(
-            [
-                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-            ]
-        )
+        rotation = Rotation.from_quat(self.orientation).as_matrix()
         out = np.eye(4)
         out[:3, :3] = rotation
         out[:3, 3] = self.position

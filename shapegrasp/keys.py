@@ -24,3 +24,8 @@ def run_events(run_id: str) -> str:
 
 def run_shape(run_id: str) -> str:
     return f"{PREFIX}/runs/{run_id}/shape"
+
+
+PERCEPTION_SEGMENT = f"{PREFIX}/perception/segment"
+PERCEPTION_TRACK = f"{PREFIX}/perception/track"
+PERCEPTION_TRANSFORM = f"{PREFIX}/perception/transform"

@@ -1,12 +1,96 @@
 """Wiring of the perception service.
 
-RGB-D frames to segmented object clouds, camera free space and ICP pose tracking.
+Keys served:
+- `shapegrasp/perception/segment` (SegmentRequest → SegmentResult)
+- `shapegrasp/perception/track` (TrackRequest → TrackResult)
+- `shapegrasp/perception/transform` (TransformRequest → TransformResult)
 """
 
 from __future__ import annotations
 
-from shapegrasp.runtime import Service
+import time
+
+import numpy as np
+
+from shapegrasp import keys
+from shapegrasp.runtime import Handler, Service
+from shapegrasp.schemas import (
+    FreeSpace,
+    FreeSpaceSource,
+    Message,
+    PointCloud,
+    Pose,
+    SegmentRequest,
+    SegmentResult,
+    Timing,
+    TrackRequest,
+    TrackResult,
+    TransformRequest,
+    TransformResult,
+    WorkspaceBox,
+)
+from shapegrasp.services.perception.free_space import camera_free_space
+from shapegrasp.services.perception.segment import SegmentConfig, Workspace, segment
+from shapegrasp.services.perception.tracking import track
+from shapegrasp.services.perception.transforms import transform_cloud
+
+
+def segment_config(workspace: WorkspaceBox, target_points: int = 3000) -> SegmentConfig:
+    return SegmentConfig(Workspace(workspace.minimum, workspace.maximum), target_points)
 
 
 class PerceptionService(Service):
     name = "perception"
+
+    def operations(self) -> dict[str, tuple[type[Message], Handler]]:
+        return {
+            keys.PERCEPTION_SEGMENT: (SegmentRequest, self.segment),
+            keys.PERCEPTION_TRACK: (TrackRequest, self.track),
+            keys.PERCEPTION_TRANSFORM: (TransformRequest, self.transform),
+        }
+
+    def segment(self, request: SegmentRequest) -> SegmentResult:
+        start = time.perf_counter()
+        found = segment(request.frame, segment_config(request.workspace, request.target_points))
+        segmented = time.perf_counter()
+        free_space = None
+        if request.camera_free_space:
+            free = camera_free_space(request.frame, found.points)
+            free_space = FreeSpace(source=FreeSpaceSource.camera, cloud=PointCloud(points=free))
+        done = time.perf_counter()
+        return SegmentResult(
+            cloud=PointCloud(points=found.points, normals=found.normals),
+            free_space=free_space,
+            table_plane=None if found.plane is None else tuple(found.plane),
+            object_pixels=int(found.mask.sum()),
+            timing=Timing(
+                total_s=done - start, segment_s=segmented - start, free_space_s=done - segmented
+            ),
+        )
+
+    def track(self, request: TrackRequest) -> TrackResult:
+        start = time.perf_counter()
+        found = segment(request.frame, segment_config(request.workspace))
+        segmented = time.perf_counter()
+        result = track(request.canonical.points, found.points)
+        done = time.perf_counter()
+        return TrackResult(
+            pose=Pose.from_matrix(result.transform),
+            fitness=result.fitness,
+            rmse_m=result.rmse,
+            method=result.method,
+            ok=result.ok,
+            reason=result.reason,
+            cloud=PointCloud(points=found.points, normals=found.normals),
+            timing=Timing(
+                total_s=done - start, segment_s=segmented - start, register_s=done - segmented
+            ),
+        )
+
+    def transform(self, request: TransformRequest) -> TransformResult:
+        matrix = request.pose.matrix()
+        if request.inverse:
+            matrix = np.linalg.inv(matrix)
+        return TransformResult(
+            clouds=[transform_cloud(c, matrix, request.frame) for c in request.clouds]
+        )

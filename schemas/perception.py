@@ -1,0 +1,76 @@
+"""Perception requests and results: segmentation, pose tracking, frame transforms."""
+
+from __future__ import annotations
+
+from typing import Self
+
+from pydantic import Field, model_validator
+
+from .base import Message, Timing, Vector3
+from .camera import RGBDFrame
+from .geometry import PointCloud, Pose
+from .sensing import FreeSpace
+
+
+class WorkspaceBox(Message):
+    """Axis-aligned box in the world frame (metres) where the object may be."""
+
+    minimum: Vector3 = (-0.35, -0.35, -0.05)
+    maximum: Vector3 = (0.35, 0.35, 0.50)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Self:
+        if any(lo >= hi for lo, hi in zip(self.minimum, self.maximum, strict=True)):
+            raise ValueError(
+                f"workspace minimum {self.minimum} is not below maximum {self.maximum}"
+            )
+        return self
+
+
+class SegmentRequest(Message):
+    frame: RGBDFrame
+    workspace: WorkspaceBox = Field(default_factory=WorkspaceBox)
+    target_points: int = Field(3000, ge=50, le=200_000)
+    camera_free_space: bool = Field(True, description="also return the space the camera saw empty")
+
+
+class SegmentResult(Message):
+    cloud: PointCloud = Field(description="object points with normals towards the camera, world")
+    free_space: FreeSpace | None = None
+    table_plane: tuple[float, float, float, float] | None = Field(
+        None, description="a, b, c, d of a·x + b·y + c·z + d = 0, normal up; None with a mask"
+    )
+    object_pixels: int = Field(ge=0)
+    timing: Timing
+
+
+class TrackRequest(Message):
+    canonical: PointCloud = Field(description="the object cloud of the first capture, world")
+    frame: RGBDFrame
+    workspace: WorkspaceBox = Field(default_factory=WorkspaceBox)
+
+
+class TrackResult(Message):
+    """T_r: p_now = T_r · p_canonical, judged by fitness and RMSE; `ok` is false when poor."""
+
+    pose: Pose
+    fitness: float = Field(ge=0.0, le=1.0)
+    rmse_m: float = Field(ge=0.0)
+    method: str
+    ok: bool
+    reason: str = ""
+    cloud: PointCloud = Field(description="the object cloud segmented from this frame, world")
+    timing: Timing
+
+
+class TransformRequest(Message):
+    """Apply `pose` (or its inverse, T^-1: world → canonical) to every cloud."""
+
+    clouds: list[PointCloud] = Field(max_length=256)
+    pose: Pose
+    inverse: bool = True
+    frame: str = Field("canonical", max_length=128, description="frame name of the results")
+
+
+class TransformResult(Message):
+    clouds: list[PointCloud]

@@ -1,0 +1,153 @@
+"""Segment the object from one RGB-D frame, with no model of the object.
+
+Deproject the depth into the world, crop to the workspace, remove the table plane (RANSAC),
+keep the cluster nearest the workspace centre (DBSCAN), downsample to a point count and
+estimate normals oriented towards the camera. An external mask replaces plane removal and
+clustering, so that any segmenter (SAM2, GroundingDINO, ...) can be plugged in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import open3d as o3d
+from scipy.spatial import cKDTree
+
+from shapegrasp.errors import InvalidRequest
+from shapegrasp.schemas import RGBDFrame
+from shapegrasp.services.perception.deproject import deproject
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """An axis-aligned box in the world (metres) where the object may be."""
+
+    minimum: tuple[float, float, float] = (-0.35, -0.35, -0.05)
+    maximum: tuple[float, float, float] = (0.35, 0.35, 0.50)
+
+    @property
+    def centre(self) -> np.ndarray:
+        return (np.array(self.minimum) + np.array(self.maximum)) / 2
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        return np.all((points >= self.minimum) & (points <= self.maximum), axis=-1)
+
+
+@dataclass(frozen=True)
+class SegmentConfig:
+    workspace: Workspace = Workspace()
+    target_points: int = 3000
+    min_points: int = 50
+    plane_distance: float = 0.004
+    plane_voxel: float = 0.005
+    above_plane: float = 0.004
+    cluster_voxel: float = 0.004
+    cluster_eps: float = 0.012
+    normal_radius: float = 0.012
+    normal_neighbours: int = 30
+
+
+@dataclass
+class Segmentation:
+    points: np.ndarray
+    normals: np.ndarray
+    mask: np.ndarray
+    """H×W pixels that belong to the object (before downsampling)."""
+    plane: np.ndarray | None
+    """Table plane (a, b, c, d) with a·x + b·y + c·z + d = 0 and (a, b, c) pointing up."""
+    eye: np.ndarray
+
+
+def valid_depth(frame: RGBDFrame) -> np.ndarray:
+    """Pixels with a measurement; raises when there is none."""
+    depth = frame.depth
+    if depth.size == 0:
+        raise InvalidRequest("depth is empty", ["depth"])
+    valid = np.isfinite(depth) & (depth > 0)
+    if not valid.any():
+        raise InvalidRequest("depth holds no valid measurement (all NaN or ≤ 0)", ["depth"])
+    return valid
+
+
+def table_plane(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    cloud = cloud.voxel_down_sample(config.plane_voxel)
+    if len(cloud.points) < 3:
+        raise InvalidRequest("too few points in the workspace to find the table", ["depth"])
+    plane, _ = cloud.segment_plane(config.plane_distance, ransac_n=3, num_iterations=200)
+    plane = np.asarray(plane)
+    return plane if plane[2] >= 0 else -plane
+
+
+def nearest_cluster(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
+    """Boolean selection of `points` in the DBSCAN cluster nearest the workspace centre."""
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    coarse = np.asarray(cloud.voxel_down_sample(config.cluster_voxel).points)
+    labels = np.asarray(
+        o3d.geometry.PointCloud(o3d.utility.Vector3dVector(coarse)).cluster_dbscan(
+            config.cluster_eps, min_points=3
+        )
+    )
+    if labels.max(initial=-1) < 0:
+        raise InvalidRequest("no object left after table removal (no cluster found)", ["depth"])
+    centre = config.workspace.centre[:2]
+    distances = [
+        np.linalg.norm(coarse[labels == k, :2].mean(axis=0) - centre)
+        for k in range(labels.max() + 1)
+    ]
+    chosen = int(np.argmin(distances))
+    _, nearest = cKDTree(coarse).query(points)
+    return labels[nearest] == chosen
+
+
+def segment(frame: RGBDFrame, config: SegmentConfig | None = None) -> Segmentation:
+    config = config or SegmentConfig()
+    valid = valid_depth(frame)
+    world = deproject(frame.depth, frame.intrinsics, frame.camera_pose)
+    eye = np.array(frame.camera_pose.position)
+    plane = None
+    if frame.mask is not None:
+        selected = valid & frame.mask.astype(bool)
+        if not selected.any():
+            raise InvalidRequest("the mask selects no pixel with a valid depth", ["mask"])
+    else:
+        inside = valid & config.workspace.contains(np.nan_to_num(world, nan=np.inf))
+        plane = table_plane(world[inside], config)
+        height = world @ plane[:3] + plane[3]
+        selected = inside & (height > config.above_plane)
+        if not selected.any():
+            raise InvalidRequest("no object left after table removal", ["depth"])
+        selected[selected] = nearest_cluster(world[selected], config)
+    points = world[selected]
+    if len(points) < config.min_points:
+        raise InvalidRequest(
+            f"degenerate cloud: {len(points)} object points, fewer than the minimum of "
+            f"{config.min_points}",
+            ["depth"],
+        )
+    check_not_degenerate(points)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    if len(points) > config.target_points:
+        cloud = cloud.farthest_point_down_sample(config.target_points)
+    cloud.estimate_normals(
+        o3d.geometry.KDTreeSearchParamHybrid(config.normal_radius, config.normal_neighbours)
+    )
+    cloud.orient_normals_towards_camera_location(eye)
+    return Segmentation(
+        points=np.asarray(cloud.points),
+        normals=np.asarray(cloud.normals),
+        mask=selected,
+        plane=plane,
+        eye=eye,
+    )
+
+
+def check_not_degenerate(points: np.ndarray, min_extent: float = 1e-3) -> None:
+    """Refuse clouds that span less than `min_extent` in a second direction (collinear)."""
+    spread = np.linalg.svd(points - points.mean(axis=0), compute_uv=False) / np.sqrt(len(points))
+    if spread[1] < min_extent:
+        raise InvalidRequest(
+            f"degenerate cloud: the points are collinear (second extent {spread[1] * 1e3:.2f} mm)",
+            ["depth"],
+        )

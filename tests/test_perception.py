@@ -1,0 +1,192 @@
+"""Perception on frames of the simulated world, where ground truth is known."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pybullet_data
+import pytest
+import trimesh
+from pydantic import ValidationError
+from scipy.spatial.transform import Rotation
+
+from shapegrasp import keys
+from shapegrasp.errors import InvalidRequest
+from shapegrasp.schemas import (
+    PointCloud,
+    Pose,
+    RGBDFrame,
+    SegmentRequest,
+    SegmentResult,
+    TransformRequest,
+    TransformResult,
+)
+from shapegrasp.services.perception.free_space import camera_free_space
+from shapegrasp.services.perception.segment import segment
+from shapegrasp.services.perception.tracking import track
+from shapegrasp.services.robot_bridge.world import SimWorld
+
+from .conftest import wait_until
+
+DATA = Path(pybullet_data.getDataPath())
+OBJECTS = {
+    "box": (None, 1.0),
+    "mug": (DATA / "objects" / "mug.obj", 1.0),
+    "blob": (DATA / "random_urdfs" / "000" / "000.obj", 0.015),
+}
+
+
+def world_with(name: str, tmp_path: Path, yaw: float = 0.3) -> SimWorld:
+    path, scale = OBJECTS[name]
+    if path is None:
+        path = tmp_path / "box.obj"
+        trimesh.creation.box((0.06, 0.08, 0.12)).export(path)
+    world = SimWorld()
+    world.load_object(path, yaw=yaw, scale=scale)
+    return world
+
+
+@pytest.fixture(params=sorted(OBJECTS))
+def world(request, tmp_path):
+    world = world_with(request.param, tmp_path)
+    yield world
+    world.close()
+
+
+def surface_distance(world: SimWorld, points: np.ndarray) -> np.ndarray:
+    return np.abs(trimesh.proximity.signed_distance(world.ground_truth_mesh(), points))
+
+
+def test_segmented_points_lie_on_the_true_surface_with_normals_to_the_camera(world):
+    found = segment(world.capture())
+    assert len(found.points) == 3000
+    assert np.mean(surface_distance(world, found.points) < 0.003) >= 0.99
+    to_camera = np.einsum("ij,ij->i", found.eye - found.points, found.normals)
+    assert np.mean(to_camera > 0) >= 0.95
+    assert found.plane[2] == pytest.approx(1.0, abs=1e-3)  # the table, normal up
+
+
+def move(world: SimWorld, offset: tuple[float, float], yaw_deg: float, tip_deg: float = 0.0):
+    """Move the object; returns the true T with p_now = T · p_before."""
+    before = world.ground_truth_pose()
+    turn = Rotation.from_euler("zx", [yaw_deg, tip_deg], degrees=True)
+    position = np.array(before.position) + np.array([*offset, 0.0])
+    if tip_deg:
+        position[2] = max(world.object_mesh.extents[:2]) / 2 + 0.002
+    orientation = turn * Rotation.from_quat(before.orientation)
+    world.set_object_pose(Pose(position=tuple(position), orientation=tuple(orientation.as_quat())))
+    return world.ground_truth_pose().matrix() @ np.linalg.inv(before.matrix())
+
+
+def pose_error(estimate: np.ndarray, truth: np.ndarray, at: np.ndarray) -> tuple[float, float]:
+    """Position error (m) at the object's centre and rotation error (degrees)."""
+    moved = estimate[:3, :3] @ at + estimate[:3, 3]
+    expected = truth[:3, :3] @ at + truth[:3, 3]
+    angle = Rotation.from_matrix(estimate[:3, :3] @ truth[:3, :3].T).magnitude()
+    return float(np.linalg.norm(moved - expected)), float(np.degrees(angle))
+
+
+def test_known_rigid_motion_is_tracked_within_5_mm_and_3_degrees(world):
+    canonical = segment(world.capture()).points
+    centre = world.ground_truth_mesh().centroid
+    truth = move(world, (0.03, 0.04), 30.0)  # 5 cm and 30° about z
+    result = track(canonical, segment(world.capture()).points)
+    assert result.ok, result.reason
+    position_error, angle_error = pose_error(result.transform, truth, centre)
+    assert position_error < 0.005
+    assert angle_error < 3.0
+
+
+@pytest.mark.parametrize("name", ["box", "mug", "blob"])
+def test_tipped_object_is_tracked_correctly_or_flagged_never_wrong_and_good(name, tmp_path):
+    world = world_with(name, tmp_path)
+    canonical = segment(world.capture()).points
+    centre = world.ground_truth_mesh().centroid
+    truth = move(world, (0.0, 0.0), 0.0, tip_deg=90.0)
+    result = track(canonical, segment(world.capture()).points)
+    position_error, angle_error = pose_error(result.transform, truth, centre)
+    correct = position_error < 0.005 and angle_error < 3.0
+    assert correct or not result.ok, (position_error, angle_error, result)
+    if not result.ok:
+        assert result.reason.startswith(("poor fit", "poorly constrained"))
+    world.close()
+
+
+def test_camera_free_space_lies_outside_the_object_around_it_and_under_the_table(world):
+    frame = world.capture()
+    found = segment(frame)
+    free = camera_free_space(frame, found.points)
+    inside = trimesh.proximity.signed_distance(world.ground_truth_mesh(), free) > 0
+    assert inside.mean() < 0.005
+    assert (free[:, 2] < 0).any()
+    top = found.points[:, 2].max()
+    assert (free[:, 2] > top).any(), "the silhouette carves above the object too"
+
+
+def test_external_mask_replaces_table_removal(tmp_path):
+    world = world_with("box", tmp_path)
+    frame = world.capture()
+    reference = segment(frame)
+    masked = segment(frame.model_copy(update={"mask": reference.mask}))
+    assert masked.plane is None
+    assert np.mean(surface_distance(world, masked.points) < 0.003) >= 0.99
+    world.close()
+
+
+def test_bad_frames_get_typed_errors_that_say_why(tmp_path):
+    world = world_with("box", tmp_path)
+    frame = world.capture()
+    for depth, words in ((0.0, "no valid measurement"), (np.nan, "no valid measurement")):
+        with pytest.raises(InvalidRequest, match=words):
+            segment(frame.model_copy(update={"depth": np.full_like(frame.depth, depth)}))
+    with pytest.raises(ValidationError, match="mask is 2×2 pixels but the intrinsics say 640×480"):
+        RGBDFrame.model_validate({**frame.model_dump(), "mask": np.ones((2, 2), bool)})
+    few = np.zeros(frame.depth.shape, bool)
+    few[tuple(np.argwhere(segment(frame).mask)[:10].T)] = True
+    with pytest.raises(InvalidRequest, match="fewer than the minimum of 50"):
+        segment(frame.model_copy(update={"mask": few}))
+    column = np.zeros(frame.depth.shape, bool)
+    rows, cols = np.nonzero(segment(frame).mask)
+    side = int(np.percentile(cols, 25))  # one vertical line on one side face
+    lower = rows[(cols == side) & (rows > np.median(rows))]
+    column[lower, side] = True
+    with pytest.raises(InvalidRequest, match="collinear"):
+        segment(frame.model_copy(update={"mask": column}))
+    world.load_object(tmp_path / "box.obj", position=(2.0, 2.0))  # off the camera's view
+    world.object_xy = (0.0, 0.0)
+    with pytest.raises(InvalidRequest, match="no object left after table removal"):
+        segment(world.capture())
+    world.close()
+
+
+def test_perception_service_segments_refuses_bad_frames_and_goes_on(hub, endpoint, spawn, tmp_path):
+    spawn("worker", "perception", "--connect", endpoint, "--data-dir", str(tmp_path))
+    assert hub.wait_for(keys.PERCEPTION_SEGMENT, 30.0)
+    world = world_with("mug", tmp_path)
+    frame = world.capture()
+    empty = frame.model_copy(update={"depth": np.zeros_like(frame.depth)})
+    with pytest.raises(InvalidRequest, match="no valid measurement") as error:
+        hub.request(keys.PERCEPTION_SEGMENT, SegmentRequest(frame=empty), SegmentResult, 30.0)
+    assert error.value.fields == ["depth"]
+    result = hub.request(keys.PERCEPTION_SEGMENT, SegmentRequest(frame=frame), SegmentResult, 30.0)
+    assert len(result.cloud.points) == 3000
+    assert np.mean(surface_distance(world, result.cloud.points) < 0.003) >= 0.99
+    assert result.free_space is not None and len(result.free_space.cloud.points) > 1000
+    assert set(result.timing.model_dump()) == {"total_s", "segment_s", "free_space_s"}
+    world.close()
+
+
+def test_transform_to_canonical_inverts_the_tracked_pose(hub, endpoint, spawn, tmp_path):
+    spawn("worker", "perception", "--connect", endpoint, "--data-dir", str(tmp_path))
+    wait_until(lambda: hub.wait_for(keys.PERCEPTION_TRANSFORM, 1.0), 30, "perception")
+    pose = Pose(position=(0.1, 0.0, 0.0), orientation=(0.0, 0.0, 0.7071068, 0.7071068))
+    now = PointCloud(points=[[0.1, 1.0, 0.0]], normals=[[0.0, 1.0, 0.0]])
+    reply = hub.request(
+        keys.PERCEPTION_TRANSFORM, TransformRequest(clouds=[now], pose=pose),
+        TransformResult, 10.0,
+    )  # fmt: skip
+    [canonical] = reply.clouds
+    assert canonical.frame == "canonical"
+    np.testing.assert_allclose(canonical.points, [[1.0, 0.0, 0.0]], atol=1e-6)
+    np.testing.assert_allclose(canonical.normals, [[1.0, 0.0, 0.0]], atol=1e-6)
