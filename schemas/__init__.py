@@ -22,6 +22,7 @@ from .perception import (
     WorkspaceBox,
 )
 from .planner import ChunkResult, PlanChunk, PlanJob, PlannerParams, PlanResult
+from .robot import CaptureRequest, SceneReady, SceneRequest
 from .runs import (
     CompletionRecord,
     IterationRecord,
@@ -37,20 +38,20 @@ from .runs import (
 )
 from .sensing import FreeSpace, FreeSpaceSource, TactilePatch, TactileReading
 
-MESSAGES: tuple[type[Message], ...] = (
-    CameraIntrinsics, ChunkResult, CompletionRecord, CompletionRequest, CompletionResult,
-    Empty, ErrorReply, FreeSpace, GraspCandidate, Health, IterationRecord, PlanChunk, PlanJob,
-    PlannerParams, PlanResult, PointCloud, Pose, QualityTerms, RGBDFrame, RunAccepted,
-    RunEvent, RunRef, RunRequest, RunStatus, RunSubmission, ServiceInfo, ShapeMetrics,
-    SegmentRequest, SegmentResult, ShapeUpdate, TactilePatch, TactileReading, Timing,
-    TrackRequest, TrackResult, TransformRequest, TransformResult, TriangleMesh, Worker, Workers,
-    WorkspaceBox,
+MESSAGES: tuple[type[Message], ...] = tuple(
+    sorted(
+        (v for v in dict(globals()).values()
+         if isinstance(v, type) and issubclass(v, Message) and v is not Message),
+        key=lambda model: model.__name__,
+    )
 )  # fmt: skip
+"""Every message model, for the JSON Schema export."""
 
 __all__ = [
     "BUILTIN_GRIPPERS",
     "MESSAGES",
     "CameraIntrinsics",
+    "CaptureRequest",
     "ChunkResult",
     "CompletionRecord",
     "CompletionRequest",
@@ -80,6 +81,8 @@ __all__ = [
     "RunState",
     "RunStatus",
     "RunSubmission",
+    "SceneReady",
+    "SceneRequest",
     "SegmentRequest",
     "SegmentResult",
     "ServiceInfo",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 
@@ -66,6 +67,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     up.add_argument("--data-dir", type=Path, default=Path("runs"))
 
+    demo = commands.add_parser("demo", help="start the services, see and segment an object")
+    demo.add_argument("--port", type=int, default=8000, help="REST API port")
+    demo.add_argument("--zenoh", default=DEFAULT_ENDPOINT, metavar="ENDPOINT")
+    demo.add_argument("--data-dir", type=Path, default=Path("runs"))
+
     worker = commands.add_parser("worker", help="one service process joining a cluster")
     worker.add_argument("service", choices=sorted(SERVICES))
     worker.add_argument("--instance-id", help="default: service-host-random")
@@ -100,6 +106,13 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         configure_logging("up", "supervisor")
         return run_up(Cluster(args.data_dir, args.zenoh, args.host, args.port))
+    if args.command == "demo":
+        from shapegrasp.demo import run_demo
+        from shapegrasp.logs import configure_logging
+        from shapegrasp.supervisor import Cluster
+
+        configure_logging("demo", "supervisor", logging.WARNING)
+        return run_demo(Cluster(args.data_dir, args.zenoh, api_port=args.port))
     if args.command == "worker":
         from shapegrasp.runtime import run_service
 

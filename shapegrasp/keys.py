@@ -29,3 +29,8 @@ def run_shape(run_id: str) -> str:
 PERCEPTION_SEGMENT = f"{PREFIX}/perception/segment"
 PERCEPTION_TRACK = f"{PREFIX}/perception/track"
 PERCEPTION_TRANSFORM = f"{PREFIX}/perception/transform"
+
+
+def robot(robot_id: str, operation: str) -> str:
+    """`shapegrasp/robot/{robot_id}/{operation}`: the operations of one robot."""
+    return f"{PREFIX}/robot/{robot_id}/{operation}"

@@ -15,6 +15,8 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -73,13 +75,24 @@ class Cluster:
         return {name: child.returncode for name, child in self.children.items()}
 
 
+@contextmanager
+def running(cluster: Cluster) -> Iterator[tuple[Node, dict[str, int]]]:
+    """The cluster's rendezvous node while its children run; the exit codes fill in at exit."""
+    codes: dict[str, int] = {}
+    with Node(NetworkConfig(listen=[cluster.zenoh_endpoint])) as node:
+        cluster.start()
+        try:
+            yield node, codes
+        finally:
+            codes.update(cluster.stop())
+
+
 def run_up(cluster: Cluster) -> int:
     """Run the cluster until SIGINT/SIGTERM; every child is gone when this returns."""
     stop = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
-    with Node(NetworkConfig(listen=[cluster.zenoh_endpoint])):
-        cluster.start()
+    with running(cluster) as (_, codes):
         print(
             f"shapegrasp up: {len(cluster.children)} processes, Zenoh at {cluster.zenoh_endpoint}, "
             f"API at http://{cluster.api_host}:{cluster.api_port} (docs at /docs). Ctrl-C stops.",
@@ -91,6 +104,5 @@ def run_up(cluster: Cluster) -> int:
                 if name not in reported:
                     reported.add(name)
                     log.error("child exited", extra={"child": name, "code": code})
-        codes = cluster.stop()
     print(f"shapegrasp up: stopped {', '.join(f'{n}={c}' for n, c in codes.items())}", flush=True)
     return 0
