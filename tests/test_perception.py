@@ -19,6 +19,8 @@ from shapegrasp.schemas import (
     RGBDFrame,
     SegmentRequest,
     SegmentResult,
+    TrackRequest,
+    TrackResult,
     TransformRequest,
     TransformResult,
 )
@@ -174,6 +176,13 @@ def test_perception_service_segments_refuses_bad_frames_and_goes_on(hub, endpoin
     assert np.mean(surface_distance(world, result.cloud.points) < 0.003) >= 0.99
     assert result.free_space is not None and len(result.free_space.cloud.points) > 1000
     assert set(result.timing.model_dump()) == {"total_s", "segment_s", "free_space_s"}
+    truth = move(world, (0.03, 0.04), 30.0)
+    request = TrackRequest(canonical=result.cloud, frame=world.capture())
+    tracked = hub.request(keys.PERCEPTION_TRACK, request, TrackResult, 30.0)
+    assert tracked.ok, tracked.reason
+    centre = world.ground_truth_mesh().centroid
+    position_error, angle_error = pose_error(tracked.pose.matrix(), truth, centre)
+    assert position_error < 0.005 and angle_error < 3.0
     world.close()
 
 

@@ -52,7 +52,13 @@ def test_nan_and_wrong_types_over_the_wire_are_typed_errors(hub, node):
     assert hub.wait_for(ECHO, 5.0)
     nan = json.dumps({"points": encode_array(np.array([[np.nan, 0.0, 0.0]]))}).encode()
     wrong_type = cloud().model_dump_json().replace('"frame":"world"', '"frame":7').encode()
-    cases = ((nan, "points", "NaN"), (wrong_type, "frame", "string"), (b"{", "(body)", "JSON"))
+    huge = json.dumps({"points": {"dtype": "float32", "shape": [10**9, 3], "data": ""}}).encode()
+    cases = (
+        (nan, "points", "NaN"),
+        (huge, "points", "exceeds the limit"),
+        (wrong_type, "frame", "string"),
+        (b"{", "(body)", "JSON"),
+    )
     for payload, field, words in cases:
         reply = next(iter(hub.session.get(ECHO, payload=payload, timeout=2)))
         error = ErrorReply.model_validate_json(reply.err.payload.to_bytes())

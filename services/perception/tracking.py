@@ -1,8 +1,9 @@
 """Where the object is now relative to its canonical cloud: ICP, with a global fallback.
 
-`track` returns T with p_now = T · p_canonical. It tries point-to-plane ICP from the
-centroid-aligned start; when that fits poorly (the object fell or rolled) it initialises
-from FPFH features matched by RANSAC and refines with ICP again. A pose whose fitness or
+`track` returns T with p_now = T · p_canonical. It tries ICP from the centroid-aligned
+start (point-to-point within 2 cm, then point-to-plane within 5 mm); when that fits poorly
+(the object fell or rolled) it initialises from FPFH features matched by RANSAC and refines
+with ICP again. A pose whose fitness or
 RMSE is poor, or that the overlap leaves weakly constrained (a thin edge seen after the
 object tipped), is returned flagged (`ok = False`) with the reason, never as good.
 """
@@ -53,8 +54,9 @@ def _refine(
     start: np.ndarray,
     config: TrackConfig,
 ) -> reg.RegistrationResult:
+    point = reg.TransformationEstimationPointToPoint()
+    coarse = reg.registration_icp(source, target, config.coarse_distance, start, point)
     plane = reg.TransformationEstimationPointToPlane()
-    coarse = reg.registration_icp(source, target, config.coarse_distance, start, plane)
     return reg.registration_icp(source, target, config.fine_distance, coarse.transformation, plane)
 
 
