@@ -8,35 +8,24 @@ clustering, so that any segmenter (SAM2, GroundingDINO, ...) can be plugged in.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import open3d as o3d
 from scipy.spatial import cKDTree
 
 from shapegrasp.errors import InvalidRequest
-from shapegrasp.schemas import RGBDFrame
+from shapegrasp.schemas import RGBDFrame, WorkspaceBox
 from shapegrasp.services.perception.deproject import deproject
 
 
-@dataclass(frozen=True)
-class Workspace:
-    """An axis-aligned box in the world (metres) where the object may be."""
-
-    minimum: tuple[float, float, float] = (-0.35, -0.35, -0.05)
-    maximum: tuple[float, float, float] = (0.35, 0.35, 0.50)
-
-    @property
-    def centre(self) -> np.ndarray:
-        return (np.array(self.minimum) + np.array(self.maximum)) / 2
-
-    def contains(self, points: np.ndarray) -> np.ndarray:
-        return np.all((points >= self.minimum) & (points <= self.maximum), axis=-1)
+def in_workspace(workspace: WorkspaceBox, points: np.ndarray) -> np.ndarray:
+    return np.all((points >= workspace.minimum) & (points <= workspace.maximum), axis=-1)
 
 
 @dataclass(frozen=True)
 class SegmentConfig:
-    workspace: Workspace = Workspace()
+    workspace: WorkspaceBox = field(default_factory=WorkspaceBox)
     target_points: int = 3000
     min_points: int = 50
     plane_distance: float = 0.004
@@ -91,7 +80,8 @@ def nearest_cluster(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
     )
     if labels.max(initial=-1) < 0:
         raise InvalidRequest("no object left after table removal (no cluster found)", ["depth"])
-    centre = config.workspace.centre[:2]
+    workspace = config.workspace
+    centre = (np.array(workspace.minimum[:2]) + np.array(workspace.maximum[:2])) / 2
     distances = [
         np.linalg.norm(coarse[labels == k, :2].mean(axis=0) - centre)
         for k in range(labels.max() + 1)
@@ -112,7 +102,7 @@ def segment(frame: RGBDFrame, config: SegmentConfig | None = None) -> Segmentati
         if not selected.any():
             raise InvalidRequest("the mask selects no pixel with a valid depth", ["mask"])
     else:
-        inside = valid & config.workspace.contains(np.nan_to_num(world, nan=np.inf))
+        inside = valid & in_workspace(config.workspace, np.nan_to_num(world, nan=np.inf))
         plane = table_plane(world[inside], config)
         height = world @ plane[:3] + plane[3]
         selected = inside & (height > config.above_plane)

@@ -30,13 +30,13 @@ from shapegrasp.schemas import (
     WorkspaceBox,
 )
 from shapegrasp.services.perception.free_space import camera_free_space
-from shapegrasp.services.perception.segment import SegmentConfig, Workspace, segment
+from shapegrasp.services.perception.segment import SegmentConfig, segment
 from shapegrasp.services.perception.tracking import track
 from shapegrasp.services.perception.transforms import transform_cloud
 
 
 def segment_config(workspace: WorkspaceBox, target_points: int = 3000) -> SegmentConfig:
-    return SegmentConfig(Workspace(workspace.minimum, workspace.maximum), target_points)
+    return SegmentConfig(workspace, target_points)
 
 
 class PerceptionService(Service):
