@@ -7,7 +7,6 @@ PREFIX = "shapegrasp"
 ORCHESTRATOR_SUBMIT = f"{PREFIX}/orchestrator/submit"
 ORCHESTRATOR_CANCEL = f"{PREFIX}/orchestrator/cancel"
 ALL_INFO = f"{PREFIX}/info/**"
-ALL_SHAPES = f"{PREFIX}/runs/*/shape"
 
 
 def alive(service: str, instance_id: str) -> str:

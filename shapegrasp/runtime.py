@@ -90,8 +90,8 @@ def new_instance_id(service: str) -> str:
     return f"{service}-{socket.gethostname()}-{uuid.uuid4().hex[:8]}"
 
 
-def wait_for_stop_signal() -> int:
-    """Block until SIGTERM or SIGINT; returns the signal number."""
+def wait_for_stop_signal(every_tick: Callable[[], None] = lambda: None) -> int:
+    """Block until SIGTERM or SIGINT, calling `every_tick` meanwhile; returns the signal."""
     stop = threading.Event()
     received: list[int] = []
 
@@ -104,7 +104,7 @@ def wait_for_stop_signal() -> int:
     # A signal may land on one of Zenoh's threads, which does not wake a blocked main thread:
     # wake up regularly so that Python runs the handler.
     while not stop.wait(0.2):
-        pass
+        every_tick()
     return received[0]
 
 

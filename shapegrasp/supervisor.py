@@ -13,14 +13,13 @@ import logging
 import signal
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from shapegrasp.runtime import SERVICES
+from shapegrasp.runtime import SERVICES, wait_for_stop_signal
 from shapegrasp.transport import NetworkConfig, Node
 
 PR_SET_PDEATHSIG = 1
@@ -89,9 +88,6 @@ def running(cluster: Cluster) -> Iterator[tuple[Node, dict[str, int]]]:
 
 def run_up(cluster: Cluster) -> int:
     """Run the cluster until SIGINT/SIGTERM; every child is gone when this returns."""
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
     with running(cluster) as (_, codes):
         print(
             f"shapegrasp up: {len(cluster.children)} processes, Zenoh at {cluster.zenoh_endpoint}, "
@@ -99,10 +95,13 @@ def run_up(cluster: Cluster) -> int:
             flush=True,
         )
         reported: set[str] = set()
-        while not stop.wait(0.5):
+
+        def report_exits() -> None:
             for name, code in cluster.exited().items():
                 if name not in reported:
                     reported.add(name)
                     log.error("child exited", extra={"child": name, "code": code})
+
+        wait_for_stop_signal(report_exits)
     print(f"shapegrasp up: stopped {', '.join(f'{n}={c}' for n, c in codes.items())}", flush=True)
     return 0

@@ -233,19 +233,6 @@ class Node:
                 found.add((name, instance))
         return sorted(found)
 
-    def watch_members(self, callback: Callable[[str, str, bool], None]) -> object:
-        """Call `callback(service, instance_id, alive)` when a member joins or leaves."""
-
-        def on_change(sample: zenoh.Sample) -> None:
-            _, _, name, instance = str(sample.key_expr).split("/", 3)
-            callback(name, instance, sample.kind == zenoh.SampleKind.PUT)
-
-        subscriber = self.session.liveliness().declare_subscriber(
-            keys.alive("*", "*"), on_change, history=True
-        )
-        self._keep(subscriber)
-        return subscriber
-
     def close(self) -> None:
         with self._lock:
             if self._closed:

@@ -27,16 +27,11 @@ from shapegrasp.schemas import (
     TrackResult,
     TransformRequest,
     TransformResult,
-    WorkspaceBox,
 )
 from shapegrasp.services.perception.free_space import camera_free_space
 from shapegrasp.services.perception.segment import SegmentConfig, segment
 from shapegrasp.services.perception.tracking import track
 from shapegrasp.services.perception.transforms import transform_cloud
-
-
-def segment_config(workspace: WorkspaceBox, target_points: int = 3000) -> SegmentConfig:
-    return SegmentConfig(workspace, target_points)
 
 
 class PerceptionService(Service):
@@ -51,7 +46,7 @@ class PerceptionService(Service):
 
     def segment(self, request: SegmentRequest) -> SegmentResult:
         start = time.perf_counter()
-        found = segment(request.frame, segment_config(request.workspace, request.target_points))
+        found = segment(request.frame, SegmentConfig(request.workspace, request.target_points))
         segmented = time.perf_counter()
         free_space = None
         if request.camera_free_space:
@@ -70,7 +65,7 @@ class PerceptionService(Service):
 
     def track(self, request: TrackRequest) -> TrackResult:
         start = time.perf_counter()
-        found = segment(request.frame, segment_config(request.workspace))
+        found = segment(request.frame, SegmentConfig(request.workspace))
         segmented = time.perf_counter()
         result = track(request.canonical.points, found.points)
         done = time.perf_counter()
