@@ -23,7 +23,7 @@ from shapegrasp.schemas import Pose
 from shapegrasp.services.perception.free_space import camera_free_space
 from shapegrasp.services.perception.segment import segment
 from shapegrasp.services.perception.tracking import track
-from shapegrasp.services.robot_bridge.world import SimWorld
+from shapegrasp.sim.world import SimWorld
 
 DATA = Path(pybullet_data.getDataPath())
 

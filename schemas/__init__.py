@@ -11,6 +11,7 @@ from .errors import ErrorCode, ErrorReply
 from .events import EventKind, RunEvent
 from .geometry import PointCloud, Pose, TriangleMesh
 from .grasp import BUILTIN_GRIPPERS, GraspCandidate, QualityTerms
+from .gripper import FingerJoint, GripperSpec, TactilePad
 from .membership import Health, ServiceInfo, Worker, Workers
 from .perception import (
     SegmentRequest,
@@ -22,7 +23,18 @@ from .perception import (
     WorkspaceBox,
 )
 from .planner import ChunkResult, PlanChunk, PlanJob, PlannerParams, PlanResult
-from .robot import CaptureRequest, SceneReady, SceneRequest
+from .robot import (
+    CameraName,
+    CaptureRequest,
+    GraspCheck,
+    GraspOutcome,
+    GraspRequest,
+    GroundTruth,
+    LiftOutcome,
+    LiftRequest,
+    SceneReady,
+    SceneRequest,
+)
 from .runs import (
     CompletionRecord,
     IterationRecord,
@@ -51,6 +63,7 @@ __all__ = [
     "BUILTIN_GRIPPERS",
     "MESSAGES",
     "CameraIntrinsics",
+    "CameraName",
     "CaptureRequest",
     "ChunkResult",
     "CompletionRecord",
@@ -60,11 +73,19 @@ __all__ = [
     "ErrorCode",
     "ErrorReply",
     "EventKind",
+    "FingerJoint",
     "FreeSpace",
     "FreeSpaceSource",
     "GraspCandidate",
+    "GraspCheck",
+    "GraspOutcome",
+    "GraspRequest",
+    "GripperSpec",
+    "GroundTruth",
     "Health",
     "IterationRecord",
+    "LiftOutcome",
+    "LiftRequest",
     "Message",
     "PlanChunk",
     "PlanJob",
@@ -89,6 +110,7 @@ __all__ = [
     "ShapeMetrics",
     "ShapeUpdate",
     "Source",
+    "TactilePad",
     "TactilePatch",
     "TactileReading",
     "Timing",

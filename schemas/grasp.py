@@ -10,7 +10,7 @@ from .base import Message
 from .geometry import Pose
 
 BUILTIN_GRIPPERS = ("robotiq_2f85", "barrett")
-SPEC_SUFFIXES = (".json", ".yaml", ".yml")
+SPEC_SUFFIXES = (".json",)
 
 
 def _gripper_name(value: str) -> str:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from xml.etree import ElementTree
 
 import numpy as np
 import pybullet
@@ -19,6 +20,7 @@ from scipy.spatial.transform import Rotation
 
 from shapegrasp.errors import InvalidRequest
 from shapegrasp.schemas import CameraIntrinsics, Pose, RGBDFrame
+from shapegrasp.sim.collision import convex_parts
 
 TABLE_SIZE = (1.2, 0.8, 0.05)
 MESH_SUFFIXES = (".obj", ".stl", ".ply")
@@ -68,9 +70,17 @@ def optical_pose(eye: np.ndarray, target: np.ndarray) -> Pose:
 
 
 def load_mesh(path: Path, scale: float = 1.0) -> trimesh.Trimesh:
-    """A mesh file as a single trimesh in metres, or a typed error saying what is wrong."""
+    """A mesh file (or the visual mesh of a one-link URDF) as one trimesh in metres.
+
+    Raises InvalidRequest naming the problem: a wrong suffix, a missing or unreadable file,
+    no triangles, or edges shared by more than two faces (non-manifold).
+    """
+    if path.suffix.lower() == ".urdf":
+        return _urdf_visual_mesh(path, scale)
     if path.suffix.lower() not in MESH_SUFFIXES:
-        raise InvalidRequest(f"object {path.name!r} is not a mesh ({', '.join(MESH_SUFFIXES)})")
+        raise InvalidRequest(
+            f"object {path.name!r} is not a mesh or URDF ({', '.join(MESH_SUFFIXES)}, .urdf)"
+        )
     if not path.is_file():
         raise InvalidRequest(f"object file {str(path)!r} does not exist")
     try:
@@ -79,17 +89,65 @@ def load_mesh(path: Path, scale: float = 1.0) -> trimesh.Trimesh:
         raise InvalidRequest(f"object file {path.name!r} is unreadable: {error}") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise InvalidRequest(f"object file {path.name!r} holds no triangles")
+    mesh.merge_vertices()
+    _, uses = np.unique(mesh.edges_sorted, axis=0, return_counts=True)
+    if (shared := int(np.sum(uses > 2))) > 0:
+        raise InvalidRequest(
+            f"object file {path.name!r} is non-manifold: {shared} edges belong to more than "
+            "two faces"
+        )
     return mesh.apply_scale(scale)
 
 
+def _urdf_visual_mesh(path: Path, scale: float) -> trimesh.Trimesh:
+    """The first visual mesh of a URDF, with its origin and scale applied."""
+    if not path.is_file():
+        raise InvalidRequest(f"object file {str(path)!r} does not exist")
+    try:
+        visual = ElementTree.parse(path).getroot().find("link/visual")
+    except ElementTree.ParseError as error:
+        raise InvalidRequest(f"object URDF {path.name!r} is not valid XML: {error}") from None
+    geometry = None if visual is None else visual.find("geometry/mesh")
+    if geometry is None:
+        raise InvalidRequest(f"object URDF {path.name!r} has no link with a visual mesh")
+    mesh_scale = [float(v) for v in geometry.get("scale", "1 1 1").split()]
+    mesh = load_mesh(path.parent / geometry.get("filename", ""))
+    mesh.apply_transform(np.diag([*mesh_scale, 1.0]))
+    if (origin := visual.find("origin")) is not None:
+        rpy = [float(v) for v in origin.get("rpy", "0 0 0").split()]
+        transform = np.eye(4)
+        transform[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
+        transform[:3, 3] = [float(v) for v in origin.get("xyz", "0 0 0").split()]
+        mesh.apply_transform(transform)
+    return mesh.apply_scale(scale)
+
+
+@dataclass(frozen=True)
+class View:
+    """A virtual camera for pictures of the scene (not a sensor)."""
+
+    eye: tuple[float, float, float] = (0.45, -0.45, 0.40)
+    target: tuple[float, float, float] = (0.0, 0.0, 0.06)
+    width: int = 800
+    height: int = 600
+    vertical_fov_deg: float = 40.0
+
+
 class SimWorld:
-    """One PyBullet world with a table, at most one object, and a table camera."""
+    """One PyBullet world with a table, at most one object, and a table camera.
+
+    The object frame is the mesh frame after placement (origin at the bottom centre of its
+    bounding box); PyBullet tracks the centre of mass, so poses are converted both ways.
+    """
+
+    TIME_STEP = 1.0 / 240.0
 
     def __init__(self, camera: CameraSpec | None = None, seed: int = 0) -> None:
         self.camera = camera or CameraSpec()
         self.rng = np.random.default_rng(seed)
         self.client = BulletClient(connection_mode=pybullet.DIRECT)
         self.client.setGravity(0, 0, -9.81)
+        self.client.setTimeStep(self.TIME_STEP)
         half = np.array(TABLE_SIZE) / 2
         table_shape = self.client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
         table_visual = self.client.createVisualShape(
@@ -101,6 +159,7 @@ class SimWorld:
         self.object: int | None = None
         self.object_mesh: trimesh.Trimesh | None = None
         self.object_xy = (0.0, 0.0)
+        self._centre_of_mass = np.zeros(3)
 
     def close(self) -> None:
         self.client.disconnect()
@@ -114,61 +173,104 @@ class SimWorld:
         friction: float = 1.0,
         scale: float = 1.0,
     ) -> int:
-        """Place a mesh upright on the table: its lowest point on z = 0, centred at `position`."""
+        """Place a mesh upright on the table: its lowest point on z = 0, centred at `position`.
+
+        Collision is the mesh's cached convex decomposition; the centre of mass is the
+        centroid of the solid when the mesh is watertight, else of its bounding box.
+        """
         mesh = load_mesh(Path(path), scale)
         centre = mesh.bounds.mean(axis=0)
         mesh.apply_translation([-centre[0], -centre[1], -mesh.bounds[0, 2]])
         if self.object is not None:
             self.client.removeBody(self.object)
-        vertices, faces = mesh.vertices.tolist(), mesh.faces.reshape(-1).tolist()
-        collision = self.client.createCollisionShape(pybullet.GEOM_MESH, vertices=vertices)
+        self._centre_of_mass = mesh.center_mass if mesh.is_watertight else mesh.bounds.mean(0)
+        offset = (-self._centre_of_mass).tolist()
+        collision = self.client.createCollisionShape(
+            pybullet.GEOM_MESH, fileName=str(convex_parts(mesh)), collisionFramePosition=offset
+        )
         visual = self.client.createVisualShape(
-            pybullet.GEOM_MESH, vertices=vertices, indices=faces, rgbaColor=[0.2, 0.5, 0.9, 1]
+            pybullet.GEOM_MESH, vertices=mesh.vertices.tolist(),
+            indices=mesh.faces.reshape(-1).tolist(), rgbaColor=[0.2, 0.5, 0.9, 1],
+            visualFramePosition=offset,
+        )  # fmt: skip
+        self.object = self.client.createMultiBody(mass, collision, visual)
+        self.client.changeDynamics(
+            self.object, -1, lateralFriction=friction, rollingFriction=1e-4, spinningFriction=1e-3
         )
-        orientation = self.client.getQuaternionFromEuler([0, 0, yaw])
-        self.object = self.client.createMultiBody(
-            mass, collision, visual, basePosition=[*position, 0.0], baseOrientation=orientation
-        )
-        self.client.changeDynamics(self.object, -1, lateralFriction=friction)
         self.object_mesh = mesh
         self.object_xy = position
+        orientation = Rotation.from_euler("z", yaw).as_quat()
+        self.set_object_pose(Pose(position=(*position, 0.0), orientation=tuple(orientation)))
         return self.object
 
     def set_object_pose(self, pose: Pose) -> None:
-        self.client.resetBasePositionAndOrientation(self.object, pose.position, pose.orientation)
+        """Teleport the object so that its frame is at `pose` (at rest)."""
+        com = pose.matrix() @ np.append(self._centre_of_mass, 1.0)
+        self.client.resetBasePositionAndOrientation(self.object, com[:3], pose.orientation)
+        self.client.resetBaseVelocity(self.object, [0, 0, 0], [0, 0, 0])
 
     def settle(self, seconds: float = 1.0) -> None:
-        for _ in range(int(seconds * 240)):
+        for _ in range(int(seconds / self.TIME_STEP)):
             self.client.stepSimulation()
+
+    def render(self, eye: np.ndarray, target: np.ndarray, width: int, height: int,
+               vertical_fov_deg: float, near: float = 0.05, far: float = 3.0,
+               up: tuple[float, float, float] = (0.0, 0.0, 1.0),
+               ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """(RGB uint8 H×W×3, depth buffer H×W in [0, 1]) from TinyRenderer, which is headless."""
+        view = self.client.computeViewMatrix(list(eye), list(target), list(up))
+        projection = self.client.computeProjectionMatrixFOV(
+            vertical_fov_deg, width / height, near, far
+        )
+        _, _, rgba, depth_buffer, _ = self.client.getCameraImage(
+            width, height, view, projection, renderer=pybullet.ER_TINY_RENDERER,
+            lightDirection=[0.4, -0.6, 1.0], shadow=1,
+        )  # fmt: skip
+        color = np.reshape(rgba, (height, width, 4))[..., :3].astype(np.uint8)
+        return color, np.reshape(depth_buffer, (height, width))
+
+    def picture(self, view: View | None = None) -> np.ndarray:
+        """An RGB picture of the scene from `view` (a 3/4 view of the table by default)."""
+        view = view or View()
+        color, _ = self.render(
+            np.array(view.eye), np.array(view.target), view.width, view.height,
+            view.vertical_fov_deg,
+        )  # fmt: skip
+        return color
 
     def capture(self) -> RGBDFrame:
         """An RGB-D frame of the table camera: depth in metres along the optical axis."""
+        eye, target = self.camera.eye(self.object_xy)
+        return self.capture_from(optical_pose(eye, target).matrix())
+
+    def capture_from(self, optical: np.ndarray) -> RGBDFrame:
+        """An RGB-D frame of a camera with the table camera's intrinsics at `optical`.
+
+        `optical` is the OpenCV optical frame in the world (x right, y down, z forward).
+        """
         spec = self.camera
-        eye, target = spec.eye(self.object_xy)
-        view = self.client.computeViewMatrix(eye.tolist(), target.tolist(), [0, 0, 1])
-        projection = self.client.computeProjectionMatrixFOV(
-            spec.vertical_fov_deg, spec.width / spec.height, spec.near, spec.far
-        )
-        _, _, rgba, depth_buffer, _ = self.client.getCameraImage(
-            spec.width, spec.height, view, projection, renderer=pybullet.ER_TINY_RENDERER
-        )
-        buffer = np.reshape(depth_buffer, (spec.height, spec.width))
+        eye, forward, down = optical[:3, 3], optical[:3, 2], optical[:3, 1]
+        color, buffer = self.render(
+            eye, eye + forward, spec.width, spec.height, spec.vertical_fov_deg, spec.near,
+            spec.far, up=tuple(-down),
+        )  # fmt: skip
         depth = spec.far * spec.near / (spec.far - (spec.far - spec.near) * buffer)
         depth[depth >= FAR_FRACTION * spec.far] = np.nan  # nothing within range
         if spec.depth_noise_std > 0:
             depth += self.rng.normal(0.0, spec.depth_noise_std, depth.shape)
-        color = np.reshape(rgba, (spec.height, spec.width, 4))[..., :3].astype(np.uint8)
         return RGBDFrame(
             color=color,
             depth=depth.astype(np.float32),
             intrinsics=spec.intrinsics(),
-            camera_pose=optical_pose(eye, target),
+            camera_pose=Pose.from_matrix(optical),
         )
 
     def ground_truth_pose(self) -> Pose:
-        """The object's pose in the world (evaluation only)."""
-        position, orientation = self.client.getBasePositionAndOrientation(self.object)
-        return Pose(position=position, orientation=orientation)
+        """The object frame's pose in the world (evaluation only)."""
+        com, orientation = self.client.getBasePositionAndOrientation(self.object)
+        rotation = Rotation.from_quat(orientation)
+        origin = np.array(com) - rotation.apply(self._centre_of_mass)
+        return Pose(position=tuple(origin), orientation=orientation)
 
     def ground_truth_mesh(self) -> trimesh.Trimesh:
         """The object's mesh in the world frame, as it stands now (evaluation only)."""

@@ -1,0 +1,256 @@
+"""A free-floating gripper in a PyBullet world: move, close, sense.
+
+The hand is a URDF held by a fixed constraint whose target is moved with a force limit, as an
+arm's wrist would move it; fingers are position-controlled with force limits and the URDF's
+`<mimic>` joints follow their leaders at every step. Poses given and returned are palm poses
+(`GripperSpec.palm_offset`, `approach_axis` → palm +z) as 4×4 world transforms.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from xml.etree import ElementTree
+
+import numpy as np
+import pybullet
+import trimesh
+from pybullet_utils.bullet_client import BulletClient
+from scipy.spatial.transform import Rotation, Slerp
+
+from shapegrasp.schemas import TactileReading
+from shapegrasp.sim import tactile
+from shapegrasp.sim.body import BASE, collision_mesh, inertial_offset, link_frames, matrix
+from shapegrasp.sim.gripper_spec import ResolvedGripper
+
+PARK = np.array([0.0, 0.0, 5.0])
+"""Where an idle gripper waits, far above the table (one metre apart per body)."""
+WRIST_FORCE = 200.0
+"""Force limit of the constraint that carries the hand, N."""
+STALL_VELOCITY = 0.05
+"""Fingers slower than this (rad/s or m/s) for STALL_STEPS steps have stopped closing."""
+STALL_STEPS = 12
+LINKAGE_FORCE = 100.0
+"""Force limit with which mimic joints follow their leaders: a stiff linkage, N or N·m."""
+
+
+@dataclass(frozen=True)
+class Mimic:
+    joint: int
+    leader: int
+    multiplier: float
+    offset: float
+
+
+def _mimics(urdf: str, joints: dict[str, int]) -> list[Mimic]:
+    found = []
+    for joint in ElementTree.parse(urdf).getroot().iter("joint"):
+        if (tag := joint.find("mimic")) is not None:
+            found.append(Mimic(
+                joints[joint.get("name")], joints[tag.get("joint")],
+                float(tag.get("multiplier", 1.0)), float(tag.get("offset", 0.0)),
+            ))  # fmt: skip
+    return found
+
+
+def _palm_in_root(approach: tuple[float, float, float], offset) -> np.ndarray:
+    """The palm frame in the URDF root frame: origin at `offset`, +z along `approach`."""
+    rotation, _ = Rotation.align_vectors([approach], [[0.0, 0.0, 1.0]])
+    return matrix(offset, rotation.as_quat())
+
+
+class SimGripper:
+    """One gripper model in one world."""
+
+    def __init__(self, client: BulletClient, gripper: ResolvedGripper, time_step: float) -> None:
+        self.client, self.spec, self.time_step = client, gripper.spec, time_step
+        self.body = client.loadURDF(str(gripper.urdf), basePosition=PARK.tolist())
+        self.parking = PARK + np.array([float(self.body), 0.0, 0.0])
+        client.resetBasePositionAndOrientation(self.body, self.parking.tolist(), [0, 0, 0, 1])
+        count = client.getNumJoints(self.body)
+        infos = [client.getJointInfo(self.body, j) for j in range(count)]
+        self.joints = {info[1].decode(): info[0] for info in infos}
+        self.links = {info[12].decode(): info[0] for info in infos}
+        self.links[client.getBodyInfo(self.body)[0].decode()] = BASE
+        self.fingers = [self.joints[f.name] for f in self.spec.fingers]
+        self.mimics = [  # an actuated joint is driven by its own motor, not its leader
+            m for m in _mimics(str(gripper.urdf), self.joints) if m.joint not in self.fingers
+        ]
+        self.fixed = {self.joints[name]: value for name, value in self.spec.fixed_joints.items()}
+        self.root_in_palm = np.linalg.inv(
+            _palm_in_root(self.spec.approach_axis, self.spec.palm_offset)
+        )
+        self.com_in_root = inertial_offset(client, self.body, BASE)
+        for joint in range(count):  # no default velocity motors: only the controls below act
+            client.setJointMotorControl2(self.body, joint, pybullet.VELOCITY_CONTROL, force=0)
+        self.wrist = client.createConstraint(
+            self.body,
+            BASE,
+            -1,
+            -1,
+            pybullet.JOINT_FIXED,
+            [0, 0, 0],
+            [0, 0, 0],
+            self.parking.tolist(),
+        )
+        surfaces = {link: collision_mesh(client, self.body, link) for link in self.links.values()}
+        self.surfaces = {link: mesh for link, mesh in surfaces.items() if mesh is not None}
+        self.pads = [
+            tactile.lay_out(client, self.body, self.links[pad.link], pad)
+            for pad in self.spec.tactile
+        ]
+        self._targets = np.array([f.open for f in self.spec.fingers])
+        self.park()
+
+    # -- placing -------------------------------------------------------------------------
+
+    def palm_pose(self) -> np.ndarray:
+        return link_frames(self.client, self.body, [BASE])[BASE] @ np.linalg.inv(self.root_in_palm)
+
+    def _com_target(self, palm: np.ndarray) -> np.ndarray:
+        return palm @ self.root_in_palm @ self.com_in_root
+
+    def teleport(self, palm: np.ndarray, closure: float = 0.0) -> None:
+        """Put the hand at `palm` at rest, fingers at `closure` (0 open, 1 closed)."""
+        com = self._com_target(palm)
+        orientation = Rotation.from_matrix(com[:3, :3]).as_quat()
+        self.client.resetBasePositionAndOrientation(self.body, com[:3, 3], orientation)
+        self.client.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0])
+        opened = np.array([f.open for f in self.spec.fingers])
+        closed = np.array([f.closed for f in self.spec.fingers])
+        self._targets = opened + closure * (closed - opened)
+        positions = dict(zip(self.fingers, self._targets, strict=True)) | self.fixed
+        for mimic in self.mimics:
+            positions[mimic.joint] = mimic.multiplier * positions[mimic.leader] + mimic.offset
+        for joint, position in positions.items():
+            self.client.resetJointState(self.body, joint, position, 0.0)
+        self._hold(com)
+        self._control()
+
+    @contextlib.contextmanager
+    def trial(self) -> Iterator[None]:
+        """Try poses inside the block; on exit the whole world is as it was, hand included."""
+        state, targets = self.client.saveState(), self._targets.copy()
+        try:
+            yield
+        finally:
+            self.client.restoreState(state)
+            self.client.removeState(state)
+            self._targets = targets
+            self._hold(link_frames(self.client, self.body, [BASE])[BASE] @ self.com_in_root)
+            self._control()
+
+    def park(self) -> None:
+        """Move the hand out of the world's way, open."""
+        self.teleport(matrix(self.parking, [0, 0, 0, 1]))
+
+    def _hold(self, com: np.ndarray) -> None:
+        orientation = Rotation.from_matrix(com[:3, :3]).as_quat()
+        self.client.changeConstraint(
+            self.wrist, com[:3, 3].tolist(), orientation.tolist(), maxForce=WRIST_FORCE
+        )
+
+    # -- moving ----------------------------------------------------------------------------
+
+    def _control(self) -> None:
+        spec = self.spec.fingers
+        for finger, target in zip(spec, self._targets, strict=True):
+            self.client.setJointMotorControl2(
+                self.body, self.joints[finger.name], pybullet.POSITION_CONTROL,
+                targetPosition=float(target), force=finger.max_force,
+                maxVelocity=finger.max_velocity,
+            )  # fmt: skip
+        for joint, position in self.fixed.items():
+            self.client.setJointMotorControl2(
+                self.body, joint, pybullet.POSITION_CONTROL, targetPosition=position,
+                force=LINKAGE_FORCE,
+            )  # fmt: skip
+        self._follow()
+
+    def _follow(self) -> None:
+        if not self.mimics:
+            return
+        leaders = sorted({m.leader for m in self.mimics})
+        states = self.client.getJointStates(self.body, leaders)
+        now = {leader: state[0] for leader, state in zip(leaders, states, strict=True)}
+        self.client.setJointMotorControlArray(
+            self.body, [m.joint for m in self.mimics], pybullet.POSITION_CONTROL,
+            targetPositions=[m.multiplier * now[m.leader] + m.offset for m in self.mimics],
+            forces=[LINKAGE_FORCE] * len(self.mimics), positionGains=[1.0] * len(self.mimics),
+        )  # fmt: skip
+
+    def step(self, count: int = 1) -> None:
+        for _ in range(count):
+            self._follow()
+            self.client.stepSimulation()
+
+    def move(self, palm: np.ndarray, speed: float = 0.25, until: Callable[[], bool] | None = None,
+             ) -> bool:  # fmt: skip
+        """Carry the palm in a straight line to `palm` at `speed` m/s; False if stopped early.
+
+        `until`, checked every step, stops the motion when it returns True.
+        """
+        start = self._com_target(self.palm_pose())
+        goal = self._com_target(palm)
+        steps = max(1, int(np.linalg.norm(goal[:3, 3] - start[:3, 3]) / speed / self.time_step))
+        turn = Slerp([0, 1], Rotation.from_matrix([start[:3, :3], goal[:3, :3]]))
+        for s in np.linspace(0, 1, steps + 1)[1:]:
+            target = np.eye(4)
+            target[:3, :3] = turn(s).as_matrix()
+            target[:3, 3] = start[:3, 3] + s * (goal[:3, 3] - start[:3, 3])
+            self._hold(target)
+            self.step()
+            if until is not None and until():
+                return False
+        return True
+
+    def close(self) -> None:
+        """Drive the fingers closed until they stall on something or `close_time` passes."""
+        self._targets = np.array([f.closed for f in self.spec.fingers])
+        self._control()
+        still = 0
+        for _ in range(int(self.spec.close_time / self.time_step)):
+            self.step()
+            speeds = [abs(s[1]) for s in self.client.getJointStates(self.body, self.fingers)]
+            still = still + 1 if max(speeds) < STALL_VELOCITY else 0
+            if still >= STALL_STEPS:
+                return
+
+    def open(self, seconds: float = 0.3) -> None:
+        self._targets = np.array([f.open for f in self.spec.fingers])
+        self._control()
+        self.step(int(seconds / self.time_step))
+
+    # -- sensing ---------------------------------------------------------------------------
+
+    def touches(self, body: int) -> bool:
+        return len(self.client.getContactPoints(self.body, body)) > 0
+
+    def collides(self, body: int, margin: float = 0.0) -> bool:
+        """Whether any part of the hand is within `margin` of `body`, without stepping."""
+        return len(self.client.getClosestPoints(self.body, body, margin)) > 0
+
+    def contact_links(self, body: int) -> list[str]:
+        names = {index: name for name, index in self.links.items()}
+        return sorted({names[c[3]] for c in self.client.getContactPoints(self.body, body)})
+
+    def finger_positions(self) -> list[float]:
+        return [s[0] for s in self.client.getJointStates(self.body, self.fingers)]
+
+    def tactile(self, target: int) -> TactileReading:
+        return tactile.read(self.client, self.body, target, self.pads)
+
+    def free_space(self, count: int | None = None, seed: int = 0) -> np.ndarray:
+        """Points on the surfaces of every link as the hand stands now, in the world frame."""
+        count = self.spec.free_space_points if count is None else count
+        links = sorted(self.surfaces)
+        areas = np.array([self.surfaces[link].area for link in links])
+        shares = np.random.default_rng(seed).multinomial(count, areas / areas.sum())
+        frames = link_frames(self.client, self.body, links)
+        clouds = []
+        for link, share in zip(links, shares, strict=True):
+            if share:
+                local, _ = trimesh.sample.sample_surface(self.surfaces[link], int(share), seed=seed)
+                clouds.append(local @ frames[link][:3, :3].T + frames[link][:3, 3])
+        return np.concatenate(clouds) if clouds else np.zeros((0, 3))

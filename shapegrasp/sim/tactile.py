@@ -1,0 +1,115 @@
+"""Tactile arrays on gripper links: element layout on the real surface, and their readings.
+
+An element (a PapillArray pillar, a Barrett taxel) is active when the object touches the pad
+at the element — a short ray through the element hits the object — and its share of the
+pad's contact normal force exceeds the pad's threshold. Each active element adds a square
+patch of points where its ray met the object, with normals pointing from the object to the pad.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pybullet_utils.bullet_client import BulletClient
+
+from shapegrasp.errors import InvalidRequest
+from shapegrasp.schemas import PointCloud, TactilePad, TactilePatch, TactileReading
+from shapegrasp.sim.body import link_frames
+
+STANDOFF = 0.02
+"""Rays that place elements start this far outside the pad, m."""
+TOUCH_GAP = 0.004
+"""An element touches when the object's surface is within this distance of it, m."""
+SEAM_TOLERANCE = 0.003
+"""A ray landing this much off the pad's median depth went through a seam between convex
+parts; its element is placed on the median surface instead, m."""
+PATCH_POINTS = 5
+"""Points along each side of a patch."""
+
+
+@dataclass(frozen=True)
+class Pad:
+    """The elements of one pad, in its link's URDF frame."""
+
+    link: int
+    name: str
+    centres: np.ndarray
+    """E×3 element centres on the surface"""
+    normals: np.ndarray
+    """E×3 outward unit normals"""
+    alongs: np.ndarray
+    """E×3 unit row directions, perpendicular to the normals"""
+    sizes: np.ndarray
+    """E×2 patch size along and across"""
+    threshold: float
+
+
+def lay_out(client: BulletClient, body: int, link: int, spec: TactilePad) -> Pad:
+    """Place the grid of `spec` on the collision surface of `link` as PyBullet sees it.
+
+    Rays are cast in the world with the body where it stands; only hits on `link` count.
+    """
+    frame = link_frames(client, body, [link])[link]
+    normal, along = np.array(spec.normal), np.array(spec.along)
+    across = np.cross(normal, along)
+    rows = (np.arange(spec.rows) - (spec.rows - 1) / 2) * spec.pitch[0]
+    cols = (np.arange(spec.cols) - (spec.cols - 1) / 2) * spec.pitch[1]
+    grid = np.array([r * along + c * across for r in rows for c in cols]) + spec.centre
+    on_link = grid @ frame[:3, :3].T + frame[:3, 3]
+    reach = STANDOFF * (frame[:3, :3] @ normal)
+    rays = client.rayTestBatch((on_link + reach).tolist(), (on_link - reach).tolist())
+    hit = np.array([ray[0] == body and ray[1] == link for ray in rays])
+    if hit.sum() < len(grid) / 2:
+        raise InvalidRequest(
+            f"tactile pad on {spec.link!r}: {int(len(grid) - hit.sum())} of {len(grid)} "
+            "elements miss the link surface; check its centre and normal"
+        )
+    inverse = np.linalg.inv(frame)
+    depth = np.full(len(grid), np.nan)
+    normals = np.repeat(normal[None], len(grid), axis=0)
+    for i in np.flatnonzero(hit):
+        depth[i] = (inverse[:3, :3] @ rays[i][3] + inverse[:3, 3] - grid[i]) @ normal
+        normals[i] = inverse[:3, :3] @ rays[i][4]
+    seams = ~(np.abs(depth - np.nanmedian(depth)) <= SEAM_TOLERANCE)  # misses are NaN: seams too
+    depth[seams], normals[seams] = np.nanmedian(depth), normal
+    centres = grid + depth[:, None] * normal
+    tangents = along - (normals @ along)[:, None] * normals
+    tangents /= np.linalg.norm(tangents, axis=1, keepdims=True)
+    sizes = np.tile(spec.patch, (len(grid), 1))
+    if spec.tip_rows:
+        sizes[-spec.tip_rows * spec.cols :] = spec.tip_patch
+    return Pad(link, spec.link, centres, normals, tangents, sizes, spec.threshold)
+
+
+def _patch(centre, normal, along, size) -> np.ndarray:
+    across = np.cross(normal, along)
+    steps = np.linspace(-0.5, 0.5, PATCH_POINTS)
+    u, v = np.meshgrid(steps * size[0], steps * size[1], indexing="ij")
+    return centre + u.reshape(-1, 1) * along + v.reshape(-1, 1) * across
+
+
+def read(client: BulletClient, gripper: int, target: int, pads: list[Pad]) -> TactileReading:
+    """The active elements of every pad touching `target`, as patches in the world frame."""
+    frames = link_frames(client, gripper, sorted({pad.link for pad in pads}))
+    patches: list[TactilePatch] = []
+    for pad in pads:
+        force = sum(c[9] for c in client.getContactPoints(gripper, target, pad.link))
+        if force <= 0.0:
+            continue
+        rotation, origin = frames[pad.link][:3, :3], frames[pad.link][:3, 3]
+        centres = pad.centres @ rotation.T + origin
+        normals = pad.normals @ rotation.T
+        alongs = pad.alongs @ rotation.T
+        rays = client.rayTestBatch(  # from inside the pad outwards: the pad itself is not hit
+            (centres - normals * TOUCH_GAP).tolist(), (centres + normals * TOUCH_GAP).tolist()
+        )
+        touching = [i for i, ray in enumerate(rays) if ray[0] == target]
+        if not touching or force / len(touching) < pad.threshold:
+            continue
+        share = force / len(touching)
+        for i in touching:
+            points = _patch(np.array(rays[i][3]), normals[i], alongs[i], pad.sizes[i])
+            cloud = PointCloud(points=points, normals=np.repeat(-normals[i][None], len(points), 0))
+            patches.append(TactilePatch(sensor=f"{pad.name}/{i}", force=share, patch=cloud))
+    return TactileReading(patches=patches)
