@@ -1,27 +1,95 @@
-"""Robot bridge requests: set up the simulated scene, capture camera frames."""
+"""Robot bridge operations: the camera, grasp feasibility and execution, what a grasp sensed.
+
+A real-robot backend answers the same messages on the same keys; `SceneRequest` and
+`GroundTruth` exist only in simulation.
+"""
 
 from __future__ import annotations
 
-from pydantic import Field
+from enum import StrEnum
+from typing import Self
 
-from .base import Message
+from pydantic import Field, model_validator
+
+from .base import Message, Timing
+from .geometry import Pose, TriangleMesh
+from .grasp import GripperRef
+from .perception import WorkspaceBox
 
 
 class SceneRequest(Message):
     """Put one object upright on the table of the simulated world (replaces any other)."""
 
-    object: str = Field(min_length=1, max_length=4096, description="mesh file (OBJ/STL/PLY)")
+    object: str = Field(min_length=1, max_length=4096, description="mesh (OBJ/STL/PLY) or URDF")
     position: tuple[float, float] = (0.0, 0.0)
     yaw: float = Field(0.0, ge=-6.2832, le=6.2832)
     scale: float = Field(1.0, gt=0.0, le=100.0)
     mass: float = Field(0.2, gt=0.0, le=50.0, description="kg")
     friction: float = Field(1.0, gt=0.0, le=10.0)
+    gripper: GripperRef = "robotiq_2f85"
+    workspace: WorkspaceBox = Field(
+        default_factory=WorkspaceBox, description="where the palm may go (safety limit)"
+    )
+    seed: int = Field(0, ge=0, description="depth noise and sampling")
 
 
 class SceneReady(Message):
     object: str
     extents: tuple[float, float, float] = Field(description="bounding box of the object, m")
+    gripper: str
+
+
+class CameraName(StrEnum):
+    table = "table"
+    wrist = "wrist"
 
 
 class CaptureRequest(Message):
-    camera: str = Field("table", pattern="^table$", description="which camera")
+    """A frame of the table camera, or of the wrist camera with the palm at `palm`."""
+
+    camera: CameraName = CameraName.table
+    palm: Pose | None = Field(None, description="palm pose for the wrist camera")
+
+    @model_validator(mode="after")
+    def _wrist_needs_pose(self) -> Self:
+        if self.camera is CameraName.wrist and self.palm is None:
+            raise ValueError("the wrist camera needs `palm`, the palm pose to capture from")
+        return self
+
+
+class GraspRequest(Message):
+    """A palm pose in the world (approach along the palm's +z) and how far out to start."""
+
+    pose: Pose
+    pre_grasp_distance: float = Field(0.10, ge=0.0, le=0.5, description="m back along −approach")
+
+
+class GraspCheck(Message):
+    feasible: bool
+    reason: str | None = Field(None, max_length=512, description="why not, when not")
+
+
+class GraspOutcome(Message):
+    """What the hand felt after closing at the grasp pose."""
+
+    contact: bool = Field(description="any part of the hand touches the object")
+    contact_links: list[str] = Field(default_factory=list, max_length=256)
+    finger_positions: list[float] = Field(max_length=64, description="joint positions when closed")
+    palm: Pose = Field(description="palm pose reached")
+    timing: Timing
+
+
+class LiftRequest(Message):
+    height: float = Field(0.10, gt=0.0, le=0.5, description="m, straight up")
+
+
+class LiftOutcome(Message):
+    held: bool = Field(description="the object is still in the hand, off the table")
+    timing: Timing
+
+
+class GroundTruth(Message):
+    """Simulation only, for evaluation: the object's mesh and pose in the world now."""
+
+    mesh: TriangleMesh
+    pose: Pose

@@ -1,20 +1,33 @@
-"""Wiring of the robot_bridge service: the simulated world behind the robot's key space.
+"""Wiring of the robot_bridge service: a robot backend behind the robot's key space.
 
-Keys served, for robot id R (`--robot-id`, default `sim`):
-- `shapegrasp/robot/R/scene` (SceneRequest → SceneReady): simulation only
-- `shapegrasp/robot/R/capture` (CaptureRequest → RGBDFrame): the table camera
+Keys served, for robot id R (`--robot-id`, default `sim`), each `request → reply`:
+- `shapegrasp/robot/R/capture` (CaptureRequest → RGBDFrame)
+- `shapegrasp/robot/R/check_grasp` (GraspRequest → GraspCheck)
+- `shapegrasp/robot/R/execute_grasp` (GraspRequest → GraspOutcome)
+- `shapegrasp/robot/R/lift` (LiftRequest → LiftOutcome)
+- `shapegrasp/robot/R/release` (Empty → Empty)
+- `shapegrasp/robot/R/tactile` (Empty → TactileReading)
+- `shapegrasp/robot/R/free_space` (Empty → FreeSpace)
+- simulation only: `.../scene` (SceneRequest → SceneReady), `.../ground_truth` (Empty →
+  GroundTruth, for evaluation)
 """
 
 from __future__ import annotations
 
 import threading
-from pathlib import Path
+from collections.abc import Callable
 
 from shapegrasp import keys
-from shapegrasp.errors import Conflict
 from shapegrasp.runtime import Handler, Service, ServiceContext
-from shapegrasp.schemas import CaptureRequest, Message, RGBDFrame, SceneReady, SceneRequest
-from shapegrasp.services.robot_bridge.world import SimWorld
+from shapegrasp.schemas import (
+    CaptureRequest,
+    Empty,
+    GraspRequest,
+    LiftRequest,
+    Message,
+    SceneRequest,
+)
+from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 
 
 class RobotBridgeService(Service):
@@ -22,30 +35,33 @@ class RobotBridgeService(Service):
 
     def __init__(self, context: ServiceContext) -> None:
         super().__init__(context)
-        self.world = SimWorld()
-        self._lock = threading.Lock()  # one PyBullet world: one operation at a time
+        self.robot = SimulatedRobot()
+        self._lock = threading.Lock()  # one robot: one motion at a time
 
     def operations(self) -> dict[str, tuple[type[Message], Handler]]:
-        robot = self.context.robot_id
+        robot = self.robot
+        table: dict[str, tuple[type[Message], Callable]] = {
+            "capture": (CaptureRequest, robot.capture),
+            "check_grasp": (GraspRequest, robot.check_grasp),
+            "execute_grasp": (GraspRequest, robot.execute_grasp),
+            "lift": (LiftRequest, robot.lift),
+            "release": (Empty, robot.release),
+            "tactile": (Empty, robot.tactile),
+            "free_space": (Empty, robot.free_space),
+            "scene": (SceneRequest, robot.scene),
+            "ground_truth": (Empty, robot.ground_truth),
+        }
         return {
-            keys.robot(robot, "scene"): (SceneRequest, self.scene),
-            keys.robot(robot, "capture"): (CaptureRequest, self.capture),
+            keys.robot(self.context.robot_id, op): (schema, self._serialised(method))
+            for op, (schema, method) in table.items()
         }
 
-    def scene(self, request: SceneRequest) -> SceneReady:
-        with self._lock:
-            self.world.load_object(
-                Path(request.object), request.position, request.yaw,
-                request.mass, request.friction, request.scale,
-            )  # fmt: skip
-            self.world.settle(0.5)
-            return SceneReady(object=request.object, extents=tuple(self.world.object_mesh.extents))
+    def _serialised(self, method: Callable[[Message], Message]) -> Handler:
+        def handle(request: Message) -> Message:
+            with self._lock:
+                return method(request)
 
-    def capture(self, _: CaptureRequest) -> RGBDFrame:
-        with self._lock:
-            if self.world.object is None:
-                raise Conflict("no scene yet: set one with the scene operation first")
-            return self.world.capture()
+        return handle
 
     def stop(self) -> None:
-        self.world.close()
+        self.robot.close()

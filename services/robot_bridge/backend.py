@@ -1,0 +1,238 @@
+"""The robot backend interface, and the PyBullet simulated robot that implements it.
+
+A backend for a real robot (a ROS driver, a vendor SDK) implements `RobotBackend`; the
+service puts its methods on the robot's keys unchanged. Every method takes and returns the
+schema messages of `shapegrasp.schemas.robot` and raises `shapegrasp.errors` types.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from shapegrasp.errors import Conflict, Infeasible
+from shapegrasp.schemas import (
+    CameraName,
+    CaptureRequest,
+    Empty,
+    FreeSpace,
+    FreeSpaceSource,
+    GraspCheck,
+    GraspOutcome,
+    GraspRequest,
+    GroundTruth,
+    LiftOutcome,
+    LiftRequest,
+    PointCloud,
+    Pose,
+    RGBDFrame,
+    SceneReady,
+    SceneRequest,
+    TactileReading,
+    Timing,
+    TriangleMesh,
+    WorkspaceBox,
+)
+from shapegrasp.sim.gripper import SimGripper
+from shapegrasp.sim.gripper_spec import resolve_gripper
+from shapegrasp.sim.world import SimWorld
+
+APPROACH_SPEED = 0.25
+"""m/s, palm speed moving in from pre-grasp and retreating."""
+LIFT_SPEED = 0.20
+HOLD_TIME = 0.25
+"""s the hand holds still after the lift before `held` is judged."""
+OFF_TABLE = 0.005
+"""The object counts as lifted when its lowest point is this far above the table, m."""
+
+
+class RobotBackend(Protocol):
+    """The operations Algorithm 2 needs from a robot with a table camera and a gripper."""
+
+    def capture(self, request: CaptureRequest) -> RGBDFrame:
+        """A frame of the table camera, or of the wrist camera with the palm at a pose."""
+
+    def check_grasp(self, request: GraspRequest) -> GraspCheck:
+        """Whether the grasp is safe to execute: reachable, above the table, free at pre-grasp."""
+
+    def execute_grasp(self, request: GraspRequest) -> GraspOutcome:
+        """Move to pre-grasp, move in to the grasp pose, close; raises Infeasible if unsafe."""
+
+    def lift(self, request: LiftRequest) -> LiftOutcome:
+        """Lift the closed hand straight up and say whether the object is still held."""
+
+    def release(self, request: Empty) -> Empty:
+        """Open the hand and retreat along the approach axis."""
+
+    def tactile(self, request: Empty) -> TactileReading:
+        """The tactile patches of the last grasp, in the world frame."""
+
+    def free_space(self, request: Empty) -> FreeSpace:
+        """Points of the hand's body at the last grasp, closed, in the world frame."""
+
+
+def _elapsed(start: float, **stages: float) -> Timing:
+    return Timing(total_s=time.perf_counter() - start, **stages)
+
+
+class SimulatedRobot:
+    """The built-in backend: a free-floating hand over a table in a PyBullet world."""
+
+    def __init__(self, seed: int = 0) -> None:
+        self.world = SimWorld(seed=seed)
+        self.grippers: dict[str, SimGripper] = {}
+        self.gripper: SimGripper | None = None
+        self.workspace = WorkspaceBox()
+        self._grasp: GraspRequest | None = None
+        self._tactile = TactileReading()
+        self._free_space = np.zeros((0, 3))
+
+    def close(self) -> None:
+        self.world.close()
+
+    # -- simulation only -----------------------------------------------------------------
+
+    def scene(self, request: SceneRequest) -> SceneReady:
+        """Replace the object, choose the hand, reset the sensors."""
+        resolved = resolve_gripper(request.gripper)
+        self.world.rng = np.random.default_rng(request.seed)
+        self.world.load_object(
+            Path(request.object), request.position, request.yaw,
+            request.mass, request.friction, request.scale,
+        )  # fmt: skip
+        if request.gripper not in self.grippers:
+            self.grippers[request.gripper] = SimGripper(
+                self.world.client, resolved, self.world.TIME_STEP
+            )
+        for gripper in self.grippers.values():
+            gripper.park()
+        self.gripper = self.grippers[request.gripper]
+        self.workspace = request.workspace
+        self._forget_grasp()
+        self.world.settle(0.5)
+        return SceneReady(
+            object=request.object,
+            extents=tuple(self.world.object_mesh.extents),
+            gripper=resolved.spec.name,
+        )
+
+    def ground_truth(self, _: Empty) -> GroundTruth:
+        self._need_scene()
+        mesh = self.world.ground_truth_mesh()
+        return GroundTruth(
+            mesh=TriangleMesh(vertices=mesh.vertices, faces=mesh.faces),
+            pose=self.world.ground_truth_pose(),
+        )
+
+    # -- the backend interface -------------------------------------------------------------
+
+    def capture(self, request: CaptureRequest) -> RGBDFrame:
+        self._need_scene()
+        if request.camera is CameraName.table:
+            return self.world.capture()
+        with self.gripper.trial():
+            self.gripper.park()  # the simulated wrist camera does not see the hand
+            return self.world.capture_from(request.palm.matrix())
+
+    def check_grasp(self, request: GraspRequest) -> GraspCheck:
+        self._need_scene()
+        reason = self._refusal(request)
+        return GraspCheck(feasible=reason is None, reason=reason)
+
+    def execute_grasp(self, request: GraspRequest) -> GraspOutcome:
+        self._need_scene()
+        start = time.perf_counter()
+        if (reason := self._refusal(request)) is not None:
+            raise Infeasible(f"grasp refused: {reason}")
+        self._forget_grasp()
+        palm = request.pose.matrix()
+        self.gripper.teleport(_pre_grasp(palm, request.pre_grasp_distance))
+        self.gripper.move(palm, APPROACH_SPEED)
+        moved = time.perf_counter()
+        self.gripper.close()
+        closed = time.perf_counter()
+        self._grasp = request
+        self._tactile = self.gripper.tactile(self.world.object)
+        self._free_space = self.gripper.free_space()
+        return GraspOutcome(
+            contact=self.gripper.touches(self.world.object),
+            contact_links=self.gripper.contact_links(self.world.object),
+            finger_positions=self.gripper.finger_positions(),
+            palm=Pose.from_matrix(self.gripper.palm_pose()),
+            timing=_elapsed(start, approach_s=moved - start, close_s=closed - moved),
+        )
+
+    def lift(self, request: LiftRequest) -> LiftOutcome:
+        self._need_grasp()
+        start = time.perf_counter()
+        target = self.gripper.palm_pose()
+        target[2, 3] += request.height
+        self.gripper.move(target, LIFT_SPEED)
+        self.gripper.step(int(HOLD_TIME / self.world.TIME_STEP))
+        lowest = self.world.ground_truth_mesh().bounds[0, 2]
+        held = self.gripper.touches(self.world.object) and lowest > OFF_TABLE
+        return LiftOutcome(held=bool(held), timing=_elapsed(start))
+
+    def release(self, _: Empty) -> Empty:
+        self._need_grasp()
+        self.gripper.open()
+        palm = self.gripper.palm_pose()
+        self.gripper.move(_pre_grasp(palm, self._grasp.pre_grasp_distance), APPROACH_SPEED)
+        self.gripper.park()
+        self.world.settle(1.0)
+        self._grasp = None
+        return Empty()
+
+    def tactile(self, _: Empty) -> TactileReading:
+        self._need_scene()
+        return self._tactile
+
+    def free_space(self, _: Empty) -> FreeSpace:
+        self._need_scene()
+        return FreeSpace(source=FreeSpaceSource.gripper, cloud=PointCloud(points=self._free_space))
+
+    # -- safety and state ------------------------------------------------------------------
+
+    def _refusal(self, request: GraspRequest) -> str | None:
+        """Why the grasp is unsafe, or None: the limits a real robot's controller enforces."""
+        palm = request.pose.matrix()
+        position = palm[:3, 3]
+        low, high = np.array(self.workspace.minimum), np.array(self.workspace.maximum)
+        if np.any(position < low) or np.any(position > high):
+            return f"palm position {np.round(position, 3).tolist()} is outside the workspace"
+        if position[2] < 0.0:
+            return "palm position is below the table"
+        with self.gripper.trial():
+            self.gripper.teleport(palm)
+            if self.gripper.collides(self.world.table):
+                return "the open hand at the grasp pose would hit the table"
+            self.gripper.teleport(_pre_grasp(palm, request.pre_grasp_distance))
+            if self.gripper.collides(self.world.table):
+                return "the hand at pre-grasp would hit the table"
+            if self.gripper.collides(self.world.object):
+                return "the hand at pre-grasp would hit the object"
+            return None
+
+    def _forget_grasp(self) -> None:
+        self._grasp = None
+        self._tactile = TactileReading()
+        self._free_space = np.zeros((0, 3))
+
+    def _need_scene(self) -> None:
+        if self.world.object is None or self.gripper is None:
+            raise Conflict("no scene yet: set one with the scene operation first")
+
+    def _need_grasp(self) -> None:
+        self._need_scene()
+        if self._grasp is None:
+            raise Conflict("no grasp in progress: execute_grasp first")
+
+
+def _pre_grasp(palm: np.ndarray, distance: float) -> np.ndarray:
+    """The palm pose `distance` back along the approach axis (the palm's −z)."""
+    out = palm.copy()
+    out[:3, 3] -= distance * palm[:3, 2]
+    return out

@@ -1,0 +1,193 @@
+"""The robot bridge: the simulated robot grasps like the paper's hands, and its service."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pybullet_data
+import pytest
+import trimesh
+from pydantic import ValidationError
+from scipy.spatial.transform import Rotation
+
+from shapegrasp import keys
+from shapegrasp.errors import Conflict, Infeasible, InvalidRequest
+from shapegrasp.schemas import (
+    CaptureRequest,
+    Empty,
+    FreeSpace,
+    GraspCheck,
+    GraspOutcome,
+    GraspRequest,
+    GroundTruth,
+    LiftOutcome,
+    LiftRequest,
+    Pose,
+    RGBDFrame,
+    SceneReady,
+    SceneRequest,
+    TactileReading,
+)
+from shapegrasp.services.perception.deproject import deproject
+from shapegrasp.services.robot_bridge.backend import SimulatedRobot
+
+DATA = Path(pybullet_data.getDataPath())
+DOWN = tuple(Rotation.from_euler("x", 180, degrees=True).as_quat())
+"""Palm +z pointing down: a top grasp."""
+
+
+def box(tmp_path: Path, extents: tuple[float, float, float]) -> str:
+    path = tmp_path / f"box-{'x'.join(str(e) for e in extents)}.obj"
+    trimesh.creation.box(extents).export(path)
+    return str(path)
+
+
+def top_grasp(height: float, depth: float = 0.12, yaw: float = 0.0) -> GraspRequest:
+    """A top-down grasp with the palm `depth` above an object `height` tall at the origin."""
+    turn = Rotation.from_euler("z", yaw) * Rotation.from_quat(DOWN)
+    return GraspRequest(
+        pose=Pose(position=(0, 0, height + depth), orientation=tuple(turn.as_quat()))
+    )
+
+
+@pytest.fixture
+def robot():
+    robot = SimulatedRobot()
+    yield robot
+    robot.close()
+
+
+def test_depth_of_the_table_camera_matches_the_distance_to_the_object(robot):
+    mug = str(DATA / "objects" / "mug.obj")
+    robot.scene(SceneRequest(object=mug, yaw=0.4))
+    frame = robot.capture(CaptureRequest())
+    eye = np.array(frame.camera_pose.position)
+    axis = frame.camera_pose.matrix()[:3, 2]
+    [hit], _, _ = robot.world.ground_truth_mesh().ray.intersects_location(
+        [eye], [axis], multiple_hits=False
+    )
+    centre = frame.depth[frame.intrinsics.height // 2, frame.intrinsics.width // 2]
+    assert centre == pytest.approx(np.linalg.norm(hit - eye), abs=0.002)
+    assert 0.5 < centre < 0.6  # the camera stands 0.60 m from the mug's axis
+
+
+@pytest.mark.parametrize("gripper", ["robotiq_2f85", "barrett"])
+def test_a_good_top_grasp_on_a_box_holds_after_lift_and_senses_it(robot, tmp_path, gripper):
+    robot.scene(SceneRequest(object=box(tmp_path, (0.05, 0.06, 0.10)), gripper=gripper))
+    grasp = top_grasp(0.10, depth=0.12 if gripper == "robotiq_2f85" else 0.10)
+    assert robot.check_grasp(grasp) == GraspCheck(feasible=True)
+    outcome = robot.execute_grasp(grasp)
+    assert outcome.contact
+    truth = robot.world.ground_truth_mesh()  # sensing is recorded at the closed grasp
+
+    tactile = robot.tactile(Empty())
+    pads = {patch.sensor.split("/")[0] for patch in tactile.patches}
+    if gripper == "robotiq_2f85":
+        assert pads == {"left_contactile", "right_contactile"}
+        assert all(len(p.patch.points) == 25 for p in tactile.patches)
+    else:
+        assert len(pads) >= 2  # at least two of the three fingers feel it
+    points = np.concatenate([p.patch.points for p in tactile.patches])
+    assert np.median(np.abs(trimesh.proximity.signed_distance(truth, points))) < 0.004
+
+    free = robot.free_space(Empty()).cloud.points
+    assert len(free) == 2000
+    inside = trimesh.proximity.signed_distance(truth, free) > 0.003
+    assert inside.mean() < 0.02  # the hand's body is outside the object
+
+    assert robot.lift(LiftRequest(height=0.10)).held
+    assert robot.world.ground_truth_pose().position[2] > 0.08
+    robot.release(Empty())
+    assert robot.world.ground_truth_mesh().bounds[0, 2] < 0.005  # dropped back on the table
+
+
+def test_closing_on_a_box_wider_than_the_hand_opens_is_not_held(robot, tmp_path):
+    robot.scene(SceneRequest(object=box(tmp_path, (0.05, 0.12, 0.08))))
+    grasp = top_grasp(0.08)  # fingers close along y, across 12 cm; the 2F-85 opens 8.5 cm
+    assert robot.check_grasp(grasp).feasible
+    robot.execute_grasp(grasp)
+    assert not robot.lift(LiftRequest()).held
+    assert robot.world.ground_truth_mesh().bounds[0, 2] < 0.005
+
+
+def test_grasps_under_the_table_outside_the_workspace_or_blocked_are_refused(robot, tmp_path):
+    robot.scene(SceneRequest(object=box(tmp_path, (0.05, 0.06, 0.10))))
+    from_below = GraspRequest(pose=Pose(position=(0, 0, 0.05)))  # palm +z up, under the object
+    far = top_grasp(0.10).model_copy(update={"pose": Pose(position=(2.0, 0, 0.3))})
+    # palm +z up above the box: backing off 0.15 m for pre-grasp puts the hand into the box
+    through = GraspRequest(pose=Pose(position=(0, 0, 0.22)), pre_grasp_distance=0.15)
+    before = robot.world.ground_truth_pose()
+    for grasp, words in ((from_below, "table"), (far, "outside the workspace"),
+                         (through, "pre-grasp would hit the object")):  # fmt: skip
+        check = robot.check_grasp(grasp)
+        assert not check.feasible and words in check.reason
+        with pytest.raises(Infeasible, match=words):
+            robot.execute_grasp(grasp)
+    assert robot.world.ground_truth_pose() == before  # refusing moved nothing
+    assert robot.execute_grasp(top_grasp(0.10)).contact  # and the robot still works
+
+
+def test_the_simulated_world_is_deterministic_under_a_seed(tmp_path):
+    results = []
+    for _ in range(2):
+        robot = SimulatedRobot()
+        robot.scene(SceneRequest(object=box(tmp_path, (0.05, 0.12, 0.08)), seed=3))
+        robot.execute_grasp(top_grasp(0.08, yaw=0.3))
+        robot.lift(LiftRequest())
+        results.append(robot.world.ground_truth_pose())
+        robot.close()
+    assert results[0] == results[1]
+
+
+def test_bad_scenes_and_poses_get_typed_errors(robot, tmp_path):
+    with pytest.raises(ValidationError, match="unknown gripper"):
+        SceneRequest(object="x.obj", gripper="gripper9000")
+    with pytest.raises(ValidationError, match="quaternion norm"):
+        Pose(orientation=(0, 0, 0, 2))
+    with pytest.raises(ValidationError):
+        Pose(position=(float("nan"), 0, 0))
+    with pytest.raises(InvalidRequest, match="unknown gripper"):
+        robot.scene(SceneRequest(object=box(tmp_path, (0.05, 0.05, 0.05)), gripper="none.json"))
+    fins = tmp_path / "fins.obj"  # three triangles on one edge
+    fins.write_text("v 0 0 0\nv 0 0 .1\nv .1 0 0\nv 0 .1 0\nv -.1 0 0\nf 1 2 3\nf 1 2 4\nf 1 2 5\n")
+    with pytest.raises(InvalidRequest, match="non-manifold"):
+        robot.scene(SceneRequest(object=str(fins)))
+    with pytest.raises(Conflict, match="no scene yet"):
+        robot.execute_grasp(top_grasp(0.05))
+    robot.scene(SceneRequest(object=box(tmp_path, (0.05, 0.05, 0.05))))
+    with pytest.raises(Conflict, match="no grasp in progress"):
+        robot.lift(LiftRequest())
+    assert robot.capture(CaptureRequest()).depth.shape == (480, 640)
+
+
+def test_the_service_runs_a_grasp_over_zenoh(hub, endpoint, spawn, tmp_path):
+    spawn("worker", "robot_bridge", "--connect", endpoint, "--data-dir", str(tmp_path))
+    key = lambda op: keys.robot("sim", op)  # noqa: E731
+    assert hub.wait_for(key("scene"), 30.0)
+    with pytest.raises(Conflict, match="no scene yet"):
+        hub.request(key("capture"), CaptureRequest(), RGBDFrame, 10.0)
+    (tmp_path / "broken.obj").write_text("this is not a mesh\n")
+    for name, words in (("none.obj", "does not exist"), ("broken.obj", "holds no triangles"),
+                        ("notes.txt", "is not a mesh")):  # fmt: skip
+        with pytest.raises(InvalidRequest, match=words):
+            hub.request(key("scene"), SceneRequest(object=str(tmp_path / name)), SceneReady, 10)
+    scene = SceneRequest(object=box(tmp_path, (0.05, 0.06, 0.10)))
+    assert hub.request(key("scene"), scene, SceneReady, 30).extents == pytest.approx(
+        (0.05, 0.06, 0.1)
+    )
+    frame = hub.request(key("capture"), CaptureRequest(), RGBDFrame, 10.0)
+    on_box = deproject(frame.depth, frame.intrinsics, frame.camera_pose)[..., 2] > 0.005
+    assert 0.55 < float(np.median(frame.depth[on_box])) < 0.61
+
+    grasp = top_grasp(0.10)
+    assert hub.request(key("check_grasp"), grasp, GraspCheck, 10).feasible
+    assert hub.request(key("execute_grasp"), grasp, GraspOutcome, 30).contact
+    assert hub.request(key("lift"), LiftRequest(), LiftOutcome, 30).held
+    assert len(hub.request(key("tactile"), Empty(), TactileReading, 10).patches) == 18
+    assert len(hub.request(key("free_space"), Empty(), FreeSpace, 10).cloud.points) == 2000
+    hub.request(key("release"), Empty(), Empty, 30)
+    truth = hub.request(key("ground_truth"), Empty(), GroundTruth, 10)
+    assert truth.mesh.vertices[:, 2].min() == pytest.approx(0.0, abs=0.005)
+    wrist = CaptureRequest(camera="wrist", palm=grasp.pose)
+    assert hub.request(key("capture"), wrist, RGBDFrame, 10).depth.shape == (480, 640)
