@@ -72,6 +72,19 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--zenoh", default=DEFAULT_ENDPOINT, metavar="ENDPOINT")
     demo.add_argument("--data-dir", type=Path, default=Path("runs"))
 
+    render = commands.add_parser(
+        "render", help="a PNG of the simulated hand closed at a grasp on an object"
+    )
+    render.add_argument("--object", type=Path, required=True, help="mesh (OBJ/STL/PLY) or URDF")
+    render.add_argument("--scale", type=float, default=1.0, help="mesh units to metres")
+    render.add_argument("--yaw", type=float, default=0.0, help="object yaw on the table, rad")
+    render.add_argument("--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec")
+    render.add_argument(
+        "--grasp", type=Path, help="GraspRequest JSON (default: a top grasp over the object)"
+    )
+    render.add_argument("--lift", action="store_true", help="picture after lifting 0.10 m")
+    render.add_argument("--out", type=Path, required=True, help="PNG file to write")
+
     worker = commands.add_parser("worker", help="one service process joining a cluster")
     worker.add_argument("service", choices=sorted(SERVICES))
     worker.add_argument("--instance-id", help="default: service-host-random")
@@ -127,6 +140,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         return serve(
             ApiSettings(data_dir=args.data_dir, network=_network(args)), args.host, args.port
         )
+    if args.command == "render":
+        return _render(args)
     if args.command == "schemas":
         from shapegrasp.schemas.export import export_json_schemas
 
@@ -134,3 +149,25 @@ def _dispatch(args: argparse.Namespace) -> int:
         print(f"wrote {len(written)} JSON Schema files to {args.directory}")
         return 0
     raise AssertionError(args.command)
+
+
+def _render(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
+    from shapegrasp.errors import InvalidRequest
+    from shapegrasp.schemas import GraspRequest, SceneRequest
+    from shapegrasp.services.robot_bridge.picture import grasp_picture, save_png
+
+    try:
+        scene = SceneRequest(
+            object=str(args.object), scale=args.scale, yaw=args.yaw, gripper=args.gripper
+        )
+        grasp = GraspRequest.model_validate_json(args.grasp.read_bytes()) if args.grasp else None
+    except ValidationError as error:
+        raise InvalidRequest.from_validation(error, "render request") from None
+    except OSError as error:
+        raise InvalidRequest(f"cannot read --grasp: {error}") from None
+    picture, held = grasp_picture(scene, grasp, args.lift)
+    path = save_png(picture, args.out)
+    print(f"wrote {path} ({'held' if held else 'not held'})")
+    return 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
 import subprocess
@@ -13,6 +14,12 @@ from pathlib import Path
 import pytest
 
 from shapegrasp.transport import NetworkConfig, Node
+
+
+@pytest.fixture(autouse=True, scope="session")
+def private_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Tests (and the processes they start) cache convex decompositions in a fresh folder."""
+    os.environ["SHAPEGRASP_CACHE"] = str(tmp_path_factory.mktemp("cache"))
 
 
 def free_port() -> int:

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pybullet_data
 import pytest
 import trimesh
+from PIL import Image
 from pydantic import ValidationError
 from scipy.spatial.transform import Rotation
 
@@ -31,6 +34,7 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.services.perception.deproject import deproject
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
+from shapegrasp.sim.collision import cache_dir
 
 DATA = Path(pybullet_data.getDataPath())
 DOWN = tuple(Rotation.from_euler("x", 180, degrees=True).as_quat())
@@ -191,3 +195,35 @@ def test_the_service_runs_a_grasp_over_zenoh(hub, endpoint, spawn, tmp_path):
     assert truth.mesh.vertices[:, 2].min() == pytest.approx(0.0, abs=0.005)
     wrist = CaptureRequest(camera="wrist", palm=grasp.pose)
     assert hub.request(key("capture"), wrist, RGBDFrame, 10).depth.shape == (480, 640)
+
+
+def test_objects_collide_as_their_shape_not_their_hull_and_decompose_once(robot, tmp_path):
+    mug = DATA / "objects" / "mug.obj"
+    robot.scene(SceneRequest(object=str(mug)))
+    parts = list((cache_dir() / "vhacd").glob("*.obj"))
+    assert len(parts) >= 1
+    stamp = {p: p.stat().st_mtime_ns for p in parts}
+    centre = robot.world.ground_truth_mesh().bounds.mean(axis=0)
+    hit = robot.world.client.rayTest([*centre[:2], 0.3], [*centre[:2], -0.1])[0]
+    assert hit[0] == robot.world.object and hit[3][2] < 0.03  # into the cup, onto its bottom
+    robot.scene(SceneRequest(object=str(mug), yaw=1.0))
+    assert {p: p.stat().st_mtime_ns for p in parts} == stamp  # the cached parts were reused
+
+
+def test_render_writes_a_picture_of_the_hand_at_the_grasp(tmp_path):
+    out = tmp_path / "grasp.png"
+    done = subprocess.run(
+        [sys.executable, "-m", "shapegrasp", "render", "--object", box(tmp_path, (0.05, 0.06, 0.1)),
+         "--gripper", "barrett", "--lift", "--out", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "(held)" in done.stdout
+    picture = np.asarray(Image.open(out))
+    assert picture.shape == (600, 800, 3) and picture.std() > 20
+    bad = subprocess.run(
+        [sys.executable, "-m", "shapegrasp", "render", "--object", str(tmp_path / "no.obj"),
+         "--out", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert bad.returncode == 2 and "does not exist" in bad.stderr
