@@ -186,20 +186,25 @@ class SimGripper:
             self.client.stepSimulation()
 
     def move(self, palm: np.ndarray, speed: float = 0.25, until: Callable[[], bool] | None = None,
-             ) -> bool:  # fmt: skip
-        """Carry the palm in a straight line to `palm` at `speed` m/s; False if stopped early.
+             turn_speed: float = np.pi) -> bool:  # fmt: skip
+        """Carry the palm to `palm` at `speed` m/s and `turn_speed` rad/s; False if stopped.
 
-        `until`, checked every step, stops the motion when it returns True.
+        The palm moves in a straight line and turns about its own origin. `until`, checked
+        every step, stops the motion when it returns True.
         """
         start = self._com_target(self.palm_pose())
         goal = self._com_target(palm)
-        steps = max(1, int(np.linalg.norm(goal[:3, 3] - start[:3, 3]) / speed / self.time_step))
-        turn = Slerp([0, 1], Rotation.from_matrix([start[:3, :3], goal[:3, :3]]))
+        turn = Rotation.from_matrix(start[:3, :3]).inv() * Rotation.from_matrix(goal[:3, :3])
+        duration = max(np.linalg.norm(palm[:3, 3] - self.palm_pose()[:3, 3]) / speed,
+                       turn.magnitude() / turn_speed)  # fmt: skip
+        steps = max(1, int(duration / self.time_step))
+        palm_start = self.palm_pose()
+        slerp = Slerp([0, 1], Rotation.from_matrix([palm_start[:3, :3], palm[:3, :3]]))
         for s in np.linspace(0, 1, steps + 1)[1:]:
             target = np.eye(4)
-            target[:3, :3] = turn(s).as_matrix()
-            target[:3, 3] = start[:3, 3] + s * (goal[:3, 3] - start[:3, 3])
-            self._hold(target)
+            target[:3, :3] = slerp(s).as_matrix()
+            target[:3, 3] = palm_start[:3, 3] + s * (palm[:3, 3] - palm_start[:3, 3])
+            self._hold(self._com_target(target))
             self.step()
             if until is not None and until():
                 return False
