@@ -10,11 +10,11 @@
 from __future__ import annotations
 
 import numpy as np
-import open3d as o3d
 import trimesh
 from scipy.spatial import cKDTree
 
 from shapegrasp.errors import InvalidRequest
+from shapegrasp.raycast import occupied, raycasting_scene
 from shapegrasp.schemas import ShapeMetrics
 
 SAMPLES = 10_000
@@ -50,15 +50,6 @@ def precision_recall_f1(pred: np.ndarray, truth: np.ndarray, radius: float = F1_
     return precision, recall, f1
 
 
-def _occupancy(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-        o3d.core.Tensor(mesh.faces.astype(np.uint32)),
-    )
-    return scene.compute_occupancy(o3d.core.Tensor(points.astype(np.float32))).numpy() > 0
-
-
 def jaccard(pred: trimesh.Trimesh, truth: trimesh.Trimesh, pitch: float = VOXEL_PITCH) -> float:
     """Voxel IoU of two watertight solids (voxel centres on one grid over both)."""
     for name, mesh in (("predicted", pred), ("true", truth)):
@@ -68,7 +59,8 @@ def jaccard(pred: trimesh.Trimesh, truth: trimesh.Trimesh, pitch: float = VOXEL_
     high = np.maximum(pred.bounds[1], truth.bounds[1])
     axes = [np.arange(low[i] + pitch / 2, high[i], pitch) for i in range(3)]
     centres = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-    a, b = _occupancy(pred, centres), _occupancy(truth, centres)
+    a = occupied(raycasting_scene(pred), centres)
+    b = occupied(raycasting_scene(truth), centres)
     union = np.sum(a | b)
     return float(np.sum(a & b) / union) if union else 0.0
 
