@@ -22,7 +22,16 @@ from .perception import (
     TransformResult,
     WorkspaceBox,
 )
-from .planner import ChunkResult, PlanChunk, PlanJob, PlannerParams, PlanResult
+from .planner import (
+    ChunkResult,
+    JobOpen,
+    Lease,
+    LeaseRequest,
+    PlanChunk,
+    PlanJob,
+    PlannerParams,
+    PlanResult,
+)
 from .robot import (
     CameraName,
     CaptureRequest,
@@ -84,6 +93,9 @@ __all__ = [
     "GroundTruth",
     "Health",
     "IterationRecord",
+    "JobOpen",
+    "Lease",
+    "LeaseRequest",
     "LiftOutcome",
     "LiftRequest",
     "Message",

@@ -1,4 +1,4 @@
-"""Shape completion requests and results."""
+"""Shape completion requests and results (every point in one frame, the table at z = 0)."""
 
 from __future__ import annotations
 
@@ -22,13 +22,18 @@ class CompletionRequest(Message):
     tactile: TactileReading | None = None
     free_space: list[FreeSpace] = Field(default_factory=list, max_length=64)
     latent_init: Latent | None = Field(None, description="warm start from a previous iteration")
+    offset_init: tuple[float, float] | None = Field(
+        None, description="the shape's horizontal position from a previous iteration, m"
+    )
     method: str = Field("igr", pattern="^(igr|convex_hull|mirror)$")
+    seed: int = Field(0, ge=0)
 
 
 class CompletionResult(Message):
     mesh: TriangleMesh
     cloud: PointCloud
     latent: Latent | None = None
+    offset: tuple[float, float] | None = None
     method: str
     watertight: bool
     warnings: list[str] = Field(default_factory=list)

@@ -48,8 +48,28 @@ class ChunkResult(Message):
     simulate_s: float = Field(ge=0.0)
 
 
+class JobOpen(Message):
+    """A job with chunks left to lease, as its coordinator announces it to workers."""
+
+    job_id: str
+    created: float = Field(description="Unix time the job was opened: workers take the oldest")
+    remaining: int = Field(ge=0, description="chunks not yet finished")
+
+
+class LeaseRequest(Message):
+    worker: str = Field(min_length=1, max_length=256)
+
+
+class Lease(Message):
+    """A chunk to simulate, or none when every chunk is leased or done."""
+
+    chunk: PlanChunk | None = None
+
+
 class PlanResult(Message):
     job_id: str
+    complete: bool = Field(True, description="False when answered early with `first_k` grasps")
+    reason: str | None = Field(None, description="why there are no grasps, when there are none")
     grasps: list[GraspCandidate] = Field(description="sorted by quality, best first")
     candidates_generated: int = Field(ge=0)
     candidates_simulated: int = Field(ge=0)

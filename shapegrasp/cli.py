@@ -85,6 +85,43 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--lift", action="store_true", help="picture after lifting 0.10 m")
     render.add_argument("--out", type=Path, required=True, help="PNG file to write")
 
+    complete = commands.add_parser("complete", help="complete one shape from a cloud")
+    complete.add_argument("--cloud", type=Path, required=True, help="PLY (normals optional)")
+    complete.add_argument(
+        "--free-space", type=Path, action="append", default=[], help="PLY of points outside"
+    )
+    complete.add_argument("--method", default="igr", choices=["igr", "convex_hull", "mirror"])
+    complete.add_argument("--out", type=Path, required=True, help="mesh file (OBJ or PLY)")
+    complete.add_argument("--json", type=Path, help="result and timing as JSON")
+
+    plan = commands.add_parser("plan", help="Algorithm 1 on a mesh: sorted grasps and timing")
+    plan.add_argument("mesh", type=Path, help="watertight mesh (OBJ/STL/PLY), z up, metres")
+    plan.add_argument("--gripper", default="robotiq_2f85")
+    plan.add_argument("--workers", type=int, default=2, help="local workers to start if none run")
+    plan.add_argument("--samples", type=int, default=300, help="surface points sampled")
+    plan.add_argument("--rotations", type=int, default=1, help="turns about the approach axis")
+    plan.add_argument("--seed", type=int, default=0)
+    plan.add_argument("--first-k", type=int, help="answer once k good grasps are known")
+    plan.add_argument("--connect", help="join this Zenoh endpoint instead of starting workers")
+    plan.add_argument("--json", type=Path)
+
+    metrics = commands.add_parser("metrics", help="CD, HD, JS, precision/recall/F1 of a mesh")
+    metrics.add_argument("--pred", type=Path, required=True, help="predicted mesh")
+    metrics.add_argument("--gt", type=Path, required=True, help="ground-truth mesh")
+    metrics.add_argument("--json", type=Path)
+
+    train = commands.add_parser(
+        "train-completion", help="train the shape prior (checkpoints and resumes in --work)"
+    )
+    train.add_argument("--work", type=Path, default=Path("runs/train-completion"))
+    train.add_argument("--out", type=Path, help="weights file (default: the shipped prior.pt)")
+    train.add_argument("--steps", type=int, default=10_000, help="learning-rate schedule")
+    train.add_argument("--stop-after", type=int, default=2_000, help="steps trained")
+    train.add_argument("--procedural", type=int, default=480, help="procedural shapes")
+    train.add_argument("--urdfs", type=int, default=240, help="pybullet_data random_urdfs")
+    train.add_argument("--seed", type=int, default=7)
+    train.add_argument("--device", default=None, help="default: cuda when available, else cpu")
+
     worker = commands.add_parser("worker", help="one service process joining a cluster")
     worker.add_argument("service", choices=sorted(SERVICES))
     worker.add_argument("--instance-id", help="default: service-host-random")
@@ -140,6 +177,22 @@ def _dispatch(args: argparse.Namespace) -> int:
         return serve(
             ApiSettings(data_dir=args.data_dir, network=_network(args)), args.host, args.port
         )
+    if args.command == "complete":
+        return _complete(args)
+    if args.command == "plan":
+        return _plan(args)
+    if args.command == "metrics":
+        return _metrics(args)
+    if args.command == "train-completion":
+        import torch
+
+        from shapegrasp.services.completion.train import SHIPPED, TrainConfig, train
+
+        device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
+        config = TrainConfig(args.steps, args.stop_after, args.procedural, args.urdfs, args.seed)
+        out = train(args.work, args.out or SHIPPED, config, device=device)
+        print(f"wrote {out}")
+        return 0
     if args.command == "render":
         return _render(args)
     if args.command == "schemas":
@@ -171,3 +224,139 @@ def _render(args: argparse.Namespace) -> int:
     path = save_png(picture, args.out)
     print(f"wrote {path} ({'held' if held else 'not held'})")
     return 0
+
+
+def _read(path: Path, what: str):
+    import trimesh
+
+    from shapegrasp.errors import InvalidRequest
+
+    try:
+        return trimesh.load(path, process=False)
+    except Exception as error:
+        raise InvalidRequest(f"cannot read {what} {str(path)!r}: {error}") from None
+
+
+def _complete(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+    import trimesh
+
+    from shapegrasp.errors import InvalidRequest
+    from shapegrasp.schemas import CompletionRequest, FreeSpace, PointCloud
+    from shapegrasp.services.completion.complete import complete
+    from shapegrasp.services.completion.infer import Completer
+
+    def cloud(path: Path) -> PointCloud:
+        found = _read(path, "cloud")
+        if not isinstance(found, trimesh.PointCloud | trimesh.Trimesh) or not len(found.vertices):
+            raise InvalidRequest(f"{str(path)!r} holds no points")
+        normals = found.metadata.get("_ply_raw", {}).get("vertex", {}).get("data")
+        if normals is not None and {"nx", "ny", "nz"} <= set(normals.dtype.names or ()):
+            normals = np.column_stack([normals["nx"], normals["ny"], normals["nz"]])
+        else:
+            normals = None
+        return PointCloud(points=np.asarray(found.vertices), normals=normals)
+
+    request = CompletionRequest(
+        cloud=cloud(args.cloud),
+        free_space=[FreeSpace(source="camera", cloud=cloud(p)) for p in args.free_space],
+        method=args.method,
+    )
+    result = complete(request, Completer() if args.method == "igr" else None)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    trimesh.Trimesh(result.mesh.vertices, result.mesh.faces).export(args.out)
+    summary = {
+        "mesh": str(args.out), "method": result.method, "watertight": result.watertight,
+        "vertices": len(result.mesh.vertices), "faces": len(result.mesh.faces),
+        "warnings": result.warnings, "timing": result.timing.model_dump(),
+    }  # fmt: skip
+    if args.json:
+        args.json.write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"wrote {args.out} ({result.method}, {result.timing.total_s:.2f} s)")
+    return 0
+
+
+def _metrics(args: argparse.Namespace) -> int:
+    import json
+    import time
+
+    from shapegrasp.metrics import shape_metrics
+
+    started = time.perf_counter()
+    values = shape_metrics(_read(args.pred, "mesh"), _read(args.gt, "mesh"))
+    summary = values.model_dump() | {"timing": {"total_s": time.perf_counter() - started}}
+    if args.json:
+        args.json.write_text(json.dumps(summary, indent=2) + "\n")
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _plan(args: argparse.Namespace) -> int:
+    import tempfile
+    import time
+    import uuid
+    from contextlib import ExitStack
+
+    import trimesh
+    from pydantic import ValidationError
+
+    from shapegrasp import keys
+    from shapegrasp.errors import InvalidRequest, Unreachable
+    from shapegrasp.schemas import PlanJob, PlannerParams, PlanResult, TriangleMesh
+    from shapegrasp.services.planner.service import JOB_TIMEOUT_S
+    from shapegrasp.supervisor import Cluster, running
+    from shapegrasp.transport import Node
+
+    mesh = _read(args.mesh, "mesh")
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise InvalidRequest(f"{str(args.mesh)!r} holds no single triangle mesh")
+    try:
+        job = PlanJob(
+            job_id=uuid.uuid4().hex[:12], gripper=args.gripper, first_k=args.first_k,
+            mesh=TriangleMesh(vertices=mesh.vertices, faces=mesh.faces),
+            params=PlannerParams(samples=args.samples, rotations=args.rotations, seed=args.seed),
+        )  # fmt: skip
+    except ValidationError as error:
+        raise InvalidRequest.from_validation(error, "plan request") from None
+    with ExitStack() as stack:
+        if args.connect:
+            node = stack.enter_context(Node(NetworkConfig(connect=[args.connect])))
+        else:
+            endpoint = f"tcp/127.0.0.1:{_free_port()}"
+            scratch = stack.enter_context(tempfile.TemporaryDirectory())
+            cluster = Cluster(Path(scratch), endpoint, services=("planner",) * args.workers,
+                              api=False)  # fmt: skip
+            node, _ = stack.enter_context(running(cluster))
+            deadline = time.monotonic() + 60
+            while len(node.members("planner", 1.0)) < args.workers:
+                if time.monotonic() > deadline:
+                    raise Unreachable(f"{args.workers} planner workers did not start in 60 s")
+        if not node.wait_for(keys.PLANNER_PLAN, 30.0):
+            raise Unreachable("no planner answers on the network")
+        result = node.request(keys.PLANNER_PLAN, job, PlanResult, JOB_TIMEOUT_S)
+    if args.json:
+        args.json.write_text(result.model_dump_json(indent=1) + "\n")
+    t = result.timing
+    print(
+        f"{result.candidates_generated} candidates, {result.candidates_simulated} simulated "
+        f"in {t.total_s:.1f} s ({result.candidates_simulated / max(t.total_s, 1e-9):.1f}/s) "
+        f"on {len(result.chunks_by_worker)} workers; rejected: {result.rejected_by_reason}"
+    )
+    for grasp in result.grasps[:5]:
+        print(
+            f"  q {grasp.quality:8.2f}  position {[round(v, 3) for v in grasp.pose.position]}"
+            f"  d {grasp.approach_distance:.2f}  by {grasp.worker}"
+        )
+    if result.reason:
+        print(f"no grasps: {result.reason}")
+    return 0
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]

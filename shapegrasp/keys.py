@@ -25,6 +25,17 @@ def run_shape(run_id: str) -> str:
     return f"{PREFIX}/runs/{run_id}/shape"
 
 
+COMPLETION_COMPLETE = f"{PREFIX}/completion/complete"
+
+PLANNER_PLAN = f"{PREFIX}/planner/plan"
+PLANNER_OPEN_JOBS = f"{PREFIX}/planner/jobs/*/open"
+
+
+def planner_job(job_id: str, operation: str) -> str:
+    """`shapegrasp/planner/jobs/{job_id}/{operation}`: open, job, lease, result."""
+    return f"{PREFIX}/planner/jobs/{job_id}/{operation}"
+
+
 PERCEPTION_SEGMENT = f"{PREFIX}/perception/segment"
 PERCEPTION_TRACK = f"{PREFIX}/perception/track"
 PERCEPTION_TRANSFORM = f"{PREFIX}/perception/transform"

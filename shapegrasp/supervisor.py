@@ -41,13 +41,21 @@ class Cluster:
     api_host: str = "127.0.0.1"
     api_port: int = 8000
     services: tuple[str, ...] = tuple(SERVICES)
+    """one process per entry; a service named twice runs twice (`planner-1`, `planner-2`)"""
+    api: bool = True
     children: dict[str, subprocess.Popen] = field(default_factory=dict)
 
     def commands(self) -> dict[str, list[str]]:
         base = [sys.executable, "-m", "shapegrasp"]
         common = ["--connect", self.zenoh_endpoint, "--data-dir", str(self.data_dir)]
-        out = {name: [*base, "worker", name, *common] for name in self.services}
-        out["api"] = [*base, "api", "--host", self.api_host, "--port", str(self.api_port), *common]
+        out = {}
+        for i, name in enumerate(self.services):
+            repeated = self.services.count(name) > 1
+            key = f"{name}-{self.services[:i].count(name) + 1}" if repeated else name
+            out[key] = [*base, "worker", name, *common]
+        if self.api:
+            out["api"] = [*base, "api", "--host", self.api_host, "--port", str(self.api_port),
+                          *common]  # fmt: skip
         return out
 
     def start(self) -> None:

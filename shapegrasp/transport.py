@@ -164,6 +164,14 @@ class Node:
         self._keep(queryable)
         return queryable
 
+    def withdraw(self, entity: object) -> None:
+        """Undeclare one queryable, subscriber or token before the node closes."""
+        with self._lock:
+            if entity not in self._entities:
+                return
+            self._entities.remove(entity)
+        entity.undeclare()
+
     def request(self, key: str, request: Message, reply_model: type[R], timeout: float) -> R:
         """Query `key` and return the first answer, or raise the typed error of its failure."""
         replies = self.session.get(key, payload=encode(request), encoding=JSON, timeout=timeout)

@@ -1,12 +1,34 @@
-"""Wiring of the completion service.
+"""Wiring of the completion service: the trained shape prior behind one queryable.
 
-The learned shape prior: points and free space to a watertight mesh.
+Keys served:
+- `shapegrasp/completion/complete` (CompletionRequest → CompletionResult)
+
+The prior is loaded once at start (CUDA when torch sees a GPU); requests run one at a time
+so each gets every CPU core.
 """
 
 from __future__ import annotations
 
-from shapegrasp.runtime import Service
+import threading
+
+from shapegrasp import keys
+from shapegrasp.runtime import Handler, Service, ServiceContext
+from shapegrasp.schemas import CompletionRequest, CompletionResult, Message
+from shapegrasp.services.completion.complete import complete
+from shapegrasp.services.completion.infer import Completer
 
 
 class CompletionService(Service):
     name = "completion"
+
+    def __init__(self, context: ServiceContext) -> None:
+        super().__init__(context)
+        self.completer = Completer()
+        self._lock = threading.Lock()
+
+    def operations(self) -> dict[str, tuple[type[Message], Handler]]:
+        return {keys.COMPLETION_COMPLETE: (CompletionRequest, self.complete)}
+
+    def complete(self, request: CompletionRequest) -> CompletionResult:
+        with self._lock:
+            return complete(request, self.completer)

@@ -138,7 +138,8 @@ def _train(work: Path, out: Path, config: TrainConfig, prior: PriorConfig, devic
                 "step": step + 1, "seconds": time.perf_counter() - began, "loss": loss.item(),
             }, checkpoint)  # fmt: skip
     trained = latents.detach().cpu()
-    centres, _ = kmeans2(trained.numpy().astype(np.float64), PROTOTYPES, seed=config.seed,
+    clusters = min(PROTOTYPES, len(trained))
+    centres, _ = kmeans2(trained.numpy().astype(np.float64), clusters, seed=config.seed,
                          minit="++")  # fmt: skip
     save(out, model.cpu(), trained, {
         "prototypes": torch.from_numpy(centres.astype(np.float32)),

@@ -1,0 +1,80 @@
+"""One completion request: check the evidence, run the chosen method, package the result."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import open3d as o3d
+import trimesh
+
+from shapegrasp.errors import InvalidRequest
+from shapegrasp.schemas import CompletionRequest, CompletionResult, PointCloud, Timing, TriangleMesh
+from shapegrasp.services.completion.baselines import convex_hull, mirror
+from shapegrasp.services.completion.infer import Completer
+
+MIN_POINTS = 50
+MAX_EXTENT = 0.6
+"""No object on the table is larger than this, m: a wider cloud is not one object."""
+RESULT_POINTS = 3000
+
+
+def _normals(points: np.ndarray) -> np.ndarray:
+    """Normals estimated from neighbours, oriented away from the cloud's centroid."""
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=0.015, max_nn=30))
+    normals = np.asarray(cloud.normals)
+    outward = np.einsum("ij,ij->i", points - points.mean(axis=0), normals) < 0
+    normals[outward] *= -1
+    return normals
+
+
+def evidence(request: CompletionRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(surface points, their normals, free-space points) of a request, checked."""
+    points = request.cloud.points.astype(np.float64)
+    if len(points) < MIN_POINTS:
+        raise InvalidRequest(f"the cloud has {len(points)} points; completion needs {MIN_POINTS}")
+    extent = float(np.ptp(points, axis=0).max())
+    if extent > MAX_EXTENT:
+        raise InvalidRequest(
+            f"the cloud spans {extent:.2f} m; one object on the table spans at most {MAX_EXTENT} m"
+        )
+    normals = (request.cloud.normals.astype(np.float64) if request.cloud.normals is not None
+               else _normals(points))  # fmt: skip
+    if request.tactile is not None:
+        for patch in request.tactile.patches:
+            points = np.concatenate([points, patch.patch.points])
+            normals = np.concatenate([normals, patch.patch.normals if patch.patch.normals
+                                      is not None else _normals(patch.patch.points)])  # fmt: skip
+    free = [space.cloud.points.astype(np.float64) for space in request.free_space]
+    return points, normals, np.concatenate(free) if free else np.zeros((0, 3))
+
+
+def complete(request: CompletionRequest, completer: Completer | None) -> CompletionResult:
+    """The completed watertight mesh and a cloud sampled from it, in the request's frame."""
+    started = time.perf_counter()
+    points, normals, free = evidence(request)
+    latent, offset, warnings, stages = None, None, [], {}
+    if request.method == "convex_hull":
+        mesh = convex_hull(points)
+    elif request.method == "mirror":
+        mesh = mirror(points, free)
+    else:
+        if completer is None:
+            raise InvalidRequest("this completion service has no trained prior loaded")
+        result = completer.complete(points, normals, free, request.latent_init,
+                                    request.offset_init, request.seed)  # fmt: skip
+        mesh, warnings = result.mesh, result.warnings
+        latent, offset = result.latent.astype(np.float32), tuple(float(v) for v in result.offset)
+        stages = {k: v for k, v in result.timing.items() if k != "total_s"}
+    cloud, faces = trimesh.sample.sample_surface(mesh, RESULT_POINTS, seed=request.seed)
+    return CompletionResult(
+        mesh=TriangleMesh(frame=request.cloud.frame, vertices=mesh.vertices, faces=mesh.faces),
+        cloud=PointCloud(frame=request.cloud.frame, points=cloud, normals=mesh.face_normals[faces]),
+        latent=latent,
+        offset=offset,
+        method=request.method,
+        watertight=bool(mesh.is_watertight),
+        warnings=warnings,
+        timing=Timing(total_s=time.perf_counter() - started, **stages),
+    )
