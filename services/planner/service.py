@@ -1,12 +1,194 @@
-"""Wiring of the planner service.
+"""Wiring of the planner service: every instance is a worker, any instance a coordinator.
 
-A worker of the grasp planner pool (Algorithm 1).
+Keys served:
+- `shapegrasp/planner/plan` (PlanJob → PlanResult): the instance that takes the query
+  generates and filters the candidates, splits them into chunks and coordinates the job
+  until it is done (or `first_k` good grasps are known)
+- while a job is open, that instance also serves `shapegrasp/planner/jobs/{job}/open`
+  (Empty → JobOpen), `.../job` (Empty → PlanJob), `.../lease` (LeaseRequest → Lease) and
+  `.../result` (ChunkResult → Empty)
+
+Every instance runs a worker loop: find the oldest open job, fetch it once, build its world,
+lease a chunk, simulate it, send the result, repeat. Chunks of a worker whose liveliness
+token disappears, or whose lease expires, are leased again.
 """
 
 from __future__ import annotations
 
-from shapegrasp.runtime import Service
+import logging
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import trimesh
+
+from shapegrasp import keys
+from shapegrasp.errors import ShapeGraspError, Timeout
+from shapegrasp.runtime import Handler, Service, ServiceContext
+from shapegrasp.schemas import (
+    ChunkResult,
+    Empty,
+    JobOpen,
+    Lease,
+    LeaseRequest,
+    Message,
+    PlanJob,
+    PlanResult,
+    Timing,
+)
+from shapegrasp.services.planner.board import JobBoard
+from shapegrasp.services.planner.plan import candidates_to_simulate, checked_mesh, score_chunk
+from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file
+from shapegrasp.sim.gripper_spec import resolve_gripper
+
+log = logging.getLogger(__name__)
+
+LEASE_S = 60.0
+JOB_TIMEOUT_S = 1800.0
+POLL_S = 0.2
 
 
 class PlannerService(Service):
     name = "planner"
+
+    def __init__(self, context: ServiceContext) -> None:
+        super().__init__(context)
+        self._scratch = tempfile.TemporaryDirectory(prefix="planner-")
+        self._stopping = threading.Event()
+        self._worker = threading.Thread(target=self._work, name="planner-worker", daemon=True)
+        self._world: tuple[str, PlannerWorld] | None = None
+        self._job: PlanJob | None = None
+
+    def operations(self) -> dict[str, tuple[type[Message], Handler]]:
+        return {keys.PLANNER_PLAN: (PlanJob, self.plan)}
+
+    def start(self) -> None:
+        super().start()
+        self._worker.start()
+
+    def stop(self) -> None:
+        self._stopping.set()
+        self._worker.join(timeout=30)
+        if self._world is not None:
+            self._world[1].close()
+        self._scratch.cleanup()
+
+    # -- coordinating ----------------------------------------------------------------------
+
+    def _world_for(self, job: PlanJob) -> PlannerWorld:
+        if self._world is not None and self._world[0] == job.job_id:
+            return self._world[1]
+        if self._world is not None:
+            self._world[1].close()
+        mesh = checked_mesh(trimesh.Trimesh(job.mesh.vertices, job.mesh.faces))
+        world = PlannerWorld(
+            mesh_file(mesh, Path(self._scratch.name)), resolve_gripper(job.gripper),
+            job.params.object_mass, job.params.object_friction,
+        )  # fmt: skip
+        self._world = (job.job_id, world)
+        return world
+
+    def plan(self, job: PlanJob) -> PlanResult:
+        started = time.perf_counter()
+        mesh = checked_mesh(trimesh.Trimesh(job.mesh.vertices, job.mesh.faces))
+        resolve_gripper(job.gripper)  # an unknown gripper fails here, before any work
+        scratch = Path(self._scratch.name) / f"coordinator-{job.job_id}"
+        world = PlannerWorld(mesh_file(mesh, scratch), resolve_gripper(job.gripper),
+                             job.params.object_mass, job.params.object_friction)  # fmt: skip
+        try:
+            poses, distances, rejected, generated = candidates_to_simulate(mesh, job.params, world)
+        finally:
+            world.close()
+        prepared = time.perf_counter()
+        board = JobBoard(job.job_id, poses, distances, job.chunk_size, LEASE_S)
+        opened = time.time()
+        node = self.context.node
+        served = [
+            node.serve(keys.planner_job(job.job_id, "open"), Empty,
+                       lambda _: JobOpen(job_id=job.job_id, created=opened,
+                                         remaining=board.remaining)),
+            node.serve(keys.planner_job(job.job_id, "job"), Empty, lambda _: job),
+            node.serve(keys.planner_job(job.job_id, "lease"), LeaseRequest,
+                       lambda request: Lease(chunk=board.lease(request.worker))),
+            node.serve(keys.planner_job(job.job_id, "result"), ChunkResult,
+                       lambda result: _recorded(board, result)),
+        ]  # fmt: skip
+        try:
+            complete = self._coordinate(board, job)
+        finally:
+            for entity in served:
+                node.withdraw(entity)
+        grasps = board.grasps()
+        rejected.update(g.rejected for g in grasps if g.rejected)
+        done = time.perf_counter()
+        return PlanResult(
+            job_id=job.job_id,
+            complete=complete,
+            reason=None if poses else "every candidate hits the table or the object",
+            grasps=grasps,
+            candidates_generated=generated,
+            candidates_simulated=len(grasps),
+            rejected_by_reason=dict(rejected),
+            chunks_by_worker=board.chunks_by_worker(),
+            timing=Timing(total_s=done - started, generate_s=prepared - started,
+                          simulate_s=done - prepared),
+        )  # fmt: skip
+
+    def _coordinate(self, board: JobBoard, job: PlanJob) -> bool:
+        """Wait for the job; True when every chunk is done, False when first_k ended it."""
+        deadline = time.monotonic() + JOB_TIMEOUT_S
+        while not board.done:
+            if job.first_k and sum(g.quality > 0 for g in board.grasps()) >= job.first_k:
+                return False
+            if time.monotonic() > deadline or self._stopping.is_set():
+                raise Timeout(f"planner job {job.job_id} did not finish in {JOB_TIMEOUT_S:g} s")
+            if board.leased:
+                alive = {instance for _, instance in self.context.node.members("planner", 1.0)}
+                for chunk in board.requeue(alive):
+                    log.warning("chunk requeued", extra={"job": job.job_id, "chunk": chunk})
+            time.sleep(POLL_S)
+        return True
+
+    # -- working ---------------------------------------------------------------------------
+
+    def _work(self) -> None:
+        node, me = self.context.node, self.context.instance_id
+        while not self._stopping.is_set():
+            try:
+                jobs = node.request_all(keys.PLANNER_OPEN_JOBS, Empty(), JobOpen, 1.0)
+                jobs = [j for j in jobs if j.remaining > 0]
+                if not jobs:
+                    self._stopping.wait(POLL_S)
+                    continue
+                job_id = min(jobs, key=lambda j: j.created).job_id
+                if self._world is None or self._world[0] != job_id:
+                    job = node.request(keys.planner_job(job_id, "job"), Empty(), PlanJob, 30.0)
+                    self._job = job
+                    self._world_for(job)
+                lease = node.request(keys.planner_job(job_id, "lease"),
+                                     LeaseRequest(worker=me), Lease, 10.0)  # fmt: skip
+                if lease.chunk is None:
+                    self._stopping.wait(POLL_S)
+                    continue
+                began = time.perf_counter()
+                grasps = score_chunk(
+                    self._world[1], [p.matrix() for p in lease.chunk.poses],
+                    lease.chunk.approach_distances, self._job.params.side_preference, me,
+                )  # fmt: skip
+                result = ChunkResult(
+                    job_id=job_id,
+                    chunk_id=lease.chunk.chunk_id,
+                    worker=me,
+                    grasps=grasps,
+                    simulate_s=time.perf_counter() - began,
+                )
+                node.request(keys.planner_job(job_id, "result"), result, Empty, 30.0)
+            except ShapeGraspError as error:  # a job that ended meanwhile, a lost coordinator
+                log.info("worker loop", extra={"error": error.message})
+                self._stopping.wait(POLL_S)
+
+
+def _recorded(board: JobBoard, result: ChunkResult) -> Empty:
+    board.finish(result)
+    return Empty()

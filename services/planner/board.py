@@ -1,0 +1,100 @@
+"""The chunks of one planner job: queued, leased to a worker until a deadline, or done.
+
+Pure bookkeeping, no network: the coordinator hands out leases, takes results, and requeues
+the chunks of workers that vanished or overran their lease. The first result of a chunk
+counts; a late duplicate from a worker whose lease had expired is ignored.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from shapegrasp.schemas import ChunkResult, GraspCandidate, PlanChunk, Pose
+
+
+@dataclass
+class _Leased:
+    worker: str
+    deadline: float
+
+
+@dataclass
+class JobBoard:
+    job_id: str
+    poses: list[np.ndarray]
+    distances: list[float]
+    chunk_size: int
+    lease_s: float
+    queued: list[int] = field(init=False)
+    leased: dict[int, _Leased] = field(default_factory=dict, init=False)
+    results: dict[int, ChunkResult] = field(default_factory=dict, init=False)
+
+    def __post_init__(self) -> None:
+        self.chunks = [range(i, min(i + self.chunk_size, len(self.poses)))
+                       for i in range(0, len(self.poses), self.chunk_size)]  # fmt: skip
+        self.queued = list(range(len(self.chunks)))
+        self._lock = threading.Lock()
+
+    @property
+    def remaining(self) -> int:
+        return len(self.chunks) - len(self.results)
+
+    @property
+    def done(self) -> bool:
+        return self.remaining == 0
+
+    def lease(self, worker: str, now: float | None = None) -> PlanChunk | None:
+        """The next queued chunk, leased to `worker` until now + lease_s; None if none."""
+        with self._lock:
+            if not self.queued:
+                return None
+            chunk = self.queued.pop(0)
+            self.leased[chunk] = _Leased(worker, (now or time.monotonic()) + self.lease_s)
+        span = self.chunks[chunk]
+        return PlanChunk(
+            job_id=self.job_id, chunk_id=chunk,
+            poses=[Pose.from_matrix(self.poses[i]) for i in span],
+            approach_distances=[self.distances[i] for i in span], lease_s=self.lease_s,
+        )  # fmt: skip
+
+    def finish(self, result: ChunkResult) -> bool:
+        """Record a chunk's result; False when it was already done (a duplicate)."""
+        with self._lock:
+            if result.chunk_id in self.results or not 0 <= result.chunk_id < len(self.chunks):
+                return False
+            self.results[result.chunk_id] = result
+            self.leased.pop(result.chunk_id, None)
+            if result.chunk_id in self.queued:
+                self.queued.remove(result.chunk_id)
+            return True
+
+    def requeue(self, alive: set[str] | None = None, now: float | None = None) -> list[int]:
+        """Put back chunks whose lease expired or whose worker is not in `alive`."""
+        now = now or time.monotonic()
+        with self._lock:
+            lost = [
+                chunk
+                for chunk, lease in self.leased.items()
+                if lease.deadline < now or (alive is not None and lease.worker not in alive)
+            ]
+            for chunk in lost:  # fmt: skip
+                del self.leased[chunk]
+                self.queued.insert(0, chunk)
+            return lost
+
+    def grasps(self) -> list[GraspCandidate]:
+        """Every simulated candidate so far, best first."""
+        with self._lock:
+            found = [g for result in self.results.values() for g in result.grasps]
+        return sorted(found, key=lambda g: -g.quality)
+
+    def chunks_by_worker(self) -> dict[str, int]:
+        with self._lock:
+            counts: dict[str, int] = {}
+            for result in self.results.values():
+                counts[result.worker] = counts.get(result.worker, 0) + 1
+            return counts

@@ -1,0 +1,98 @@
+"""Grasp candidates of Algorithm 1 and their cheap geometric rejection.
+
+For each sampled surface point s with outward normal n and each approach distance d, the
+palm sits at p = s + d·n with its +z (the approach axis) along −n, turned about that axis by
+each of `rotations` angles in [0, π). Before any physics, a candidate is rejected when the
+open hand's body, at the start pose (0.10 m further out) or at the grasp pose, reaches below
+the table, or at the start pose reaches into the object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from shapegrasp.raycast import raycasting_scene, signed_distance
+
+START_BACKOFF = 0.10
+"""The simulation starts the hand this much further out along the normal, m."""
+TABLE_CLEARANCE = 0.002
+"""Hand points lower than this at the grasp pose hit the table, m."""
+OBJECT_CLEARANCE = 0.001
+"""Hand points deeper than this inside the object at the start pose collide with it, m."""
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """N palm poses (4×4, world) with their surface point, normal and approach distance."""
+
+    poses: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    distances: np.ndarray
+
+
+def _approach_frames(normals: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Rotations (N×3×3) whose z is −normal, turned by `angles` about it."""
+    z = -normals
+    helper = np.where(np.abs(z[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    y = np.cross(z, x)
+    base = np.stack([x, y, z], axis=2)
+    return base @ Rotation.from_euler("z", angles[:, None]).as_matrix()
+
+
+def generate(mesh: trimesh.Trimesh, samples: int, distances: list[float], rotations: int,
+             seed: int) -> Candidates:  # fmt: skip
+    """Every (point, distance, rotation) combination on `samples` even surface samples."""
+    points, faces = trimesh.sample.sample_surface_even(mesh, samples, seed=seed)
+    normals = mesh.face_normals[faces]
+    angles = np.pi * np.arange(rotations) / rotations
+    grid = np.array(np.meshgrid(np.arange(len(points)), distances, angles, indexing="ij"))
+    index, distance, angle = (g.reshape(-1) for g in grid)
+    index = index.astype(int)
+    poses = np.tile(np.eye(4), (len(index), 1, 1))
+    poses[:, :3, :3] = _approach_frames(normals[index], angle)
+    poses[:, :3, 3] = points[index] + distance[:, None] * normals[index]
+    return Candidates(poses, points[index], normals[index], distance)
+
+
+def start_poses(poses: np.ndarray) -> np.ndarray:
+    """The poses moved START_BACKOFF back along their approach axes."""
+    out = poses.copy()
+    out[:, :3, 3] -= START_BACKOFF * poses[:, :3, 2]
+    return out
+
+
+class Rejector:
+    """Vectorised collision tests of the open hand (sampled points) against table and mesh."""
+
+    def __init__(self, mesh: trimesh.Trimesh, hand_points: np.ndarray) -> None:
+        self.scene = raycasting_scene(mesh)
+        self.hand = hand_points
+        """hand surface points in the palm frame, open"""
+
+    def _in_world(self, poses: np.ndarray) -> np.ndarray:
+        return np.einsum("nij,kj->nki", poses[:, :3, :3], self.hand) + poses[:, None, :3, 3]
+
+    def reasons(self, poses: np.ndarray) -> list[str | None]:
+        """Why each candidate is rejected before physics, or None to simulate it."""
+        at_grasp = self._in_world(poses)
+        starts = self._in_world(start_poses(poses))
+        table = at_grasp[..., 2].min(axis=1) < TABLE_CLEARANCE
+        table_start = starts[..., 2].min(axis=1) < TABLE_CLEARANCE
+        depth = -signed_distance(self.scene, starts.reshape(-1, 3))
+        inside = depth.reshape(len(poses), -1).max(axis=1) > OBJECT_CLEARANCE
+        out: list[str | None] = []
+        for below, below_start, hits in zip(table, table_start, inside, strict=True):
+            if below or below_start:
+                out.append("hand hits the table")
+            elif hits:
+                out.append("hand hits the object at the start pose")
+            else:
+                out.append(None)
+        return out

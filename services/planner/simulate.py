@@ -1,0 +1,144 @@
+"""Physics of Algorithm 1 for one candidate, and the quality q that scores it.
+
+One world per worker: the table, the object (the mesh to plan on, at rest) and the hand are
+built once; every candidate starts from the same saved state. A candidate: start 0.10 m out
+along the normal, move in to the palm pose, close, lift 0.10 m, turn +90° and then −90°
+about the approach axis. With Δh_r the change of the object's height relative to the hand's
+on the lift, Δl the object's displacement in the hand's frame during the turns and Δh its
+height change in the hand's frame during the turns:
+
+    q = 1 / (|Δh_r| + ||Δl|| + |Δh|) + F + S + T
+
+F = 1 if the object moved less than `still_threshold` while the hand closed, S = 1 if the hand
+still touches it after the turns, T = 1 − |cos| between the approach axis and straight down
+(when side grasps are preferred). Candidates that fail early score 0 with a reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from shapegrasp.schemas import QualityTerms
+from shapegrasp.sim.collision import mesh_digest
+from shapegrasp.sim.gripper import SimGripper
+from shapegrasp.sim.gripper_spec import ResolvedGripper
+from shapegrasp.sim.world import SimWorld
+
+from .candidates import START_BACKOFF
+
+LIFT = 0.10
+TURN = np.pi / 2
+MOVE_SPEED = 0.25
+TURN_SPEED = np.pi
+"""rad/s of the turns."""
+STILL_THRESHOLD = 0.01
+"""F: the object moved less than this while the hand closed, m."""
+SUM_FLOOR = 1e-3
+"""The denominator of q is at least this (q ≤ 1000 + 3), m."""
+
+
+@dataclass(frozen=True)
+class Scored:
+    quality: float
+    terms: QualityTerms | None
+    rejected: str | None
+
+
+def quality(terms: QualityTerms) -> float:
+    """q from its terms (lengths in metres)."""
+    motion = abs(terms.dh_r) + terms.dl + abs(terms.dh)
+    return 1.0 / max(motion, SUM_FLOOR) + terms.f + terms.s + terms.t
+
+
+class PlannerWorld:
+    """A world to score candidates in, restored to the same state before each one."""
+
+    def __init__(self, mesh_file: Path, gripper: ResolvedGripper, mass: float, friction: float,
+                 ) -> None:  # fmt: skip
+        self.world = SimWorld()
+        self.world.load_object(mesh_file, mass=mass, friction=friction)
+        self.world.settle(0.3)
+        bounds = trimesh.load(mesh_file, force="mesh").bounds
+        placed = np.eye(4)  # the world re-centres the mesh: bounding box on the origin, z ≥ 0
+        placed[:3, 3] = [-bounds.mean(axis=0)[0], -bounds.mean(axis=0)[1], -bounds[0, 2]]
+        self.object_frame = self.world.ground_truth_pose().matrix() @ placed
+        """the mesh's own frame in this world"""
+        self.hand = SimGripper(self.world.client, gripper, self.world.TIME_STEP)
+        self.rest = self.world.client.saveState()
+
+    def close(self) -> None:
+        self.world.close()
+
+    def hand_points(self, count: int = 600) -> np.ndarray:
+        """The open hand's surface points in its palm frame (for geometric rejection)."""
+        self.hand.teleport(np.eye(4))
+        points = self.hand.free_space(count)
+        self.world.client.restoreState(self.rest)
+        return points
+
+    def _object(self) -> np.ndarray:
+        return self.world.ground_truth_pose().matrix()
+
+    def score(self, palm: np.ndarray, side_preference: bool) -> Scored:
+        """Simulate one candidate palm pose (in the mesh's frame) and score it."""
+        client, hand, target = self.world.client, self.hand, self.world.object
+        client.restoreState(self.rest)
+        palm = self.object_frame @ palm
+        start = palm.copy()
+        start[:3, 3] -= START_BACKOFF * palm[:3, 2]
+        hand.teleport(start)
+        if hand.collides(target) or hand.collides(self.world.table):
+            return Scored(0.0, None, "hand collides at the start pose")
+        hand.move(palm, MOVE_SPEED)
+        before_close = self._object()
+        hand.close()
+        if not hand.touches(target):
+            return Scored(0.0, None, "no contact after closing")
+        after_close = self._object()
+        moved = np.linalg.norm(after_close[:3, 3] - before_close[:3, 3])
+        hand_before = hand.palm_pose()
+        lifted = hand_before.copy()
+        lifted[2, 3] += LIFT
+        hand.move(lifted, MOVE_SPEED)
+        hand.step(24)
+        hand_after, object_after = hand.palm_pose(), self._object()
+        dh_r = (object_after[2, 3] - after_close[2, 3]) - (hand_after[2, 3] - hand_before[2, 3])
+        if not hand.touches(target):
+            return Scored(0.0, None, "dropped on the lift")
+        in_hand = np.linalg.inv(hand_after) @ object_after
+        for angle in (TURN, -TURN):
+            turned = hand.palm_pose() @ _about_z(angle)
+            hand.move(turned, MOVE_SPEED, turn_speed=TURN_SPEED)
+        hand.step(24)
+        after_turns = np.linalg.inv(hand.palm_pose()) @ self._object()
+        shift = after_turns[:3, 3] - in_hand[:3, 3]
+        up = hand.palm_pose()[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+        terms = QualityTerms(
+            dh_r=float(dh_r),
+            dl=float(np.linalg.norm(shift)),
+            dh=float(shift @ up),
+            f=float(moved < STILL_THRESHOLD),
+            s=float(hand.touches(target)),
+            t=float(1.0 - abs(palm[:3, 2] @ [0.0, 0.0, -1.0])) if side_preference else 0.0,
+        )
+        return Scored(quality(terms), terms, None)
+
+
+def _about_z(angle: float) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, :3] = Rotation.from_euler("z", angle).as_matrix()
+    return out
+
+
+def mesh_file(mesh: trimesh.Trimesh, folder: Path) -> Path:
+    """The mesh written once per content, for the world to load."""
+    path = folder / f"{mesh_digest(mesh)}.obj"
+    if not path.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        mesh.export(path)
+    return path

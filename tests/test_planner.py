@@ -1,0 +1,110 @@
+"""The planner: its score q, grasps that hold in the robot's world, and its worker pool."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+import trimesh
+
+from shapegrasp import keys
+from shapegrasp.errors import InvalidRequest
+from shapegrasp.schemas import (
+    Empty,
+    GraspRequest,
+    JobOpen,
+    LiftRequest,
+    PlanJob,
+    PlannerParams,
+    PlanResult,
+    QualityTerms,
+    SceneRequest,
+    TriangleMesh,
+)
+from shapegrasp.services.planner.plan import plan_locally
+from shapegrasp.services.planner.simulate import quality
+from shapegrasp.services.robot_bridge.backend import SimulatedRobot
+
+from .conftest import wait_until
+
+
+def test_quality_adds_the_inverse_motion_and_the_three_indicators():
+    terms = QualityTerms(dh_r=-0.002, dl=0.003, dh=0.005, f=1.0, s=1.0, t=0.25)
+    assert quality(terms) == pytest.approx(1 / (0.002 + 0.003 + 0.005) + 1 + 1 + 0.25)
+    still = QualityTerms(dh_r=0.0, dl=0.0, dh=0.0, f=0.0, s=1.0)
+    assert quality(still) == pytest.approx(1000.0 + 1.0)  # the motion floor, 1 mm
+
+
+@pytest.mark.parametrize("gripper", ["robotiq_2f85", "barrett"])
+@pytest.mark.parametrize("shape", ["box", "cylinder"])
+def test_the_top_planned_grasp_holds_the_object_in_the_robots_world(tmp_path, gripper, shape):
+    mesh = (trimesh.creation.box((0.05, 0.06, 0.10)) if shape == "box"
+            else trimesh.creation.cylinder(radius=0.03, height=0.10, sections=48))  # fmt: skip
+    mesh.apply_translation([0, 0, 0.05])
+    plan = plan_locally(mesh, gripper, PlannerParams(samples=40, seed=1))
+    assert plan.candidates_generated == 40 * 3
+    assert (
+        plan.candidates_simulated
+        + sum(n for reason, n in plan.rejected_by_reason.items() if "hand hits" in reason)
+        == plan.candidates_generated
+    )  # every candidate is accounted for
+    best = plan.grasps[0]
+    assert best.quality > 0 and best.rejected is None
+    path = tmp_path / f"{shape}.obj"
+    mesh.export(path)
+    robot = SimulatedRobot()
+    try:
+        robot.scene(SceneRequest(object=str(path), gripper=gripper))
+        robot.execute_grasp(GraspRequest(pose=best.pose))
+        assert robot.lift(LiftRequest()).held
+        robot.release(Empty())
+    finally:
+        robot.close()
+
+
+def test_meshes_that_cannot_be_closed_are_refused():
+    tube = trimesh.creation.annulus(r_min=0.03, r_max=0.031, height=0.1, sections=32)
+    walls = tube.faces[np.abs(tube.face_normals[:, 2]) < 0.5]
+    open_tube = trimesh.Trimesh(tube.vertices, walls)  # no ends: 32-edge holes stay open
+    with pytest.raises(InvalidRequest, match="not watertight"):
+        plan_locally(open_tube, "robotiq_2f85", PlannerParams(samples=10))
+
+
+def test_a_killed_workers_chunks_are_rerun_and_every_candidate_is_accounted_for(
+    hub, endpoint, spawn, tmp_path
+):
+    common = ("--connect", endpoint, "--data-dir", str(tmp_path))
+    coordinator = spawn("worker", "planner", *common, log_name="coordinator")
+    assert hub.wait_for(keys.PLANNER_PLAN, 60.0)
+    box = trimesh.creation.box((0.05, 0.06, 0.10))
+    box.apply_translation([0, 0, 0.05])
+    job = PlanJob(
+        job_id="kill-test",
+        mesh=TriangleMesh(vertices=box.vertices, faces=box.faces),
+        gripper="robotiq_2f85",
+        params=PlannerParams(samples=100, seed=2),
+        chunk_size=3,
+    )
+    answer: dict[str, PlanResult] = {}
+    asking = threading.Thread(
+        target=lambda: answer.update(result=hub.request(keys.PLANNER_PLAN, job, PlanResult, 300))
+    )
+    asking.start()  # the only planner takes the job and coordinates it
+    opened = keys.planner_job(job.job_id, "open")
+    wait_until(lambda: hub.request_all(opened, Empty(), JobOpen, 1.0), 60.0, "the job to open")
+    doomed = spawn("worker", "planner", *common, log_name="doomed")
+    wait_until(lambda: len(hub.members("planner", 1.0)) == 2, 60.0, "the second worker")
+    time.sleep(3.0)  # it has leased chunks by now
+    doomed.kill()
+    asking.join(300)
+    result = answer["result"]
+    rejected_early = sum(n for r, n in result.rejected_by_reason.items() if "hand hits" in r)
+    assert result.complete
+    assert result.candidates_simulated + rejected_early == result.candidates_generated == 300
+    simulated = [(g.pose.position, g.approach_distance) for g in result.grasps]
+    assert len(set(simulated)) == len(simulated)  # each candidate exactly once
+    assert coordinator.poll() is None
+    log = next(tmp_path.glob("coordinator-*.log")).read_text()
+    assert "chunk requeued" in log  # the dead worker's lease went back to the queue
