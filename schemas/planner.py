@@ -26,7 +26,7 @@ class PlanJob(Message):
     mesh: TriangleMesh
     gripper: GripperRef
     params: PlannerParams = Field(default_factory=PlannerParams)
-    chunk_size: int = Field(16, ge=1, le=1024)
+    chunk_size: int = Field(4, ge=1, le=1024, description="candidates per lease")
     first_k: int | None = Field(None, ge=1, description="answer once k good grasps are known")
 
 
