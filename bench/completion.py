@@ -46,6 +46,7 @@ from shapegrasp.services.completion.infer import Completer
 from shapegrasp.services.completion.shapes import random_shape
 from shapegrasp.services.perception.free_space import camera_free_space
 from shapegrasp.services.perception.segment import segment
+from shapegrasp.services.perception.transforms import transform_cloud
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 
 METHODS = ("hull", "mirror", "igr", "igr+cam", "igr+tactile", "igr+all")
@@ -83,14 +84,6 @@ def top_grasp_from(points: np.ndarray) -> GraspRequest:
     return GraspRequest(pose=Pose(position=position, orientation=tuple(turn.as_quat())))
 
 
-def to_canonical(cloud: PointCloud, motion: np.ndarray) -> PointCloud:
-    """Points sensed after the object moved by `motion`, back in the frame of the first view."""
-    back = np.linalg.inv(motion)
-    points = cloud.points @ back[:3, :3].T + back[:3, 3]
-    normals = None if cloud.normals is None else cloud.normals @ back[:3, :3].T
-    return PointCloud(points=points, normals=normals)
-
-
 def grasp_evidence(robot: SimulatedRobot, grasp: GraspRequest):
     """Tactile reading and gripper free space of one grasp, in the first view's frame.
 
@@ -99,12 +92,12 @@ def grasp_evidence(robot: SimulatedRobot, grasp: GraspRequest):
     """
     before = robot.world.ground_truth_pose().matrix()
     robot.execute_grasp(grasp)
-    motion = robot.world.ground_truth_pose().matrix() @ np.linalg.inv(before)
+    back = before @ np.linalg.inv(robot.world.ground_truth_pose().matrix())
     tactile = robot.tactile(Empty())
     for patch in tactile.patches:
-        patch.patch = to_canonical(patch.patch, motion)
+        patch.patch = transform_cloud(patch.patch, back, "world")
     free = robot.free_space(Empty())
-    return tactile, FreeSpace(source="gripper", cloud=to_canonical(free.cloud, motion))
+    return tactile, FreeSpace(source="gripper", cloud=transform_cloud(free.cloud, back, "world"))
 
 
 def evaluate(path: Path, completer: Completer, yaw: float) -> dict:

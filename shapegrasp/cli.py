@@ -241,6 +241,7 @@ def _complete(args: argparse.Namespace) -> int:
     import json
 
     import numpy as np
+    import open3d as o3d
     import trimesh
 
     from shapegrasp.errors import InvalidRequest
@@ -249,15 +250,13 @@ def _complete(args: argparse.Namespace) -> int:
     from shapegrasp.services.completion.infer import Completer
 
     def cloud(path: Path) -> PointCloud:
-        found = _read(path, "cloud")
-        if not isinstance(found, trimesh.PointCloud | trimesh.Trimesh) or not len(found.vertices):
+        if not path.is_file():
+            raise InvalidRequest(f"cloud file {str(path)!r} does not exist")
+        found = o3d.io.read_point_cloud(str(path))
+        if not found.has_points():
             raise InvalidRequest(f"{str(path)!r} holds no points")
-        normals = found.metadata.get("_ply_raw", {}).get("vertex", {}).get("data")
-        if normals is not None and {"nx", "ny", "nz"} <= set(normals.dtype.names or ()):
-            normals = np.column_stack([normals["nx"], normals["ny"], normals["nz"]])
-        else:
-            normals = None
-        return PointCloud(points=np.asarray(found.vertices), normals=normals)
+        normals = np.asarray(found.normals) if found.has_normals() else None
+        return PointCloud(points=np.asarray(found.points), normals=normals)
 
     request = CompletionRequest(
         cloud=cloud(args.cloud),

@@ -76,7 +76,7 @@ class Completer:
     def __init__(self, weights: Path = WEIGHTS, device: str | None = None,
                  config: InferenceConfig = InferenceConfig()) -> None:  # fmt: skip
         self.device = device or ("cuda" if torch.cuda.is_available() else "cpu")
-        self.model, self.latents, extra = load(weights, self.device)
+        self.model, _, extra = load(weights, self.device)
         self.model.requires_grad_(False)
         self.prototypes = extra["prototypes"].to(self.device)
         self.config = config
@@ -93,7 +93,7 @@ class Completer:
                ) -> torch.Tensor:  # fmt: skip
         """The prototype latent (or zero) that best explains a subsample of the evidence."""
         candidates = torch.cat(
-            [self.prototypes, self.prototypes.new_zeros(1, self.latents.shape[1])]
+            [self.prototypes, self.prototypes.new_zeros(1, self.model.config.latent_dim)]
         )
         pick = surface[torch.randperm(len(surface), device=self.device)[:256]]
         shift = torch.cat([offset, offset.new_zeros(1)])

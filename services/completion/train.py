@@ -141,16 +141,12 @@ def _train(work: Path, out: Path, config: TrainConfig, prior: PriorConfig, devic
     clusters = min(PROTOTYPES, len(trained))
     centres, _ = kmeans2(trained.numpy().astype(np.float64), clusters, seed=config.seed,
                          minit="++")  # fmt: skip
-    save(out, model.cpu(), trained, {
-        "prototypes": torch.from_numpy(centres.astype(np.float32)),
-        "train": asdict(config),
-        "command": " ".join(shlex.quote(a) for a in ["shapegrasp", *sys.argv[1:]]),
-        "seconds": time.perf_counter() - began,
-        "final_loss": float(loss.item()),
-    })  # fmt: skip
-    (out.with_suffix(".json")).write_text(json.dumps({
+    record = {
         "command": " ".join(shlex.quote(a) for a in ["shapegrasp", *sys.argv[1:]]),
         "train": asdict(config), "prior": asdict(prior),
         "seconds": round(time.perf_counter() - began, 1), "final_loss": float(loss.item()),
-    }, indent=2) + "\n")  # fmt: skip
+    }  # fmt: skip
+    save(out, model.cpu(), trained,
+         {"prototypes": torch.from_numpy(centres.astype(np.float32))} | record)  # fmt: skip
+    out.with_suffix(".json").write_text(json.dumps(record, indent=2) + "\n")
     return out

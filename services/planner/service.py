@@ -92,9 +92,9 @@ class PlannerService(Service):
     def plan(self, job: PlanJob) -> PlanResult:
         started = time.perf_counter()
         mesh = checked_mesh(trimesh.Trimesh(job.mesh.vertices, job.mesh.faces))
-        resolve_gripper(job.gripper)  # an unknown gripper fails here, before any work
+        gripper = resolve_gripper(job.gripper)  # an unknown gripper fails here, before any work
         scratch = Path(self._scratch.name) / f"coordinator-{job.job_id}"
-        world = PlannerWorld(mesh_file(mesh, scratch), resolve_gripper(job.gripper),
+        world = PlannerWorld(mesh_file(mesh, scratch), gripper,
                              job.params.object_mass, job.params.object_friction)  # fmt: skip
         try:
             poses, distances, rejected, generated = candidates_to_simulate(mesh, job.params, world)

@@ -63,10 +63,7 @@ class PlannerWorld:
         self.world = SimWorld()
         self.world.load_object(mesh_file, mass=mass, friction=friction)
         self.world.settle(0.3)
-        bounds = trimesh.load(mesh_file, force="mesh").bounds
-        placed = np.eye(4)  # the world re-centres the mesh: bounding box on the origin, z ≥ 0
-        placed[:3, 3] = [-bounds.mean(axis=0)[0], -bounds.mean(axis=0)[1], -bounds[0, 2]]
-        self.object_frame = self.world.ground_truth_pose().matrix() @ placed
+        self.object_frame = self.world.ground_truth_pose().matrix() @ self.world.placement
         """the mesh's own frame in this world"""
         self.hand = SimGripper(self.world.client, gripper, self.world.TIME_STEP)
         self.rest = self.world.client.saveState()

@@ -192,13 +192,11 @@ class SimGripper:
         The palm moves in a straight line and turns about its own origin. `until`, checked
         every step, stops the motion when it returns True.
         """
-        start = self._com_target(self.palm_pose())
-        goal = self._com_target(palm)
-        turn = Rotation.from_matrix(start[:3, :3]).inv() * Rotation.from_matrix(goal[:3, :3])
-        duration = max(np.linalg.norm(palm[:3, 3] - self.palm_pose()[:3, 3]) / speed,
+        palm_start = self.palm_pose()
+        turn = Rotation.from_matrix(palm_start[:3, :3]).inv() * Rotation.from_matrix(palm[:3, :3])
+        duration = max(np.linalg.norm(palm[:3, 3] - palm_start[:3, 3]) / speed,
                        turn.magnitude() / turn_speed)  # fmt: skip
         steps = max(1, int(duration / self.time_step))
-        palm_start = self.palm_pose()
         slerp = Slerp([0, 1], Rotation.from_matrix([palm_start[:3, :3], palm[:3, :3]]))
         for s in np.linspace(0, 1, steps + 1)[1:]:
             target = np.eye(4)

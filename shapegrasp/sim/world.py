@@ -159,6 +159,8 @@ class SimWorld:
         self.object: int | None = None
         self.object_mesh: trimesh.Trimesh | None = None
         self.object_xy = (0.0, 0.0)
+        self.placement = np.eye(4)
+        """the file's frame in the object frame: the mesh is re-centred on loading"""
         self._centre_of_mass = np.zeros(3)
 
     def close(self) -> None:
@@ -180,7 +182,9 @@ class SimWorld:
         """
         mesh = load_mesh(Path(path), scale)
         centre = mesh.bounds.mean(axis=0)
-        mesh.apply_translation([-centre[0], -centre[1], -mesh.bounds[0, 2]])
+        self.placement = np.eye(4)
+        self.placement[:3, 3] = [-centre[0], -centre[1], -mesh.bounds[0, 2]]
+        mesh.apply_transform(self.placement)
         if self.object is not None:
             self.client.removeBody(self.object)
         self._centre_of_mass = mesh.center_mass if mesh.is_watertight else mesh.bounds.mean(0)
