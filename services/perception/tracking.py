@@ -109,10 +109,13 @@ def constraint(
     transform: np.ndarray,
     config: TrackConfig,
 ) -> float:
-    """Smallest eigenvalue of the point-to-plane information of the matched points.
+    """How firmly the matched points pin the pose down: the smallest eigenvalue of their
+    point-to-plane information, rotations scaled by `lever_arm`. 1 means pinned in every
+    direction; near 0, a direction in which the match can slide or turn freely.
 
-    Rotations are scaled by `lever_arm`, so that 1 means fully pinned down in every direction
-    and values near 0 mean a direction in which the match can slide or turn freely.
+    A free turn about the vertical alone (an upright can or bottle) is left out: the view is
+    symmetric about that axis and so is the shape completed from it, so planning on the
+    shape does not depend on that angle.
     """
     points = np.asarray(source.points) @ transform[:3, :3].T + transform[:3, 3]
     distance, nearest = cKDTree(np.asarray(target.points)).query(
@@ -124,7 +127,17 @@ def constraint(
     normals = np.asarray(target.normals)[nearest[matched]]
     lever = points[matched] - points[matched].mean(axis=0)
     jacobian = np.hstack([np.cross(lever, normals) / config.lever_arm, normals])
-    return float(np.linalg.eigvalsh(jacobian.T @ jacobian / len(jacobian))[0])
+    values, vectors = np.linalg.eigh(jacobian.T @ jacobian / len(jacobian))
+    kept = [v for v, direction in zip(values, vectors.T, strict=True)
+            if not _turn_about_vertical(direction)]  # fmt: skip
+    return float(min(kept))
+
+
+def _turn_about_vertical(direction: np.ndarray) -> bool:
+    """A motion (rotation, translation) that is mostly a turn about a vertical axis."""
+    turn, shift = direction[:3], direction[3:]
+    turning = np.linalg.norm(turn)
+    return bool(turning > 0.7 and abs(turn[2]) / turning > 0.95 and abs(shift[2]) < 0.1)
 
 
 def _good(result: reg.RegistrationResult, config: TrackConfig) -> bool:

@@ -36,12 +36,16 @@ class Candidates:
 
 
 def _approach_frames(normals: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Rotations (N×3×3) whose z is −normal, turned by `angles` about it."""
+    """Rotations (N×3×3) whose z is −normal, turned by `angles` about it.
+
+    At angle 0 the palm's y (the axis a parallel gripper closes along) is horizontal, so a
+    side grasp on an upright object closes across it, not from its top to its bottom.
+    """
     z = -normals
     helper = np.where(np.abs(z[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x, axis=1, keepdims=True)
-    y = np.cross(z, x)
+    y = np.cross(helper, z)
+    y /= np.linalg.norm(y, axis=1, keepdims=True)
+    x = np.cross(y, z)
     base = np.stack([x, y, z], axis=2)
     return base @ Rotation.from_euler("z", angles[:, None]).as_matrix()
 

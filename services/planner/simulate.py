@@ -33,11 +33,13 @@ from .candidates import START_BACKOFF
 
 LIFT = 0.10
 TURN = np.pi / 2
-MOVE_SPEED = 0.25
-TURN_SPEED = np.pi
+MOVE_SPEED = 0.5
+TURN_SPEED = 2 * np.pi
 """rad/s of the turns."""
 STILL_THRESHOLD = 0.01
 """F: the object moved less than this while the hand closed, m."""
+LIFTED_FRACTION = 0.5
+"""a lift that raises the object less than this share of LIFT has dropped it"""
 SUM_FLOOR = 1e-3
 """The denominator of q is at least this (q ≤ 1000 + 3), m."""
 
@@ -105,7 +107,8 @@ class PlannerWorld:
         hand.step(24)
         hand_after, object_after = hand.palm_pose(), self._object()
         dh_r = (object_after[2, 3] - after_close[2, 3]) - (hand_after[2, 3] - hand_before[2, 3])
-        if not hand.touches(target):
+        risen = object_after[2, 3] - after_close[2, 3]
+        if not hand.touches(target) or risen < LIFTED_FRACTION * LIFT:
             return Scored(0.0, None, "dropped on the lift")
         in_hand = np.linalg.inv(hand_after) @ object_after
         for angle in (TURN, -TURN):

@@ -197,12 +197,20 @@ class SimGripper:
         duration = max(np.linalg.norm(palm[:3, 3] - palm_start[:3, 3]) / speed,
                        turn.magnitude() / turn_speed)  # fmt: skip
         steps = max(1, int(duration / self.time_step))
+        fractions = np.linspace(0, 1, steps + 1)[1:]
+        # Every step's wrist target at once: the palm path mapped to the constraint's frame.
         slerp = Slerp([0, 1], Rotation.from_matrix([palm_start[:3, :3], palm[:3, :3]]))
-        for s in np.linspace(0, 1, steps + 1)[1:]:
-            target = np.eye(4)
-            target[:3, :3] = slerp(s).as_matrix()
-            target[:3, 3] = palm_start[:3, 3] + s * (palm[:3, 3] - palm_start[:3, 3])
-            self._hold(self._com_target(target))
+        targets = np.tile(np.eye(4), (steps, 1, 1))
+        targets[:, :3, :3] = slerp(fractions).as_matrix()
+        targets[:, :3, 3] = palm_start[:3, 3] + fractions[:, None] * (
+            palm[:3, 3] - palm_start[:3, 3]
+        )
+        coms = targets @ self.root_in_palm @ self.com_in_root
+        orientations = Rotation.from_matrix(coms[:, :3, :3]).as_quat()
+        for com, orientation in zip(coms, orientations, strict=True):
+            self.client.changeConstraint(
+                self.wrist, com[:3, 3].tolist(), orientation.tolist(), maxForce=WRIST_FORCE
+            )
             self.step()
             if until is not None and until():
                 return False
