@@ -31,6 +31,9 @@ class SceneRequest(Message):
         default_factory=WorkspaceBox, description="where the palm may go (safety limit)"
     )
     seed: int = Field(0, ge=0, description="depth noise and sampling")
+    failing_lifts: int = Field(
+        0, ge=0, le=20, description="test hook: each of the first N lifts loses the grip"
+    )
 
 
 class SceneReady(Message):

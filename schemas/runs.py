@@ -7,8 +7,10 @@ from enum import StrEnum
 from pydantic import Field, field_validator
 
 from .base import Message, Timing
+from .completion import Latent
 from .geometry import PointCloud, TriangleMesh
 from .grasp import GraspCandidate, GripperRef
+from .sensing import FreeSpace, TactileReading
 
 
 class Source(StrEnum):
@@ -47,6 +49,15 @@ class RunRequest(Message):
         max_length=len(Source),
     )
     seed: int = Field(0, ge=0, le=2**31 - 1)
+    planner_samples: int = Field(
+        60, ge=1, le=20_000, description="surface points the planner samples per iteration"
+    )
+    planner_first_k: int | None = Field(
+        8, ge=1, description="plan until k good grasps are known (None: simulate every candidate)"
+    )
+    failing_lifts: int = Field(
+        0, ge=0, le=20, description="simulation test hook: the first N lifts lose the grip"
+    )
     object_position: tuple[float, float] = Field((0.0, 0.0), description="x, y on the table, m")
     object_yaw: float = Field(0.0, ge=-6.2832, le=6.2832, description="rad about z")
     time_limit_s: float = Field(600.0, gt=0.0, le=86_400.0)
@@ -56,6 +67,8 @@ class RunRequest(Message):
     def _distinct_sources(cls, sources: list[Source]) -> list[Source]:
         if len(set(sources)) != len(sources):
             raise ValueError(f"sources repeat: {[s.value for s in sources]}")
+        if Source.visual not in sources:
+            raise ValueError("sources must include 'visual': O_0 is completed from the camera")
         return sources
 
 
@@ -86,9 +99,13 @@ class IterationRecord(Message):
     grasp_success: bool | None = None
     grasp: GraspCandidate | None = None
     planned: list[GraspCandidate] = Field(default_factory=list, max_length=20)
+    contact: bool | None = Field(None, description="the closed hand touched the object")
+    note: str | None = Field(None, max_length=1024, description="why no grasp was tried, etc.")
+    track_fitness: float | None = Field(None, ge=0.0, le=1.0, description="ICP fitness of T_r")
+    resegmented: bool = Field(False, description="tracking failed: seen and segmented anew")
     tactile_points: int = Field(0, ge=0)
     free_space_points: int = Field(0, ge=0)
-    input_points: int = Field(0, ge=0)
+    input_points: int = Field(0, ge=0, description="points the re-completion was given")
     mesh: str | None = Field(None, description="path of O_r")
     metrics: ShapeMetrics | None = None
     timing: Timing = Field(default_factory=lambda: Timing(total_s=0.0))
@@ -103,6 +120,7 @@ class RunStatus(Message):
     request: RunRequest
     created_at: float
     updated_at: float
+    started_at: float | None = Field(None, description="when an orchestrator began it")
     initial: CompletionRecord | None = None
     iterations: list[IterationRecord] = Field(default_factory=list)
     error: str | None = None
@@ -131,6 +149,26 @@ class ShapeUpdate(Message):
 
     run_id: str
     iteration: int = Field(ge=0, description="0 for the visual-only O_0")
+    restart: bool = Field(
+        False, description="seen anew after tracking failed: O_iteration in a new canonical frame"
+    )
     sources: list[Source]
     mesh: TriangleMesh
     cloud: PointCloud
+
+
+class RunCheckpoint(Message):
+    """What a run has gathered, in the canonical frame, stored after each finished iteration:
+    another orchestrator process resumes the run from it."""
+
+    run_id: str
+    iteration: int = Field(ge=0, description="the last finished iteration (0: O_0 is done)")
+    visual: PointCloud = Field(description="v_init, the canonical cloud of the first capture")
+    camera_free_space: FreeSpace | None = None
+    wrist: list[PointCloud] = Field(default_factory=list)
+    tactile: TactileReading = Field(default_factory=TactileReading)
+    gripper_free_space: list[FreeSpace] = Field(default_factory=list)
+    mesh: TriangleMesh = Field(description="O_r, the latest completion")
+    latent: Latent | None = None
+    offset: tuple[float, float] | None = None
+    ground_truth: TriangleMesh | None = Field(None, description="simulation only, canonical")

@@ -67,10 +67,27 @@ def build_parser() -> argparse.ArgumentParser:
     )
     up.add_argument("--data-dir", type=Path, default=Path("runs"))
 
-    demo = commands.add_parser("demo", help="start the services, see and segment an object")
+    demo = commands.add_parser(
+        "demo", help="start the services, one grasp-and-complete run, the iteration table"
+    )
     demo.add_argument("--port", type=int, default=8000, help="REST API port")
     demo.add_argument("--zenoh", default=DEFAULT_ENDPOINT, metavar="ENDPOINT")
     demo.add_argument("--data-dir", type=Path, default=Path("runs"))
+
+    run = commands.add_parser("run", help="one grasp-and-complete run, as POST /runs does")
+    run.add_argument("--object", required=True, help="mesh (OBJ/STL/PLY) or URDF")
+    run.add_argument("--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec")
+    run.add_argument("--max-iters", type=int, default=5, help="R, the most grasp attempts")
+    run.add_argument(
+        "--sources", nargs="+", default=["visual", "gripper_free_space", "tactile"],
+        help="what feeds completion: visual camera_free_space gripper_free_space tactile wrist",
+    )  # fmt: skip
+    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--yaw", type=float, default=0.0, help="object yaw on the table, rad")
+    run.add_argument("--samples", type=int, default=60, help="planner surface samples")
+    run.add_argument("--json", type=Path, help="the run's final status as JSON")
+    run.add_argument("--api", help="the API of a running cluster (default: start one here)")
+    run.add_argument("--data-dir", type=Path, default=Path("runs"))
 
     render = commands.add_parser(
         "render", help="a PNG of the simulated hand closed at a grasp on an object"
@@ -162,7 +179,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         from shapegrasp.supervisor import Cluster
 
         configure_logging("demo", "supervisor", logging.WARNING)
-        return run_demo(Cluster(args.data_dir, args.zenoh, api_port=args.port))
+        return run_demo(Cluster(args.data_dir, args.zenoh, api_port=args.port,
+                                log_dir=args.data_dir / "logs"))  # fmt: skip
+    if args.command == "run":
+        return _run(args)
     if args.command == "worker":
         from shapegrasp.runtime import run_service
 
@@ -204,6 +224,43 @@ def _dispatch(args: argparse.Namespace) -> int:
     raise AssertionError(args.command)
 
 
+def _run(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
+    from shapegrasp.client import follow, iteration_table, summary_json
+    from shapegrasp.demo import local_run
+    from shapegrasp.errors import InvalidRequest
+    from shapegrasp.logs import configure_logging
+    from shapegrasp.schemas import RunRequest, RunState
+    from shapegrasp.services.orchestrator.api import object_problem
+    from shapegrasp.supervisor import Cluster
+
+    try:
+        request = RunRequest(
+            object=str(Path(args.object).expanduser().resolve()), gripper=args.gripper,
+            max_iters=args.max_iters, sources=args.sources, seed=args.seed, object_yaw=args.yaw,
+            planner_samples=args.samples,
+        )  # fmt: skip
+    except ValidationError as error:
+        raise InvalidRequest.from_validation(error, "run request") from None
+    if problem := object_problem(Path(request.object)):
+        raise InvalidRequest(problem)
+    if args.api:
+        status = follow(args.api, request)
+    else:
+        configure_logging("run", "supervisor", logging.WARNING)
+        cluster = Cluster(args.data_dir, f"tcp/127.0.0.1:{_free_port()}", api_port=_free_port(),
+                          log_dir=args.data_dir / "logs")  # fmt: skip
+        status, _, _ = local_run(cluster, request)
+    print(iteration_table(status))
+    if args.json:
+        args.json.write_text(summary_json(status))
+    print(f"run {status.run_id}: {status.state.value}, {'held' if status.success else 'not held'}")
+    if status.error:
+        print(f"error: {status.error}", file=sys.stderr)
+    return 0 if status.state is RunState.succeeded else 1
+
+
 def _render(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
@@ -240,32 +297,19 @@ def _read(path: Path, what: str):
 def _complete(args: argparse.Namespace) -> int:
     import json
 
-    import numpy as np
-    import open3d as o3d
-    import trimesh
-
-    from shapegrasp.errors import InvalidRequest
-    from shapegrasp.schemas import CompletionRequest, FreeSpace, PointCloud
+    from shapegrasp.files import read_cloud, write_mesh
+    from shapegrasp.schemas import CompletionRequest, FreeSpace
     from shapegrasp.services.completion.complete import complete
     from shapegrasp.services.completion.infer import Completer
 
-    def cloud(path: Path) -> PointCloud:
-        if not path.is_file():
-            raise InvalidRequest(f"cloud file {str(path)!r} does not exist")
-        found = o3d.io.read_point_cloud(str(path))
-        if not found.has_points():
-            raise InvalidRequest(f"{str(path)!r} holds no points")
-        normals = np.asarray(found.normals) if found.has_normals() else None
-        return PointCloud(points=np.asarray(found.points), normals=normals)
-
     request = CompletionRequest(
-        cloud=cloud(args.cloud),
-        free_space=[FreeSpace(source="camera", cloud=cloud(p)) for p in args.free_space],
+        cloud=read_cloud(args.cloud),
+        free_space=[FreeSpace(source="camera", cloud=read_cloud(p)) for p in args.free_space],
         method=args.method,
     )
     result = complete(request, Completer() if args.method == "igr" else None)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    trimesh.Trimesh(result.mesh.vertices, result.mesh.faces).export(args.out)
+    write_mesh(result.mesh, args.out)
     summary = {
         "mesh": str(args.out), "method": result.method, "watertight": result.watertight,
         "vertices": len(result.mesh.vertices), "faces": len(result.mesh.faces),

@@ -1,10 +1,8 @@
-"""`shapegrasp demo`: the services on this host, one object seen and segmented over Zenoh.
+"""`shapegrasp demo` and `shapegrasp run`: the services on this host, one run over REST.
 
-It starts the cluster as `up` does, sets a bundled object (pybullet_data's mug) on the
-simulated table, captures the table camera through the robot bridge, segments the frame
-through the perception service, writes the artifacts under `runs/demo-<time>/`, prints
-what each stage did, and stops every process. The grasp-and-complete loop joins it as the
-orchestrator's run loop lands.
+The demo starts the cluster as `up` does, runs one grasp-and-complete run on a bundled
+object with the Robotiq 2F-85, prints the table of iterations, says where the artifacts
+are, and stops every process.
 """
 
 from __future__ import annotations
@@ -12,99 +10,61 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import numpy as np
-import open3d as o3d
-import pybullet_data
-from PIL import Image
-
-from shapegrasp import keys
+from shapegrasp.client import follow, iteration_table, summary_json
 from shapegrasp.runtime import SERVICES
-from shapegrasp.schemas import (
-    CaptureRequest,
-    PointCloud,
-    RGBDFrame,
-    SceneReady,
-    SceneRequest,
-    SegmentRequest,
-    SegmentResult,
-)
-from shapegrasp.supervisor import Cluster, running
-from shapegrasp.transport import Node
+from shapegrasp.schemas import RunRequest, RunState, RunStatus, Source
+from shapegrasp.supervisor import Cluster, running, wait_for_services
 
-DEMO_OBJECT = Path(pybullet_data.getDataPath()) / "objects" / "mug.obj"
-START_TIMEOUT_S = 60.0
+DEMO_OBJECT = Path(__file__).parent / "assets" / "objects" / "bottle.obj"
+START_TIMEOUT_S = 90.0
 
 
-def write_cloud(cloud: PointCloud, path: Path) -> None:
-    points = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud.points))
-    if cloud.normals is not None:
-        points.normals = o3d.utility.Vector3dVector(cloud.normals)
-    o3d.io.write_point_cloud(str(path), points)
+def demo_request() -> RunRequest:
+    return RunRequest(
+        object=str(DEMO_OBJECT),
+        gripper="robotiq_2f85",
+        max_iters=5,
+        sources=[Source.visual, Source.camera_free_space, Source.gripper_free_space,
+                 Source.tactile],
+        seed=0,
+        object_yaw=0.5,
+    )  # fmt: skip
 
 
-def write_depth_png(depth: np.ndarray, path: Path) -> None:
-    """Depth as an 8-bit image: near is bright, no return is black."""
-    valid = np.isfinite(depth)
-    near, far = np.percentile(depth[valid], [1, 99])
-    scaled = np.where(valid, 1.0 - (np.clip(depth, near, far) - near) / (far - near), 0.0)
-    Image.fromarray((scaled * 255).astype(np.uint8)).save(path)
+def local_run(cluster: Cluster, request: RunRequest, progress: bool = True,
+              ) -> tuple[RunStatus, dict[str, int], float]:  # fmt: skip
+    """Start the cluster, follow one run through its API, stop the cluster.
+
+    Returns the run's final status, the exit code of every process and the start-up time.
+    """
+    with running(cluster) as (node, codes):
+        started = wait_for_services(node, {*SERVICES}, START_TIMEOUT_S)
+        api = f"http://{cluster.api_host}:{cluster.api_port}"
+        if progress:
+            print(f"{len(cluster.children)} processes up in {started:.1f} s; API at {api}")
+        status = follow(api, request, progress)
+    return status, codes, started
 
 
-def wait_for_services(node: Node, timeout: float) -> float:
-    start = time.monotonic()
-    while {service for service, _ in node.members(timeout=0.5)} != set(SERVICES):
-        if time.monotonic() - start > timeout:
-            missing = set(SERVICES) - {s for s, _ in node.members()}
-            raise SystemExit(f"shapegrasp demo: {sorted(missing)} did not start in {timeout:g} s")
-        time.sleep(0.2)
-    return time.monotonic() - start
+def report(status: RunStatus, codes: dict[str, int], folder: Path) -> bool:
+    """Print the iteration table and where the files are; True when all went well."""
+    (folder / "run.json").write_text(summary_json(status))
+    print()
+    print(iteration_table(status))
+    success = "held" if status.success else "not held"
+    print(f"\nrun {status.run_id}: {status.state.value}, {success}, {status.timing.total_s:.1f} s")
+    if status.error:
+        print(f"error: {status.error}")
+    stopped = all(code == 0 for code in codes.values())
+    print(f"services stopped: {'clean' if stopped else codes}")
+    print(f"artifacts: {folder}/ (meshes OBJ, clouds PLY, run.json)")
+    print(f"service logs: {folder.parent / 'logs'}/")
+    return stopped and status.state is RunState.succeeded
 
 
 def run_demo(cluster: Cluster) -> int:
-    out = cluster.data_dir / time.strftime("demo-%Y%m%d-%H%M%S")
-    out.mkdir(parents=True, exist_ok=True)
-    rows: list[tuple[str, float, str]] = []
-    with running(cluster) as (node, codes):
-        started = wait_for_services(node, START_TIMEOUT_S)
-        rows.append(("start 5 services + API", started, f"{len(cluster.children)} processes"))
-
-        start = time.perf_counter()
-        scene = node.request(
-            keys.robot("sim", "scene"), SceneRequest(object=str(DEMO_OBJECT), yaw=0.5),
-            SceneReady, timeout=30.0,
-        )  # fmt: skip
-        size = " × ".join(f"{e * 100:.1f}" for e in scene.extents)
-        rows.append(("robot: object on the table", time.perf_counter() - start, f"{size} cm"))
-
-        start = time.perf_counter()
-        frame = node.request(keys.robot("sim", "capture"), CaptureRequest(), RGBDFrame, 30.0)
-        measured = int(np.isfinite(frame.depth).sum())
-        rows.append(
-            (
-                "robot: table camera",
-                time.perf_counter() - start,
-                f"{frame.intrinsics.width}×{frame.intrinsics.height}, {measured} depth px",
-            )
-        )
-
-        start = time.perf_counter()
-        found = node.request(
-            keys.PERCEPTION_SEGMENT, SegmentRequest(frame=frame), SegmentResult, timeout=30.0
-        )
-        rows.append(("perception: segment", time.perf_counter() - start,
-                     f"{len(found.cloud.points)} points, {len(found.free_space.cloud.points)} "
-                     "free-space points"))  # fmt: skip
-
-        Image.fromarray(frame.color).save(out / "color.png")
-        write_depth_png(frame.depth, out / "depth.png")
-        write_cloud(found.cloud, out / "object_cloud.ply")
-        write_cloud(found.free_space.cloud, out / "camera_free_space.ply")
-    stopped = all(code == 0 for code in codes.values())
-    rows.append(("stop every process", 0.0, "clean" if stopped else f"exit codes {codes}"))
-
-    width = max(len(stage) for stage, _, _ in rows)
-    print(f"\n{'stage':{width}s}  {'time s':>7s}  result")
-    for stage, seconds, result in rows:
-        print(f"{stage:{width}s}  {seconds:7.2f}  {result}")
-    print(f"\nartifacts: {out}/ (color.png, depth.png, object_cloud.ply, camera_free_space.ply)")
-    return 0 if stopped else 1
+    started = time.perf_counter()
+    status, codes, _ = local_run(cluster, demo_request())
+    ok = report(status, codes, cluster.data_dir.resolve() / status.run_id)
+    print(f"demo took {time.perf_counter() - started:.0f} s")
+    return 0 if ok else 1

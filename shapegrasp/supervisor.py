@@ -19,6 +19,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from shapegrasp.errors import Unreachable
 from shapegrasp.runtime import SERVICES, wait_for_stop_signal
 from shapegrasp.transport import NetworkConfig, Node
 
@@ -43,6 +44,8 @@ class Cluster:
     services: tuple[str, ...] = tuple(SERVICES)
     """one process per entry; a service named twice runs twice (`planner-1`, `planner-2`)"""
     api: bool = True
+    log_dir: Path | None = None
+    """each child's output goes to `log_dir/NAME.log` when set, else to this terminal"""
     children: dict[str, subprocess.Popen] = field(default_factory=dict)
 
     def commands(self) -> dict[str, list[str]]:
@@ -59,8 +62,18 @@ class Cluster:
         return out
 
     def start(self) -> None:
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
         for name, command in self.commands().items():
-            self.children[name] = subprocess.Popen(command, preexec_fn=_die_with_parent)
+            output = None
+            if self.log_dir is not None:
+                output = open(self.log_dir / f"{name}.log", "ab")  # noqa: SIM115 (the child's)
+            self.children[name] = subprocess.Popen(
+                command, stdout=output, stderr=subprocess.STDOUT if output else None,
+                preexec_fn=_die_with_parent,
+            )  # fmt: skip
+            if output is not None:
+                output.close()
             log.info("started", extra={"child": name, "pid": self.children[name].pid})
 
     def exited(self) -> dict[str, int]:
@@ -92,6 +105,18 @@ def running(cluster: Cluster) -> Iterator[tuple[Node, dict[str, int]]]:
             yield node, codes
         finally:
             codes.update(cluster.stop())
+
+
+def wait_for_services(node: Node, services: set[str], timeout: float) -> float:
+    """Seconds until every one of `services` has a live instance, or Unreachable naming the
+    missing ones."""
+    start = time.monotonic()
+    while not services <= {service for service, _ in node.members(timeout=0.5)}:
+        if time.monotonic() - start > timeout:
+            missing = services - {s for s, _ in node.members()}
+            raise Unreachable(f"{', '.join(sorted(missing))} did not start in {timeout:g} s")
+        time.sleep(0.2)
+    return time.monotonic() - start
 
 
 def run_up(cluster: Cluster) -> int:

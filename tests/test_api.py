@@ -52,7 +52,6 @@ def test_post_run_stores_it_and_hands_it_to_the_orchestrator(orchestrator, clien
     assert response.status_code == 202
     run_id = response.json()["run_id"]
     status = client.get(f"/runs/{run_id}").json()
-    assert status["state"] == "queued"
     assert status["request"]["gripper"] == "barrett"
     assert status["request"]["sources"] == ["visual", "gripper_free_space", "tactile"]
     store = RunStore(client.app.state.store.data_dir)
@@ -61,6 +60,17 @@ def test_post_run_stores_it_and_hands_it_to_the_orchestrator(orchestrator, clien
     )
     assert accepted[0].message.startswith("accepted by orchestrator-")
     assert [r["run_id"] for r in client.get("/runs").json()] == [run_id]
+
+
+def test_a_run_without_the_other_services_fails_fast_naming_them(orchestrator, client, box):
+    run_id = client.post("/runs", json={"object": str(box)}).json()["run_id"]
+    status = wait_until(
+        lambda: (s := client.get(f"/runs/{run_id}").json())["state"] == "failed" and s, 10, "fail"
+    )
+    assert "not reachable" in status["error"]
+    for service in ("perception", "completion", "planner", "robot_bridge"):
+        assert service in status["error"]
+    assert events(client, run_id)[-1]["kind"] == "error"
 
 
 @pytest.mark.parametrize(
@@ -72,6 +82,8 @@ def test_post_run_stores_it_and_hands_it_to_the_orchestrator(orchestrator, clien
         ({"object": "box.obj", "max_iters": 99}, "max_iters", "less than or equal to 20"),
         ({"object": "box.obj", "sources": []}, "sources", "at least 1"),
         ({"object": "box.obj", "sources": ["smell"]}, "sources", "visual"),
+        ({"object": "box.obj", "sources": ["tactile"]}, "sources", "must include 'visual'"),
+        ({"object": "box.obj", "failing_lifts": 50}, "failing_lifts", "less than or equal"),
         ({"object": "x" * 5000 + ".obj"}, "object", "at most 4096"),
         ({"object": "box.obj", "colour": "red"}, "colour", "Extra inputs"),
     ],
@@ -97,16 +109,17 @@ def test_unknown_run_is_a_typed_404(client):
     assert response.json() == {"code": "not_found", "message": "no run 'nope'", "fields": []}
 
 
-def test_cancel_of_a_queued_run_ends_it_and_the_event_stream_shows_why(orchestrator, client, box):
+def test_cancel_of_a_queued_run_ends_it_and_the_event_stream_shows_why(client, box):
     run_id = client.post("/runs", json={"object": str(box)}).json()["run_id"]
     store = RunStore(client.app.state.store.data_dir)
-    wait_until(lambda: len(store.events(run_id)) >= 2, 10, "hand-over")
+    wait_until(lambda: len(store.events(run_id)) >= 2, 10, "failed hand-over")
     cancelled = client.post(f"/runs/{run_id}/cancel")
     assert cancelled.status_code == 200
     assert cancelled.json()["state"] == "cancelled"
     stream = events(client, run_id)
-    assert [e["kind"] for e in stream] == ["created", "accepted", "state"]
+    assert [e["kind"] for e in stream] == ["created", "info", "state"]
     assert stream[-1]["state"] == "cancelled"
+    assert "cancelled while queued" in stream[-1]["message"]
     assert [e["seq"] for e in stream] == [1, 2, 3]
 
 

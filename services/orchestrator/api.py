@@ -68,15 +68,19 @@ class RunCreated(BaseModel):
     state: RunState
 
 
+def object_problem(path: Path) -> str | None:
+    """What is wrong with an object file for the simulated world, if anything."""
+    if path.suffix.lower() not in OBJECT_SUFFIXES:
+        return f"object must be one of {', '.join(OBJECT_SUFFIXES)}, got {path.name!r}"
+    if not path.is_file():
+        return f"object file {str(path)!r} does not exist"
+    return None
+
+
 def checked_object_path(request: RunRequest) -> RunRequest:
     """The request with `object` made absolute, or a 422 naming the field."""
     path = Path(request.object).expanduser().resolve()
-    problem = None
-    if path.suffix.lower() not in OBJECT_SUFFIXES:
-        problem = f"object must be one of {', '.join(OBJECT_SUFFIXES)}, got {path.name!r}"
-    elif not path.is_file():
-        problem = f"object file {str(path)!r} does not exist"
-    if problem:
+    if problem := object_problem(path):
         raise RequestValidationError(
             [
                 {

@@ -1,15 +1,21 @@
-"""Wiring of the orchestrator: takes stored runs from the control plane, queues and cancels them.
+"""Wiring of the orchestrator: takes stored runs from the control plane and runs them.
 
 Keys served:
 - `shapegrasp/orchestrator/submit` (RunSubmission → RunAccepted)
 - `shapegrasp/orchestrator/cancel` (RunRef → RunStatus)
 
-Every event it records is also published on `shapegrasp/runs/{run_id}/events`.
+Runs execute one at a time, in order (one robot). Every event is stored and published on
+`shapegrasp/runs/{run_id}/events`, every completed shape on `shapegrasp/runs/{run_id}/shape`.
+Runs left queued or running by an orchestrator whose liveliness token is gone (it died) are
+taken over and resumed from their last finished iteration. On SIGTERM the run under way stops
+at its next stage boundary and stays resumable.
 """
 
 from __future__ import annotations
 
+import logging
 import threading
+import time
 from collections import deque
 
 from shapegrasp import keys
@@ -24,7 +30,16 @@ from shapegrasp.schemas import (
     RunStatus,
     RunSubmission,
 )
+from shapegrasp.services.orchestrator.clients import Services
+from shapegrasp.services.orchestrator.loop import RunLoop
 from shapegrasp.services.orchestrator.store import RunStore
+
+log = logging.getLogger(__name__)
+
+ADOPT_EVERY_S = 2.0
+"""how often to look for runs whose orchestrator died"""
+FIRST_ADOPTION_S = 1.5
+"""wait this long after start (liveliness of the others arrives) before the first look"""
 
 
 class OrchestratorService(Service):
@@ -33,8 +48,13 @@ class OrchestratorService(Service):
     def __init__(self, context: ServiceContext) -> None:
         super().__init__(context)
         self.store = RunStore(context.data_dir)
-        self.queue: deque[str] = deque()
+        self.services = Services(context.node, context.robot_id)
+        self.queue: deque[tuple[str, bool]] = deque()
+        """(run id, resume) in order"""
+        self.current: str | None = None
         self._lock = threading.Lock()
+        self._stopping = threading.Event()
+        self._worker = threading.Thread(target=self._work, name="run-loop", daemon=True)
 
     def operations(self) -> dict[str, tuple[type[Message], Handler]]:
         return {
@@ -44,48 +64,89 @@ class OrchestratorService(Service):
 
     def start(self) -> None:
         super().start()
-        for status in self.store.list(RunState.queued):
-            self._take(status.run_id)
+        self._worker.start()
+
+    def stop(self) -> None:
+        self._stopping.set()
+        self._worker.join(timeout=120)
 
     def record(self, run_id: str, kind: EventKind, message: str, **fields: object) -> None:
         event = self.store.append_event(run_id, kind, message, **fields)
         self.context.node.publish(keys.run_events(run_id), event)
 
-    def _take(self, run_id: str) -> int:
-        """Queue a stored run if no other orchestrator holds it; returns its queue position."""
-        with self._lock:
-            if run_id in self.queue:
-                return self.queue.index(run_id)
-            if not self.store.claim(run_id, self.context.instance_id):
-                raise Conflict(f"run {run_id} is held by another orchestrator")
-            self.queue.append(run_id)
-            position = len(self.queue) - 1
-        self.record(
-            run_id,
-            EventKind.accepted,
-            f"accepted by {self.context.instance_id} at queue position {position}",
-        )
-        return position
-
     def submit(self, submission: RunSubmission) -> RunAccepted:
+        me = self.context.instance_id
         status = self.store.get(submission.run_id)
-        if status.state != RunState.queued:
-            raise Conflict(f"run {status.run_id} is {status.state.value}, not queued")
-        position = self._take(status.run_id)
-        return RunAccepted(
-            run_id=status.run_id, orchestrator=self.context.instance_id, queue_position=position
-        )
+        with self._lock:
+            held = self.current == status.run_id or any(r == status.run_id for r, _ in self.queue)
+        if not held:
+            if status.state != RunState.queued:
+                raise Conflict(f"run {status.run_id} is {status.state.value}, not queued")
+            if not self.store.claim(status.run_id, me):
+                raise Conflict(f"run {status.run_id} is held by another orchestrator")
+            self._enqueue(status.run_id, resume=False, why=f"accepted by {me}")
+        return RunAccepted(run_id=status.run_id, orchestrator=me, queue_position=self._position(
+            status.run_id))  # fmt: skip
 
     def cancel(self, ref: RunRef) -> RunStatus:
         self.store.request_cancel(ref.run_id)
         status = self.store.get(ref.run_id)
         with self._lock:
-            waiting = ref.run_id in self.queue
-            if waiting:
-                self.queue.remove(ref.run_id)
+            waiting = [item for item in self.queue if item[0] == ref.run_id]
+            for item in waiting:
+                self.queue.remove(item)
         if waiting or status.state == RunState.queued:
             status = self.store.save(status.model_copy(update={"state": RunState.cancelled}))
             self.record(
                 ref.run_id, EventKind.state, "cancelled before it started", state=RunState.cancelled
             )
         return status
+
+    # -- the run loop ----------------------------------------------------------------------
+
+    def _enqueue(self, run_id: str, resume: bool, why: str) -> None:
+        with self._lock:
+            self.queue.append((run_id, resume))
+            position = len(self.queue) - 1 + (self.current is not None)
+        self.record(run_id, EventKind.accepted, f"{why}, at queue position {position}")
+
+    def _position(self, run_id: str) -> int:
+        with self._lock:
+            if self.current == run_id:
+                return 0
+            ahead = [r for r, _ in self.queue]
+            return ahead.index(run_id) + (self.current is not None) if run_id in ahead else 0
+
+    def _work(self) -> None:
+        next_adoption = time.monotonic() + FIRST_ADOPTION_S
+        while not self._stopping.is_set():
+            if time.monotonic() >= next_adoption:
+                self._adopt_orphans()
+                next_adoption = time.monotonic() + ADOPT_EVERY_S
+            with self._lock:
+                item = self.queue.popleft() if self.queue else None
+                self.current = item[0] if item else None
+            if item is None:
+                self._stopping.wait(0.1)
+                continue
+            run_id, resume = item
+            try:
+                loop = RunLoop(self.services, self.store, self.record, self.context.node.publish,
+                               run_id, self._stopping)  # fmt: skip
+                loop.execute(resume)
+            except Exception:  # the store itself failed: keep serving the other runs
+                log.exception("run loop", extra={"run_id": run_id})
+            finally:
+                with self._lock:
+                    self.current = None
+
+    def _adopt_orphans(self) -> None:
+        """Take over the queued and running runs of orchestrators that are gone."""
+        me = self.context.instance_id
+        alive = {i for _, i in self.context.node.members(self.name, timeout=1.0)} | {me}
+        for run_id, owner in self.store.orphans(alive):
+            if not self.store.take_over(run_id, me, owner):
+                continue
+            state = self.store.get(run_id).state
+            why = f"taken over from {owner}, which is gone" if owner else f"taken by {me}"
+            self._enqueue(run_id, resume=state == RunState.running, why=why)

@@ -133,6 +133,33 @@ class RunStore:
                 ).rowcount
             )
 
+    def orphans(self, alive: set[str]) -> list[tuple[str, str | None]]:
+        """(run, owner) of queued or running runs held by no orchestrator in `alive`, oldest
+        first."""
+        with self._connect() as db:
+            rows = db.execute(
+                "SELECT run_id, owner FROM runs WHERE state IN (?, ?) ORDER BY created_at, run_id",
+                (RunState.queued.value, RunState.running.value),
+            ).fetchall()
+        return [(run_id, owner) for run_id, owner in rows if owner not in alive]
+
+    def take_over(self, run_id: str, owner: str, previous: str | None) -> bool:
+        """Make `owner` the orchestrator of a run still held by `previous` (a dead one)."""
+        with self._transaction() as db:
+            return bool(
+                db.execute(
+                    "UPDATE runs SET owner = ? WHERE run_id = ? AND owner IS ?",
+                    (owner, run_id, previous),
+                ).rowcount
+            )
+
+    def owner(self, run_id: str) -> str | None:
+        with self._connect() as db:
+            row = db.execute("SELECT owner FROM runs WHERE run_id = ?", (run_id,)).fetchone()
+        if row is None:
+            raise NotFound(f"no run {run_id!r}")
+        return row[0]
+
     def request_cancel(self, run_id: str) -> None:
         with self._transaction() as db:
             if not db.execute(

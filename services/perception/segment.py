@@ -1,9 +1,10 @@
 """Segment the object from one RGB-D frame, with no model of the object.
 
 Deproject the depth into the world, crop to the workspace, remove the table plane (RANSAC),
-keep the cluster nearest the workspace centre (DBSCAN), downsample to a point count and
-estimate normals oriented towards the camera. An external mask replaces plane removal and
-clustering, so that any segmenter (SAM2, GroundingDINO, ...) can be plugged in.
+keep the cluster nearest the workspace centre among the sizeable ones (DBSCAN), downsample
+to a point count and estimate normals oriented towards the camera. An external mask
+replaces plane removal and clustering, so that any segmenter (SAM2, GroundingDINO, ...)
+can be plugged in.
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ class SegmentConfig:
     above_plane: float = 0.004
     cluster_voxel: float = 0.004
     cluster_eps: float = 0.012
+    min_cluster_share: float = 0.2
+    """clusters smaller than this share of the largest (specks, table edges) are not objects"""
     normal_radius: float = 0.012
     normal_neighbours: int = 30
 
@@ -70,7 +73,8 @@ def table_plane(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
 
 
 def nearest_cluster(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
-    """Boolean selection of `points` in the DBSCAN cluster nearest the workspace centre."""
+    """Boolean selection of `points` in the DBSCAN cluster nearest the workspace centre,
+    among the clusters of a substantial size."""
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     coarse = np.asarray(cloud.voxel_down_sample(config.cluster_voxel).points)
     labels = np.asarray(
@@ -82,11 +86,10 @@ def nearest_cluster(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
         raise InvalidRequest("no object left after table removal (no cluster found)", ["depth"])
     workspace = config.workspace
     centre = (np.array(workspace.minimum[:2]) + np.array(workspace.maximum[:2])) / 2
-    distances = [
-        np.linalg.norm(coarse[labels == k, :2].mean(axis=0) - centre)
-        for k in range(labels.max() + 1)
-    ]
-    chosen = int(np.argmin(distances))
+    sizes = np.bincount(labels[labels >= 0])
+    substantial = np.flatnonzero(sizes >= config.min_cluster_share * sizes.max())
+    distances = [np.linalg.norm(coarse[labels == k, :2].mean(axis=0) - centre) for k in substantial]
+    chosen = int(substantial[np.argmin(distances)])
     _, nearest = cKDTree(coarse).query(points)
     return labels[nearest] == chosen
 

@@ -89,6 +89,7 @@ class SimulatedRobot:
         self._grasp: GraspRequest | None = None
         self._tactile = TactileReading()
         self._free_space = np.zeros((0, 3))
+        self._failing_lifts = 0
 
     def close(self) -> None:
         self.world.close()
@@ -111,6 +112,7 @@ class SimulatedRobot:
             gripper.park()
         self.gripper = self.grippers[request.gripper]
         self.workspace = request.workspace
+        self._failing_lifts = request.failing_lifts
         self._forget_grasp()
         self.world.settle(0.5)
         return SceneReady(
@@ -170,6 +172,9 @@ class SimulatedRobot:
         start = time.perf_counter()
         target = self.gripper.palm_pose()
         target[2, 3] += request.height
+        if self._failing_lifts > 0:  # the test hook: the grip is lost as the lift begins
+            self._failing_lifts -= 1
+            self.gripper.open()
         self.gripper.move(target, LIFT_SPEED)
         self.gripper.step(int(HOLD_TIME / self.world.TIME_STEP))
         lowest = self.world.ground_truth_mesh().bounds[0, 2]

@@ -1,0 +1,147 @@
+"""Typed calls from the orchestrator to the other services, over Zenoh only.
+
+The orchestrator imports no service's internals: each call is a query on the service's key
+with its request schema, answered by its reply schema or a typed error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TypeVar
+
+from shapegrasp import keys
+from shapegrasp.errors import Unreachable
+from shapegrasp.schemas import (
+    CameraName,
+    CaptureRequest,
+    CompletionRequest,
+    CompletionResult,
+    Empty,
+    FreeSpace,
+    GraspCheck,
+    GraspOutcome,
+    GraspRequest,
+    GroundTruth,
+    LiftOutcome,
+    LiftRequest,
+    Message,
+    PlanJob,
+    PlanResult,
+    PointCloud,
+    Pose,
+    RGBDFrame,
+    SceneReady,
+    SceneRequest,
+    SegmentRequest,
+    SegmentResult,
+    TactileReading,
+    TrackRequest,
+    TrackResult,
+    TransformRequest,
+    TransformResult,
+)
+from shapegrasp.transport import Node
+
+NEEDED = ("perception", "completion", "planner", "robot_bridge")
+MAX_CLOUDS_PER_TRANSFORM = 256
+
+R = TypeVar("R", bound=Message)
+
+
+@dataclass(frozen=True)
+class Timeouts:
+    """Seconds to wait for each kind of reply."""
+
+    robot_s: float = 60.0
+    perception_s: float = 60.0
+    completion_s: float = 300.0
+    plan_s: float = 900.0
+
+
+class Services:
+    """The perception, completion, planner and robot services of one cluster."""
+
+    def __init__(self, node: Node, robot_id: str = "sim", timeouts: Timeouts | None = None):
+        self.node = node
+        self.robot_id = robot_id
+        self.timeouts = timeouts or Timeouts()
+
+    def require(self, services: tuple[str, ...] = NEEDED) -> None:
+        """Fail fast, naming every service that has no live instance on the network."""
+        alive = {service for service, _ in self.node.members(timeout=1.0)}
+        missing = [s for s in services if s not in alive]
+        if missing:
+            raise Unreachable(f"service {', '.join(missing)} not reachable (no live instance)")
+
+    # -- robot ---------------------------------------------------------------------------
+
+    def _robot(self, operation: str, request: Message, reply: type[R]) -> R:
+        return self.node.request(
+            keys.robot(self.robot_id, operation), request, reply, self.timeouts.robot_s
+        )
+
+    def scene(self, request: SceneRequest) -> SceneReady:
+        return self._robot("scene", request, SceneReady)
+
+    def ground_truth(self) -> GroundTruth:
+        return self._robot("ground_truth", Empty(), GroundTruth)
+
+    def capture(self, palm: Pose | None = None) -> RGBDFrame:
+        """The table camera, or the wrist camera with the palm at `palm`."""
+        camera = CameraName.table if palm is None else CameraName.wrist
+        return self._robot("capture", CaptureRequest(camera=camera, palm=palm), RGBDFrame)
+
+    def check_grasp(self, request: GraspRequest) -> GraspCheck:
+        return self._robot("check_grasp", request, GraspCheck)
+
+    def execute_grasp(self, request: GraspRequest) -> GraspOutcome:
+        return self._robot("execute_grasp", request, GraspOutcome)
+
+    def lift(self, height: float) -> LiftOutcome:
+        return self._robot("lift", LiftRequest(height=height), LiftOutcome)
+
+    def release(self) -> None:
+        self._robot("release", Empty(), Empty)
+
+    def tactile(self) -> TactileReading:
+        return self._robot("tactile", Empty(), TactileReading)
+
+    def free_space(self) -> FreeSpace:
+        return self._robot("free_space", Empty(), FreeSpace)
+
+    # -- perception ----------------------------------------------------------------------
+
+    def segment(self, frame: RGBDFrame, camera_free_space: bool) -> SegmentResult:
+        request = SegmentRequest(frame=frame, camera_free_space=camera_free_space)
+        return self.node.request(
+            keys.PERCEPTION_SEGMENT, request, SegmentResult, self.timeouts.perception_s
+        )
+
+    def track(self, canonical: PointCloud, frame: RGBDFrame) -> TrackResult:
+        request = TrackRequest(canonical=canonical, frame=frame)
+        return self.node.request(
+            keys.PERCEPTION_TRACK, request, TrackResult, self.timeouts.perception_s
+        )
+
+    def to_canonical(self, clouds: list[PointCloud], pose: Pose) -> list[PointCloud]:
+        """World clouds moved by T_r^-1 into the canonical frame."""
+        out: list[PointCloud] = []
+        for start in range(0, len(clouds), MAX_CLOUDS_PER_TRANSFORM):
+            request = TransformRequest(
+                clouds=clouds[start : start + MAX_CLOUDS_PER_TRANSFORM], pose=pose, inverse=True
+            )
+            reply = self.node.request(
+                keys.PERCEPTION_TRANSFORM, request, TransformResult, self.timeouts.perception_s
+            )
+            out.extend(reply.clouds)
+        return out
+
+    # -- completion and planning ---------------------------------------------------------
+
+    def complete(self, request: CompletionRequest) -> CompletionResult:
+        return self.node.request(
+            keys.COMPLETION_COMPLETE, request, CompletionResult, self.timeouts.completion_s
+        )
+
+    def plan(self, job: PlanJob) -> PlanResult:
+        return self.node.request(keys.PLANNER_PLAN, job, PlanResult, self.timeouts.plan_s)

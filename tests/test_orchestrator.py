@@ -1,0 +1,197 @@
+"""Algorithm 2 end to end: every service a real process on one Zenoh network, runs via REST."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+import trimesh
+
+from shapegrasp.runtime import SERVICES
+from shapegrasp.schemas import RunCheckpoint, RunStatus
+from shapegrasp.services.orchestrator.store import RunStore
+from shapegrasp.supervisor import Cluster, running, wait_for_services
+
+from .conftest import free_port, wait_until
+
+SMALL = {"max_iters": 3, "planner_samples": 30, "planner_first_k": 4}
+"""small settings: a box is held within a few seconds of planning"""
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
+    folder = tmp_path_factory.mktemp("cluster")
+    cluster = Cluster(folder / "runs", f"tcp/127.0.0.1:{free_port()}", api_port=free_port(),
+                      log_dir=folder / "logs")  # fmt: skip
+    with running(cluster) as (node, _):
+        wait_for_services(node, set(SERVICES), 120)
+        yield cluster
+
+
+@pytest.fixture(scope="module")
+def api(cluster: Cluster) -> Iterator[httpx.Client]:
+    with httpx.Client(base_url=f"http://127.0.0.1:{cluster.api_port}", timeout=30) as client:
+        wait_until(lambda: client.get("/health").status_code == 200, 30, "API")
+        yield client
+
+
+@pytest.fixture(scope="module")
+def box(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("objects") / "box.obj"
+    trimesh.creation.box((0.05, 0.06, 0.10)).export(path)
+    return path
+
+
+def start_run(api: httpx.Client, body: dict) -> str:
+    response = api.post("/runs", json=body)
+    assert response.status_code == 202, response.text
+    return response.json()["run_id"]
+
+
+def finished(api: httpx.Client, run_id: str, timeout: float = 300) -> RunStatus:
+    def terminal() -> RunStatus | None:
+        status = RunStatus.model_validate(api.get(f"/runs/{run_id}").json())
+        return status if status.state.terminal else None
+
+    return wait_until(terminal, timeout, f"run {run_id} to end")
+
+
+def event_messages(api: httpx.Client, run_id: str) -> list[dict]:
+    """The events of a finished run, as the API streams them."""
+    with api.stream("GET", f"/runs/{run_id}/events") as stream:
+        return [json.loads(line[6:]) for line in stream.iter_lines() if line.startswith("data: ")]
+
+
+def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box):
+    run_id = start_run(api, {"object": str(box), "object_yaw": 0.3, **SMALL})
+    status = finished(api, run_id)
+    assert status.state == "succeeded", status.error
+    assert status.success
+    [attempt] = status.iterations
+    assert attempt.grasp_success and attempt.contact
+    assert attempt.grasp.quality > 0 and attempt.planned[0].quality >= attempt.grasp.quality
+    assert attempt.free_space_points > 0 and attempt.tactile_points > 0
+    assert attempt.metrics.chamfer_mm < 30 and status.initial.metrics.jaccard > 0.3
+    assert {"plan_s", "grasp_s", "lift_s", "complete_s"} <= set(attempt.timing.model_dump())
+    for path in (status.initial.mesh, attempt.mesh):
+        assert trimesh.load(path).is_watertight
+    obj = api.get(f"/runs/{run_id}/iterations/1/mesh")
+    assert obj.status_code == 200 and "\nf " in obj.text
+    stages = [e["stage"] for e in event_messages(api, run_id) if e["kind"] == "stage_started"]
+    assert stages[:4] == ["scene", "capture", "segment", "complete"]
+    assert [s for s in stages[stages.index("plan") :] if s != "metrics"] == [
+        "plan",
+        "check",
+        "grasp",
+        "sense",
+        "lift",
+        "complete",
+    ]
+
+
+def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_again(api, box):
+    body = {"object": str(box), "failing_lifts": 1, "seed": 1, **SMALL}
+    status = finished(api, start_run(api, body))
+    assert status.state == "succeeded", status.error
+    first, second = status.iterations[:2]
+    assert first.grasp_success is False and first.contact and first.tactile_points > 0
+    assert second.track_fitness is not None and second.track_fitness > 0.6
+    assert second.grasp is not None and second.contact is not None
+    assert not second.resegmented
+    assert second.input_points == first.input_points + second.tactile_points
+    checkpoint = RunCheckpoint.model_validate_json(
+        (Path(first.mesh).parent / "checkpoint.json").read_text()
+    )
+    assert len(checkpoint.gripper_free_space) == 2
+    assert Path(first.mesh).read_bytes() != Path(second.mesh).read_bytes()
+
+
+SUBSCRIBER = """
+import sys, time
+from shapegrasp.schemas import ShapeUpdate
+from shapegrasp.transport import NetworkConfig, Node
+out = open(sys.argv[2], "w", buffering=1)
+with Node(NetworkConfig(connect=[sys.argv[1]])) as node:
+    node.subscribe("shapegrasp/runs/*/shape", ShapeUpdate, lambda u, _key: out.write(
+        f"{u.run_id} {u.iteration} {u.restart} {len(u.mesh.vertices)} {','.join(u.sources)}\\n"))
+    out.write("ready\\n")
+    time.sleep(600)
+"""
+
+
+def test_a_subscriber_in_another_process_receives_every_shape_update(cluster, api, box, tmp_path):
+    received = tmp_path / "shapes.txt"
+    listener = subprocess.Popen(
+        [sys.executable, "-c", SUBSCRIBER, cluster.zenoh_endpoint, str(received)]
+    )
+    try:
+        wait_until(lambda: received.is_file() and "ready" in received.read_text(), 30, "ready")
+        body = {"object": str(box), "failing_lifts": 1, "seed": 2, **SMALL}
+        status = finished(api, start_run(api, body))
+        completed = [status.initial, *(it for it in status.iterations if it.mesh)]
+        restarts = sum(it.resegmented for it in status.iterations)
+        wait_until(
+            lambda: len(received.read_text().splitlines()) > len(completed) + restarts, 10, "shapes"
+        )
+    finally:
+        listener.send_signal(signal.SIGTERM)
+        listener.wait(10)
+    lines = [line.split() for line in received.read_text().splitlines()[1:]]
+    assert {run for run, *_ in lines} == {status.run_id}
+    assert sum(restart == "True" for _, _, restart, _, _ in lines) == restarts
+    updates = [
+        (int(r), int(n), sources) for _, r, restart, n, sources in lines if restart == "False"
+    ]
+    assert [r for r, _, _ in updates] == [0, *(it.iteration for it in status.iterations if it.mesh)]
+    meshes = [status.initial.mesh, *(it.mesh for it in status.iterations if it.mesh)]
+    assert [n for _, n, _ in updates] == [len(trimesh.load(m).vertices) for m in meshes]
+    assert updates[0][2] == "visual" and "tactile" in updates[1][2]
+
+
+def test_a_killed_orchestrator_is_replaced_and_the_run_resumes_after_its_last_iteration(
+    cluster, api, box
+):
+    body = {"object": str(box), "failing_lifts": 2, "seed": 3, **SMALL}
+    run_id = start_run(api, body)
+    wait_until(lambda: len(api.get(f"/runs/{run_id}").json()["iterations"]) >= 1, 180, "iter 1")
+    orchestrator = cluster.children["orchestrator"]
+    orchestrator.kill()
+    orchestrator.wait(10)
+    replacement = subprocess.Popen(cluster.commands()["orchestrator"])
+    cluster.children["orchestrator"] = replacement
+    status = finished(api, run_id)
+    assert status.state == "succeeded", status.error
+    assert [it.iteration for it in status.iterations] == list(range(1, len(status.iterations) + 1))
+    assert len(status.iterations) >= 2
+    messages = [e["message"] for e in event_messages(api, run_id)]
+    assert any("which is gone" in m for m in messages)
+    assert any(m.startswith("resuming after iteration") for m in messages)
+
+
+def test_cancel_stops_a_running_run_at_the_next_stage_and_the_next_run_works(cluster, api, box):
+    run_id = start_run(api, {"object": str(box), **SMALL})
+    store = RunStore(cluster.data_dir)
+    wait_until(lambda: any(e.stage == "plan" for e in store.events(run_id)), 120, "planning")
+    assert api.post(f"/runs/{run_id}/cancel").status_code == 200
+    status = finished(api, run_id, timeout=60)
+    assert status.state == "cancelled"
+    assert len(status.iterations) <= 1
+    following = finished(api, start_run(api, {"object": str(box), "seed": 4, **SMALL}))
+    assert following.state == "succeeded", following.error
+
+
+def test_cli_run_with_a_missing_object_says_so_without_a_traceback(tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-m", "shapegrasp", "run", "--object", str(tmp_path / "nope.obj"),
+         "--data-dir", str(tmp_path)],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert "does not exist" in result.stderr
+    assert "Traceback" not in result.stderr
