@@ -53,7 +53,7 @@ class RunRequest(Message):
         60, ge=1, le=20_000, description="surface points the planner samples per iteration"
     )
     planner_first_k: int | None = Field(
-        8, ge=1, description="plan until k good grasps are known (None: simulate every candidate)"
+        5, ge=1, description="plan until k good grasps are known (None: simulate every candidate)"
     )
     failing_lifts: int = Field(
         0, ge=0, le=20, description="simulation test hook: the first N lifts lose the grip"

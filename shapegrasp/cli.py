@@ -249,8 +249,7 @@ def _run(args: argparse.Namespace) -> int:
         status = follow(args.api, request)
     else:
         configure_logging("run", "supervisor", logging.WARNING)
-        cluster = Cluster(args.data_dir, f"tcp/127.0.0.1:{_free_port()}", api_port=_free_port(),
-                          log_dir=args.data_dir / "logs")  # fmt: skip
+        cluster = Cluster.on_free_ports(args.data_dir, log_dir=args.data_dir / "logs")
         status, _, _ = local_run(cluster, request)
     print(iteration_table(status))
     if args.json:
@@ -367,10 +366,9 @@ def _plan(args: argparse.Namespace) -> int:
         if args.connect:
             node = stack.enter_context(Node(NetworkConfig(connect=[args.connect])))
         else:
-            endpoint = f"tcp/127.0.0.1:{_free_port()}"
             scratch = stack.enter_context(tempfile.TemporaryDirectory())
-            cluster = Cluster(Path(scratch), endpoint, services=("planner",) * args.workers,
-                              api=False)  # fmt: skip
+            cluster = Cluster.on_free_ports(Path(scratch), services=("planner",) * args.workers,
+                                            api=False)  # fmt: skip
             node, _ = stack.enter_context(running(cluster))
             deadline = time.monotonic() + 60
             while len(node.members("planner", 1.0)) < args.workers:
@@ -396,10 +394,3 @@ def _plan(args: argparse.Namespace) -> int:
         print(f"no grasps: {result.reason}")
     return 0
 
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]

@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import logging
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -27,6 +28,13 @@ PR_SET_PDEATHSIG = 1
 STOP_GRACE_S = 10.0
 
 log = logging.getLogger(__name__)
+
+
+def free_port() -> int:
+    """A TCP port on loopback that nothing listens on now."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
 
 
 def _die_with_parent() -> None:
@@ -47,6 +55,11 @@ class Cluster:
     log_dir: Path | None = None
     """each child's output goes to `log_dir/NAME.log` when set, else to this terminal"""
     children: dict[str, subprocess.Popen] = field(default_factory=dict)
+
+    @classmethod
+    def on_free_ports(cls, data_dir: Path, **options: object) -> Cluster:
+        """A cluster whose Zenoh endpoint and API listen on ports free now, on loopback."""
+        return cls(data_dir, f"tcp/127.0.0.1:{free_port()}", api_port=free_port(), **options)
 
     def commands(self) -> dict[str, list[str]]:
         base = [sys.executable, "-m", "shapegrasp"]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -13,19 +12,16 @@ from pathlib import Path
 
 import pytest
 
+from shapegrasp.supervisor import free_port
 from shapegrasp.transport import NetworkConfig, Node
+
+__all__ = ["free_port", "wait_until"]
 
 
 @pytest.fixture(autouse=True, scope="session")
 def private_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
     """Tests (and the processes they start) cache convex decompositions in a fresh folder."""
     os.environ["SHAPEGRASP_CACHE"] = str(tmp_path_factory.mktemp("cache"))
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_until(predicate: Callable[[], object], timeout: float, what: str) -> object:

@@ -18,7 +18,7 @@ from shapegrasp.schemas import RunCheckpoint, RunStatus
 from shapegrasp.services.orchestrator.store import RunStore
 from shapegrasp.supervisor import Cluster, running, wait_for_services
 
-from .conftest import free_port, wait_until
+from .conftest import wait_until
 
 SMALL = {"max_iters": 3, "planner_samples": 30, "planner_first_k": 4}
 """small settings: a box is held within a few seconds of planning"""
@@ -27,8 +27,7 @@ SMALL = {"max_iters": 3, "planner_samples": 30, "planner_first_k": 4}
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
     folder = tmp_path_factory.mktemp("cluster")
-    cluster = Cluster(folder / "runs", f"tcp/127.0.0.1:{free_port()}", api_port=free_port(),
-                      log_dir=folder / "logs")  # fmt: skip
+    cluster = Cluster.on_free_ports(folder / "runs", log_dir=folder / "logs")
     with running(cluster) as (node, _):
         wait_for_services(node, set(SERVICES), 120)
         yield cluster

@@ -81,6 +81,14 @@ class Completer:
         self.prototypes = extra["prototypes"].to(self.device)
         self.config = config
 
+    def warm_up(self) -> None:
+        """One completion of a small sphere, so that the first request does not pay torch's
+        one-time set-up (about 2 s on CPU)."""
+        directions = np.random.default_rng(0).normal(size=(500, 3))
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        visible = directions[directions[:, 0] < 0.3]
+        self.complete(0.04 * visible + [0.0, 0.0, 0.04], visible, np.zeros((0, 3)))
+
     def _tensor(self, array: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(np.asarray(array, np.float32), device=self.device)
 

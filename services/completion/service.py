@@ -29,6 +29,10 @@ class CompletionService(Service):
     def operations(self) -> dict[str, tuple[type[Message], Handler]]:
         return {keys.COMPLETION_COMPLETE: (CompletionRequest, self.complete)}
 
+    def start(self) -> None:
+        self.completer.warm_up()  # before the liveliness token: alive means ready
+        super().start()
+
     def complete(self, request: CompletionRequest) -> CompletionResult:
         with self._lock:
             return complete(request, self.completer)

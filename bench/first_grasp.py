@@ -1,0 +1,82 @@
+"""Time from `POST /runs` to the first grasp attempt, on YCB-sized objects, default settings.
+
+Starts every service on this host (as `shapegrasp up`), posts runs over REST and reads the
+run's events: the first grasp attempt is the start of the `grasp` stage of iteration 1.
+The paper's pipeline takes about 5 s to complete and 5.6–7 s to plan on a 20-core
+workstation with a GPU; the goal here is under 10 s on this machine.
+
+    .venv/bin/python bench/first_grasp.py [--seeds 3] [--gripper robotiq_2f85]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+
+from shapegrasp.client import events, submit
+from shapegrasp.demo import DEMO_OBJECT
+from shapegrasp.runtime import SERVICES
+from shapegrasp.schemas import EventKind, RunRequest
+from shapegrasp.supervisor import Cluster, running, wait_for_services
+
+OBJECTS = {"bottle": DEMO_OBJECT, "mug": DEMO_OBJECT.with_name("mug.obj")}
+BEFORE_GRASP = ("scene", "capture", "segment", "complete", "metrics", "plan", "check")
+
+
+def time_to_first_grasp(api: str, request: RunRequest) -> dict[str, float | None]:
+    """Seconds from the POST to the first `grasp` stage (None: no feasible grasp was found),
+    and each stage before it."""
+    with httpx.Client(base_url=api, timeout=30.0) as http:
+        posted = time.time()
+        run_id = submit(http, request)
+        stages: dict[str, float] = {}
+        first = None
+        for event in events(http, run_id):
+            if first is not None:
+                continue
+            if event.kind is EventKind.stage_ended and event.stage in BEFORE_GRASP:
+                stages[event.stage] = stages.get(event.stage, 0.0) + event.duration_s
+            if event.kind is EventKind.stage_started and event.stage == "grasp":
+                first = event.time - posted
+        return {"first_grasp_s": first, **stages}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--gripper", default="robotiq_2f85")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as scratch:
+        cluster = Cluster.on_free_ports(Path(scratch), log_dir=Path(scratch) / "logs")
+        with running(cluster) as (node, _):
+            wait_for_services(node, set(SERVICES), 120)
+            api = f"http://127.0.0.1:{cluster.api_port}"
+            rows = []
+            for name, path in OBJECTS.items():
+                for seed in range(args.seeds):
+                    request = RunRequest(object=str(path), gripper=args.gripper, max_iters=1,
+                                         seed=seed, object_yaw=0.4 * seed)  # fmt: skip
+                    rows.append((name, seed, time_to_first_grasp(api, request)))
+    print(f"\nPOST /runs → first grasp attempt, {args.gripper}, default settings (planner "
+          f"samples {RunRequest.model_fields['planner_samples'].default}, first_k "
+          f"{RunRequest.model_fields['planner_first_k'].default})")  # fmt: skip
+    header = ["object", "seed", "first grasp s", *[f"{s} s" for s in BEFORE_GRASP]]
+    print(" | ".join(header))
+    print(" | ".join("---" for _ in header))
+    for name, seed, t in rows:
+        first = t["first_grasp_s"]
+        cells = [name, str(seed), "no grasp" if first is None else f"{first:.2f}",
+                 *[f"{t.get(s, 0.0):.2f}" for s in BEFORE_GRASP]]  # fmt: skip
+        print(" | ".join(cells))
+    firsts = [t["first_grasp_s"] for _, _, t in rows if t["first_grasp_s"] is not None]
+    print(f"\nmedian {statistics.median(firsts):.2f} s, worst {max(firsts):.2f} s (goal < 10 s; "
+          "the paper: ≈ 5 s completion + 5.6–7 s planning, 20 cores + GPU)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
