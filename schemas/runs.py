@@ -55,6 +55,12 @@ class RunRequest(Message):
     planner_first_k: int | None = Field(
         5, ge=1, description="plan until k good grasps are known (None: simulate every candidate)"
     )
+    variants: bool = Field(
+        False, description="also complete once per ablation variant at every iteration (bench)"
+    )
+    plan_on_ground_truth: bool = Field(
+        False, description="simulation baseline: plan on the true mesh (the planner's bound)"
+    )
     failing_lifts: int = Field(
         0, ge=0, le=20, description="simulation test hook: the first N lifts lose the grip"
     )
@@ -90,6 +96,9 @@ class CompletionRecord(Message):
     cloud: str | None = Field(None, description="path of the PLY point cloud")
     sources: list[Source]
     metrics: ShapeMetrics | None = None
+    variants: dict[str, ShapeMetrics] = Field(
+        default_factory=dict, description="metrics of each ablation variant's completion"
+    )
 
 
 class IterationRecord(Message):
@@ -108,6 +117,9 @@ class IterationRecord(Message):
     input_points: int = Field(0, ge=0, description="points the re-completion was given")
     mesh: str | None = Field(None, description="path of O_r")
     metrics: ShapeMetrics | None = None
+    variants: dict[str, ShapeMetrics] = Field(
+        default_factory=dict, description="metrics of each ablation variant's completion"
+    )
     timing: Timing = Field(default_factory=lambda: Timing(total_s=0.0))
 
 

@@ -89,6 +89,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--api", help="the API of a running cluster (default: start one here)")
     run.add_argument("--data-dir", type=Path, default=Path("runs"))
 
+    bench = commands.add_parser("bench", help="the paper's tables, in simulation, on mesh files")
+    bench.add_argument("--objects", nargs="+", type=Path, required=True, help="OBJ/STL/PLY/URDF")
+    bench.add_argument("--gripper", default="robotiq_2f85")
+    bench.add_argument("--runs", type=int, default=2, help="runs per object (seeds 0..N-1)")
+    bench.add_argument("--max-iters", type=int, default=3, help="R, attempts per run")
+    bench.add_argument("--samples", type=int, default=60, help="planner surface samples")
+    bench.add_argument("--out", type=Path, required=True, help="results, summary.md, plots")
+    bench.add_argument("--api", help="the API of a running cluster (default: start one here)")
+
     render = commands.add_parser(
         "render", help="a PNG of the simulated hand closed at a grasp on an object"
     )
@@ -183,6 +192,8 @@ def _dispatch(args: argparse.Namespace) -> int:
                                 log_dir=args.data_dir / "logs"))  # fmt: skip
     if args.command == "run":
         return _run(args)
+    if args.command == "bench":
+        return _bench(args)
     if args.command == "worker":
         from shapegrasp.runtime import run_service
 
@@ -258,6 +269,44 @@ def _run(args: argparse.Namespace) -> int:
     if status.error:
         print(f"error: {status.error}", file=sys.stderr)
     return 0 if status.state is RunState.succeeded else 1
+
+
+def _bench(args: argparse.Namespace) -> int:
+    import shlex
+    import time
+
+    from shapegrasp.bench import BenchConfig, run_bench
+    from shapegrasp.demo import START_TIMEOUT_S
+    from shapegrasp.errors import InvalidRequest
+    from shapegrasp.logs import configure_logging
+    from shapegrasp.runtime import SERVICES
+    from shapegrasp.services.orchestrator.api import object_problem
+    from shapegrasp.supervisor import Cluster, running, wait_for_services
+    from shapegrasp.tables import Result, write_summary
+
+    for path in args.objects:
+        if problem := object_problem(path.expanduser().resolve()):
+            raise InvalidRequest(problem)
+    config = BenchConfig(args.objects, args.gripper, args.runs, args.max_iters, args.out,
+                         args.samples)  # fmt: skip
+    started = time.perf_counter()
+    if args.api:
+        done = run_bench(config, args.api)
+    else:
+        configure_logging("bench", "supervisor", logging.WARNING)
+        cluster = Cluster.on_free_ports(args.out / "store", log_dir=args.out / "logs")
+        with running(cluster) as (node, _):
+            wait_for_services(node, set(SERVICES), START_TIMEOUT_S)
+            done = run_bench(config, f"http://{cluster.api_host}:{cluster.api_port}")
+    results = [Result(Path(p.request.object).stem, p.request.seed, p.request.plan_on_ground_truth,
+                      s) for p, s in done]  # fmt: skip
+    command = "shapegrasp " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    written = write_summary(results, args.out, command)
+    print(
+        f"bench: {len(done)} runs in {time.perf_counter() - started:.0f} s; wrote "
+        f"{', '.join(str(p) for p in written)} and {args.out / 'results.json'}"
+    )
+    return 0
 
 
 def _render(args: argparse.Namespace) -> int:
@@ -393,4 +442,3 @@ def _plan(args: argparse.Namespace) -> int:
     if result.reason:
         print(f"no grasps: {result.reason}")
     return 0
-

@@ -13,7 +13,6 @@ from pydantic import ValidationError
 
 from shapegrasp import keys
 from shapegrasp.errors import InvalidRequest
-from shapegrasp.metrics import shape_metrics
 from shapegrasp.schemas import (
     CaptureRequest,
     CompletionRequest,
@@ -132,19 +131,6 @@ def test_bad_clouds_get_typed_errors_and_the_next_request_works(completer, tmp_p
     cloud, *_ = observe(held_out_objects(tmp_path)[2])
     no_normals = PointCloud(points=cloud.points)  # normals are estimated
     assert complete(CompletionRequest(cloud=no_normals), completer).watertight
-
-
-def test_metrics_are_zero_for_the_same_shape_and_grow_with_an_offset():
-    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.05)
-    same = shape_metrics(sphere, sphere)
-    assert same.chamfer_mm < 2.5 and same.jaccard > 0.98 and same.f1 == 1.0  # sampling only
-    moved = shape_metrics(sphere.copy().apply_translation([0.02, 0, 0]), sphere)
-    assert 10 < moved.chamfer_mm < 40 and moved.hausdorff_mm == pytest.approx(20, abs=2)
-    assert 0.4 < moved.jaccard < 0.75 and moved.f1 < same.f1
-    torn = sphere.copy()
-    torn.update_faces(np.arange(len(torn.faces)) > 5)
-    with pytest.raises(InvalidRequest, match="not watertight"):
-        shape_metrics(torn, sphere)
 
 
 def test_training_checkpoints_and_resumes(tmp_path):

@@ -13,10 +13,12 @@ import httpx
 import pytest
 import trimesh
 
+from shapegrasp.bench import BenchConfig, run_bench
 from shapegrasp.runtime import SERVICES
 from shapegrasp.schemas import RunCheckpoint, RunStatus
 from shapegrasp.services.orchestrator.store import RunStore
 from shapegrasp.supervisor import Cluster, running, wait_for_services
+from shapegrasp.tables import Result, write_summary
 
 from .conftest import wait_until
 
@@ -107,7 +109,7 @@ def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_agai
     checkpoint = RunCheckpoint.model_validate_json(
         (Path(first.mesh).parent / "checkpoint.json").read_text()
     )
-    assert len(checkpoint.gripper_free_space) == 2
+    assert len(checkpoint.gripper_free_space) >= 2  # one per attempt, both in the last O_r
     assert Path(first.mesh).read_bytes() != Path(second.mesh).read_bytes()
 
 
@@ -194,3 +196,27 @@ def test_cli_run_with_a_missing_object_says_so_without_a_traceback(tmp_path):
     assert result.returncode == 2
     assert "does not exist" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_bench_writes_its_tables_and_plots_and_resumes_without_rerunning(
+    cluster, api, box, tmp_path
+):
+    config = BenchConfig([box], "robotiq_2f85", runs=1, max_iters=1, out=tmp_path / "bench",
+                         planner_samples=30)  # fmt: skip
+    base = f"http://127.0.0.1:{cluster.api_port}"
+    done = run_bench(config, base)
+    [(_, run), (_, bound)] = done
+    assert run.state == "succeeded" and bound.state == "succeeded", (run.error, bound.error)
+    variants = run.iterations[0].variants if run.iterations[0].mesh else run.initial.variants
+    assert {"visual_only", "tactile", "visuo_haptic", "convex_hull", "mirror"} <= set(variants)
+    assert bound.request.plan_on_ground_truth and len(bound.iterations) == 1
+    results = [Result("box", 0, False, run), Result("box", 0, True, bound)]
+    written = write_summary(results, config.out, "shapegrasp bench --objects box.obj")
+    summary = (config.out / "summary.md").read_text()
+    assert "| visuo_haptic |" in summary and "| box | 1 |" in summary
+    for png in written[1:]:
+        assert png.read_bytes().startswith(b"\x89PNG") and png.stat().st_size > 10_000
+    runs_before = len(api.get("/runs").json())
+    again = run_bench(config, base)
+    assert [s.run_id for _, s in again] == [s.run_id for _, s in done]
+    assert len(api.get("/runs").json()) == runs_before

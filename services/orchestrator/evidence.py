@@ -6,6 +6,8 @@ Everything here is in the canonical frame (the world frame at the first capture)
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from shapegrasp.schemas import (
@@ -23,6 +25,46 @@ from shapegrasp.schemas import (
 CANONICAL = "canonical"
 
 
+@dataclass(frozen=True)
+class Variant:
+    """One row of the ablation: which sources a completion may use, and how it completes."""
+
+    sources: tuple[Source, ...]
+    method: str = "igr"
+
+
+V, CFS, GFS, T, W = (Source.visual, Source.camera_free_space, Source.gripper_free_space,
+                     Source.tactile, Source.wrist)  # fmt: skip
+VARIANTS: dict[str, Variant] = {
+    "visual_only": Variant((V,)),
+    "free_space": Variant((V, GFS)),
+    "tactile": Variant((V, T)),
+    "visuo_haptic": Variant((V, T, GFS)),
+    "camera_free_space": Variant((V, CFS)),
+    "all": Variant((V, CFS, GFS, T)),
+    "wrist": Variant((V, W)),
+    "wrist_tactile": Variant((V, W, T)),
+    "convex_hull": Variant((V,), "convex_hull"),
+    "mirror": Variant((V,), "mirror"),
+}
+"""The paper's variants (Visual-Only, Free Space, Tactile, Visuo-Haptic, Wrist, Wrist-Tactile),
+camera free space alone and with everything (this project's), and the two baselines."""
+
+
+def available(gathered: RunCheckpoint) -> set[Source]:
+    """The sources of which `gathered` holds anything."""
+    have = {Source.visual}
+    if gathered.camera_free_space is not None:
+        have.add(Source.camera_free_space)
+    if gathered.gripper_free_space:
+        have.add(Source.gripper_free_space)
+    if gathered.tactile.patches:
+        have.add(Source.tactile)
+    if gathered.wrist:
+        have.add(Source.wrist)
+    return have
+
+
 def merged(clouds: list[PointCloud], frame: str = CANONICAL) -> PointCloud:
     """One cloud of all points; normals kept only when every cloud has them."""
     points = np.vstack([c.points for c in clouds])
@@ -31,8 +73,13 @@ def merged(clouds: list[PointCloud], frame: str = CANONICAL) -> PointCloud:
     return PointCloud(frame=frame, points=points, normals=normals)
 
 
-def completion_request(gathered: RunCheckpoint, sources: list[Source], seed: int,
-                       warm_start: bool = True) -> CompletionRequest:  # fmt: skip
+def completion_request(
+    gathered: RunCheckpoint,
+    sources: list[Source],
+    seed: int,
+    warm_start: bool = True,
+    method: str = "igr",
+) -> CompletionRequest:
     """The completion of X_r (camera cloud, wrist clouds, tactile) with FS_r, per `sources`."""
     use = set(sources)
     visual = [gathered.visual, *(gathered.wrist if Source.wrist in use else [])]
@@ -48,6 +95,7 @@ def completion_request(gathered: RunCheckpoint, sources: list[Source], seed: int
         free_space=free_space,
         latent_init=gathered.latent if warm_start else None,
         offset_init=gathered.offset if warm_start else None,
+        method=method,
         seed=seed,
     )
 

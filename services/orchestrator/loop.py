@@ -51,6 +51,8 @@ from shapegrasp.schemas import (
 from shapegrasp.services.orchestrator.clients import Services
 from shapegrasp.services.orchestrator.evidence import (
     CANONICAL,
+    VARIANTS,
+    available,
     completion_request,
     input_points,
     moved,
@@ -150,6 +152,7 @@ class RunLoop:
             ))  # fmt: skip
         gathered = self._first_view(0)
         self.status.initial = self._completion_record(gathered, self._initial_sources(), 0)
+        self.status.initial.variants = self._variants(gathered, 0)
         self._save()
         self._store_checkpoint(gathered)
         return gathered
@@ -239,6 +242,7 @@ class RunLoop:
         gathered = self._complete(gathered, self.request.sources, r, f"mesh_{r:02d}")
         completed = self._completion_record(gathered, self.request.sources, r)
         record.mesh, record.metrics = completed.mesh, completed.metrics
+        record.variants = self._variants(gathered, r)
         record.input_points = input_points(completion_request(gathered, self.request.sources, 0))
         self._finish_iteration(record, gathered)
         return gathered, held
@@ -249,8 +253,13 @@ class RunLoop:
                          record: IterationRecord) -> GraspCandidate | None:  # fmt: skip
         """Plan on the mesh at its current pose; the best grasp the robot finds feasible."""
         request = self.request
+        mesh = gathered.mesh
+        if request.plan_on_ground_truth:
+            if gathered.ground_truth is None:
+                raise InvalidRequest("plan_on_ground_truth needs a robot that knows the truth")
+            mesh = gathered.ground_truth
         job = PlanJob(
-            job_id=f"{self.run_id}-{r}", mesh=moved(gathered.mesh, pose), gripper=request.gripper,
+            job_id=f"{self.run_id}-{r}", mesh=moved(mesh, pose), gripper=request.gripper,
             params=PlannerParams(samples=request.planner_samples, seed=request.seed * 1000 + r),
             first_k=request.planner_first_k,
         )  # fmt: skip
@@ -322,6 +331,32 @@ class RunLoop:
             cloud=str(self.folder / f"mesh_{r:02d}_cloud.ply"),
             sources=sources, metrics=metrics,
         )  # fmt: skip
+
+    def _variants(self, gathered: RunCheckpoint, r: int) -> dict[str, ShapeMetrics]:
+        """Metrics of one completion per ablation variant, from scratch, when the run asks."""
+        if not self.request.variants or gathered.ground_truth is None:
+            return {}
+        have, truth = available(gathered), _trimesh(gathered.ground_truth)
+        wanted = {n: v for n, v in VARIANTS.items() if Source.wrist not in v.sources
+                  or self._uses(Source.wrist)}  # fmt: skip
+        measured: dict[tuple, ShapeMetrics | None] = {}
+        out: dict[str, ShapeMetrics] = {}
+        with self._stage("variants", r):
+            for name, variant in wanted.items():
+                sources = sorted(set(variant.sources) & have)
+                key = (variant.method, tuple(sources))
+                if key not in measured:
+                    request = completion_request(
+                        gathered, sources, self.request.seed, False, variant.method
+                    )
+                    mesh = self.services.complete(request).mesh
+                    try:
+                        measured[key] = shape_metrics(_trimesh(mesh), truth)
+                    except InvalidRequest:
+                        measured[key] = None
+                if measured[key] is not None:
+                    out[name] = measured[key]
+        return out
 
     def _ground_truth(self) -> TriangleMesh | None:
         """The true mesh now, in simulation; None from a robot that cannot know it."""

@@ -1,0 +1,83 @@
+"""`shapegrasp bench`: the paper's evaluation in simulation, on any mesh files.
+
+N full runs per object (seeds 0..N−1, each at its own yaw), every one collecting all
+sources and completing once per ablation variant at every iteration, so that variants
+differ only in the information they use; plus one run per object and seed that plans on the
+true mesh (the planner's upper bound on grasp success). Each finished run is written to
+`OUT/runs/` at once, and a run found there is not run again: an interrupted bench resumes.
+The tables, tests and plots come from `shapegrasp.tables`.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from shapegrasp.client import follow
+from shapegrasp.schemas import RunRequest, RunStatus, Source
+
+BENCH_SOURCES = [Source.visual, Source.camera_free_space, Source.gripper_free_space,
+                 Source.tactile]  # fmt: skip
+"""what each run gathers and feeds its own re-completions (the variants pick from it)"""
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    objects: list[Path]
+    gripper: str
+    runs: int
+    max_iters: int
+    out: Path
+    planner_samples: int = 60
+
+
+@dataclass(frozen=True)
+class Planned:
+    """One run of the bench: its file in OUT/runs/ and the request that makes it."""
+
+    path: Path
+    request: RunRequest
+
+
+def planned_runs(config: BenchConfig) -> list[Planned]:
+    """Every run of the bench, in order: for each object and seed, the run and its bound."""
+    out = []
+    for path in config.objects:
+        for seed in range(config.runs):
+            yaw = float(np.random.default_rng([seed, len(path.stem)]).uniform(-np.pi, np.pi))
+            base = {"object": str(path.resolve()), "gripper": config.gripper, "seed": seed,
+                    "object_yaw": yaw, "planner_samples": config.planner_samples}  # fmt: skip
+            run = RunRequest(**base, max_iters=config.max_iters, sources=BENCH_SOURCES,
+                             variants=True)  # fmt: skip
+            bound = RunRequest(**base, max_iters=1, plan_on_ground_truth=True)
+            folder = config.out / "runs"
+            out.append(Planned(folder / f"{path.stem}-{seed}.json", run))
+            out.append(Planned(folder / f"{path.stem}-{seed}-true-mesh.json", bound))
+    return out
+
+
+def run_bench(config: BenchConfig, api: str) -> list[tuple[Planned, RunStatus]]:
+    """Run what is not in OUT/runs/ yet; every run's final status, in the planned order."""
+    todo = planned_runs(config)
+    (config.out / "runs").mkdir(parents=True, exist_ok=True)
+    done = []
+    with tqdm(total=len(todo), unit="run", desc="bench", dynamic_ncols=True) as bar:
+        for planned in todo:
+            if planned.path.is_file():
+                status = RunStatus.model_validate_json(planned.path.read_text())
+            else:
+                bar.set_postfix_str(planned.path.stem)
+                status = follow(api, planned.request, progress=False)
+                planned.path.write_text(status.model_dump_json(indent=1))
+            done.append((planned, status))
+            bar.update(1)
+    (config.out / "results.json").write_text(json.dumps([
+        {"file": p.path.name, "object": Path(p.request.object).stem, "seed": p.request.seed,
+         "bound": p.request.plan_on_ground_truth, "status": s.model_dump(mode="json")}
+        for p, s in done
+    ], indent=1))  # fmt: skip
+    return done

@@ -1,0 +1,208 @@
+"""The paper's tables and figures from finished bench runs: `summary.md` and PNG plots.
+
+Shape quality is taken at each run's last iteration, per variant; a value per object is the
+mean over its runs, and the table gives mean ± standard deviation across objects. Variants
+are compared pairwise with Wilcoxon signed-rank tests on the per-run values (paired by run).
+Grasp success per object: GSR@1 (the first attempt held), GSR (held within R attempts),
+attempts, planning time, and GSR@1 of the planner on the true mesh (its upper bound).
+"""
+
+from __future__ import annotations
+
+import itertools
+import statistics
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.figure import Figure
+from scipy.stats import wilcoxon
+
+from shapegrasp.schemas import RunStatus, ShapeMetrics
+
+METRICS = {"chamfer_mm": "CD mm", "hausdorff_mm": "HD mm", "jaccard": "JS", "f1": "F1"}
+
+
+@dataclass(frozen=True)
+class Result:
+    object: str
+    seed: int
+    bound: bool
+    """planned on the true mesh (the planner's upper bound)"""
+    status: RunStatus
+
+
+def last_variants(status: RunStatus) -> dict[str, ShapeMetrics]:
+    """The variants' metrics at the run's last iteration that has them (else O_0's)."""
+    for iteration in reversed(status.iterations):
+        if iteration.variants:
+            return iteration.variants
+    return status.initial.variants if status.initial else {}
+
+
+def _runs(results: list[Result]) -> list[Result]:
+    return [r for r in results if not r.bound]
+
+
+def variant_names(results: list[Result]) -> list[str]:
+    names: list[str] = []
+    for result in _runs(results):
+        names += [n for n in last_variants(result.status) if n not in names]
+    return names
+
+
+def per_run(results: list[Result], variant: str, metric: str) -> dict[tuple[str, int], float]:
+    """(object, seed) → the metric of `variant` at that run's last iteration."""
+    out = {}
+    for r in _runs(results):
+        found = last_variants(r.status).get(variant)
+        if found is not None:
+            out[(r.object, r.seed)] = getattr(found, metric)
+    return out
+
+
+def _mean_std(values: list[float], digits: int) -> str:
+    if not values:
+        return "—"
+    spread = statistics.stdev(values) if len(values) > 1 else 0.0
+    return f"{statistics.mean(values):.{digits}f} ± {spread:.{digits}f}"
+
+
+def shape_table(results: list[Result]) -> str:
+    rows = ["| variant | " + " | ".join(METRICS.values()) + " |",
+            "|---" * (len(METRICS) + 1) + "|"]  # fmt: skip
+    for variant in variant_names(results):
+        cells = []
+        for metric in METRICS:
+            values = per_run(results, variant, metric)
+            by_object: dict[str, list[float]] = {}
+            for (obj, _), value in values.items():
+                by_object.setdefault(obj, []).append(value)
+            means = [statistics.mean(v) for v in by_object.values()]
+            cells.append(_mean_std(means, 1 if metric.endswith("_mm") else 3))
+        rows.append(f"| {variant} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
+def wilcoxon_table(results: list[Result], metric: str = "chamfer_mm") -> str:
+    """p-values of two-sided Wilcoxon signed-rank tests between every pair of variants."""
+    names = variant_names(results)
+    values = {n: per_run(results, n, metric) for n in names}
+    rows = ["| | " + " | ".join(names[1:]) + " |", "|---" * len(names) + "|"]
+    for i, a in enumerate(names[:-1]):
+        cells = []
+        for j, b in enumerate(names[1:], start=1):
+            if j <= i:
+                cells.append("")
+                continue
+            paired = sorted(set(values[a]) & set(values[b]))
+            x = np.array([values[a][k] for k in paired])
+            y = np.array([values[b][k] for k in paired])
+            if len(paired) < 2 or np.allclose(x, y):
+                cells.append("—")
+            else:
+                cells.append(f"{wilcoxon(x, y).pvalue:.3f}")
+        rows.append(f"| {a} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
+def grasp_table(results: list[Result]) -> str:
+    rows = ["| object | runs | GSR@1 | GSR | attempts | planning s | GSR@1 planner on true mesh |",
+            "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for obj in dict.fromkeys(r.object for r in results):
+        runs = [r.status for r in _runs(results) if r.object == obj]
+        bounds = [r.status for r in results if r.bound and r.object == obj]
+        first = [bool(s.iterations and s.iterations[0].grasp_success) for s in runs]
+        within = [bool(s.success) for s in runs]
+        attempts = [sum(it.grasp is not None for it in s.iterations) for s in runs]
+        plan = [it.timing.model_dump().get("plan_s", 0.0) for s in runs for it in s.iterations]
+        bound = [bool(s.iterations and s.iterations[0].grasp_success) for s in bounds]
+        rows.append(
+            f"| {obj} | {len(runs)} | {np.mean(first):.2f} | {np.mean(within):.2f} | "
+            f"{np.mean(attempts):.1f} | {_mean_std(plan, 1)} | "
+            f"{np.mean(bound) if bound else float('nan'):.2f} |"
+        )
+    return "\n".join(rows)
+
+
+def plot_metrics(results: list[Result], path: Path) -> Path:
+    """Box plots of every metric per variant (the paper's summary figure)."""
+    names = variant_names(results)
+    figure = Figure(figsize=(4.2 * len(METRICS), 4.2))
+    axes = figure.subplots(1, len(METRICS))
+    for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
+        ax.boxplot([list(per_run(results, n, metric).values()) for n in names])
+        ax.set_xticks(range(1, len(names) + 1), names, rotation=60, ha="right", fontsize=8)
+        ax.set_title(label)
+        ax.grid(axis="y", alpha=0.3)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    return path
+
+
+def plot_by_object(results: list[Result], path: Path, metric: str = "chamfer_mm") -> Path:
+    """One box per variant and object (the paper's Figures 7–8)."""
+    names = variant_names(results)
+    objects = list(dict.fromkeys(r.object for r in _runs(results)))
+    figure = Figure(figsize=(max(6.0, 1.6 * len(objects) * len(names) / 4), 4.5))
+    ax = figure.subplots()
+    width = 0.8 / len(names)
+    colours = colormaps["tab10"](np.arange(10))
+    for k, name in enumerate(names):
+        values = per_run(results, name, metric)
+        data = [[v for (o, _), v in values.items() if o == obj] for obj in objects]
+        positions = np.arange(len(objects)) + (k - (len(names) - 1) / 2) * width
+        boxes = ax.boxplot(data, positions=positions, widths=width * 0.9, patch_artist=True)
+        for box in boxes["boxes"]:
+            box.set_facecolor(colours[k % 10])
+        ax.plot([], [], "s", color=colours[k % 10], label=name)
+    ax.set_xticks(range(len(objects)), objects)
+    ax.set_ylabel(METRICS[metric])
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(axis="y", alpha=0.3)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    return path
+
+
+def plot_precision_recall(results: list[Result], path: Path) -> Path:
+    """Precision against recall per run: visual only against tactile (the paper's Figure 6)."""
+    figure = Figure(figsize=(5, 5))
+    ax = figure.subplots()
+    for variant, marker in (("visual_only", "o"), ("tactile", "^")):
+        precision = per_run(results, variant, "precision")
+        recall = per_run(results, variant, "recall")
+        keys = sorted(set(precision) & set(recall))
+        ax.scatter([recall[k] for k in keys], [precision[k] for k in keys], marker=marker,
+                   label=variant, alpha=0.8)  # fmt: skip
+    ax.set_xlabel("recall (10 mm)")
+    ax.set_ylabel("precision (10 mm)")
+    ax.set_xlim(0, 1.02)
+    ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    return path
+
+
+def write_summary(results: list[Result], out: Path, command: str) -> list[Path]:
+    """summary.md and the three plots in `out`; returns the paths written."""
+    plots = [
+        plot_metrics(results, out / "metrics_by_variant.png"),
+        plot_by_object(results, out / "chamfer_by_object.png"),
+        plot_precision_recall(results, out / "precision_recall.png"),
+    ]
+    pairs = list(itertools.combinations(variant_names(results), 2))
+    text = "\n\n".join([
+        "# ShapeGrasp bench", f"`{command}`",
+        "## Shape quality at the last iteration (mean ± std across objects)", shape_table(results),
+        "## Grasp success per object", grasp_table(results),
+        f"## Wilcoxon signed-rank tests on Chamfer distance ({len(pairs)} pairs; p-values, "
+        "two-sided, paired by run)", wilcoxon_table(results),
+        "## Plots", *[f"![{p.stem}]({p.name})" for p in plots],
+    ]) + "\n"  # fmt: skip
+    summary = out / "summary.md"
+    summary.write_text(text)
+    return [summary, *plots]
