@@ -59,6 +59,7 @@ from .runs import (
     Source,
 )
 from .sensing import FreeSpace, FreeSpaceSource, TactilePatch, TactileReading
+from .viewer import ViewerState
 
 MESSAGES: tuple[type[Message], ...] = tuple(
     sorted(
@@ -133,6 +134,7 @@ __all__ = [
     "TransformRequest",
     "TransformResult",
     "TriangleMesh",
+    "ViewerState",
     "Worker",
     "Workers",
     "WorkspaceBox",

@@ -8,7 +8,7 @@ from pydantic import Field, field_validator
 
 from .base import Message, Timing
 from .completion import Latent
-from .geometry import PointCloud, TriangleMesh
+from .geometry import PointCloud, Pose, TriangleMesh
 from .grasp import GraspCandidate, GripperRef
 from .sensing import FreeSpace, TactileReading
 
@@ -137,6 +137,7 @@ class RunStatus(Message):
     iterations: list[IterationRecord] = Field(default_factory=list)
     error: str | None = None
     timing: Timing = Field(default_factory=lambda: Timing(total_s=0.0))
+    viewer: str | None = Field(None, description="URL of the live 3D view, when a viewer runs")
 
 
 class RunSubmission(Message):
@@ -166,7 +167,13 @@ class ShapeUpdate(Message):
     )
     sources: list[Source]
     mesh: TriangleMesh
-    cloud: PointCloud
+    cloud: PointCloud = Field(description="points sampled on the mesh")
+    camera_cloud: PointCloud | None = Field(None, description="v_init, the camera's view")
+    tactile: PointCloud | None = Field(None, description="every tactile patch so far")
+    free_space: PointCloud | None = Field(None, description="the gripper's free space so far")
+    grasps: list[Pose] = Field(default_factory=list, max_length=20, description="top planned")
+    executed: Pose | None = Field(None, description="the grasp executed in this iteration")
+    metrics: ShapeMetrics | None = None
 
 
 class RunCheckpoint(Message):

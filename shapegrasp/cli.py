@@ -154,6 +154,11 @@ def build_parser() -> argparse.ArgumentParser:
     worker.add_argument("--robot-id", default="sim", help="robot_bridge: the robot's id")
     _network_options(worker)
 
+    viewer = commands.add_parser("viewer", help="the live 3D view of every run, in the browser")
+    viewer.add_argument("--host", default="127.0.0.1", help="address the viewer listens on")
+    viewer.add_argument("--port", type=int, default=8080)
+    _network_options(viewer)
+
     api = commands.add_parser("api", help="the REST control plane alone")
     api.add_argument("--host", default="127.0.0.1")
     api.add_argument("--port", type=int, default=8000)
@@ -200,6 +205,15 @@ def _dispatch(args: argparse.Namespace) -> int:
         return run_service(
             args.service, _network(args), args.data_dir, args.instance_id, args.robot_id
         )
+    if args.command == "viewer":
+        import os
+
+        from shapegrasp.runtime import run_service
+
+        os.environ["SHAPEGRASP_VIEWER_HOST"], os.environ["SHAPEGRASP_VIEWER_PORT"] = (
+            args.host, str(args.port),
+        )  # fmt: skip
+        return run_service("viewer", _network(args), args.data_dir)
     if args.command == "api":
         from shapegrasp.logs import configure_logging
         from shapegrasp.services.orchestrator.api import ApiSettings, serve

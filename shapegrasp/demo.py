@@ -41,7 +41,8 @@ def local_run(cluster: Cluster, request: RunRequest, progress: bool = True,
         started = wait_for_services(node, {*SERVICES}, START_TIMEOUT_S)
         api = f"http://{cluster.api_host}:{cluster.api_port}"
         if progress:
-            print(f"{len(cluster.children)} processes up in {started:.1f} s; API at {api}")
+            print(f"{len(cluster.children)} processes up in {started:.1f} s; API at {api}, 3D view "
+                  f"at http://127.0.0.1:{cluster.viewer_port}")  # fmt: skip
         status = follow(api, request, progress)
     return status, codes, started
 

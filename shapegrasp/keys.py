@@ -44,3 +44,8 @@ PERCEPTION_TRANSFORM = f"{PREFIX}/perception/transform"
 def robot(robot_id: str, operation: str) -> str:
     """`shapegrasp/robot/{robot_id}/{operation}`: the operations of one robot."""
     return f"{PREFIX}/robot/{robot_id}/{operation}"
+
+
+ALL_RUN_SHAPES = f"{PREFIX}/runs/*/shape"
+ALL_RUN_EVENTS = f"{PREFIX}/runs/*/events"
+VIEWER_STATE = f"{PREFIX}/viewer/state"

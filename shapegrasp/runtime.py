@@ -26,6 +26,7 @@ SERVICES: dict[str, str] = {
     "planner": "shapegrasp.services.planner.service:PlannerService",
     "robot_bridge": "shapegrasp.services.robot_bridge.service:RobotBridgeService",
     "orchestrator": "shapegrasp.services.orchestrator.service:OrchestratorService",
+    "viewer": "shapegrasp.services.viewer.service:ViewerService",
 }
 
 log = logging.getLogger(__name__)
@@ -45,7 +46,7 @@ Handler = Callable[[Any], Message]
 
 
 class Service:
-    """Base of the five services. A subclass names itself and lists its operations."""
+    """Base of every service. A subclass names itself and lists its operations."""
 
     name: ClassVar[str]
 

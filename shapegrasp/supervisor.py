@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import os
 import signal
 import socket
 import subprocess
@@ -52,6 +53,7 @@ class Cluster:
     services: tuple[str, ...] = tuple(SERVICES)
     """one process per entry; a service named twice runs twice (`planner-1`, `planner-2`)"""
     api: bool = True
+    viewer_port: int = 8080
     log_dir: Path | None = None
     """each child's output goes to `log_dir/NAME.log` when set, else to this terminal"""
     children: dict[str, subprocess.Popen] = field(default_factory=dict)
@@ -59,7 +61,8 @@ class Cluster:
     @classmethod
     def on_free_ports(cls, data_dir: Path, **options: object) -> Cluster:
         """A cluster whose Zenoh endpoint and API listen on ports free now, on loopback."""
-        return cls(data_dir, f"tcp/127.0.0.1:{free_port()}", api_port=free_port(), **options)
+        return cls(data_dir, f"tcp/127.0.0.1:{free_port()}", api_port=free_port(),
+                   viewer_port=free_port(), **options)  # fmt: skip
 
     def commands(self) -> dict[str, list[str]]:
         base = [sys.executable, "-m", "shapegrasp"]
@@ -77,13 +80,14 @@ class Cluster:
     def start(self) -> None:
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
+        environment = os.environ | {"SHAPEGRASP_VIEWER_PORT": str(self.viewer_port)}
         for name, command in self.commands().items():
             output = None
             if self.log_dir is not None:
                 output = open(self.log_dir / f"{name}.log", "ab")  # noqa: SIM115 (the child's)
             self.children[name] = subprocess.Popen(
                 command, stdout=output, stderr=subprocess.STDOUT if output else None,
-                preexec_fn=_die_with_parent,
+                env=environment, preexec_fn=_die_with_parent,
             )  # fmt: skip
             if output is not None:
                 output.close()
@@ -137,7 +141,8 @@ def run_up(cluster: Cluster) -> int:
     with running(cluster) as (_, codes):
         print(
             f"shapegrasp up: {len(cluster.children)} processes, Zenoh at {cluster.zenoh_endpoint}, "
-            f"API at http://{cluster.api_host}:{cluster.api_port} (docs at /docs). Ctrl-C stops.",
+            f"API at http://{cluster.api_host}:{cluster.api_port} (docs at /docs), 3D view at "
+            f"http://127.0.0.1:{cluster.viewer_port}. Ctrl-C stops.",
             flush=True,
         )
         reported: set[str] = set()

@@ -3,22 +3,28 @@
 from __future__ import annotations
 
 import json
+import shutil
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
+import numpy as np
 import pytest
 import trimesh
+from PIL import Image
 
+from shapegrasp import keys
 from shapegrasp.bench import BenchConfig, run_bench
 from shapegrasp.runtime import SERVICES
-from shapegrasp.schemas import RunCheckpoint, RunStatus
+from shapegrasp.schemas import Empty, RunCheckpoint, RunStatus, ViewerState
 from shapegrasp.services.orchestrator.store import RunStore
 from shapegrasp.supervisor import Cluster, running, wait_for_services
 from shapegrasp.tables import Result, write_summary
+from shapegrasp.transport import NetworkConfig, Node
 
 from .conftest import wait_until
 
@@ -220,3 +226,45 @@ def test_bench_writes_its_tables_and_plots_and_resumes_without_rerunning(
     again = run_bench(config, base)
     assert [s.run_id for _, s in again] == [s.run_id for _, s in done]
     assert len(api.get("/runs").json()) == runs_before
+
+
+BROWSER = shutil.which("chromium") and shutil.which("chromedriver")
+
+
+@pytest.mark.skipif(not BROWSER, reason="needs chromium and chromium-driver (Debian packages)")
+def test_the_viewer_page_draws_the_last_run_and_its_snapshot_and_recording_are_kept(
+    cluster, api, box, tmp_path
+):
+    from selenium import webdriver
+    from selenium.webdriver.common.by import By
+
+    status = finished(api, start_run(api, {"object": str(box), **SMALL}))
+    url = api.get(f"/runs/{status.run_id}").json()["viewer"]
+    assert url == f"http://127.0.0.1:{cluster.viewer_port}"
+    with Node(NetworkConfig(connect=[cluster.zenoh_endpoint])) as node:
+        state = node.request(keys.VIEWER_STATE, Empty(), ViewerState, 10.0)
+    last = status.iterations[-1].iteration
+    assert f"/runs/{status.run_id}/iteration_{last}/mesh" in state.nodes
+    assert f"/runs/{status.run_id}/iteration_{last}/executed" in state.nodes
+
+    options = webdriver.ChromeOptions()
+    for argument in ("--headless=new", "--no-sandbox", "--window-size=1200,800",
+                     "--enable-unsafe-swiftshader", "--use-angle=swiftshader"):  # fmt: skip
+        options.add_argument(argument)
+    service = webdriver.ChromeService(executable_path=shutil.which("chromedriver"))
+    driver = webdriver.Chrome(options=options, service=service)
+    try:
+        driver.get(url)
+        wait_until(lambda: driver.find_elements(By.TAG_NAME, "canvas"), 60, "the 3D canvas")
+        time.sleep(5)  # the scene arrives over the viewer's websocket, then renders
+        screenshot = tmp_path / "viewer.png"
+        driver.save_screenshot(str(screenshot))
+    finally:
+        driver.quit()
+    pixels = np.asarray(Image.open(screenshot).convert("RGB"), dtype=float)
+    height, width, _ = pixels.shape
+    centre = pixels[height // 4 : 3 * height // 4, width // 4 : 3 * width // 4]  # the 3D view
+    assert centre.std() > 10 and len(np.unique(centre.reshape(-1, 3), axis=0)) > 100
+    folder = cluster.data_dir / status.run_id
+    wait_until(lambda: (folder / "recording.viser").is_file(), 20, "the recording")
+    assert (folder / "snapshot.png").read_bytes().startswith(b"\x89PNG")

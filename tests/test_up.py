@@ -10,7 +10,7 @@ from shapegrasp.runtime import SERVICES
 from .conftest import free_port, wait_until
 
 
-def test_up_lists_all_five_services_and_ctrl_c_stops_every_process(spawn, tmp_path):
+def test_up_lists_every_service_and_ctrl_c_stops_every_process(spawn, tmp_path):
     port = free_port()
     up = spawn(
         "up",
@@ -29,7 +29,7 @@ def test_up_lists_all_five_services_and_ctrl_c_stops_every_process(spawn, tmp_pa
             return set()
         return {w["service"] for w in workers if w["info"]}
 
-    wait_until(lambda: services() == set(SERVICES), 30, "all five services in /workers")
+    wait_until(lambda: services() == set(SERVICES), 30, "every service in /workers")
     children = psutil.Process(up.pid).children(recursive=True)
     assert len(children) == len(SERVICES) + 1  # and the API
 

@@ -35,6 +35,7 @@ from shapegrasp.schemas import (
     RunStatus,
     RunSubmission,
     ServiceInfo,
+    ViewerState,
     Worker,
     Workers,
 )
@@ -162,7 +163,13 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
 
     @app.get("/runs/{run_id}", response_model=RunStatus)
     def get_run(run_id: str, request: Request) -> RunStatus:
-        return store(request).get(run_id)
+        """The run, with the address of the live 3D view when a viewer runs."""
+        status = store(request).get(run_id)
+        try:
+            viewer = node(request).request(keys.VIEWER_STATE, Empty(), ViewerState, timeout=1.0)
+        except ShapeGraspError:
+            return status
+        return status.model_copy(update={"viewer": viewer.url})
 
     @app.post("/runs/{run_id}/cancel", response_model=RunStatus)
     def cancel_run(run_id: str, request: Request) -> RunStatus:

@@ -55,6 +55,7 @@ from shapegrasp.services.orchestrator.evidence import (
     available,
     completion_request,
     input_points,
+    merged,
     moved,
     with_grasp,
 )
@@ -150,15 +151,15 @@ class RunLoop:
                 object=request.object, position=request.object_position, yaw=request.object_yaw,
                 gripper=request.gripper, seed=request.seed, failing_lifts=request.failing_lifts,
             ))  # fmt: skip
-        gathered = self._first_view(0)
-        self.status.initial = self._completion_record(gathered, self._initial_sources(), 0)
+        gathered, metrics = self._first_view(0)
+        self.status.initial = self._completion_record(self._initial_sources(), 0, metrics)
         self.status.initial.variants = self._variants(gathered, 0)
         self._save()
         self._store_checkpoint(gathered)
         return gathered
 
     def _first_view(self, iteration: int, found: SegmentResult | None = None,
-                    ) -> RunCheckpoint:  # fmt: skip
+                    ) -> tuple[RunCheckpoint, ShapeMetrics | None]:  # fmt: skip
         """Capture and segment (unless `found` is given), fix the canonical frame, and
         complete from scratch: O_iteration (files `*_restart_*` when seen anew later)."""
         restart = found is not None
@@ -200,7 +201,7 @@ class RunLoop:
                             "object anew", iteration=r)  # fmt: skip
                 with self._stage("segment", r):
                     found = self.services.segment(frame, self._uses(Source.camera_free_space))
-                gathered = self._first_view(r - 1, found)
+                gathered, _ = self._first_view(r - 1, found)
                 record.resegmented = True
 
         grasp = self._plan_and_choose(r, gathered, pose, record)
@@ -239,9 +240,12 @@ class RunLoop:
             self.grasping = False
         write_cloud(canonical[0], self.folder / f"gripper_free_space_{r:02d}.ply")
         gathered = with_grasp(gathered, canonical[0], patches, wrist)
-        gathered = self._complete(gathered, self.request.sources, r, f"mesh_{r:02d}")
-        completed = self._completion_record(gathered, self.request.sources, r)
-        record.mesh, record.metrics = completed.mesh, completed.metrics
+        planned = [_in_canonical(g.pose, pose) for g in record.planned if g.quality > 0]
+        executed = _in_canonical(grasp.pose, pose)
+        gathered, record.metrics = self._complete(
+            gathered, self.request.sources, r, f"mesh_{r:02d}", grasps=planned, executed=executed
+        )
+        record.mesh = str(self.folder / f"mesh_{r:02d}.obj")
         record.variants = self._variants(gathered, r)
         record.input_points = input_points(completion_request(gathered, self.request.sources, 0))
         self._finish_iteration(record, gathered)
@@ -294,9 +298,18 @@ class RunLoop:
         write_cloud(cloud, self.folder / f"wrist_cloud_{r:02d}.ply")
         return [cloud]
 
-    def _complete(self, gathered: RunCheckpoint, sources: list[Source], r: int, name: str,
-                  warm_start: bool = True) -> RunCheckpoint:  # fmt: skip
-        """Complete, write `name`.obj and `name`_cloud.ply, publish the shape update of O_r."""
+    def _complete(
+        self,
+        gathered: RunCheckpoint,
+        sources: list[Source],
+        r: int,
+        name: str,
+        warm_start: bool = True,
+        grasps: list[Pose] | None = None,
+        executed: Pose | None = None,
+    ) -> tuple[RunCheckpoint, ShapeMetrics | None]:
+        """Complete O_r, write `name`.obj and `name`_cloud.ply, measure it (simulation), and
+        publish it with what it was completed from and the grasps (canonical frame)."""
         request = completion_request(gathered, sources, self.request.seed, warm_start)
         with self._stage("complete", r):
             result = self.services.complete(request)
@@ -306,26 +319,35 @@ class RunLoop:
         cloud = result.cloud.model_copy(update={"frame": CANONICAL})
         write_mesh(mesh, self.folder / f"{name}.obj")
         write_cloud(cloud, self.folder / f"{name}_cloud.ply")
-        self._publish(keys.run_shape(self.run_id), ShapeUpdate(
-            run_id=self.run_id, iteration=r, restart=name.startswith("mesh_restart"),
-            sources=sources, mesh=mesh, cloud=cloud,
-        ))  # fmt: skip
-        self._event(EventKind.shape, f"O_{r} from {', '.join(sources)}", iteration=r)
-        return gathered.model_copy(update={
+        gathered = gathered.model_copy(update={
             "iteration": r, "mesh": mesh, "latent": result.latent, "offset": result.offset,
         })  # fmt: skip
+        metrics = self._metrics(gathered, r)
+        patches = [p.patch for p in gathered.tactile.patches]
+        free = [f.cloud for f in gathered.gripper_free_space]
+        self._publish(keys.run_shape(self.run_id), ShapeUpdate(
+            run_id=self.run_id, iteration=r, restart=name.startswith("mesh_restart"),
+            sources=sources, mesh=mesh, cloud=cloud, camera_cloud=gathered.visual,
+            tactile=merged(patches) if patches else None,
+            free_space=merged(free) if free else None,
+            grasps=(grasps or [])[:PLANNED_KEPT], executed=executed, metrics=metrics,
+        ))  # fmt: skip
+        self._event(EventKind.shape, f"O_{r} from {', '.join(sources)}", iteration=r)
+        return gathered, metrics
 
-    def _completion_record(self, gathered: RunCheckpoint, sources: list[Source], r: int,
+    def _metrics(self, gathered: RunCheckpoint, r: int) -> ShapeMetrics | None:
+        """O_r against the true mesh, in simulation; None without a truth or a solid."""
+        if gathered.ground_truth is None:
+            return None
+        with self._stage("metrics", r):
+            try:
+                return shape_metrics(_trimesh(gathered.mesh), _trimesh(gathered.ground_truth))
+            except InvalidRequest as error:  # e.g. a true mesh that is not a solid
+                self._event(EventKind.info, f"no metrics: {error.message}", iteration=r)
+                return None
+
+    def _completion_record(self, sources: list[Source], r: int, metrics: ShapeMetrics | None,
                            ) -> CompletionRecord:  # fmt: skip
-        metrics: ShapeMetrics | None = None
-        if gathered.ground_truth is not None:
-            with self._stage("metrics", r):
-                try:
-                    metrics = shape_metrics(
-                        _trimesh(gathered.mesh), _trimesh(gathered.ground_truth)
-                    )
-                except InvalidRequest as error:  # e.g. a true mesh that is not a solid
-                    self._event(EventKind.info, f"no metrics: {error.message}", iteration=r)
         return CompletionRecord(
             mesh=str(self.folder / f"mesh_{r:02d}.obj"),
             cloud=str(self.folder / f"mesh_{r:02d}_cloud.ply"),
@@ -439,6 +461,11 @@ class RunLoop:
 
     def _event(self, kind: EventKind, message: str, **fields: object) -> None:
         self._record(self.run_id, kind, message, **fields)
+
+
+def _in_canonical(world: Pose, pose: Pose) -> Pose:
+    """A world pose in the canonical frame: T_r^-1 · world."""
+    return Pose.from_matrix(np.linalg.inv(pose.matrix()) @ world.matrix())
 
 
 def _trimesh(mesh: TriangleMesh) -> trimesh.Trimesh:
