@@ -106,6 +106,25 @@ def test_a_good_top_grasp_on_a_box_holds_after_lift_and_senses_it(robot, tmp_pat
     assert robot.world.ground_truth_mesh().bounds[0, 2] < 0.005  # dropped back on the table
 
 
+def test_a_side_grasp_across_a_can_holds_it_and_both_pads_feel_its_curve(robot, tmp_path):
+    path = tmp_path / "can.obj"
+    can = trimesh.creation.cylinder(radius=0.029, height=0.12, sections=64)
+    can.apply_translation([0, 0, 0.06])
+    can.export(path)
+    robot.scene(SceneRequest(object=str(path)))
+    # z along +x, y (the closing axis) horizontal, d = 0.11 m: the sensor holders take the
+    # contact force while the pillars lie within 4 mm of the curved surface
+    across = np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]], float)
+    pose = Pose(
+        position=(-0.139, 0, 0.06), orientation=tuple(Rotation.from_matrix(across).as_quat())
+    )
+    outcome = robot.execute_grasp(GraspRequest(pose=pose))
+    assert outcome.contact
+    sensors = {patch.sensor.split("/")[0] for patch in robot.tactile(Empty()).patches}
+    assert sensors == {"left_contactile", "right_contactile"}
+    assert robot.lift(LiftRequest()).held
+
+
 def test_closing_on_a_box_wider_than_the_hand_opens_is_not_held(robot, tmp_path):
     robot.scene(SceneRequest(object=box(tmp_path, (0.05, 0.12, 0.08))))
     grasp = top_grasp(0.08)  # fingers close along y, across 12 cm; the 2F-85 opens 8.5 cm

@@ -19,6 +19,7 @@ import trimesh
 from pybullet_utils.bullet_client import BulletClient
 from scipy.spatial.transform import Rotation, Slerp
 
+from shapegrasp.errors import InvalidRequest
 from shapegrasp.schemas import TactileReading
 from shapegrasp.sim import tactile
 from shapegrasp.sim.body import BASE, collision_mesh, inertial_offset, link_frames, matrix
@@ -96,10 +97,16 @@ class SimGripper:
         )
         surfaces = {link: collision_mesh(client, self.body, link) for link in self.links.values()}
         self.surfaces = {link: mesh for link, mesh in surfaces.items() if mesh is not None}
+        named = {name for pad in self.spec.tactile for name in (pad.link, *pad.force_links)}
+        if unknown := sorted(named - set(self.links)):
+            raise InvalidRequest(
+                f"gripper {self.spec.name!r}: its tactile pads name links its URDF lacks: {unknown}"
+            )
         self.pads = [
-            tactile.lay_out(client, self.body, self.links[pad.link], pad)
+            tactile.lay_out(client, self.body, self.links[pad.link], pad,
+                            tuple(self.links[name] for name in pad.force_links))
             for pad in self.spec.tactile
-        ]
+        ]  # fmt: skip
         self._targets = np.array([f.open for f in self.spec.fingers])
         self.park()
 

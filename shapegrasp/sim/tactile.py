@@ -43,9 +43,12 @@ class Pad:
     sizes: np.ndarray
     """E×2 patch size along and across"""
     threshold: float
+    force_links: tuple[int, ...]
+    """the links whose contacts press the pad: its own and those its spec names"""
 
 
-def lay_out(client: BulletClient, body: int, link: int, spec: TactilePad) -> Pad:
+def lay_out(client: BulletClient, body: int, link: int, spec: TactilePad,
+            force_links: tuple[int, ...] = ()) -> Pad:  # fmt: skip
     """Place the grid of `spec` on the collision surface of `link` as PyBullet sees it.
 
     Rays are cast in the world with the body where it stands; only hits on `link` count.
@@ -79,7 +82,8 @@ def lay_out(client: BulletClient, body: int, link: int, spec: TactilePad) -> Pad
     sizes = np.tile(spec.patch, (len(grid), 1))
     if spec.tip_rows:
         sizes[-spec.tip_rows * spec.cols :] = spec.tip_patch
-    return Pad(link, spec.link, centres, normals, tangents, sizes, spec.threshold)
+    return Pad(link, spec.link, centres, normals, tangents, sizes, spec.threshold,
+               (link, *force_links))  # fmt: skip
 
 
 def _patch(centre, normal, along, size) -> np.ndarray:
@@ -94,7 +98,8 @@ def read(client: BulletClient, gripper: int, target: int, pads: list[Pad]) -> Ta
     frames = link_frames(client, gripper, sorted({pad.link for pad in pads}))
     patches: list[TactilePatch] = []
     for pad in pads:
-        force = sum(c[9] for c in client.getContactPoints(gripper, target, pad.link))
+        force = sum(c[9] for link in pad.force_links
+                    for c in client.getContactPoints(gripper, target, link))  # fmt: skip
         if force <= 0.0:
             continue
         rotation, origin = frames[pad.link][:3, :3], frames[pad.link][:3, 3]
