@@ -17,6 +17,7 @@ from shapegrasp.supervisor import Cluster, running, wait_for_services
 
 DEMO_OBJECT = Path(__file__).parent / "assets" / "objects" / "bottle.obj"
 START_TIMEOUT_S = 90.0
+VIEWER_WAIT_S = 15.0
 
 
 def demo_request() -> RunRequest:
@@ -44,6 +45,10 @@ def local_run(cluster: Cluster, request: RunRequest, progress: bool = True,
             print(f"{len(cluster.children)} processes up in {started:.1f} s; API at {api}, 3D view "
                   f"at http://127.0.0.1:{cluster.viewer_port}")  # fmt: skip
         status = follow(api, request, progress)
+        recording = cluster.data_dir / status.run_id / "recording.viser"
+        deadline = time.monotonic() + VIEWER_WAIT_S
+        while not recording.is_file() and time.monotonic() < deadline:
+            time.sleep(0.1)  # the viewer writes the snapshot and the recording as the run ends
     return status, codes, started
 
 
@@ -58,7 +63,7 @@ def report(status: RunStatus, codes: dict[str, int], folder: Path) -> bool:
         print(f"error: {status.error}")
     stopped = all(code == 0 for code in codes.values())
     print(f"services stopped: {'clean' if stopped else codes}")
-    print(f"artifacts: {folder}/ (meshes OBJ, clouds PLY, run.json)")
+    print(f"artifacts: {folder}/ (meshes OBJ, clouds PLY, run.json, snapshot.png, recording.viser)")
     print(f"service logs: {folder.parent / 'logs'}/")
     return stopped and status.state is RunState.succeeded
 

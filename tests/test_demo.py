@@ -28,3 +28,4 @@ def test_demo_runs_a_grasp_and_complete_loop_prints_the_table_and_exits_0(tmp_pa
     assert len(run["iterations"]) == len(table) - 2
     assert trimesh.load(run["iterations"][-1]["mesh"]).is_watertight
     assert f"artifacts: {folder}/" in result.stdout
+    assert (folder / "snapshot.png").read_bytes().startswith(b"\x89PNG")  # from the viewer

@@ -242,6 +242,7 @@ def test_the_viewer_page_draws_the_last_run_and_its_snapshot_and_recording_are_k
     url = api.get(f"/runs/{status.run_id}").json()["viewer"]
     assert url == f"http://127.0.0.1:{cluster.viewer_port}"
     with Node(NetworkConfig(connect=[cluster.zenoh_endpoint])) as node:
+        assert node.wait_for(keys.VIEWER_STATE, 10.0)  # a new session learns the routes first
         state = node.request(keys.VIEWER_STATE, Empty(), ViewerState, 10.0)
     last = status.iterations[-1].iteration
     assert f"/runs/{status.run_id}/iteration_{last}/mesh" in state.nodes
