@@ -17,6 +17,8 @@ class ErrorCode(StrEnum):
     timeout = "timeout"
     conflict = "conflict"
     infeasible = "infeasible"
+    unauthorized = "unauthorized"
+    too_many_requests = "too_many_requests"
     internal = "internal"
 
 

@@ -162,6 +162,11 @@ def build_parser() -> argparse.ArgumentParser:
     api = commands.add_parser("api", help="the REST control plane alone")
     api.add_argument("--host", default="127.0.0.1")
     api.add_argument("--port", type=int, default=8000)
+    api.add_argument(
+        "--token-file", type=Path,
+        help="bearer token for mutating requests (default: $SHAPEGRASP_API_TOKEN); required "
+        "beyond loopback",
+    )  # fmt: skip
     _network_options(api)
 
     schemas = commands.add_parser("schemas", help="the message schemas")
@@ -215,13 +220,17 @@ def _dispatch(args: argparse.Namespace) -> int:
         )  # fmt: skip
         return run_service("viewer", _network(args), args.data_dir)
     if args.command == "api":
+        import os
+
         from shapegrasp.logs import configure_logging
         from shapegrasp.services.orchestrator.api import ApiSettings, serve
 
         configure_logging("api", f"{args.host}:{args.port}")
-        return serve(
-            ApiSettings(data_dir=args.data_dir, network=_network(args)), args.host, args.port
-        )
+        token = os.environ.get("SHAPEGRASP_API_TOKEN") or None
+        if args.token_file:
+            token = args.token_file.read_text().strip()
+        settings = ApiSettings(data_dir=args.data_dir, network=_network(args), token=token)
+        return serve(settings, args.host, args.port)
     if args.command == "complete":
         return _complete(args)
     if args.command == "plan":

@@ -57,6 +57,14 @@ class Infeasible(ShapeGraspError):
     code = ErrorCode.infeasible
 
 
+class Unauthorized(ShapeGraspError):
+    code = ErrorCode.unauthorized
+
+
+class TooManyRequests(ShapeGraspError):
+    code = ErrorCode.too_many_requests
+
+
 _BY_CODE = {cls.code: cls for cls in ShapeGraspError.__subclasses__()}
 
 

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -185,3 +188,45 @@ def test_restarting_the_api_process_keeps_every_stored_run(hub, endpoint, spawn,
     runs = httpx.get(f"{url}/runs").json()
     assert [r["run_id"] for r in runs] == ids
     assert [r["request"]["seed"] for r in runs] == [0, 1, 2]
+
+
+@pytest.fixture
+def guarded(hub, endpoint, tmp_path) -> Iterator[TestClient]:
+    """An API with a token, a 2 kB body limit and room for one waiting run."""
+    settings = ApiSettings(data_dir=tmp_path / "guarded", network=NetworkConfig(connect=[endpoint]),
+                           token="s3cret", max_body_bytes=2000, max_queued=1)  # fmt: skip
+    with TestClient(create_app(settings)) as client:
+        yield client
+
+
+def test_mutating_requests_without_the_bearer_token_get_401(guarded, box):
+    body = {"object": str(box)}
+    for headers in ({}, {"Authorization": "Token s3cret"}, {"X-Token": "s3cret"},
+                    {"Authorization": "Bearer wrong"}):  # fmt: skip
+        response = guarded.post("/runs", json=body, headers=headers)
+        assert response.status_code == 401, headers
+        assert response.json()["code"] == "unauthorized"
+    assert guarded.get("/runs").json() == []  # reading needs no token; nothing was stored
+    created = guarded.post("/runs", json=body, headers={"Authorization": "Bearer s3cret"})
+    assert created.status_code == 202
+    run_id = created.json()["run_id"]
+    assert guarded.post(f"/runs/{run_id}/cancel").status_code == 401
+
+
+def test_a_body_over_the_limit_gets_413_and_a_full_queue_429(guarded, box):
+    auth = {"Authorization": "Bearer s3cret"}
+    huge = guarded.post("/runs", json={"object": "x" * 5000}, headers=auth)
+    assert huge.status_code == 413 and huge.json()["code"] == "payload_too_large"
+    assert guarded.post("/runs", json={"object": str(box)}, headers=auth).status_code == 202
+    full = guarded.post("/runs", json={"object": str(box)}, headers=auth)
+    assert full.status_code == 429 and "1 runs are waiting" in full.json()["message"]
+
+
+def test_the_api_refuses_to_listen_beyond_loopback_without_a_token(tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-m", "shapegrasp", "api", "--host", "0.0.0.0", "--port",
+         str(free_port()), "--data-dir", str(tmp_path)],
+        capture_output=True, text=True, timeout=60, env=os.environ | {"SHAPEGRASP_API_TOKEN": ""},
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert "beyond loopback, without a token" in result.stderr

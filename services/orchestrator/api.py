@@ -8,21 +8,29 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import secrets
 import signal
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Annotated
 
 import trimesh
 import uvicorn
-from fastapi import BackgroundTasks, FastAPI, Header, Query, Request
+from fastapi import BackgroundTasks, Depends, FastAPI, Header, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from pydantic import BaseModel, Field
 
 from shapegrasp import __version__, keys
-from shapegrasp.errors import NotFound, ShapeGraspError
+from shapegrasp.errors import (
+    InvalidRequest,
+    NotFound,
+    PayloadTooLarge,
+    ShapeGraspError,
+    TooManyRequests,
+    Unauthorized,
+)
 from shapegrasp.schemas import (
     Empty,
     ErrorCode,
@@ -51,8 +59,11 @@ HTTP_STATUS = {
     ErrorCode.unreachable: 503,
     ErrorCode.timeout: 504,
     ErrorCode.infeasible: 422,
+    ErrorCode.unauthorized: 401,
+    ErrorCode.too_many_requests: 429,
     ErrorCode.internal: 500,
 }
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 log = logging.getLogger(__name__)
 
@@ -62,6 +73,19 @@ class ApiSettings(BaseModel):
     network: NetworkConfig = Field(default_factory=NetworkConfig)
     orchestrator_timeout_s: float = 3.0
     event_poll_s: float = 0.2
+    token: str | None = Field(None, description="bearer token every mutating request must carry")
+    max_body_bytes: int = Field(1_000_000, description="larger request bodies get a 413")
+    max_queued: int = Field(100, description="runs waiting beyond this get a 429")
+
+
+def exposure_problem(host: str, token: str | None) -> str | None:
+    """Why the API must not listen on `host` as configured, if it must not."""
+    if host not in LOOPBACK and not token:
+        return (
+            f"the API would listen on {host!r}, beyond loopback, without a token: set "
+            "SHAPEGRASP_API_TOKEN or pass --token-file"
+        )
+    return None
 
 
 class RunCreated(BaseModel):
@@ -130,6 +154,27 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
     async def typed_error(_: Request, error: ShapeGraspError) -> JSONResponse:
         return JSONResponse(error.reply().model_dump(mode="json"), HTTP_STATUS[error.code])
 
+    @app.middleware("http")
+    async def limit_body(
+        request: Request, call_next: Callable[[Request], Awaitable[Response]]
+    ) -> Response:
+        """A body larger than `max_body_bytes` is refused before it is read."""
+        length = request.headers.get("content-length", "0")
+        if not length.isdigit() or int(length) > settings.max_body_bytes:
+            error = PayloadTooLarge(
+                f"request body of {length} bytes; at most {settings.max_body_bytes} are taken"
+            )
+            return JSONResponse(error.reply().model_dump(mode="json"), 413)
+        return await call_next(request)
+
+    def authorised(request: Request) -> None:
+        """Mutating requests carry `Authorization: Bearer <token>` when a token is set."""
+        if settings.token is None:
+            return
+        given = request.headers.get("authorization", "")
+        if not secrets.compare_digest(given.encode(), f"Bearer {settings.token}".encode()):
+            raise Unauthorized("this endpoint needs the header 'Authorization: Bearer <token>'")
+
     def hand_over(request: Request, run_id: str, run: RunRequest) -> None:
         try:
             accepted = node(request).request(
@@ -146,10 +191,16 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
                 f"not yet taken by an orchestrator ({error.message}); it waits in the queue",
             )
 
-    @app.post("/runs", status_code=202, response_model=RunCreated)
+    @app.post("/runs", status_code=202, response_model=RunCreated,
+              dependencies=[Depends(authorised)])  # fmt: skip
     def create_run(body: RunRequest, request: Request, tasks: BackgroundTasks) -> RunCreated:
         """Validate and store a run, then hand it to an orchestrator; answers at once."""
-        status = store(request).create(checked_object_path(body))
+        runs = store(request)
+        if len(runs.list(RunState.queued, settings.max_queued)) >= settings.max_queued:
+            raise TooManyRequests(
+                f"{settings.max_queued} runs are waiting already; try again when one has started"
+            )
+        status = runs.create(checked_object_path(body))
         tasks.add_task(hand_over, request, status.run_id, status.request)
         return RunCreated(run_id=status.run_id, state=status.state)
 
@@ -171,7 +222,8 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
             return status
         return status.model_copy(update={"viewer": viewer.url})
 
-    @app.post("/runs/{run_id}/cancel", response_model=RunStatus)
+    @app.post("/runs/{run_id}/cancel", response_model=RunStatus,
+              dependencies=[Depends(authorised)])  # fmt: skip
     def cancel_run(run_id: str, request: Request) -> RunStatus:
         """Stop a run at its next stage boundary (at once when it has not started)."""
         status = store(request).get(run_id)
@@ -275,7 +327,10 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
 
 
 def serve(settings: ApiSettings, host: str, port: int) -> int:
-    """Run the API with uvicorn until SIGINT/SIGTERM; a signalled stop exits 0."""
+    """Run the API with uvicorn until SIGINT/SIGTERM; a signalled stop exits 0. Beyond
+    loopback it needs a token."""
+    if problem := exposure_problem(host, settings.token):
+        raise InvalidRequest(problem)
     for signum in (signal.SIGINT, signal.SIGTERM):
         # uvicorn re-raises the stop signal once it has shut down; let that end quietly.
         signal.signal(signum, lambda *_: None)
