@@ -261,7 +261,7 @@ def _dispatch(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
-    from shapegrasp.client import follow, iteration_table, summary_json
+    from shapegrasp.client import follow, iteration_table
     from shapegrasp.demo import local_run
     from shapegrasp.errors import InvalidRequest
     from shapegrasp.logs import configure_logging
@@ -287,7 +287,7 @@ def _run(args: argparse.Namespace) -> int:
         status, _, _ = local_run(cluster, request)
     print(iteration_table(status))
     if args.json:
-        args.json.write_text(summary_json(status))
+        args.json.write_text(status.model_dump_json(indent=2) + "\n")
     print(f"run {status.run_id}: {status.state.value}, {'held' if status.success else 'not held'}")
     if status.error:
         print(f"error: {status.error}", file=sys.stderr)

@@ -6,7 +6,6 @@ the terminal goes exactly the way `POST /runs` goes.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterator
 
 import httpx
@@ -90,7 +89,3 @@ def iteration_table(status: RunStatus) -> str:
         ]
         lines.append("  ".join(cells))
     return "\n".join(lines)
-
-
-def summary_json(status: RunStatus) -> str:
-    return json.dumps(status.model_dump(mode="json"), indent=2) + "\n"

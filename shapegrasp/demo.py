@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from shapegrasp.client import follow, iteration_table, summary_json
+from shapegrasp.client import follow, iteration_table
 from shapegrasp.runtime import SERVICES
 from shapegrasp.schemas import RunRequest, RunState, RunStatus, Source
 from shapegrasp.supervisor import Cluster, running, wait_for_services
@@ -54,7 +54,7 @@ def local_run(cluster: Cluster, request: RunRequest, progress: bool = True,
 
 def report(status: RunStatus, codes: dict[str, int], folder: Path) -> bool:
     """Print the iteration table and where the files are; True when all went well."""
-    (folder / "run.json").write_text(summary_json(status))
+    (folder / "run.json").write_text(status.model_dump_json(indent=2) + "\n")
     print()
     print(iteration_table(status))
     success = "held" if status.success else "not held"

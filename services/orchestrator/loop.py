@@ -29,6 +29,7 @@ from shapegrasp.files import write_cloud, write_mesh
 from shapegrasp.metrics import shape_metrics
 from shapegrasp.schemas import (
     CompletionRecord,
+    CompletionRequest,
     EventKind,
     GraspCandidate,
     GraspRequest,
@@ -152,7 +153,10 @@ class RunLoop:
                 gripper=request.gripper, seed=request.seed, failing_lifts=request.failing_lifts,
             ))  # fmt: skip
         gathered, metrics = self._first_view(0)
-        self.status.initial = self._completion_record(self._initial_sources(), 0, metrics)
+        self.status.initial = CompletionRecord(
+            mesh=str(self.folder / "mesh_00.obj"), cloud=str(self.folder / "mesh_00_cloud.ply"),
+            sources=self._initial_sources(), metrics=metrics,
+        )  # fmt: skip
         self.status.initial.variants = self._variants(gathered, 0)
         self._save()
         self._store_checkpoint(gathered)
@@ -180,8 +184,9 @@ class RunLoop:
         if truth is not None:
             write_mesh(truth, self.folder / f"ground_truth_{tag}.obj")
         write_cloud(visual, self.folder / f"camera_cloud_{tag}.ply")
-        return self._complete(gathered, self._initial_sources(), iteration, f"mesh_{tag}",
-                              warm_start=False)  # fmt: skip
+        sources = self._initial_sources()
+        request = completion_request(gathered, sources, self.request.seed, warm_start=False)
+        return self._complete(gathered, sources, request, iteration, f"mesh_{tag}")
 
     def _iteration(self, r: int, gathered: RunCheckpoint, track: bool,
                    ) -> tuple[RunCheckpoint, bool]:  # fmt: skip
@@ -242,12 +247,13 @@ class RunLoop:
         gathered = with_grasp(gathered, canonical[0], patches, wrist)
         planned = [_in_canonical(g.pose, pose) for g in record.planned if g.quality > 0]
         executed = _in_canonical(grasp.pose, pose)
+        request = completion_request(gathered, self.request.sources, self.request.seed)
         gathered, record.metrics = self._complete(
-            gathered, self.request.sources, r, f"mesh_{r:02d}", grasps=planned, executed=executed
+            gathered, self.request.sources, request, r, f"mesh_{r:02d}", planned, executed
         )
         record.mesh = str(self.folder / f"mesh_{r:02d}.obj")
         record.variants = self._variants(gathered, r)
-        record.input_points = input_points(completion_request(gathered, self.request.sources, 0))
+        record.input_points = input_points(request)
         self._finish_iteration(record, gathered)
         return gathered, held
 
@@ -302,15 +308,15 @@ class RunLoop:
         self,
         gathered: RunCheckpoint,
         sources: list[Source],
+        request: CompletionRequest,
         r: int,
         name: str,
-        warm_start: bool = True,
         grasps: list[Pose] | None = None,
         executed: Pose | None = None,
     ) -> tuple[RunCheckpoint, ShapeMetrics | None]:
-        """Complete O_r, write `name`.obj and `name`_cloud.ply, measure it (simulation), and
-        publish it with what it was completed from and the grasps (canonical frame)."""
-        request = completion_request(gathered, sources, self.request.seed, warm_start)
+        """Complete O_r from `request` (built from `gathered` with `sources`), write `name`.obj
+        and `name`_cloud.ply, measure it (simulation), and publish it with what it was
+        completed from and the grasps (canonical frame)."""
         with self._stage("complete", r):
             result = self.services.complete(request)
         for warning in result.warnings:
@@ -345,14 +351,6 @@ class RunLoop:
             except InvalidRequest as error:  # e.g. a true mesh that is not a solid
                 self._event(EventKind.info, f"no metrics: {error.message}", iteration=r)
                 return None
-
-    def _completion_record(self, sources: list[Source], r: int, metrics: ShapeMetrics | None,
-                           ) -> CompletionRecord:  # fmt: skip
-        return CompletionRecord(
-            mesh=str(self.folder / f"mesh_{r:02d}.obj"),
-            cloud=str(self.folder / f"mesh_{r:02d}_cloud.ply"),
-            sources=sources, metrics=metrics,
-        )  # fmt: skip
 
     def _variants(self, gathered: RunCheckpoint, r: int) -> dict[str, ShapeMetrics]:
         """Metrics of one completion per ablation variant, from scratch, when the run asks."""

@@ -153,13 +153,6 @@ class RunStore:
                 ).rowcount
             )
 
-    def owner(self, run_id: str) -> str | None:
-        with self._connect() as db:
-            row = db.execute("SELECT owner FROM runs WHERE run_id = ?", (run_id,)).fetchone()
-        if row is None:
-            raise NotFound(f"no run {run_id!r}")
-        return row[0]
-
     def request_cancel(self, run_id: str) -> None:
         with self._transaction() as db:
             if not db.execute(

@@ -212,7 +212,7 @@ class SimGripper:
         targets[:, :3, 3] = palm_start[:3, 3] + fractions[:, None] * (
             palm[:3, 3] - palm_start[:3, 3]
         )
-        coms = targets @ self.root_in_palm @ self.com_in_root
+        coms = self._com_target(targets)
         orientations = Rotation.from_matrix(coms[:, :3, :3]).as_quat()
         for com, orientation in zip(coms, orientations, strict=True):
             self.client.changeConstraint(
