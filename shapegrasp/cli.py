@@ -29,6 +29,11 @@ def _network_options(parser: argparse.ArgumentParser) -> None:
         help="Zenoh endpoint to listen on (default: an ephemeral loopback port)",
     )
     parser.add_argument(
+        "--mode",
+        choices=["peer", "client"],
+        help="peer (default) or client of a router; overrides the configuration file",
+    )
+    parser.add_argument(
         "--zenoh-config",
         type=Path,
         metavar="JSON5",
@@ -43,10 +48,10 @@ def _network_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _network(args: argparse.Namespace) -> NetworkConfig:
-    config = NetworkConfig(connect=args.connect, config_file=args.zenoh_config)
-    if args.listen:
-        config.listen = args.listen
-    return config
+    return NetworkConfig(
+        mode=getattr(args, "mode", None), connect=args.connect, listen=args.listen or None,
+        config_file=args.zenoh_config,
+    )  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -66,6 +71,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="the endpoint of this host's peer network",
     )
     up.add_argument("--data-dir", type=Path, default=Path("runs"))
+    up.add_argument(
+        "--routed", action="store_true",
+        help="a router process on --zenoh with every service its client, as across hosts",
+    )  # fmt: skip
+    up.add_argument(
+        "--secure", type=Path, metavar="DIR",
+        help="routed over TLS with a password per role and the ACL of `secure-setup DIR`",
+    )  # fmt: skip
 
     demo = commands.add_parser(
         "demo", help="start the services, one grasp-and-complete run, the iteration table"
@@ -154,6 +167,23 @@ def build_parser() -> argparse.ArgumentParser:
     worker.add_argument("--robot-id", default="sim", help="robot_bridge: the robot's id")
     _network_options(worker)
 
+    router = commands.add_parser(
+        "router", help="a Zenoh router for services on several hosts (default listen "
+        "tcp/0.0.0.0:7447)",
+    )  # fmt: skip
+    _network_options(router)
+
+    secure = commands.add_parser(
+        "secure-setup", help="CA, router certificate, a password per role, router ACL and "
+        "one Zenoh configuration per role",
+    )  # fmt: skip
+    secure.add_argument("out", type=Path, help="directory to write (keys are mode 600)")
+    secure.add_argument(
+        "--router", action="append", required=True, metavar="NAME",
+        help="DNS name or IP address clients reach the router by (repeatable)",
+    )  # fmt: skip
+    secure.add_argument("--port", type=int, default=7447)
+
     viewer = commands.add_parser("viewer", help="the live 3D view of every run, in the browser")
     viewer.add_argument("--host", default="127.0.0.1", help="address the viewer listens on")
     viewer.add_argument("--port", type=int, default=8080)
@@ -191,7 +221,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         from shapegrasp.supervisor import Cluster, run_up
 
         configure_logging("up", "supervisor")
-        return run_up(Cluster(args.data_dir, args.zenoh, args.host, args.port))
+        return run_up(Cluster(args.data_dir, args.zenoh, args.host, args.port,
+                              routed=args.routed, secure_dir=args.secure))  # fmt: skip
     if args.command == "demo":
         from shapegrasp.demo import run_demo
         from shapegrasp.logs import configure_logging
@@ -210,6 +241,16 @@ def _dispatch(args: argparse.Namespace) -> int:
         return run_service(
             args.service, _network(args), args.data_dir, args.instance_id, args.robot_id
         )
+    if args.command == "router":
+        from shapegrasp.router import run_router
+
+        return run_router(_network(args))
+    if args.command == "secure-setup":
+        from shapegrasp.security import write_secure_setup
+
+        written = write_secure_setup(args.out, args.router, args.port)
+        print(f"wrote {len(written)} configurations to {args.out}: {', '.join(sorted(written))}")
+        return 0
     if args.command == "viewer":
         import os
 

@@ -1,9 +1,14 @@
 """`shapegrasp up`: every service as its own process on this host, plus the REST API.
 
-The supervisor holds the rendezvous point of the embedded peer network (it listens on the
-Zenoh endpoint; every child connects to it and then meets the others directly), starts the
-children, and on SIGINT/SIGTERM stops them: SIGTERM first, SIGKILL after a grace period.
-Children also get SIGTERM from the kernel if the supervisor itself dies (PR_SET_PDEATHSIG).
+By default the supervisor holds the rendezvous point of the embedded peer network (it listens
+on the Zenoh endpoint; every child connects to it and then meets the others directly). Routed,
+a `shapegrasp router` child listens there instead and every process is its client, as on
+several hosts; secured, that router takes TLS, users and its access-control list from a
+`shapegrasp secure-setup` directory and each process joins with its own role's credentials.
+
+The supervisor starts the children and on SIGINT/SIGTERM stops them: SIGTERM first, SIGKILL
+after a grace period. Children also get SIGTERM from the kernel if the supervisor itself dies
+(PR_SET_PDEATHSIG).
 """
 
 from __future__ import annotations
@@ -56,42 +61,92 @@ class Cluster:
     viewer_port: int = 8080
     log_dir: Path | None = None
     """each child's output goes to `log_dir/NAME.log` when set, else to this terminal"""
+    routed: bool = False
+    """a `router` child listens on the endpoint and every process is its client"""
+    secure_dir: Path | None = None
+    """`shapegrasp secure-setup` output: TLS, credentials per role and the ACL (routed)"""
     children: dict[str, subprocess.Popen] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.routed = self.routed or self.secure_dir is not None
 
     @classmethod
     def on_free_ports(cls, data_dir: Path, **options: object) -> Cluster:
         """A cluster whose Zenoh endpoint and API listen on ports free now, on loopback."""
-        return cls(data_dir, f"tcp/127.0.0.1:{free_port()}", api_port=free_port(),
+        scheme = "tls" if options.get("secure_dir") else "tcp"
+        return cls(data_dir, f"{scheme}/127.0.0.1:{free_port()}", api_port=free_port(),
                    viewer_port=free_port(), **options)  # fmt: skip
+
+    def _joining(self, role: str) -> list[str]:
+        """How a process of `role` joins: the endpoint, and when routed as a client."""
+        options = ["--connect", self.zenoh_endpoint]
+        if self.routed:
+            options += ["--mode", "client"]
+        if self.secure_dir is not None:
+            options += ["--zenoh-config", str(self.secure_dir / f"{role}.json5")]
+        return options
+
+    def member_network(self) -> NetworkConfig:
+        """The supervisor's own place in the network: the rendezvous, or the router's client."""
+        if not self.routed:
+            return NetworkConfig(listen=[self.zenoh_endpoint])
+        config = self.secure_dir / "operator.json5" if self.secure_dir else None
+        return NetworkConfig(mode="client", connect=[self.zenoh_endpoint], config_file=config)
 
     def commands(self) -> dict[str, list[str]]:
         base = [sys.executable, "-m", "shapegrasp"]
-        common = ["--connect", self.zenoh_endpoint, "--data-dir", str(self.data_dir)]
         out = {}
+        if self.routed:
+            out["router"] = [*base, "router", "--listen", self.zenoh_endpoint]
+            if self.secure_dir is not None:
+                out["router"] += ["--zenoh-config", str(self.secure_dir / "router.json5")]
+        data = ["--data-dir", str(self.data_dir)]
         for i, name in enumerate(self.services):
             repeated = self.services.count(name) > 1
             key = f"{name}-{self.services[:i].count(name) + 1}" if repeated else name
-            out[key] = [*base, "worker", name, *common]
+            out[key] = [*base, "worker", name, *self._joining(name), *data]
         if self.api:
             out["api"] = [*base, "api", "--host", self.api_host, "--port", str(self.api_port),
-                          *common]  # fmt: skip
+                          *self._joining("api"), *data]  # fmt: skip
         return out
 
     def start(self) -> None:
+        """Start every child; the router first, and the others once it accepts connections."""
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
+        for name in self.commands():
+            self.restart(name)
+            if name == "router":
+                self._wait_for_router()
+
+    def restart(self, name: str) -> subprocess.Popen:
+        """Start child `name` (again, after it died or was killed)."""
         environment = os.environ | {"SHAPEGRASP_VIEWER_PORT": str(self.viewer_port)}
-        for name, command in self.commands().items():
-            output = None
-            if self.log_dir is not None:
-                output = open(self.log_dir / f"{name}.log", "ab")  # noqa: SIM115 (the child's)
-            self.children[name] = subprocess.Popen(
-                command, stdout=output, stderr=subprocess.STDOUT if output else None,
-                env=environment, preexec_fn=_die_with_parent,
-            )  # fmt: skip
-            if output is not None:
-                output.close()
-            log.info("started", extra={"child": name, "pid": self.children[name].pid})
+        output = None
+        if self.log_dir is not None:
+            output = open(self.log_dir / f"{name}.log", "ab")  # noqa: SIM115 (the child's)
+        child = subprocess.Popen(
+            self.commands()[name], stdout=output, stderr=subprocess.STDOUT if output else None,
+            env=environment, preexec_fn=_die_with_parent,
+        )  # fmt: skip
+        if output is not None:
+            output.close()
+        self.children[name] = child
+        log.info("started", extra={"child": name, "pid": child.pid})
+        return child
+
+    def _wait_for_router(self, timeout: float = 30.0) -> None:
+        host, _, port = self.zenoh_endpoint.split("/", 1)[1].rpartition(":")
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                socket.create_connection((host.strip("[]"), int(port)), timeout=1.0).close()
+                return
+            except OSError:
+                if self.children["router"].poll() is not None or time.monotonic() > deadline:
+                    where = self.zenoh_endpoint
+                    raise Unreachable(f"the router did not listen on {where}") from None
+                time.sleep(0.1)
 
     def exited(self) -> dict[str, int]:
         return {n: p.returncode for n, p in self.children.items() if p.poll() is not None}
@@ -116,12 +171,15 @@ class Cluster:
 def running(cluster: Cluster) -> Iterator[tuple[Node, dict[str, int]]]:
     """The cluster's rendezvous node while its children run; the exit codes fill in at exit."""
     codes: dict[str, int] = {}
-    with Node(NetworkConfig(listen=[cluster.zenoh_endpoint])) as node:
-        cluster.start()
-        try:
+    try:
+        if cluster.routed:
+            cluster.start()
+        with Node(cluster.member_network()) as node:
+            if not cluster.routed:
+                cluster.start()
             yield node, codes
-        finally:
-            codes.update(cluster.stop())
+    finally:
+        codes.update(cluster.stop())
 
 
 def wait_for_services(node: Node, services: set[str], timeout: float) -> float:

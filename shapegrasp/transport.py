@@ -47,26 +47,39 @@ log = logging.getLogger(__name__)
 class NetworkConfig(BaseModel):
     """Where this process sits in the Zenoh network.
 
-    The default is a peer that listens on an ephemeral loopback port and finds the others
-    through the endpoints it connects to (gossip); multicast scouting stays off so that
-    nothing leaves the host unless an endpoint says so.
+    Without a configuration file the process is a peer that listens on an ephemeral loopback
+    port and finds the others through the endpoints it connects to (gossip); multicast
+    scouting stays off so that nothing leaves the host unless an endpoint says so. A
+    configuration file (TLS, credentials, a client of a router) is applied first; only the
+    fields given here override it.
     """
 
-    mode: Literal["peer", "client", "router"] = "peer"
+    mode: Literal["peer", "client", "router"] | None = None
     connect: list[str] = Field(default_factory=list)
-    listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:0"])
+    listen: list[str] | None = None
     multicast_scouting: bool = False
     config_file: Path | None = Field(
-        None, description="a Zenoh JSON5 file applied first (TLS, ACL)"
+        None, description="a Zenoh JSON5 file applied first (TLS, auth, ACL)"
     )
 
     def zenoh_config(self) -> zenoh.Config:
-        config = (
-            zenoh.Config.from_file(str(self.config_file)) if self.config_file else zenoh.Config()
-        )
-        config.insert_json5("mode", json.dumps(self.mode))
-        config.insert_json5("connect/endpoints", json.dumps(self.connect))
-        config.insert_json5("listen/endpoints", json.dumps(self.listen))
+        if self.config_file is None:
+            config = zenoh.Config()
+            mode, listen = self.mode or "peer", self.listen
+            if listen is None and mode != "client":
+                listen = ["tcp/127.0.0.1:0"]
+        else:
+            try:
+                config = zenoh.Config.from_file(str(self.config_file))
+            except zenoh.ZError as error:
+                raise InvalidRequest(f"Zenoh configuration {self.config_file}: {error}") from None
+            mode, listen = self.mode, self.listen
+        if mode is not None:
+            config.insert_json5("mode", json.dumps(mode))
+        if self.connect or self.config_file is None:
+            config.insert_json5("connect/endpoints", json.dumps(self.connect))
+        if listen is not None:
+            config.insert_json5("listen/endpoints", json.dumps(listen))
         config.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
         return config
 
@@ -92,7 +105,11 @@ class Node:
 
     def __init__(self, config: NetworkConfig | None = None, handler_threads: int = 8) -> None:
         self.config = config or NetworkConfig()
-        self.session = zenoh.open(self.config.zenoh_config())
+        try:
+            self.session = zenoh.open(self.config.zenoh_config())
+        except zenoh.ZError as error:
+            where = ", ".join(self.config.connect) or "the configured endpoints"
+            raise Unreachable(f"cannot join the Zenoh network at {where}: {error}") from None
         self._executor = ThreadPoolExecutor(handler_threads, thread_name_prefix="zenoh-handler")
         self._entities: list[object] = []
         self._lock = threading.Lock()

@@ -1,0 +1,260 @@
+"""Who may say what on the Zenoh network: roles, the router's access-control list, TLS setup.
+
+Every process joins the router as one role with its own user name and password over TLS.
+The router denies by default and allows each role only the key expressions of its job, in
+the direction it needs them: a message a role sends is checked on ingress from its link, a
+message it receives on egress to it. Allow-listing matters: a deny rule on
+`shapegrasp/robot/**` would not stop a query on `shapegrasp/**`, which also reaches the robot.
+
+`write_secure_setup(out, ["router.lab"])` makes a CA, the router's certificate, a password per
+role, the router's configuration and one client configuration per role::
+
+    shapegrasp secure-setup deploy/secure/generated --router router.lab --router 10.0.0.1
+    shapegrasp router --zenoh-config deploy/secure/generated/router.json5
+    shapegrasp worker planner --zenoh-config deploy/secure/generated/planner.json5
+"""
+
+from __future__ import annotations
+
+import json
+import secrets
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from ipaddress import ip_address
+from pathlib import Path
+
+from shapegrasp import keys
+from shapegrasp.errors import InvalidRequest
+
+P = keys.PREFIX
+
+
+@dataclass(frozen=True)
+class Role:
+    """What one identity may do: the keys it queries, answers, publishes and subscribes to."""
+
+    queries: tuple[str, ...] = ()
+    answers: tuple[str, ...] = ()
+    publishes: tuple[str, ...] = ()
+    subscribes: tuple[str, ...] = ()
+
+
+ROLES: dict[str, Role] = {
+    "orchestrator": Role(
+        queries=(f"{P}/robot/**", f"{P}/perception/**", f"{P}/completion/**", keys.PLANNER_PLAN),
+        answers=(f"{P}/orchestrator/**",),
+        publishes=(f"{P}/runs/**",),
+    ),
+    "api": Role(queries=(f"{P}/orchestrator/**", keys.VIEWER_STATE)),
+    "planner": Role(
+        queries=(f"{P}/planner/jobs/**",), answers=(keys.PLANNER_PLAN, f"{P}/planner/jobs/**")
+    ),
+    "completion": Role(answers=(f"{P}/completion/**",)),
+    "perception": Role(answers=(f"{P}/perception/**",)),
+    "robot_bridge": Role(answers=(f"{P}/robot/**",)),
+    "viewer": Role(answers=(f"{P}/viewer/**",), subscribes=(f"{P}/runs/**",)),
+    "operator": Role(
+        queries=(keys.PLANNER_PLAN, f"{P}/completion/**", keys.VIEWER_STATE),
+        subscribes=(f"{P}/runs/**",),
+    ),
+}
+"""`operator` is a person's tools: `shapegrasp plan --connect`, subscribers; never the robot."""
+
+_BOTH = ["ingress", "egress"]
+_MEMBERSHIP = {
+    "id": "membership",
+    "permission": "allow",
+    "flows": _BOTH,
+    "messages": [
+        "liveliness_token",
+        "liveliness_query",
+        "declare_liveliness_subscriber",
+        "query",
+        "reply",
+        "declare_queryable",
+    ],
+    "key_exprs": [f"{P}/alive/**", f"{P}/info/**"],
+}
+"""Every role announces itself, lists the members and answers `info` about itself."""
+
+
+def _rule(rule_id: str, flow: str, messages: list[str], key_exprs: tuple[str, ...]) -> dict:
+    return {
+        "id": rule_id,
+        "permission": "allow",
+        "flows": [flow],
+        "messages": messages,
+        "key_exprs": list(key_exprs),
+    }
+
+
+def _role_rules(name: str, role: Role) -> list[dict]:
+    """A role's sent messages are checked on ingress from its link, received ones on egress."""
+    rules = []
+    if role.queries:
+        rules += [
+            _rule(f"{name} queries", "ingress", ["query"], role.queries),
+            _rule(f"{name} gets replies", "egress", ["reply", "declare_queryable"], role.queries),
+        ]
+    if role.answers:
+        rules += [
+            _rule(f"{name} answers", "ingress", ["declare_queryable", "reply"], role.answers),
+            _rule(f"{name} is queried", "egress", ["query"], role.answers),
+        ]
+    if role.publishes:
+        rules += [
+            _rule(f"{name} publishes", "ingress", ["put", "delete"], role.publishes),
+            _rule(f"{name} sees subscribers", "egress", ["declare_subscriber"], role.publishes),
+        ]
+    if role.subscribes:
+        rules += [
+            _rule(f"{name} subscribes", "ingress", ["declare_subscriber"], role.subscribes),
+            _rule(f"{name} receives", "egress", ["put", "delete"], role.subscribes),
+        ]
+    return rules
+
+
+def access_control(roles: dict[str, Role] = ROLES) -> dict:
+    """The router's `access_control` section: deny by default, each role its own allow rules."""
+    rules, subjects, policies = [_MEMBERSHIP], [], []
+    for name, role in roles.items():
+        own = _role_rules(name, role)
+        rules += own
+        subjects.append({"id": name, "usernames": [name]})
+        policies.append({"rules": ["membership", *(r["id"] for r in own)], "subjects": [name]})
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    }
+
+
+def _openssl(*arguments: str) -> None:
+    try:
+        subprocess.run(["openssl", *arguments], check=True, capture_output=True, text=True)
+    except FileNotFoundError:
+        raise InvalidRequest("secure-setup needs the openssl command") from None
+    except subprocess.CalledProcessError as error:
+        raise InvalidRequest(f"openssl {arguments[0]} failed: {error.stderr.strip()}") from None
+
+
+def _subject_alt_names(names: list[str]) -> str:
+    entries = []
+    for name in names:
+        try:
+            entries.append(f"IP:{ip_address(name)}")
+        except ValueError:
+            entries.append(f"DNS:{name}")
+    return "subjectAltName=" + ",".join(entries)
+
+
+def _write_config(path: Path, header: str, config: dict) -> Path:
+    path.write_text(f"// {header}\n" + json.dumps(config, indent=2) + "\n")
+    path.chmod(0o600)
+    return path
+
+
+def write_secure_setup(
+    out: Path, router_names: list[str], port: int = 7447, days: int = 825
+) -> dict[str, Path]:
+    """Write the CA, the router's TLS identity, one password per role and every config.
+
+    `router_names` are the DNS names and IP addresses clients use to reach the router; its
+    certificate is valid for each. Returns the written configurations by role (and `router`).
+    """
+    if not router_names:
+        raise InvalidRequest("secure-setup needs at least one --router name or address")
+    out = out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    ca_key, ca, key, cert = (out / n for n in ("ca.key", "ca.pem", "router.key", "router.pem"))
+    curve = ("-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes")
+    _openssl(
+        "req",
+        "-x509",
+        *curve,
+        "-days",
+        str(days),
+        "-subj",
+        "/CN=shapegrasp-ca",
+        "-keyout",
+        str(ca_key),
+        "-out",
+        str(ca),
+    )
+    with tempfile.TemporaryDirectory() as scratch:
+        request, extensions = Path(scratch, "router.csr"), Path(scratch, "router.ext")
+        extensions.write_text(_subject_alt_names(router_names) + "\n")
+        _openssl(
+            "req",
+            *curve,
+            "-subj",
+            f"/CN={router_names[0]}",
+            "-keyout",
+            str(key),
+            "-out",
+            str(request),
+        )
+        _openssl(
+            "x509",
+            "-req",
+            "-in",
+            str(request),
+            "-CA",
+            str(ca),
+            "-CAkey",
+            str(ca_key),
+            "-set_serial",
+            str(secrets.randbits(63)),
+            "-days",
+            str(days),
+            "-extfile",
+            str(extensions),
+            "-out",
+            str(cert),
+        )
+    for secret in (ca_key, key):
+        secret.chmod(0o600)
+    passwords = {role: secrets.token_urlsafe(18) for role in ROLES}
+    users = out / "users.txt"
+    users.write_text("".join(f"{role}:{password}\n" for role, password in passwords.items()))
+    users.chmod(0o600)
+    written = {
+        "router": _write_config(
+            out / "router.json5",
+            "shapegrasp router: TLS, users, ACL",
+            {
+                "mode": "router",
+                "listen": {"endpoints": [f"tls/0.0.0.0:{port}"]},
+                "scouting": {"multicast": {"enabled": False}},
+                "transport": {
+                    "link": {
+                        "tls": {
+                            "root_ca_certificate": str(ca),
+                            "listen_private_key": str(key),
+                            "listen_certificate": str(cert),
+                        }
+                    },
+                    "auth": {"usrpwd": {"dictionary_file": str(users)}},
+                },
+                "access_control": access_control(),
+            },
+        )
+    }
+    for role, password in passwords.items():
+        written[role] = _write_config(
+            out / f"{role}.json5",
+            f"a {role} joining the router",
+            {
+                "mode": "client",
+                "connect": {"endpoints": [f"tls/{name}:{port}" for name in router_names]},
+                "scouting": {"multicast": {"enabled": False}},
+                "transport": {
+                    "link": {"tls": {"root_ca_certificate": str(ca)}},
+                    "auth": {"usrpwd": {"user": role, "password": password}},
+                },
+            },
+        )
+    return written

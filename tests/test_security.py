@@ -1,0 +1,111 @@
+"""A secured cluster: a router over TLS, a password per role and its ACL; real processes."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+import trimesh
+
+from shapegrasp import keys
+from shapegrasp.errors import Unreachable
+from shapegrasp.runtime import SERVICES
+from shapegrasp.schemas import Empty, GroundTruth, Lease, LeaseRequest, SceneReady, SceneRequest
+from shapegrasp.security import write_secure_setup
+from shapegrasp.services.robot_bridge.picture import top_grasp
+from shapegrasp.supervisor import Cluster, running, wait_for_services
+from shapegrasp.transport import NetworkConfig, Node
+
+from .conftest import wait_until
+from .test_orchestrator import SMALL, finished, start_run
+
+ROBOT = "sim"
+
+
+@pytest.fixture(scope="module")
+def secure(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("secure")
+    write_secure_setup(folder, ["127.0.0.1"])
+    return folder
+
+
+@pytest.fixture(scope="module")
+def cluster(secure: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
+    folder = tmp_path_factory.mktemp("secured-cluster")
+    cluster = Cluster.on_free_ports(folder / "runs", log_dir=folder / "logs", secure_dir=secure)
+    with running(cluster) as (node, _):
+        wait_for_services(node, set(SERVICES), 120)
+        yield cluster
+
+
+@pytest.fixture(scope="module")
+def box(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("objects") / "box.obj"
+    trimesh.creation.box((0.05, 0.06, 0.10)).export(path)
+    return path
+
+
+def joined(cluster: Cluster, config: Path) -> Node:
+    return Node(NetworkConfig(connect=[cluster.zenoh_endpoint], config_file=config))
+
+
+def test_a_run_through_the_secured_router_holds_the_box(cluster: Cluster, box: Path) -> None:
+    with httpx.Client(base_url=f"http://127.0.0.1:{cluster.api_port}", timeout=30) as api:
+        wait_until(lambda: api.get("/health").status_code == 200, 30, "API")
+        status = finished(api, start_run(api, {"object": str(box), **SMALL}), 180)
+    assert status.state.value == "succeeded", status.error
+    assert status.success
+
+
+def test_no_session_joins_without_the_ca_and_a_valid_password(
+    cluster: Cluster, secure: Path, tmp_path: Path
+) -> None:
+    role = json.loads(secure.joinpath("planner.json5").read_text().split("\n", 1)[1])
+    wrong_password = role | {"transport": role["transport"] | {
+        "auth": {"usrpwd": {"user": "planner", "password": "guessed"}}}}  # fmt: skip
+    no_password = role | {"transport": {"link": role["transport"]["link"]}}
+    no_ca = role | {"transport": {"auth": role["transport"]["auth"]}}
+    for name, config in [("wrong", wrong_password), ("none", no_password), ("no-ca", no_ca)]:
+        path = tmp_path / f"{name}.json5"
+        path.write_text(json.dumps(config))
+        with pytest.raises(Unreachable, match="cannot join"):
+            joined(cluster, path)
+    plain = cluster.zenoh_endpoint.replace("tls/", "tcp/")
+    with pytest.raises(Unreachable, match="cannot join"):
+        Node(NetworkConfig(mode="client", connect=[plain]))
+
+
+def test_planner_credentials_cannot_command_the_robot(
+    cluster: Cluster, secure: Path, box: Path
+) -> None:
+    with (
+        joined(cluster, secure / "orchestrator.json5") as orchestrator,
+        joined(cluster, secure / "planner.json5") as planner,
+    ):
+        scene = SceneRequest(object=str(box))
+        ready = orchestrator.request(keys.robot(ROBOT, "scene"), scene, SceneReady, 60)
+        before = orchestrator.request(keys.robot(ROBOT, "ground_truth"), Empty(), GroundTruth, 10)
+        grasp = top_grasp(ready.extents[2])
+        with pytest.raises(Unreachable):
+            planner.request(keys.robot(ROBOT, "execute_grasp"), grasp, Empty, 5)
+        wildcard = planner.session.get(f"{keys.PREFIX}/**", timeout=3.0)
+        assert list(wildcard) == [], "a wildcard query reached queryables the planner may not"
+        after = orchestrator.request(keys.robot(ROBOT, "ground_truth"), Empty(), GroundTruth, 10)
+        assert after.pose == before.pose
+
+
+def test_only_planner_credentials_lease_planner_chunks(cluster: Cluster, secure: Path) -> None:
+    lease_key = keys.planner_job("acl-probe", "lease")
+    with (
+        joined(cluster, secure / "planner.json5") as coordinator,
+        joined(cluster, secure / "planner.json5") as worker,
+        joined(cluster, secure / "orchestrator.json5") as orchestrator,
+    ):
+        coordinator.serve(lease_key, LeaseRequest, lambda _: Lease(chunk=None))
+        assert worker.wait_for(lease_key, 10)
+        assert worker.request(lease_key, LeaseRequest(worker="w"), Lease, 5).chunk is None
+        with pytest.raises(Unreachable):
+            orchestrator.request(lease_key, LeaseRequest(worker="intruder"), Lease, 3)
