@@ -67,6 +67,11 @@ class RunRequest(Message):
     object_position: tuple[float, float] = Field((0.0, 0.0), description="x, y on the table, m")
     object_yaw: float = Field(0.0, ge=-6.2832, le=6.2832, description="rad about z")
     time_limit_s: float = Field(600.0, gt=0.0, le=86_400.0)
+    service_wait_s: float = Field(
+        0.0, ge=0.0, le=3600.0,
+        description="how long to wait for a restarted instance when a service is gone; "
+        "0 fails the run at once, naming the service",
+    )  # fmt: skip
 
     @field_validator("sources")
     @classmethod

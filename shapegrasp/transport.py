@@ -177,7 +177,8 @@ class Node:
         def on_query(query: zenoh.Query) -> None:
             self._executor.submit(answer, query)
 
-        queryable = self.session.declare_queryable(key, on_query)
+        # complete: one instance answers all of `key`, so a query goes to one of them only
+        queryable = self.session.declare_queryable(key, on_query, complete=True)
         self._keep(queryable)
         return queryable
 

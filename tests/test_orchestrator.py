@@ -167,11 +167,8 @@ def test_a_killed_orchestrator_is_replaced_and_the_run_resumes_after_its_last_it
     body = {"object": str(box), "failing_lifts": 2, "seed": 3, **SMALL}
     run_id = start_run(api, body)
     wait_until(lambda: len(api.get(f"/runs/{run_id}").json()["iterations"]) >= 1, 180, "iter 1")
-    orchestrator = cluster.children["orchestrator"]
-    orchestrator.kill()
-    orchestrator.wait(10)
-    replacement = subprocess.Popen(cluster.commands()["orchestrator"])
-    cluster.children["orchestrator"] = replacement
+    kill(cluster, api, "orchestrator")
+    cluster.restart("orchestrator")
     status = finished(api, run_id)
     assert status.state == "succeeded", status.error
     assert [it.iteration for it in status.iterations] == list(range(1, len(status.iterations) + 1))
@@ -191,6 +188,69 @@ def test_cancel_stops_a_running_run_at_the_next_stage_and_the_next_run_works(clu
     assert len(status.iterations) <= 1
     following = finished(api, start_run(api, {"object": str(box), "seed": 4, **SMALL}))
     assert following.state == "succeeded", following.error
+
+
+def alive(api: httpx.Client, service: str) -> bool:
+    return any(w["service"] == service for w in api.get("/workers").json()["workers"])
+
+
+def kill(cluster: Cluster, api: httpx.Client, service: str) -> None:
+    """SIGKILL the service's process and wait until the network no longer lists it."""
+    cluster.children[service].kill()
+    cluster.children[service].wait(10)
+    wait_until(lambda: not alive(api, service), 30, f"{service} to leave the network")
+
+
+def test_with_the_completion_service_killed_a_run_fails_at_once_naming_it(cluster, api, box):
+    kill(cluster, api, "completion")
+    try:
+        started = time.monotonic()
+        status = finished(api, start_run(api, {"object": str(box), **SMALL}), 60)
+        assert time.monotonic() - started < 30
+        assert status.state == "failed"
+        assert "completion not reachable" in status.error
+    finally:
+        cluster.restart("completion")
+
+
+def test_a_run_waits_for_a_completion_service_killed_mid_run_and_continues_when_it_is_back(
+    cluster, api, box
+):
+    wait_until(lambda: alive(api, "completion"), 120, "completion up")
+    body = {"object": str(box), "service_wait_s": 240, "failing_lifts": 1, **SMALL}
+    run_id = start_run(api, body)
+    store = RunStore(cluster.data_dir)
+    wait_until(lambda: any(e.stage == "plan" for e in store.events(run_id)), 120, "planning")
+    kill(cluster, api, "completion")
+    waiting = wait_until(
+        lambda: [e for e in store.events(run_id) if "waiting up to 240 s" in e.message],
+        120, "the run to wait for completion",
+    )  # fmt: skip
+    assert "completion" in waiting[0].message
+    cluster.restart("completion")
+    status = finished(api, run_id, 300)
+    assert status.state == "succeeded", status.error
+    assert len(status.iterations) == 2, "the failed lift's iteration was completed after all"
+
+
+def test_restarting_the_api_during_a_run_loses_nothing(cluster, api, box):
+    run_id = start_run(api, {"object": str(box), "seed": 5, **SMALL})
+    store = RunStore(cluster.data_dir)
+    wait_until(lambda: any(e.stage == "plan" for e in store.events(run_id)), 120, "planning")
+    cluster.children["api"].kill()
+    cluster.children["api"].wait(10)
+    cluster.restart("api")
+    wait_until(lambda: _answers(api), 30, "the restarted API")
+    status = finished(api, run_id, 300)
+    assert status.state == "succeeded", status.error
+    assert run_id in [r["run_id"] for r in api.get("/runs").json()]
+
+
+def _answers(api: httpx.Client) -> bool:
+    try:
+        return api.get("/health").status_code == 200
+    except httpx.TransportError:
+        return False
 
 
 def test_cli_run_with_a_missing_object_says_so_without_a_traceback(tmp_path):

@@ -35,6 +35,21 @@ def test_query_returns_the_typed_reply_of_a_queryable_on_another_node(hub, node,
     assert float(reply.points.sum()) == 60.0
 
 
+def test_a_query_is_answered_by_one_of_two_instances_serving_the_key_not_both(
+    hub, node, endpoint
+):
+    handled: list[str] = []
+    with Node(NetworkConfig(connect=[endpoint])) as twin:
+        for instance, serving in (("first", node), ("second", twin)):
+            serving.serve(ECHO, PointCloud, lambda c, i=instance: (handled.append(i), c)[1])
+        assert hub.wait_for(ECHO, 5.0)
+        time.sleep(0.3)
+        for _ in range(5):
+            hub.request(ECHO, cloud(), PointCloud, 2.0)
+        time.sleep(0.3)
+    assert len(handled) == 5, f"handled by {handled}"
+
+
 def test_malformed_payload_gets_a_typed_error_naming_the_field_and_service_goes_on(hub, node):
     node.serve(ECHO, PointCloud, double)
     assert hub.wait_for(ECHO, 5.0)

@@ -6,6 +6,8 @@ with its request schema, answered by its reply schema or a typed error.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
 
@@ -59,24 +61,56 @@ class Timeouts:
 
 
 class Services:
-    """The perception, completion, planner and robot services of one cluster."""
+    """The perception, completion, planner and robot services of one cluster.
 
-    def __init__(self, node: Node, robot_id: str = "sim", timeouts: Timeouts | None = None):
+    A call whose service is gone fails at once, or with `wait_s` > 0 waits that long for a
+    restarted instance (telling `on_wait` what it waits for) and asks it again.
+    """
+
+    def __init__(
+        self, node: Node, robot_id: str = "sim", timeouts: Timeouts | None = None,
+        wait_s: float = 0.0, on_wait: Callable[[str], None] = lambda _: None,
+    ) -> None:  # fmt: skip
         self.node = node
         self.robot_id = robot_id
         self.timeouts = timeouts or Timeouts()
+        self.wait_s = wait_s
+        self.on_wait = on_wait
+
+    def waiting(self, wait_s: float, on_wait: Callable[[str], None]) -> Services:
+        """These services, waiting up to `wait_s` for a restarted instance of a gone one."""
+        return Services(self.node, self.robot_id, self.timeouts, wait_s, on_wait)
 
     def require(self, services: tuple[str, ...] = NEEDED) -> None:
-        """Fail fast, naming every service that has no live instance on the network."""
-        alive = {service for service, _ in self.node.members(timeout=1.0)}
-        missing = [s for s in services if s not in alive]
-        if missing:
-            raise Unreachable(f"service {', '.join(missing)} not reachable (no live instance)")
+        """Fail, naming every service without a live instance (after `wait_s`, if set)."""
+        deadline, told = time.monotonic() + self.wait_s, False
+        while True:
+            alive = {service for service, _ in self.node.members(timeout=1.0)}
+            missing = ", ".join(s for s in services if s not in alive)
+            if not missing:
+                return
+            if time.monotonic() >= deadline:
+                raise Unreachable(f"service {missing} not reachable (no live instance)")
+            if not told:
+                self.on_wait(f"service {missing}")
+                told = True
+            time.sleep(1.0)
+
+    def _call(self, key: str, request: Message, reply: type[R], timeout: float) -> R:
+        try:
+            return self.node.request(key, request, reply, timeout)
+        except Unreachable:
+            if self.wait_s <= 0:
+                raise
+        self.on_wait(key)
+        if not self.node.wait_for(key, self.wait_s):
+            raise Unreachable(f"no service answers {key}; none came back in {self.wait_s:g} s")
+        return self.node.request(key, request, reply, timeout)
 
     # -- robot ---------------------------------------------------------------------------
 
     def _robot(self, operation: str, request: Message, reply: type[R]) -> R:
-        return self.node.request(
+        return self._call(
             keys.robot(self.robot_id, operation), request, reply, self.timeouts.robot_s
         )
 
@@ -84,7 +118,9 @@ class Services:
         return self._robot("scene", request, SceneReady)
 
     def ground_truth(self) -> GroundTruth:
-        return self._robot("ground_truth", Empty(), GroundTruth)
+        """Simulation only: a robot without it is Unreachable at once, never waited for."""
+        key = keys.robot(self.robot_id, "ground_truth")
+        return self.node.request(key, Empty(), GroundTruth, self.timeouts.robot_s)
 
     def capture(self, palm: Pose | None = None) -> RGBDFrame:
         """The table camera, or the wrist camera with the palm at `palm`."""
@@ -113,13 +149,13 @@ class Services:
 
     def segment(self, frame: RGBDFrame, camera_free_space: bool) -> SegmentResult:
         request = SegmentRequest(frame=frame, camera_free_space=camera_free_space)
-        return self.node.request(
+        return self._call(
             keys.PERCEPTION_SEGMENT, request, SegmentResult, self.timeouts.perception_s
         )
 
     def track(self, canonical: PointCloud, frame: RGBDFrame) -> TrackResult:
         request = TrackRequest(canonical=canonical, frame=frame)
-        return self.node.request(
+        return self._call(
             keys.PERCEPTION_TRACK, request, TrackResult, self.timeouts.perception_s
         )
 
@@ -130,7 +166,7 @@ class Services:
             request = TransformRequest(
                 clouds=clouds[start : start + MAX_CLOUDS_PER_TRANSFORM], pose=pose, inverse=True
             )
-            reply = self.node.request(
+            reply = self._call(
                 keys.PERCEPTION_TRANSFORM, request, TransformResult, self.timeouts.perception_s
             )
             out.extend(reply.clouds)
@@ -139,9 +175,9 @@ class Services:
     # -- completion and planning ---------------------------------------------------------
 
     def complete(self, request: CompletionRequest) -> CompletionResult:
-        return self.node.request(
+        return self._call(
             keys.COMPLETION_COMPLETE, request, CompletionResult, self.timeouts.completion_s
         )
 
     def plan(self, job: PlanJob) -> PlanResult:
-        return self.node.request(keys.PLANNER_PLAN, job, PlanResult, self.timeouts.plan_s)
+        return self._call(keys.PLANNER_PLAN, job, PlanResult, self.timeouts.plan_s)

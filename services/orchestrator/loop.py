@@ -87,7 +87,6 @@ class RunLoop:
     def __init__(self, services: Services, store: RunStore, record: Record,
                  publish: Callable[[str, Message], None], run_id: str,
                  stopping: threading.Event | None = None) -> None:  # fmt: skip
-        self.services = services
         self.store = store
         self._record = record
         self._publish = publish
@@ -95,6 +94,7 @@ class RunLoop:
         self.stopping = stopping or threading.Event()
         self.status = store.get(run_id)
         self.request = self.status.request
+        self.services = services.waiting(self.request.service_wait_s, self._waiting_for)
         self.folder = store.artifacts_dir(run_id)
         self.stage_name = "start"
         self.grasping = False
@@ -387,6 +387,10 @@ class RunLoop:
         return mesh.model_copy(update={"frame": CANONICAL})
 
     # -- bookkeeping -----------------------------------------------------------------------
+
+    def _waiting_for(self, what: str) -> None:
+        self._event(EventKind.info, f"{what} gone: waiting up to "
+                    f"{self.request.service_wait_s:g} s for a restarted instance")  # fmt: skip
 
     @contextmanager
     def _stage(self, name: str, iteration: int) -> Iterator[None]:

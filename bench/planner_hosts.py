@@ -1,0 +1,101 @@
+"""Planner throughput with 1, 2 and 4 workers spread over hosts (network namespaces).
+
+    sudo .venv/bin/python bench/planner_hosts.py [--samples 100] [--gripper robotiq_2f85]
+
+A router runs on host 1 and worker k on host k + 1, each in its own namespace with its own
+address; this process submits the plans from the root namespace through the router. Every
+row prints wall time, candidates simulated per second and the speed-up over one worker
+measured in the same run. This machine's cores bound the speed-up, not the hosts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import trimesh
+from planner import meshes
+
+from shapegrasp import keys
+from shapegrasp.netns import VirtualHosts, unavailable_reason
+from shapegrasp.schemas import PlanJob, PlannerParams, PlanResult, TriangleMesh
+from shapegrasp.transport import NetworkConfig, Node
+
+WORKERS = (1, 2, 4)
+
+
+def shapegrasp(hosts: VirtualHosts, host: int, log: Path, *args: str) -> subprocess.Popen:
+    argv = hosts.command(host, [sys.executable, "-m", "shapegrasp", *args])
+    with log.open("ab") as output:
+        return subprocess.Popen(argv, stdout=output, stderr=subprocess.STDOUT)
+
+
+def stop(children: list[subprocess.Popen]) -> None:
+    for child in children:
+        child.send_signal(signal.SIGTERM)
+    for child in children:
+        child.wait(30)
+
+
+def joined(router: str, timeout: float = 30.0) -> Node:
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return Node(NetworkConfig(mode="client", connect=[router]))
+        except Exception:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=100)
+    parser.add_argument("--gripper", default="robotiq_2f85")
+    args = parser.parse_args()
+    if reason := unavailable_reason():
+        sys.exit(f"planner_hosts: {reason}")
+    folder = Path(tempfile.mkdtemp(prefix="bench-planner-hosts-"))
+    jobs = {}
+    for name, path in meshes(folder).items():
+        mesh = trimesh.load(path, process=False)
+        jobs[name] = TriangleMesh(vertices=mesh.vertices, faces=mesh.faces)
+    with VirtualHosts(1 + max(WORKERS)) as hosts:
+        router = f"tcp/{hosts.address(1)}:7447"
+        routing = shapegrasp(hosts, 1, folder / "router.log", "router", "--listen", router)
+        rates: dict[tuple[str, int], float] = {}
+        print(f"{'mesh':<16}{'workers':>8}{'total s':>9}{'simulated':>10}{'per s':>8}"
+              f"{'speed-up':>10}")  # fmt: skip
+        with joined(router) as caller:
+            for count in WORKERS:
+                workers = [
+                    shapegrasp(hosts, 2 + k, folder / f"worker-h{2 + k}.log", "worker",
+                               "planner", "--mode", "client", "--connect", router,
+                               "--instance-id", f"planner-h{2 + k}", "--data-dir", str(folder))
+                    for k in range(count)
+                ]  # fmt: skip
+                while len(caller.members("planner", 1.0)) < count:
+                    time.sleep(0.2)
+                for name, mesh in jobs.items():
+                    job = PlanJob(job_id=f"{name.split()[0]}-{count}", gripper=args.gripper,
+                                  mesh=mesh, params=PlannerParams(samples=args.samples))
+                    result = caller.request(keys.PLANNER_PLAN, job, PlanResult, 900)
+                    total = result.timing.total_s
+                    rates[name, count] = result.candidates_simulated / total
+                    speedup = rates[name, count] / rates[name, WORKERS[0]]
+                    print(f"{name:<16}{len(result.chunks_by_worker):>8}{total:>9.1f}"
+                          f"{result.candidates_simulated:>10}{rates[name, count]:>8.2f}"
+                          f"{speedup:>9.2f}×", flush=True)  # fmt: skip
+                stop(workers)
+                while caller.members("planner", 1.0):
+                    time.sleep(0.2)
+        stop([routing])
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,129 @@
+"""Hostile payloads at every queryable and REST endpoint of a running cluster (hypothesis).
+
+Every answer must be a typed error (or a valid reply to what happened to be a valid request),
+no service may die of it, and a normal run right after must succeed.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from urllib.parse import quote
+
+import httpx
+import pytest
+import trimesh
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from shapegrasp import keys, schemas
+from shapegrasp.runtime import SERVICES
+from shapegrasp.schemas import Empty, ErrorCode, ErrorReply, Message, ServiceInfo
+from shapegrasp.supervisor import Cluster, running, wait_for_services
+from shapegrasp.transport import Node
+
+from .conftest import wait_until
+from .test_orchestrator import SMALL, finished, start_run
+
+FIELD_NAMES = sorted(
+    {name for model in vars(schemas).values()
+     if isinstance(model, type) and issubclass(model, Message) for name in model.model_fields}
+)  # fmt: skip
+"""every field name of every message: hostile objects look almost like real requests"""
+
+scalars = (
+    st.none() | st.booleans() | st.integers(-(2**70), 2**70) | st.floats()
+    | st.text(max_size=40) | st.sampled_from(["", "/", "..", "/etc/passwd", "robotiq_2f85"])
+)  # fmt: skip
+json_values = st.recursive(
+    scalars,
+    lambda inner: st.lists(inner, max_size=5)
+    | st.dictionaries(st.sampled_from(FIELD_NAMES) | st.text(max_size=8), inner, max_size=5),
+    max_leaves=16,
+)
+payloads = (
+    st.binary(max_size=300)
+    | json_values.map(lambda v: json.dumps(v).encode())
+    | st.dictionaries(st.sampled_from(FIELD_NAMES), json_values, max_size=8).map(
+        lambda v: json.dumps(v).encode()
+    )
+)
+
+FUZZ = settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Cluster, Node]]:
+    folder = tmp_path_factory.mktemp("fuzzed")
+    cluster = Cluster.on_free_ports(folder / "runs", log_dir=folder / "logs")
+    with running(cluster) as (node, _):
+        wait_for_services(node, set(SERVICES), 120)
+        yield cluster, node
+
+
+@pytest.fixture(scope="module")
+def operations(cluster: tuple[Cluster, Node]) -> list[str]:
+    """Every queryable the services announce, their `info` keys included."""
+    infos = cluster[1].request_all(keys.ALL_INFO, Empty(), ServiceInfo, timeout=2.0)
+    served = {op for info in infos for op in info.operations}
+    served |= {keys.info(info.service, info.instance_id) for info in infos}
+    assert len({info.service for info in infos}) == len(SERVICES)
+    return sorted(served)
+
+
+@pytest.fixture(scope="module")
+def api(cluster: tuple[Cluster, Node]) -> Iterator[httpx.Client]:
+    with httpx.Client(base_url=f"http://127.0.0.1:{cluster[0].api_port}", timeout=30) as client:
+        wait_until(lambda: client.get("/health").status_code == 200, 30, "API")
+        yield client
+
+
+def test_every_queryable_answers_hostile_payloads_with_typed_errors(cluster, operations) -> None:
+    node = cluster[1]
+    before = node.members()
+
+    @FUZZ
+    @given(key=st.sampled_from(operations), payload=payloads)
+    def answers_typed(key: str, payload: bytes) -> None:
+        replies = list(node.session.get(key, payload=payload, timeout=30.0))
+        assert replies, f"{key} did not answer {payload[:80]!r}"
+        for reply in replies:
+            if reply.err is not None:
+                error = ErrorReply.model_validate_json(reply.err.payload.to_bytes())
+                assert error.code in set(ErrorCode) and error.message
+
+    answers_typed()
+    assert node.members() == before, "a service died or restarted"
+
+
+run_ids = st.text(min_size=1, max_size=30).map(lambda t: quote(t, safe=""))
+rest_calls = st.one_of(
+    st.tuples(st.just("POST"), st.just("/runs"), payloads),
+    st.tuples(st.just("GET"), run_ids.map(lambda t: f"/runs/{t}"), st.just(b"")),
+    st.tuples(st.just("POST"), run_ids.map(lambda t: f"/runs/{t}/cancel"), payloads),
+    st.tuples(st.just("GET"), st.integers(-3, 10**12).map(
+        lambda i: f"/runs/nope/iterations/{i}/mesh?format=stl"), st.just(b"")),
+)  # fmt: skip
+
+
+def test_every_rest_endpoint_answers_hostile_requests_with_typed_errors(
+    cluster, api, tmp_path_factory
+) -> None:
+    @FUZZ
+    @given(call=rest_calls)
+    def answers_typed(call: tuple[str, str, bytes]) -> None:
+        method, path, body = call
+        response = api.request(method, path, content=body,
+                               headers={"content-type": "application/json"})  # fmt: skip
+        assert 400 <= response.status_code < 500, (path, response.status_code, response.text)
+        reply = response.json()
+        assert "detail" in reply or ErrorReply.model_validate(reply).code in set(ErrorCode)
+
+    answers_typed()
+    box = Path(tmp_path_factory.mktemp("objects")) / "box.obj"
+    trimesh.creation.box((0.05, 0.06, 0.10)).export(box)
+    status = finished(api, start_run(api, {"object": str(box), **SMALL}), 180)
+    assert status.state.value == "succeeded", status.error
