@@ -117,7 +117,7 @@ class Cluster:
         for name in self.commands():
             self.restart(name)
             if name == "router":
-                self._wait_for_router()
+                self.wait_for_router()
 
     def restart(self, name: str) -> subprocess.Popen:
         """Start child `name` (again, after it died or was killed)."""
@@ -135,7 +135,7 @@ class Cluster:
         log.info("started", extra={"child": name, "pid": child.pid})
         return child
 
-    def _wait_for_router(self, timeout: float = 30.0) -> None:
+    def wait_for_router(self, timeout: float = 30.0) -> None:
         host, _, port = self.zenoh_endpoint.split("/", 1)[1].rpartition(":")
         deadline = time.monotonic() + timeout
         while True:

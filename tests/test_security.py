@@ -109,3 +109,15 @@ def test_only_planner_credentials_lease_planner_chunks(cluster: Cluster, secure:
         assert worker.request(lease_key, LeaseRequest(worker="w"), Lease, 5).chunk is None
         with pytest.raises(Unreachable):
             orchestrator.request(lease_key, LeaseRequest(worker="intruder"), Lease, 3)
+
+
+def test_after_the_router_restarts_every_service_reconnects_and_a_run_works(
+    cluster: Cluster, secure: Path, box: Path
+) -> None:
+    cluster.children["router"].kill()
+    cluster.children["router"].wait(10)
+    cluster.restart("router")
+    cluster.wait_for_router()
+    with joined(cluster, secure / "operator.json5") as operator:
+        wait_for_services(operator, set(SERVICES), 60)
+    test_a_run_through_the_secured_router_holds_the_box(cluster, box)
