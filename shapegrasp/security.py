@@ -61,11 +61,10 @@ ROLES: dict[str, Role] = {
 }
 """`operator` is a person's tools: `shapegrasp plan --connect`, subscribers; never the robot."""
 
-_BOTH = ["ingress", "egress"]
 _MEMBERSHIP = {
     "id": "membership",
     "permission": "allow",
-    "flows": _BOTH,
+    "flows": ["ingress", "egress"],
     "messages": [
         "liveliness_token",
         "liveliness_query",
