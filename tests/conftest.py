@@ -11,6 +11,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+import trimesh
 
 from shapegrasp.supervisor import free_port
 from shapegrasp.transport import NetworkConfig, Node
@@ -66,12 +67,25 @@ def spawn(tmp_path: Path) -> Iterator[Callable[..., subprocess.Popen]]:
         return child
 
     yield start
+    stop_all(children)
+
+
+def stop_all(children: list[subprocess.Popen], grace_s: float = 10.0) -> None:
+    """SIGTERM every child still running, then SIGKILL whichever outlives `grace_s`."""
     for child in children:
         if child.poll() is None:
             child.send_signal(signal.SIGTERM)
     for child in children:
         try:
-            child.wait(10)
+            child.wait(grace_s)
         except subprocess.TimeoutExpired:
             child.kill()
             child.wait()
+
+
+@pytest.fixture(scope="module")
+def box(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 5 × 6 × 10 cm box mesh, the object most run tests grasp."""
+    path = tmp_path_factory.mktemp("objects") / "box.obj"
+    trimesh.creation.box((0.05, 0.06, 0.10)).export(path)
+    return path

@@ -8,12 +8,10 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator
-from pathlib import Path
 from urllib.parse import quote
 
 import httpx
 import pytest
-import trimesh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -110,7 +108,7 @@ rest_calls = st.one_of(
 
 
 def test_every_rest_endpoint_answers_hostile_requests_with_typed_errors(
-    cluster, api, tmp_path_factory
+    cluster, api, box
 ) -> None:
     @FUZZ
     @given(call=rest_calls)
@@ -123,7 +121,5 @@ def test_every_rest_endpoint_answers_hostile_requests_with_typed_errors(
         assert "detail" in reply or ErrorReply.model_validate(reply).code in set(ErrorCode)
 
     answers_typed()
-    box = Path(tmp_path_factory.mktemp("objects")) / "box.obj"
-    trimesh.creation.box((0.05, 0.06, 0.10)).export(box)
     status = finished(api, start_run(api, {"object": str(box), **SMALL}), 180)
     assert status.state.value == "succeeded", status.error

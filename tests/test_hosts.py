@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import signal
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
@@ -17,7 +16,7 @@ from shapegrasp.netns import VirtualHosts, unavailable_reason
 from shapegrasp.schemas import PlanJob, PlannerParams, PlanResult, TriangleMesh
 from shapegrasp.transport import NetworkConfig, Node
 
-from .conftest import wait_until
+from .conftest import stop_all, wait_until
 
 reason = unavailable_reason()
 pytestmark = pytest.mark.skipif(reason is not None, reason=reason or "")
@@ -43,14 +42,7 @@ def on_host(hosts: VirtualHosts, tmp_path: Path) -> Iterator[Callable[..., subpr
         return children[-1]
 
     yield start
-    for child in children:
-        child.send_signal(signal.SIGTERM)
-    for child in children:
-        try:
-            child.wait(15)
-        except subprocess.TimeoutExpired:
-            child.kill()
-            child.wait()
+    stop_all(children)
 
 
 def test_a_plan_is_shared_by_planner_workers_on_two_hosts_through_a_router_on_a_third(

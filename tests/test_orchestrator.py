@@ -48,13 +48,6 @@ def api(cluster: Cluster) -> Iterator[httpx.Client]:
         yield client
 
 
-@pytest.fixture(scope="module")
-def box(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("objects") / "box.obj"
-    trimesh.creation.box((0.05, 0.06, 0.10)).export(path)
-    return path
-
-
 def start_run(api: httpx.Client, body: dict) -> str:
     response = api.post("/runs", json=body)
     assert response.status_code == 202, response.text

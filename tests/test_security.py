@@ -8,7 +8,6 @@ from pathlib import Path
 
 import httpx
 import pytest
-import trimesh
 
 from shapegrasp import keys
 from shapegrasp.errors import Unreachable
@@ -39,13 +38,6 @@ def cluster(secure: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[
     with running(cluster) as (node, _):
         wait_for_services(node, set(SERVICES), 120)
         yield cluster
-
-
-@pytest.fixture(scope="module")
-def box(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("objects") / "box.obj"
-    trimesh.creation.box((0.05, 0.06, 0.10)).export(path)
-    return path
 
 
 def joined(cluster: Cluster, config: Path) -> Node:
