@@ -29,17 +29,24 @@ from shapegrasp.transport import NetworkConfig, Node
 WORKERS = (1, 2, 4)
 
 
-def shapegrasp(hosts: VirtualHosts, host: int, log: Path, *args: str) -> subprocess.Popen:
+def start_in_host(hosts: VirtualHosts, host: int, log: Path, *args: str) -> subprocess.Popen:
+    """`shapegrasp ARGS...` inside namespace host `host`, its output appended to `log`."""
     argv = hosts.command(host, [sys.executable, "-m", "shapegrasp", *args])
     with log.open("ab") as output:
         return subprocess.Popen(argv, stdout=output, stderr=subprocess.STDOUT)
 
 
 def stop(children: list[subprocess.Popen]) -> None:
+    """SIGTERM, then SIGKILL whichever is still there after 30 s."""
     for child in children:
-        child.send_signal(signal.SIGTERM)
+        if child.poll() is None:
+            child.send_signal(signal.SIGTERM)
     for child in children:
-        child.wait(30)
+        try:
+            child.wait(30)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
 
 
 def joined(router: str, timeout: float = 30.0) -> Node:
@@ -67,35 +74,46 @@ def main() -> None:
         jobs[name] = TriangleMesh(vertices=mesh.vertices, faces=mesh.faces)
     with VirtualHosts(1 + max(WORKERS)) as hosts:
         router = f"tcp/{hosts.address(1)}:7447"
-        routing = shapegrasp(hosts, 1, folder / "router.log", "router", "--listen", router)
-        rates: dict[tuple[str, int], float] = {}
-        print(f"{'mesh':<16}{'workers':>8}{'total s':>9}{'simulated':>10}{'per s':>8}"
-              f"{'speed-up':>10}")  # fmt: skip
-        with joined(router) as caller:
-            for count in WORKERS:
-                workers = [
-                    shapegrasp(hosts, 2 + k, folder / f"worker-h{2 + k}.log", "worker",
-                               "planner", "--mode", "client", "--connect", router,
-                               "--instance-id", f"planner-h{2 + k}", "--data-dir", str(folder))
-                    for k in range(count)
-                ]  # fmt: skip
-                while len(caller.members("planner", 1.0)) < count:
-                    time.sleep(0.2)
-                for name, mesh in jobs.items():
-                    job = PlanJob(job_id=f"{name.split()[0]}-{count}", gripper=args.gripper,
-                                  mesh=mesh, params=PlannerParams(samples=args.samples))
-                    result = caller.request(keys.PLANNER_PLAN, job, PlanResult, 900)
-                    total = result.timing.total_s
-                    rates[name, count] = result.candidates_simulated / total
-                    speedup = rates[name, count] / rates[name, WORKERS[0]]
-                    print(f"{name:<16}{len(result.chunks_by_worker):>8}{total:>9.1f}"
-                          f"{result.candidates_simulated:>10}{rates[name, count]:>8.2f}"
-                          f"{speedup:>9.2f}×", flush=True)  # fmt: skip
-                stop(workers)
-                while caller.members("planner", 1.0):
-                    time.sleep(0.2)
-        stop([routing])
+        started = [start_in_host(hosts, 1, folder / "router.log", "router", "--listen", router)]
+        try:
+            measure(hosts, router, jobs, args.gripper, PlannerParams(samples=args.samples), folder,
+                    started)
+        finally:
+            stop(started)
 
+
+def measure(
+    hosts: VirtualHosts, router: str, jobs: dict[str, TriangleMesh], gripper: str,
+    params: PlannerParams, folder: Path, started: list[subprocess.Popen],
+) -> None:  # fmt: skip
+    """Print a row per mesh and worker count; every process started joins `started`."""
+    rates: dict[tuple[str, int], float] = {}
+    print(f"{'mesh':<16}{'workers':>8}{'total s':>9}{'simulated':>10}{'per s':>8}"
+          f"{'speed-up':>10}")  # fmt: skip
+    with joined(router) as caller:
+        for count in WORKERS:
+            workers = [
+                start_in_host(hosts, 2 + k, folder / f"worker-h{2 + k}.log", "worker", "planner",
+                              "--mode", "client", "--connect", router,
+                              "--instance-id", f"planner-h{2 + k}", "--data-dir", str(folder))
+                for k in range(count)
+            ]  # fmt: skip
+            started += workers
+            while len(caller.members("planner", 1.0)) < count:
+                time.sleep(0.2)
+            for name, mesh in jobs.items():
+                job = PlanJob(job_id=f"{name.split()[0]}-{count}", gripper=gripper, mesh=mesh,
+                              params=params)
+                result = caller.request(keys.PLANNER_PLAN, job, PlanResult, 900)
+                total = result.timing.total_s
+                rates[name, count] = result.candidates_simulated / total
+                speedup = rates[name, count] / rates[name, WORKERS[0]]
+                print(f"{name:<16}{len(result.chunks_by_worker):>8}{total:>9.1f}"
+                      f"{result.candidates_simulated:>10}{rates[name, count]:>8.2f}"
+                      f"{speedup:>9.2f}×", flush=True)  # fmt: skip
+            stop(workers)
+            while caller.members("planner", 1.0):
+                time.sleep(0.2)
 
 if __name__ == "__main__":
     main()

@@ -69,8 +69,9 @@ class RunRequest(Message):
     time_limit_s: float = Field(600.0, gt=0.0, le=86_400.0)
     service_wait_s: float = Field(
         0.0, ge=0.0, le=3600.0,
-        description="how long to wait for a restarted instance when a service is gone; "
-        "0 fails the run at once, naming the service",
+        description="how long to wait for a restarted instance when perception, completion or "
+        "the planner is gone (robot motions are never re-sent); 0 fails the run at once, "
+        "naming the service",
     )  # fmt: skip
 
     @field_validator("sources")

@@ -13,7 +13,7 @@ from shapegrasp.runtime import SERVICES
 from shapegrasp.transport import DEFAULT_ENDPOINT, NetworkConfig
 
 
-def _network_options(parser: argparse.ArgumentParser) -> None:
+def _network_options(parser: argparse.ArgumentParser, modes: bool = True) -> None:
     parser.add_argument(
         "--connect",
         action="append",
@@ -28,11 +28,12 @@ def _network_options(parser: argparse.ArgumentParser) -> None:
         metavar="ENDPOINT",
         help="Zenoh endpoint to listen on (default: an ephemeral loopback port)",
     )
-    parser.add_argument(
-        "--mode",
-        choices=["peer", "client"],
-        help="peer (default) or client of a router; overrides the configuration file",
-    )
+    if modes:
+        parser.add_argument(
+            "--mode",
+            choices=["peer", "client"],
+            help="peer (default) or client of a router; overrides the configuration file",
+        )
     parser.add_argument(
         "--zenoh-config",
         type=Path,
@@ -142,6 +143,10 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--seed", type=int, default=0)
     plan.add_argument("--first-k", type=int, help="answer once k good grasps are known")
     plan.add_argument("--connect", help="join this Zenoh endpoint instead of starting workers")
+    plan.add_argument(
+        "--zenoh-config", type=Path, metavar="JSON5",
+        help="with --connect: a Zenoh configuration (e.g. secure-setup's operator.json5)",
+    )  # fmt: skip
     plan.add_argument("--json", type=Path)
 
     metrics = commands.add_parser("metrics", help="CD, HD, JS, precision/recall/F1 of a mesh")
@@ -171,7 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
         "router", help="a Zenoh router for services on several hosts (default listen "
         "tcp/0.0.0.0:7447)",
     )  # fmt: skip
-    _network_options(router)
+    _network_options(router, modes=False)
 
     secure = commands.add_parser(
         "secure-setup", help="CA, router certificate, a password per role, router ACL and "
@@ -477,7 +482,8 @@ def _plan(args: argparse.Namespace) -> int:
         raise InvalidRequest.from_validation(error, "plan request") from None
     with ExitStack() as stack:
         if args.connect:
-            node = stack.enter_context(Node(NetworkConfig(connect=[args.connect])))
+            network = NetworkConfig(connect=[args.connect], config_file=args.zenoh_config)
+            node = stack.enter_context(Node(network))
         else:
             scratch = stack.enter_context(tempfile.TemporaryDirectory())
             cluster = Cluster.on_free_ports(Path(scratch), services=("planner",) * args.workers,

@@ -28,7 +28,7 @@ def unavailable_reason() -> str | None:
     made = subprocess.run(["ip", "netns", "add", probe], capture_output=True, text=True)
     if made.returncode != 0:
         return f"ip netns add failed: {made.stderr.strip()}"
-    subprocess.run(["ip", "netns", "del", probe], check=True)
+    subprocess.run(["ip", "netns", "del", probe], capture_output=True)
     return None
 
 

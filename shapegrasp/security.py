@@ -17,6 +17,7 @@ role, the router's configuration and one client configuration per role::
 from __future__ import annotations
 
 import json
+import os
 import secrets
 import subprocess
 import tempfile
@@ -61,24 +62,29 @@ ROLES: dict[str, Role] = {
 }
 """`operator` is a person's tools: `shapegrasp plan --connect`, subscribers; never the robot."""
 
-_MEMBERSHIP = {
-    "id": "membership",
-    "permission": "allow",
-    "flows": ["ingress", "egress"],
-    "messages": [
-        "liveliness_token",
-        "liveliness_query",
-        "declare_liveliness_subscriber",
-        "query",
-        "reply",
-        "declare_queryable",
-    ],
-    "key_exprs": [f"{P}/alive/**", f"{P}/info/**"],
-}
-"""Every role announces itself, lists the members and answers `info` about itself."""
+LIVELINESS_LOOKUPS = ["liveliness_query", "declare_liveliness_subscriber"]
 
 
-def _rule(rule_id: str, flow: str, messages: list[str], key_exprs: tuple[str, ...]) -> dict:
+def _membership(name: str) -> list[dict[str, object]]:
+    """Every role announces itself and answers `info` under its own name only, and may list
+    every member and ask any of them for `info`."""
+    alive, info = f"{P}/alive/{name}/**", f"{P}/info/{name}/**"
+    everyone_alive, everyone_info = f"{P}/alive/**", f"{P}/info/**"
+    return [
+        _rule(f"{name} announces itself", "ingress", ["liveliness_token"], (alive,)),
+        _rule(f"{name} answers info", "ingress", ["declare_queryable", "reply"], (info,)),
+        _rule(f"{name} lists members", "ingress", LIVELINESS_LOOKUPS, (everyone_alive,)),
+        _rule(f"{name} asks info", "ingress", ["query"], (everyone_info,)),
+        _rule(f"{name} sees members", "egress", ["liveliness_token", *LIVELINESS_LOOKUPS],
+              (everyone_alive,)),
+        _rule(f"{name} is asked and told info", "egress",
+              ["query", "reply", "declare_queryable"], (everyone_info,)),
+    ]  # fmt: skip
+
+
+def _rule(
+    rule_id: str, flow: str, messages: list[str], key_exprs: tuple[str, ...]
+) -> dict[str, object]:
     return {
         "id": rule_id,
         "permission": "allow",
@@ -88,9 +94,9 @@ def _rule(rule_id: str, flow: str, messages: list[str], key_exprs: tuple[str, ..
     }
 
 
-def _role_rules(name: str, role: Role) -> list[dict]:
+def _role_rules(name: str, role: Role) -> list[dict[str, object]]:
     """A role's sent messages are checked on ingress from its link, received ones on egress."""
-    rules = []
+    rules = _membership(name)
     if role.queries:
         rules += [
             _rule(f"{name} queries", "ingress", ["query"], role.queries),
@@ -114,14 +120,14 @@ def _role_rules(name: str, role: Role) -> list[dict]:
     return rules
 
 
-def access_control(roles: dict[str, Role] = ROLES) -> dict:
+def access_control(roles: dict[str, Role] = ROLES) -> dict[str, object]:
     """The router's `access_control` section: deny by default, each role its own allow rules."""
-    rules, subjects, policies = [_MEMBERSHIP], [], []
+    rules, subjects, policies = [], [], []
     for name, role in roles.items():
         own = _role_rules(name, role)
         rules += own
         subjects.append({"id": name, "usernames": [name]})
-        policies.append({"rules": ["membership", *(r["id"] for r in own)], "subjects": [name]})
+        policies.append({"rules": [r["id"] for r in own], "subjects": [name]})
     return {
         "enabled": True,
         "default_permission": "deny",
@@ -150,10 +156,26 @@ def _subject_alt_names(names: list[str]) -> str:
     return "subjectAltName=" + ",".join(entries)
 
 
-def _write_config(path: Path, header: str, config: dict) -> Path:
-    path.write_text(f"// {header}\n" + json.dumps(config, indent=2) + "\n")
-    path.chmod(0o600)
+def _write_private(path: Path, text: str) -> Path:
+    """Write `text` to a file only its owner can read, from the moment it exists."""
+    path.unlink(missing_ok=True)
+    with os.fdopen(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600), "w") as file:
+        file.write(text)
     return path
+
+
+def _write_config(path: Path, header: str, config: dict[str, object]) -> Path:
+    return _write_private(path, f"// {header}\n" + json.dumps(config, indent=2) + "\n")
+
+
+def _endpoint(name: str, port: int) -> str:
+    """`tls/host:port`, with an IPv6 address in brackets."""
+    try:
+        if ip_address(name).version == 6:
+            return f"tls/[{name}]:{port}"
+    except ValueError:
+        pass
+    return f"tls/{name}:{port}"
 
 
 def write_secure_setup(
@@ -167,59 +189,25 @@ def write_secure_setup(
     if not router_names:
         raise InvalidRequest("secure-setup needs at least one --router name or address")
     out = out.resolve()
-    out.mkdir(parents=True, exist_ok=True)
+    out.mkdir(mode=0o700, parents=True, exist_ok=True)
     ca_key, ca, key, cert = (out / n for n in ("ca.key", "ca.pem", "router.key", "router.pem"))
     curve = ("-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes")
-    _openssl(
-        "req",
-        "-x509",
-        *curve,
-        "-days",
-        str(days),
-        "-subj",
-        "/CN=shapegrasp-ca",
-        "-keyout",
-        str(ca_key),
-        "-out",
-        str(ca),
-    )
+    days_valid = ("-days", str(days))
+    _openssl("req", "-x509", *curve, *days_valid, "-subj", "/CN=shapegrasp-ca",
+             "-keyout", str(ca_key), "-out", str(ca))  # fmt: skip
     with tempfile.TemporaryDirectory() as scratch:
         request, extensions = Path(scratch, "router.csr"), Path(scratch, "router.ext")
         extensions.write_text(_subject_alt_names(router_names) + "\n")
-        _openssl(
-            "req",
-            *curve,
-            "-subj",
-            f"/CN={router_names[0]}",
-            "-keyout",
-            str(key),
-            "-out",
-            str(request),
-        )
-        _openssl(
-            "x509",
-            "-req",
-            "-in",
-            str(request),
-            "-CA",
-            str(ca),
-            "-CAkey",
-            str(ca_key),
-            "-set_serial",
-            str(secrets.randbits(63)),
-            "-days",
-            str(days),
-            "-extfile",
-            str(extensions),
-            "-out",
-            str(cert),
-        )
+        _openssl("req", *curve, "-subj", f"/CN={router_names[0]}", "-keyout", str(key),
+                 "-out", str(request))  # fmt: skip
+        _openssl("x509", "-req", "-in", str(request), "-CA", str(ca), "-CAkey", str(ca_key),
+                 "-set_serial", str(secrets.randbits(63)), *days_valid,
+                 "-extfile", str(extensions), "-out", str(cert))  # fmt: skip
     for secret in (ca_key, key):
         secret.chmod(0o600)
     passwords = {role: secrets.token_urlsafe(18) for role in ROLES}
     users = out / "users.txt"
-    users.write_text("".join(f"{role}:{password}\n" for role, password in passwords.items()))
-    users.chmod(0o600)
+    _write_private(users, "".join(f"{role}:{password}\n" for role, password in passwords.items()))
     written = {
         "router": _write_config(
             out / "router.json5",
@@ -248,7 +236,7 @@ def write_secure_setup(
             f"a {role} joining the router",
             {
                 "mode": "client",
-                "connect": {"endpoints": [f"tls/{name}:{port}" for name in router_names]},
+                "connect": {"endpoints": [_endpoint(name, port) for name in router_names]},
                 "scouting": {"multicast": {"enabled": False}},
                 "transport": {
                     "link": {"tls": {"root_ca_certificate": str(ca)}},

@@ -69,6 +69,9 @@ class Cluster:
 
     def __post_init__(self) -> None:
         self.routed = self.routed or self.secure_dir is not None
+        scheme, _, address = self.zenoh_endpoint.partition("/")
+        if self.secure_dir is not None and scheme != "tls":
+            self.zenoh_endpoint = f"tls/{address}"
 
     @classmethod
     def on_free_ports(cls, data_dir: Path, **options: object) -> Cluster:
@@ -121,6 +124,8 @@ class Cluster:
 
     def restart(self, name: str) -> subprocess.Popen:
         """Start child `name` (again, after it died or was killed)."""
+        if name in self.children and self.children[name].poll() is None:
+            raise ValueError(f"{name} is still running (pid {self.children[name].pid})")
         environment = os.environ | {"SHAPEGRASP_VIEWER_PORT": str(self.viewer_port)}
         output = None
         if self.log_dir is not None:
@@ -136,7 +141,8 @@ class Cluster:
         return child
 
     def wait_for_router(self, timeout: float = 30.0) -> None:
-        host, _, port = self.zenoh_endpoint.split("/", 1)[1].rpartition(":")
+        address = self.zenoh_endpoint.split("/", 1)[1].split("?")[0].split("#")[0]
+        host, _, port = address.rpartition(":")
         deadline = time.monotonic() + timeout
         while True:
             try:
@@ -169,7 +175,8 @@ class Cluster:
 
 @contextmanager
 def running(cluster: Cluster) -> Iterator[tuple[Node, dict[str, int]]]:
-    """The cluster's rendezvous node while its children run; the exit codes fill in at exit."""
+    """A node of the cluster's network (its rendezvous, or a client of its router) while its
+    children run; the exit codes fill in at exit."""
     codes: dict[str, int] = {}
     try:
         if cluster.routed:

@@ -50,8 +50,9 @@ class NetworkConfig(BaseModel):
     Without a configuration file the process is a peer that listens on an ephemeral loopback
     port and finds the others through the endpoints it connects to (gossip); multicast
     scouting stays off so that nothing leaves the host unless an endpoint says so. A
-    configuration file (TLS, credentials, a client of a router) is applied first; only the
-    fields given here override it.
+    configuration file (TLS, credentials, a client of a router) is applied first; the mode,
+    the endpoints and the listeners given here override it, and multicast scouting is off
+    unless `multicast_scouting` turns it on.
     """
 
     mode: Literal["peer", "client", "router"] | None = None

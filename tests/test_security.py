@@ -65,7 +65,7 @@ def test_no_session_joins_without_the_ca_and_a_valid_password(
         path.write_text(json.dumps(config))
         with pytest.raises(Unreachable, match="cannot join"):
             joined(cluster, path)
-    plain = cluster.zenoh_endpoint.replace("tls/", "tcp/")
+    plain = cluster.zenoh_endpoint.replace("tls/", "tcp/")  # the TLS listener's own port
     with pytest.raises(Unreachable, match="cannot join"):
         Node(NetworkConfig(mode="client", connect=[plain]))
 
@@ -113,3 +113,14 @@ def test_after_the_router_restarts_every_service_reconnects_and_a_run_works(
     with joined(cluster, secure / "operator.json5") as operator:
         wait_for_services(operator, set(SERVICES), 60)
     test_a_run_through_the_secured_router_holds_the_box(cluster, box)
+
+
+def test_no_role_can_announce_itself_as_another_service(cluster: Cluster, secure: Path) -> None:
+    with (
+        joined(cluster, secure / "viewer.json5") as viewer,
+        joined(cluster, secure / "operator.json5") as operator,
+    ):
+        viewer.declare_alive("orchestrator", "impostor")
+        viewer.declare_alive("viewer", "honest")
+        wait_until(lambda: ("viewer", "honest") in operator.members(), 10, "the viewer's token")
+        assert ("orchestrator", "impostor") not in operator.members()

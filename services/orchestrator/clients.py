@@ -64,53 +64,64 @@ class Services:
     """The perception, completion, planner and robot services of one cluster.
 
     A call whose service is gone fails at once, or with `wait_s` > 0 waits that long for a
-    restarted instance (telling `on_wait` what it waits for) and asks it again.
+    restarted instance and asks it again; `on_wait` hears what it waits for, and `check`,
+    called every second of a wait, may raise to end it (a cancel, a stop, the time limit).
+    Robot operations are never asked again: a motion whose bridge died has an unknown outcome.
     """
 
     def __init__(
         self, node: Node, robot_id: str = "sim", timeouts: Timeouts | None = None,
         wait_s: float = 0.0, on_wait: Callable[[str], None] = lambda _: None,
+        check: Callable[[], None] = lambda: None,
     ) -> None:  # fmt: skip
         self.node = node
         self.robot_id = robot_id
         self.timeouts = timeouts or Timeouts()
         self.wait_s = wait_s
         self.on_wait = on_wait
+        self.check = check
 
-    def waiting(self, wait_s: float, on_wait: Callable[[str], None]) -> Services:
+    def waiting(
+        self, wait_s: float, on_wait: Callable[[str], None], check: Callable[[], None]
+    ) -> Services:
         """These services, waiting up to `wait_s` for a restarted instance of a gone one."""
-        return Services(self.node, self.robot_id, self.timeouts, wait_s, on_wait)
+        return Services(self.node, self.robot_id, self.timeouts, wait_s, on_wait, check)
+
+    def _wait(self, what: str, back: Callable[[], bool]) -> bool:
+        """Whether `back()` (taking about a second) turns True within `wait_s`."""
+        if self.wait_s <= 0:
+            return False
+        self.on_wait(what)
+        deadline = time.monotonic() + self.wait_s
+        while time.monotonic() < deadline:
+            self.check()
+            if back():
+                return True
+        return False
+
+    def _missing(self, services: tuple[str, ...]) -> str:
+        alive = {service for service, _ in self.node.members(timeout=1.0)}
+        return ", ".join(s for s in services if s not in alive)
 
     def require(self, services: tuple[str, ...] = NEEDED) -> None:
         """Fail, naming every service without a live instance (after `wait_s`, if set)."""
-        deadline, told = time.monotonic() + self.wait_s, False
-        while True:
-            alive = {service for service, _ in self.node.members(timeout=1.0)}
-            missing = ", ".join(s for s in services if s not in alive)
-            if not missing:
-                return
-            if time.monotonic() >= deadline:
-                raise Unreachable(f"service {missing} not reachable (no live instance)")
-            if not told:
-                self.on_wait(f"service {missing}")
-                told = True
-            time.sleep(1.0)
+        if (missing := self._missing(services)) and not self._wait(
+            f"service {missing}", lambda: not self._missing(services)
+        ):
+            raise Unreachable(f"service {self._missing(services)} not reachable (no live instance)")
 
     def _call(self, key: str, request: Message, reply: type[R], timeout: float) -> R:
         try:
             return self.node.request(key, request, reply, timeout)
         except Unreachable:
-            if self.wait_s <= 0:
+            if not self._wait(key, lambda: self.node.wait_for(key, 1.0)):
                 raise
-        self.on_wait(key)
-        if not self.node.wait_for(key, self.wait_s):
-            raise Unreachable(f"no service answers {key}; none came back in {self.wait_s:g} s")
         return self.node.request(key, request, reply, timeout)
 
     # -- robot ---------------------------------------------------------------------------
 
     def _robot(self, operation: str, request: Message, reply: type[R]) -> R:
-        return self._call(
+        return self.node.request(
             keys.robot(self.robot_id, operation), request, reply, self.timeouts.robot_s
         )
 
@@ -118,9 +129,8 @@ class Services:
         return self._robot("scene", request, SceneReady)
 
     def ground_truth(self) -> GroundTruth:
-        """Simulation only: a robot without it is Unreachable at once, never waited for."""
-        key = keys.robot(self.robot_id, "ground_truth")
-        return self.node.request(key, Empty(), GroundTruth, self.timeouts.robot_s)
+        """Simulation only: a robot without it is Unreachable."""
+        return self._robot("ground_truth", Empty(), GroundTruth)
 
     def capture(self, palm: Pose | None = None) -> RGBDFrame:
         """The table camera, or the wrist camera with the palm at `palm`."""

@@ -94,7 +94,9 @@ class RunLoop:
         self.stopping = stopping or threading.Event()
         self.status = store.get(run_id)
         self.request = self.status.request
-        self.services = services.waiting(self.request.service_wait_s, self._waiting_for)
+        self.services = services.waiting(
+            self.request.service_wait_s, self._waiting_for, self._check
+        )
         self.folder = store.artifacts_dir(run_id)
         self.stage_name = "start"
         self.grasping = False
