@@ -105,10 +105,9 @@ class Services:
 
     def require(self, services: tuple[str, ...] = NEEDED) -> None:
         """Fail, naming every service without a live instance (after `wait_s`, if set)."""
-        if (missing := self._missing(services)) and not self._wait(
-            f"service {missing}", lambda: not self._missing(services)
-        ):
-            raise Unreachable(f"service {self._missing(services)} not reachable (no live instance)")
+        missing = self._missing(services)
+        if missing and not self._wait(f"service {missing}", lambda: not self._missing(services)):
+            raise Unreachable(f"service {missing} not reachable (no live instance)")
 
     def _call(self, key: str, request: Message, reply: type[R], timeout: float) -> R:
         try:
