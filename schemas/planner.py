@@ -74,5 +74,7 @@ class PlanResult(Message):
     candidates_generated: int = Field(ge=0)
     candidates_simulated: int = Field(ge=0)
     rejected_by_reason: dict[str, int] = Field(default_factory=dict)
-    chunks_by_worker: dict[str, int] = Field(default_factory=dict)
+    chunks_by_worker: dict[str, list[int]] = Field(
+        default_factory=dict, description="the ids of the chunks each worker simulated"
+    )
     timing: Timing

@@ -73,4 +73,5 @@ def test_a_plan_is_shared_by_planner_workers_on_two_hosts_through_a_router_on_a_
     assert set(result.chunks_by_worker) == {"planner-h2", "planner-h3"}
     assert {g.worker for g in result.grasps} == {"planner-h2", "planner-h3"}
     chunks = math.ceil(result.candidates_simulated / job.chunk_size)
-    assert sum(result.chunks_by_worker.values()) == chunks, "every chunk done exactly once"
+    done = sorted(c for ids in result.chunks_by_worker.values() for c in ids)
+    assert done == list(range(chunks)), "every chunk done exactly once"

@@ -92,9 +92,10 @@ class JobBoard:
             found = [g for result in self.results.values() for g in result.grasps]
         return sorted(found, key=lambda g: -g.quality)
 
-    def chunks_by_worker(self) -> dict[str, int]:
+    def chunks_by_worker(self) -> dict[str, list[int]]:
+        """The ids of the chunks each worker did, in order."""
         with self._lock:
-            counts: dict[str, int] = {}
-            for result in self.results.values():
-                counts[result.worker] = counts.get(result.worker, 0) + 1
-            return counts
+            done: dict[str, list[int]] = {}
+            for chunk_id in sorted(self.results):
+                done.setdefault(self.results[chunk_id].worker, []).append(chunk_id)
+            return done

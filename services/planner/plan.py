@@ -88,7 +88,7 @@ def plan_locally(mesh: trimesh.Trimesh, gripper: str, params: PlannerParams,
         candidates_generated=generated_count,
         candidates_simulated=len(simulated),
         rejected_by_reason=dict(rejected),
-        chunks_by_worker={worker: 1},
+        chunks_by_worker={worker: [0]},
         timing=Timing(
             total_s=done - started,
             world_s=built - started,
