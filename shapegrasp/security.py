@@ -146,13 +146,16 @@ def _openssl(*arguments: str) -> None:
         raise InvalidRequest(f"openssl {arguments[0]} failed: {error.stderr.strip()}") from None
 
 
+def _ip_version(name: str) -> int | None:
+    """4 or 6 for an IP address, None for a DNS name."""
+    try:
+        return ip_address(name).version
+    except ValueError:
+        return None
+
+
 def _subject_alt_names(names: list[str]) -> str:
-    entries = []
-    for name in names:
-        try:
-            entries.append(f"IP:{ip_address(name)}")
-        except ValueError:
-            entries.append(f"DNS:{name}")
+    entries = [f"IP:{name}" if _ip_version(name) else f"DNS:{name}" for name in names]
     return "subjectAltName=" + ",".join(entries)
 
 
@@ -170,12 +173,7 @@ def _write_config(path: Path, header: str, config: dict[str, object]) -> Path:
 
 def _endpoint(name: str, port: int) -> str:
     """`tls/host:port`, with an IPv6 address in brackets."""
-    try:
-        if ip_address(name).version == 6:
-            return f"tls/[{name}]:{port}"
-    except ValueError:
-        pass
-    return f"tls/{name}:{port}"
+    return f"tls/[{name}]:{port}" if _ip_version(name) == 6 else f"tls/{name}:{port}"
 
 
 def write_secure_setup(

@@ -75,9 +75,9 @@ class Cluster:
 
     @classmethod
     def on_free_ports(cls, data_dir: Path, **options: object) -> Cluster:
-        """A cluster whose Zenoh endpoint and API listen on ports free now, on loopback."""
-        scheme = "tls" if options.get("secure_dir") else "tcp"
-        return cls(data_dir, f"{scheme}/127.0.0.1:{free_port()}", api_port=free_port(),
+        """A cluster whose Zenoh endpoint and API listen on ports free now, on loopback (the
+        endpoint becomes `tls/` when secured)."""
+        return cls(data_dir, f"tcp/127.0.0.1:{free_port()}", api_port=free_port(),
                    viewer_port=free_port(), **options)  # fmt: skip
 
     def _joining(self, role: str) -> list[str]:

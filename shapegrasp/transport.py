@@ -77,7 +77,7 @@ class NetworkConfig(BaseModel):
             mode, listen = self.mode, self.listen
         if mode is not None:
             config.insert_json5("mode", json.dumps(mode))
-        if self.connect or self.config_file is None:
+        if self.connect:
             config.insert_json5("connect/endpoints", json.dumps(self.connect))
         if listen is not None:
             config.insert_json5("listen/endpoints", json.dumps(listen))
