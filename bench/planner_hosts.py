@@ -76,8 +76,15 @@ def main() -> None:
         router = f"tcp/{hosts.address(1)}:7447"
         started = [start_in_host(hosts, 1, folder / "router.log", "router", "--listen", router)]
         try:
-            measure(hosts, router, jobs, args.gripper, PlannerParams(samples=args.samples), folder,
-                    started)
+            measure(
+                hosts,
+                router,
+                jobs,
+                args.gripper,
+                PlannerParams(samples=args.samples),
+                folder,
+                started,
+            )
         finally:
             stop(started)
 
@@ -102,8 +109,9 @@ def measure(
             while len(caller.members("planner", 1.0)) < count:
                 time.sleep(0.2)
             for name, mesh in jobs.items():
-                job = PlanJob(job_id=f"{name.split()[0]}-{count}", gripper=gripper, mesh=mesh,
-                              params=params)
+                job = PlanJob(
+                    job_id=f"{name.split()[0]}-{count}", gripper=gripper, mesh=mesh, params=params
+                )
                 result = caller.request(keys.PLANNER_PLAN, job, PlanResult, 900)
                 total = result.timing.total_s
                 rates[name, count] = result.candidates_simulated / total
@@ -114,6 +122,7 @@ def measure(
             stop(workers)
             while caller.members("planner", 1.0):
                 time.sleep(0.2)
+
 
 if __name__ == "__main__":
     main()

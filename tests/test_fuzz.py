@@ -36,8 +36,10 @@ scalars = (
 )  # fmt: skip
 json_values = st.recursive(
     scalars,
-    lambda inner: st.lists(inner, max_size=5)
-    | st.dictionaries(st.sampled_from(FIELD_NAMES) | st.text(max_size=8), inner, max_size=5),
+    lambda inner: (
+        st.lists(inner, max_size=5)
+        | st.dictionaries(st.sampled_from(FIELD_NAMES) | st.text(max_size=8), inner, max_size=5)
+    ),
     max_leaves=16,
 )
 payloads = (
@@ -107,9 +109,7 @@ rest_calls = st.one_of(
 )  # fmt: skip
 
 
-def test_every_rest_endpoint_answers_hostile_requests_with_typed_errors(
-    cluster, api, box
-) -> None:
+def test_every_rest_endpoint_answers_hostile_requests_with_typed_errors(cluster, api, box) -> None:
     @FUZZ
     @given(call=rest_calls)
     def answers_typed(call: tuple[str, str, bytes]) -> None:

@@ -35,9 +35,7 @@ def test_query_returns_the_typed_reply_of_a_queryable_on_another_node(hub, node,
     assert float(reply.points.sum()) == 60.0
 
 
-def test_a_query_is_answered_by_one_of_two_instances_serving_the_key_not_both(
-    hub, node, endpoint
-):
+def test_a_query_is_answered_by_one_of_two_instances_serving_the_key_not_both(hub, node, endpoint):
     handled: list[str] = []
     with Node(NetworkConfig(connect=[endpoint])) as twin:
         for instance, serving in (("first", node), ("second", twin)):

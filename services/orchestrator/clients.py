@@ -164,9 +164,7 @@ class Services:
 
     def track(self, canonical: PointCloud, frame: RGBDFrame) -> TrackResult:
         request = TrackRequest(canonical=canonical, frame=frame)
-        return self._call(
-            keys.PERCEPTION_TRACK, request, TrackResult, self.timeouts.perception_s
-        )
+        return self._call(keys.PERCEPTION_TRACK, request, TrackResult, self.timeouts.perception_s)
 
     def to_canonical(self, clouds: list[PointCloud], pose: Pose) -> list[PointCloud]:
         """World clouds moved by T_r^-1 into the canonical frame."""
