@@ -1,16 +1,19 @@
 """Planner throughput with one and with two worker processes on the same meshes.
 
-    .venv/bin/python bench/planner.py [--samples 100] [--gripper robotiq_2f85]
+    .venv/bin/python bench/planner.py [--samples 100] [--gripper robotiq_2f85] [--repeats 3]
 
 Each row plans one mesh through the real path (`shapegrasp plan`: worker processes, Zenoh,
 leases) and prints the wall time, candidates simulated per second, and the two-worker
-speed-up measured in the same run.
+speed-up against the one-worker run just before it. One- and two-worker runs alternate
+`--repeats` times per mesh, and the last lines give each mesh's median speed-up: this
+machine is shared, and one pair can be off by 20 % either way.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -52,20 +55,29 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=100)
     parser.add_argument("--gripper", default="robotiq_2f85")
+    parser.add_argument("--repeats", type=int, default=3, help="1-then-2-worker pairs per mesh")
     args = parser.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="bench-planner-"))
     print(f"{'mesh':<16}{'workers':>8}{'total s':>9}{'simulated':>10}{'per s':>8}"
           f"{'speed-up':>10}{'best q':>8}")  # fmt: skip
+    medians = {}
     for name, path in meshes(folder).items():
-        rates = {}
-        for workers in (1, 2):
-            result = plan(path, workers, args.samples, args.gripper, folder)
-            total, simulated = result["timing"]["total_s"], result["candidates_simulated"]
-            rates[workers] = simulated / total
-            best = result["grasps"][0]["quality"] if result["grasps"] else 0.0
-            ratio = f"{rates[2] / rates[1]:.2f}×" if workers == 2 else ""
-            print(f"{name:<16}{workers:>8}{total:>9.1f}{simulated:>10}{rates[workers]:>8.2f}"
-                  f"{ratio:>10}{best:>8.1f}")  # fmt: skip
+        speedups = []
+        for _ in range(args.repeats):
+            rates = {}
+            for workers in (1, 2):
+                result = plan(path, workers, args.samples, args.gripper, folder)
+                total, simulated = result["timing"]["total_s"], result["candidates_simulated"]
+                rates[workers] = simulated / total
+                best = result["grasps"][0]["quality"] if result["grasps"] else 0.0
+                ratio = f"{rates[2] / rates[1]:.2f}×" if workers == 2 else ""
+                print(f"{name:<16}{workers:>8}{total:>9.1f}{simulated:>10}"
+                      f"{rates[workers]:>8.2f}{ratio:>10}{best:>8.1f}", flush=True)  # fmt: skip
+            speedups.append(rates[2] / rates[1])
+        medians[name] = statistics.median(speedups)
+    print("\nmedian two-worker speed-up over", args.repeats, "interleaved pairs:")
+    for name, speedup in medians.items():
+        print(f"  {name:<16}{speedup:.2f}×")
 
 
 if __name__ == "__main__":
