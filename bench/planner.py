@@ -6,7 +6,7 @@ Each row plans one mesh through the real path (`shapegrasp plan`: worker process
 leases) and prints the wall time, candidates simulated per second, and the two-worker
 speed-up against the one-worker run just before it. One- and two-worker runs alternate
 `--repeats` times per mesh, and the last lines give each mesh's median speed-up: this
-machine is shared, and one pair can be off by 20 % either way.
+machine is shared, and one pair can be off by half.
 """
 
 from __future__ import annotations
@@ -57,6 +57,8 @@ def main() -> None:
     parser.add_argument("--gripper", default="robotiq_2f85")
     parser.add_argument("--repeats", type=int, default=3, help="1-then-2-worker pairs per mesh")
     args = parser.parse_args()
+    if args.repeats < 1:
+        parser.error("--repeats must be at least 1")
     folder = Path(tempfile.mkdtemp(prefix="bench-planner-"))
     print(f"{'mesh':<16}{'workers':>8}{'total s':>9}{'simulated':>10}{'per s':>8}"
           f"{'speed-up':>10}{'best q':>8}")  # fmt: skip
@@ -70,10 +72,11 @@ def main() -> None:
                 total, simulated = result["timing"]["total_s"], result["candidates_simulated"]
                 rates[workers] = simulated / total
                 best = result["grasps"][0]["quality"] if result["grasps"] else 0.0
-                ratio = f"{rates[2] / rates[1]:.2f}×" if workers == 2 else ""
+                if workers == 2:
+                    speedups.append(rates[2] / rates[1])
+                ratio = f"{speedups[-1]:.2f}×" if workers == 2 else ""
                 print(f"{name:<16}{workers:>8}{total:>9.1f}{simulated:>10}"
                       f"{rates[workers]:>8.2f}{ratio:>10}{best:>8.1f}", flush=True)  # fmt: skip
-            speedups.append(rates[2] / rates[1])
         medians[name] = statistics.median(speedups)
     print("\nmedian two-worker speed-up over", args.repeats, "interleaved pairs:")
     for name, speedup in medians.items():

@@ -4,34 +4,39 @@
         [--peer-python /tmp/peer/bin/python]
 
 For each object of `bench/planner_vs_peer.py`, on its true mesh as it stands in the bridge's
-world, every candidate that passes the geometric rejection is simulated on one core:
+world, every candidate that passes the geometric rejection is simulated on one core, the
+trial as the planner runs it (the same steps per candidate, one trial per world):
 
-- at the bridge's settings (time step 1/240 s, PyBullet's 50 solver iterations): steps per
-  candidate, milliseconds per step, candidates per second (the mean of five passes);
-- the lone hand, parked with nothing to touch, stepped 1000 times: the floor of a step's
-  cost with no contact, no object and no Python around it;
-- "floor cand/s": 2 cores × candidates / (their steps × the floor), the most any
-  engineering could reach on this machine without changing the physics; beside it the
-  peer's candidates per second with 2 processes (when its venv exists) and 10× that;
-- what coarser physics would buy: a 1/120 s time step, 20 solver iterations, a solver
-  residual of 1e-4, each alone, and the bridge's settings once more (the agreement of two
-  identical runs, since a restored PyBullet state does not replay bit for bit). Each runs
-  between two passes at the bridge's settings and prints its speed-up against their mean
-  (this machine is shared and noisy), and the share of candidates whose verdict (held after
-  the lift or not) is the same as in the first pass. At 1/120 s the motions keep their
-  speeds and durations; the planner's settling and stall counts stay in steps, so they last
-  twice as long.
+- at the bridge's settings (time step 1/240 s, PyBullet's 50 solver iterations and its
+  1e-7 solver residual): steps per candidate, milliseconds per step, candidates per second
+  (the mean of five passes);
+- the hand parked out of reach, the object at rest on the table, stepped 1000 times (the
+  fastest of five such runs): the floor of a step's cost with the hand touching nothing and
+  no Python around it;
+- "floor cand/s": 2 cores × candidates / (their steps × the floor), what this trial would
+  reach on this machine if grasping contacts and Python cost nothing; beside it the peer's
+  candidates per second with 2 processes (when its venv exists) and 10× that;
+- what coarser physics would buy: a 1/120 s time step, 20 solver iterations, a 1e-4 solver
+  residual, each alone, and the bridge's settings once more (which checks that a restored
+  state replays the same physics whatever ran before it). Each runs between two passes at
+  the bridge's settings and prints its steps per candidate, its speed-up against the mean
+  of those two passes (this machine is shared and noisy), and the share of stepped
+  candidates (not refused at the start pose before any step) whose verdict, held after the
+  lift or not, is the one of the first pass. At 1/120 s the motions keep their speeds and
+  durations; the planner's settling and stall counts stay in steps, so they last twice as
+  long.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import tempfile
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import trimesh
 from planner_vs_peer import objects, peer, world_mesh
 
@@ -40,81 +45,176 @@ from shapegrasp.services.planner.plan import candidates_to_simulate, checked_mes
 from shapegrasp.services.planner.simulate import PlannerWorld, Scored, mesh_file
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.sim.gripper_spec import resolve_gripper
+from shapegrasp.sim.world import SimWorld
 
 CORES = 2
 LONE_STEPS = 1000
-DEFAULT_RESIDUAL = 1e-7
-"""PyBullet's default solverResidualThreshold, which getPhysicsEngineParameters leaves out"""
+LONE_RUNS = 5
+
+
+@dataclass(frozen=True)
+class Physics:
+    time_step: float = SimWorld.TIME_STEP
+    solver_iterations: int = 50
+    """PyBullet's default"""
+    solver_residual: float = 1e-7
+    """PyBullet's default, which getPhysicsEngineParameters leaves out"""
+
+
+BRIDGE = Physics()
+COARSER = {
+    "time step 1/120 s": Physics(time_step=1 / 120),
+    "20 solver iterations": Physics(solver_iterations=20),
+    "solver residual 1e-4": Physics(solver_residual=1e-4),
+    "the bridge's settings again": BRIDGE,
+}
 
 
 @dataclass(frozen=True)
 class Pass:
     seconds: float
-    steps: int
+    steps: list[int]
+    """per candidate"""
     scored: list[Scored]
 
 
 class CountedWorld:
-    """A planner world whose simulation steps are counted."""
+    """A planner world whose simulation steps are counted, with switchable physics."""
 
     def __init__(self, world: PlannerWorld) -> None:
         self.world, self.steps = world, 0
         client = world.world.client
-        step = client.stepSimulation
+        engine = client.getPhysicsEngineParameters()
+        assert (engine["fixedTimeStep"], engine["numSolverIterations"]) == (
+            BRIDGE.time_step, BRIDGE.solver_iterations,
+        ), f"the bridge's world no longer runs at {BRIDGE}: {engine}"  # fmt: skip
+        self._step = client.stepSimulation
 
         def counted() -> None:
             self.steps += 1
-            step()
+            self._step()
 
         client.stepSimulation = counted
-        self._step = step
-        self.defaults = client.getPhysicsEngineParameters()
 
-    def simulate(self, poses: list, setup: Callable[[], None] | None = None) -> Pass:
-        """Every candidate, with `setup` changing the physics first; the bridge's afterwards."""
-        client, hand = self.world.world.client, self.world.hand
-        if setup is not None:
-            setup()
-        self.steps, began = 0, time.perf_counter()
-        scored = [self.world.score(pose, side_preference=False) for pose in poses]
-        seconds = time.perf_counter() - began
-        client.setTimeStep(self.defaults["fixedTimeStep"])
-        hand.time_step = self.defaults["fixedTimeStep"]
+    def _use(self, physics: Physics) -> None:
+        client = self.world.world.client
+        client.setTimeStep(physics.time_step)
+        self.world.hand.time_step = physics.time_step
         client.setPhysicsEngineParameter(
-            numSolverIterations=self.defaults["numSolverIterations"],
-            solverResidualThreshold=DEFAULT_RESIDUAL,
+            numSolverIterations=physics.solver_iterations,
+            solverResidualThreshold=physics.solver_residual,
         )
-        return Pass(seconds, self.steps, scored)
+
+    def simulate(self, poses: list[np.ndarray], physics: Physics = BRIDGE) -> Pass:
+        """Every candidate under `physics`; the world is back at the bridge's afterwards."""
+        self._use(physics)
+        steps, scored = [], []
+        try:
+            began = time.perf_counter()
+            for pose in poses:
+                self.steps = 0
+                scored.append(self.world.score(pose, side_preference=False))
+                steps.append(self.steps)
+            return Pass(time.perf_counter() - began, steps, scored)
+        finally:
+            self._use(BRIDGE)
 
     def lone_hand_step_s(self) -> float:
-        """Seconds per step of the parked hand, nothing in reach."""
+        """Seconds per step, the hand parked and the object at rest: the fastest of a few runs."""
         self.world.world.client.restoreState(self.world.rest)
         self.world.hand.park()
-        began = time.perf_counter()
-        for _ in range(LONE_STEPS):
-            self._step()
-        return (time.perf_counter() - began) / LONE_STEPS
+        runs = []
+        for _ in range(LONE_RUNS):
+            began = time.perf_counter()
+            for _ in range(LONE_STEPS):
+                self._step()
+            runs.append((time.perf_counter() - began) / LONE_STEPS)
+        return min(runs)
 
 
-def coarser(counted: CountedWorld) -> dict[str, Callable[[], None] | None]:
-    client, hand = counted.world.world.client, counted.world.hand
+@dataclass(frozen=True)
+class Bound:
+    name: str
+    candidates: int
+    steps: int
+    seconds: float
+    lone_step_s: float
+    peer_rate: float | None
 
-    def half_rate() -> None:
-        client.setTimeStep(1 / 120)
-        hand.time_step = 1 / 120
-
-    return {
-        "time step 1/120 s": half_rate,
-        "20 solver iterations": lambda: client.setPhysicsEngineParameter(numSolverIterations=20),
-        "solver residual 1e-4": lambda: client.setPhysicsEngineParameter(
-            solverResidualThreshold=1e-4
-        ),
-        "bridge settings again": None,
-    }
+    @property
+    def floor_rate(self) -> float:
+        return CORES * self.candidates / (self.steps * self.lone_step_s)
 
 
-def held(scored: Scored) -> bool:
-    return scored.rejected is None
+@dataclass(frozen=True)
+class Coarser:
+    name: str
+    setting: str
+    steps_per_candidate: float
+    speedup: float
+    agreeing: int
+    stepped: int
+
+
+def compare(name: str, setting: str, first: Pass, run: Pass, reference_s: float) -> Coarser:
+    stepped = [i for i, (a, b) in enumerate(zip(first.steps, run.steps, strict=True)) if a or b]
+    agreeing = sum(
+        (first.scored[i].rejected is None) == (run.scored[i].rejected is None) for i in stepped
+    )
+    return Coarser(name, setting, statistics.mean(run.steps), reference_s / run.seconds,
+                   agreeing, len(stepped))  # fmt: skip
+
+
+def measure(name: str, world_file: Path, args: argparse.Namespace, folder: Path,
+            ) -> tuple[Bound, list[Coarser]]:  # fmt: skip
+    mesh = checked_mesh(trimesh.load(world_file, force="mesh"))
+    params = PlannerParams(samples=args.samples)
+    world = PlannerWorld(mesh_file(mesh, folder), resolve_gripper(args.gripper),
+                         params.object_mass, params.object_friction)  # fmt: skip
+    try:
+        poses, *_ = candidates_to_simulate(mesh, params, world)
+        if not poses:
+            raise SystemExit(f"{name}: no candidate passed the geometric rejection")
+        counted = CountedWorld(world)
+        bridge = [counted.simulate(poses)]
+        coarser = []
+        for setting, physics in COARSER.items():
+            run = counted.simulate(poses, physics)
+            bridge.append(counted.simulate(poses))
+            reference_s = (bridge[-2].seconds + bridge[-1].seconds) / 2
+            coarser.append(compare(name, setting, bridge[0], run, reference_s))
+        lone = counted.lone_hand_step_s()  # last, so that every pass above has one history
+    finally:
+        world.close()
+    peer_rate = None
+    if Path(args.peer_python).is_file():
+        stats, _ = peer(args.peer_python, world_file, args.gripper, CORES, folder / "peer.json")
+        peer_rate = stats["simulated"] / stats["total_s"]
+    seconds = statistics.mean(b.seconds for b in bridge)
+    return Bound(name, len(poses), sum(bridge[0].steps), seconds, lone, peer_rate), coarser
+
+
+def report(bounds: list[Bound], coarser: list[Coarser]) -> None:
+    header = ["object", "candidates", "steps/cand", "ms/step", "cand/s", "lone hand ms/step",
+              f"floor cand/s ({CORES} cores)", f"peer cand/s ({CORES} procs)", "10× peer",
+              "10× peer / floor"]  # fmt: skip
+    print(" | ".join(header))
+    print(" | ".join("---" for _ in header))
+    for b in bounds:
+        target = None if b.peer_rate is None else 10 * b.peer_rate
+        print(" | ".join([
+            b.name, str(b.candidates), f"{b.steps / b.candidates:.0f}",
+            f"{1000 * b.seconds / b.steps:.3f}", f"{b.candidates / b.seconds:.1f}",
+            f"{1000 * b.lone_step_s:.3f}", f"{b.floor_rate:.1f}",
+            "-" if b.peer_rate is None else f"{b.peer_rate:.1f}",
+            "-" if target is None else f"{target:.1f}",
+            "-" if target is None else f"{target / b.floor_rate:.0%}",
+        ]))  # fmt: skip
+    print("\nobject | coarser physics | steps/cand | speed-up | verdicts as at the bridge's")
+    print("--- | --- | --- | --- | ---")
+    for c in coarser:
+        print(f"{c.name} | {c.setting} | {c.steps_per_candidate:.0f} | {c.speedup:.2f}× | "
+              f"{c.agreeing}/{c.stepped} ({c.agreeing / max(c.stepped, 1):.0%})")  # fmt: skip
 
 
 def main() -> None:
@@ -123,60 +223,22 @@ def main() -> None:
     parser.add_argument("--gripper", default="robotiq_2f85")
     parser.add_argument("--peer-python", default="/tmp/peer/bin/python")
     args = parser.parse_args()
-    has_peer = Path(args.peer_python).is_file()
     robot = SimulatedRobot()
-    bounds, levers = [], []
-    with tempfile.TemporaryDirectory() as scratch:
-        folder = Path(scratch)
-        for name, path in objects(folder).items():
-            scene = SceneRequest(object=str(path), gripper=args.gripper, yaw=0.3)
-            world_file = world_mesh(robot, scene, folder / f"{name}-world.obj")
-            mesh = checked_mesh(trimesh.load(world_file, force="mesh"))
-            params = PlannerParams(samples=args.samples)
-            world = PlannerWorld(mesh_file(mesh, folder), resolve_gripper(args.gripper),
-                                 params.object_mass, params.object_friction)  # fmt: skip
-            poses, *_ = candidates_to_simulate(mesh, params, world)
-            counted = CountedWorld(world)
-            bridge = [counted.simulate(poses)]
-            lone = counted.lone_hand_step_s()
-            peer_rate = None
-            if has_peer:
-                stats, _ = peer(args.peer_python, world_file, args.gripper, CORES,
-                                folder / "peer.json")  # fmt: skip
-                peer_rate = stats["simulated"] / stats["total_s"]
-            for lever, setup in coarser(counted).items():
-                run = counted.simulate(poses, setup)
-                bridge.append(counted.simulate(poses))
-                reference = (bridge[-2].seconds + bridge[-1].seconds) / 2
-                agree = sum(held(a) == held(b) for a, b in zip(bridge[0].scored, run.scored,
-                                                               strict=True))  # fmt: skip
-                levers.append((name, lever, reference / run.seconds, agree / len(poses)))
-            steps = bridge[0].steps
-            seconds = sum(b.seconds for b in bridge) / len(bridge)
-            floor_rate = CORES * len(poses) / (steps * lone)
-            bounds.append((name, len(poses), steps, seconds, lone, floor_rate, peer_rate))
-            print(name, "done", flush=True)
-            world.close()
-    robot.close()
-
+    bounds, coarser = [], []
+    try:
+        with tempfile.TemporaryDirectory() as scratch:
+            folder = Path(scratch)
+            for name, path in objects(folder).items():
+                scene = SceneRequest(object=str(path), gripper=args.gripper, yaw=0.3)
+                world_file = world_mesh(robot, scene, folder / f"{name}-world.obj")
+                bound, rows = measure(name, world_file, args, folder)
+                bounds.append(bound)
+                coarser += rows
+                print(name, "measured", flush=True)
+    finally:
+        robot.close()
     print(f"\n{args.gripper}, {args.samples} samples; one core unless said\n")
-    header = ["object", "candidates", "steps/cand", "ms/step", "cand/s", "lone hand ms/step",
-              f"floor cand/s ({CORES} cores)", f"peer cand/s ({CORES} procs)",
-              "10× peer"]  # fmt: skip
-    print(" | ".join(header))
-    print(" | ".join("---" for _ in header))
-    for name, count, steps, seconds, lone, floor_rate, peer_rate in bounds:
-        print(" | ".join([
-            name, str(count), f"{steps / count:.0f}", f"{1000 * seconds / steps:.3f}",
-            f"{count / seconds:.1f}",
-            f"{1000 * lone:.3f}", f"{floor_rate:.1f}",
-            "-" if peer_rate is None else f"{peer_rate:.1f}",
-            "-" if peer_rate is None else f"{10 * peer_rate:.1f}",
-        ]))  # fmt: skip
-    print("\nobject | coarser physics | speed-up | verdicts as at the bridge's settings")
-    print("--- | --- | --- | ---")
-    for name, lever, speedup, agreement in levers:
-        print(f"{name} | {lever} | {speedup:.2f}× | {agreement:.0%}")
+    report(bounds, coarser)
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ import pytest
 import trimesh
 
 from shapegrasp import keys
+from shapegrasp.demo import DEMO_OBJECT
 from shapegrasp.errors import InvalidRequest
 from shapegrasp.schemas import (
     Empty,
@@ -23,9 +24,10 @@ from shapegrasp.schemas import (
     SceneRequest,
     TriangleMesh,
 )
-from shapegrasp.services.planner.plan import plan_locally
-from shapegrasp.services.planner.simulate import quality
+from shapegrasp.services.planner.plan import candidates_to_simulate, checked_mesh, plan_locally
+from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file, quality
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
+from shapegrasp.sim.gripper_spec import resolve_gripper
 
 from .conftest import wait_until
 
@@ -62,6 +64,25 @@ def test_the_top_planned_grasp_holds_the_object_in_the_robots_world(tmp_path, gr
         robot.release(Empty())
     finally:
         robot.close()
+
+
+@pytest.mark.parametrize("shape", ["convex can", "compound mug"])
+def test_a_candidate_scores_the_same_whatever_its_worker_simulated_before_it(tmp_path, shape):
+    if shape == "compound mug":  # collides as many V-HACD parts
+        mesh = checked_mesh(trimesh.load(DEMO_OBJECT.with_name("mug.obj"), force="mesh"))
+    else:
+        mesh = checked_mesh(trimesh.creation.cylinder(radius=0.033, height=0.12, sections=48))
+        mesh.apply_translation([0, 0, 0.06])
+    world = PlannerWorld(mesh_file(mesh, tmp_path), resolve_gripper("barrett"), 0.2, 0.5)
+    try:
+        poses, *_ = candidates_to_simulate(mesh, PlannerParams(samples=10, seed=2), world)
+        forward = [world.score(pose, side_preference=False) for pose in poses]
+        backward = [world.score(pose, side_preference=False) for pose in poses[::-1]]
+    finally:
+        world.close()
+    assert len(poses) >= 8
+    assert sum(s.quality > 0 for s in forward) >= len(poses) // 2  # holding grasps, not zeros
+    assert forward == backward[::-1]  # quality, terms and reason alike
 
 
 def test_meshes_that_cannot_be_closed_are_refused():

@@ -40,6 +40,8 @@ STILL_THRESHOLD = 0.01
 """F: the object moved less than this while the hand closed, m."""
 LIFTED_FRACTION = 0.5
 """a lift that raises the object less than this share of LIFT has dropped it"""
+OUT_OF_REACH = (0.0, 0.0, -10.0)
+"""Below the table, far from everything: where the object goes to drop its contact caches."""
 SUM_FLOOR = 1e-3
 """The denominator of q is at least this (q ≤ 1000 + 3), m."""
 
@@ -80,13 +82,26 @@ class PlannerWorld:
         self.world.client.restoreState(self.rest)
         return points
 
+    def _restore(self) -> None:
+        """Back to the saved state, with no contact caches left over from the last candidate.
+
+        `restoreState` keeps PyBullet's cached contact pairs, and a compound object (a mug's
+        V-HACD parts) solves them in an order that depends on what ran before; one collision
+        pass with the object out of reach drops them, so every candidate replays alike.
+        """
+        client = self.world.client
+        client.restoreState(self.rest)
+        client.resetBasePositionAndOrientation(self.world.object, OUT_OF_REACH, [0, 0, 0, 1])
+        client.performCollisionDetection()
+        client.restoreState(self.rest)
+
     def _object(self) -> np.ndarray:
         return self.world.ground_truth_pose().matrix()
 
     def score(self, palm: np.ndarray, side_preference: bool) -> Scored:
         """Simulate one candidate palm pose (in the mesh's frame) and score it."""
-        client, hand, target = self.world.client, self.hand, self.world.object
-        client.restoreState(self.rest)
+        hand, target = self.hand, self.world.object
+        self._restore()
         palm = self.object_frame @ palm
         start = palm.copy()
         start[:3, 3] -= START_BACKOFF * palm[:3, 2]

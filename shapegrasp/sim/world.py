@@ -138,6 +138,8 @@ class SimWorld:
 
     The object frame is the mesh frame after placement (origin at the bottom centre of its
     bounding box); PyBullet tracks the centre of mass, so poses are converted both ways.
+    Contact pairs are kept in a fixed order, whatever pairs came and went before, which an
+    exact replay from a saved state needs (the planner scores every candidate from one).
     """
 
     TIME_STEP = 1.0 / 240.0
@@ -148,6 +150,7 @@ class SimWorld:
         self.client = BulletClient(connection_mode=pybullet.DIRECT)
         self.client.setGravity(0, 0, -9.81)
         self.client.setTimeStep(self.TIME_STEP)
+        self.client.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
         half = np.array(TABLE_SIZE) / 2
         table_shape = self.client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
         table_visual = self.client.createVisualShape(
