@@ -2,10 +2,11 @@
 
 One world per worker: the table, the object (the mesh to plan on, at rest) and the hand are
 built once; every candidate starts from the same saved state. A candidate: start 0.10 m out
-along the normal, move in to the palm pose, close, lift 0.10 m, turn +90° and then −90°
-about the approach axis. With Δh_r the change of the object's height relative to the hand's
-on the lift, Δl the object's displacement in the hand's frame during the turns and Δh its
-height change in the hand's frame during the turns:
+along the normal, move in to the palm pose, close, lift 0.10 m and hold, all as the robot
+bridge executes a grasp (`shapegrasp.sim.execution`: its speeds and its test of a held
+object), then turn +90° and −90° about the approach axis. With Δh_r the change of the
+object's height relative to the hand's on the lift, Δl the object's displacement in the
+hand's frame during the turns and Δh its height change in the hand's frame during the turns:
 
     q = 1 / (|Δh_r| + ||Δl|| + |Δh|) + F + S + T
 
@@ -25,6 +26,7 @@ from scipy.spatial.transform import Rotation
 
 from shapegrasp.schemas import QualityTerms
 from shapegrasp.sim.collision import mesh_digest
+from shapegrasp.sim.execution import APPROACH_SPEED, held, lift_and_hold
 from shapegrasp.sim.gripper import SimGripper
 from shapegrasp.sim.gripper_spec import ResolvedGripper
 from shapegrasp.sim.world import SimWorld
@@ -32,14 +34,12 @@ from shapegrasp.sim.world import SimWorld
 from .candidates import START_BACKOFF
 
 LIFT = 0.10
+"""m, as the bridge's default lift"""
 TURN = np.pi / 2
-MOVE_SPEED = 0.5
 TURN_SPEED = 2 * np.pi
 """rad/s of the turns."""
 STILL_THRESHOLD = 0.01
 """F: the object moved less than this while the hand closed, m."""
-LIFTED_FRACTION = 0.5
-"""a lift that raises the object less than this share of LIFT has dropped it"""
 OUT_OF_REACH = (0.0, 0.0, -10.0)
 """Below the table, far from everything: where the object goes to drop its contact caches."""
 SUM_FLOOR = 1e-3
@@ -108,7 +108,7 @@ class PlannerWorld:
         hand.teleport(start)
         if hand.collides(target) or hand.collides(self.world.table):
             return Scored(0.0, None, "hand collides at the start pose")
-        hand.move(palm, MOVE_SPEED)
+        hand.move(palm, APPROACH_SPEED)
         before_close = self._object()
         hand.close()
         if not hand.touches(target):
@@ -116,19 +116,15 @@ class PlannerWorld:
         after_close = self._object()
         moved = np.linalg.norm(after_close[:3, 3] - before_close[:3, 3])
         hand_before = hand.palm_pose()
-        lifted = hand_before.copy()
-        lifted[2, 3] += LIFT
-        hand.move(lifted, MOVE_SPEED)
-        hand.step(24)
+        lift_and_hold(hand, LIFT)
         hand_after, object_after = hand.palm_pose(), self._object()
         dh_r = (object_after[2, 3] - after_close[2, 3]) - (hand_after[2, 3] - hand_before[2, 3])
-        risen = object_after[2, 3] - after_close[2, 3]
-        if not hand.touches(target) or risen < LIFTED_FRACTION * LIFT:
+        if not held(hand, self.world):
             return Scored(0.0, None, "dropped on the lift")
         in_hand = np.linalg.inv(hand_after) @ object_after
         for angle in (TURN, -TURN):
             turned = hand.palm_pose() @ _about_z(angle)
-            hand.move(turned, MOVE_SPEED, turn_speed=TURN_SPEED)
+            hand.move(turned, turn_speed=TURN_SPEED)
         hand.step(24)
         after_turns = np.linalg.inv(hand.palm_pose()) @ self._object()
         shift = after_turns[:3, 3] - in_hand[:3, 3]

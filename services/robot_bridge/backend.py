@@ -36,17 +36,10 @@ from shapegrasp.schemas import (
     TriangleMesh,
     WorkspaceBox,
 )
+from shapegrasp.sim.execution import APPROACH_SPEED, held, lift_and_hold
 from shapegrasp.sim.gripper import SimGripper
 from shapegrasp.sim.gripper_spec import resolve_gripper
 from shapegrasp.sim.world import SimWorld
-
-APPROACH_SPEED = 0.25
-"""m/s, palm speed moving in from pre-grasp and retreating."""
-LIFT_SPEED = 0.20
-HOLD_TIME = 0.25
-"""s the hand holds still after the lift before `held` is judged."""
-OFF_TABLE = 0.005
-"""The object counts as lifted when its lowest point is this far above the table, m."""
 
 
 class RobotBackend(Protocol):
@@ -170,16 +163,11 @@ class SimulatedRobot:
     def lift(self, request: LiftRequest) -> LiftOutcome:
         self._need_grasp()
         start = time.perf_counter()
-        target = self.gripper.palm_pose()
-        target[2, 3] += request.height
         if self._failing_lifts > 0:  # the test hook: the grip is lost as the lift begins
             self._failing_lifts -= 1
             self.gripper.open()
-        self.gripper.move(target, LIFT_SPEED)
-        self.gripper.step(int(HOLD_TIME / self.world.TIME_STEP))
-        lowest = self.world.ground_truth_mesh().bounds[0, 2]
-        held = self.gripper.touches(self.world.object) and lowest > OFF_TABLE
-        return LiftOutcome(held=bool(held), timing=_elapsed(start))
+        lift_and_hold(self.gripper, request.height)
+        return LiftOutcome(held=held(self.gripper, self.world), timing=_elapsed(start))
 
     def release(self, _: Empty) -> Empty:
         self._need_grasp()
