@@ -77,8 +77,17 @@ class Rejector:
 
     def __init__(self, mesh: trimesh.Trimesh, hand_points: np.ndarray) -> None:
         self.scene = raycasting_scene(mesh)
+        self.bounds = mesh.bounds
         self.hand = hand_points
         """hand surface points in the palm frame, open"""
+
+    def _depth(self, points: np.ndarray) -> np.ndarray:
+        """How deep each point is inside the mesh (negative outside); only points within its
+        bounding box are queried, since no point outside the box can be inside."""
+        depth = np.full(len(points), -np.inf)
+        boxed = np.all((points > self.bounds[0]) & (points < self.bounds[1]), axis=1)
+        depth[boxed] = -signed_distance(self.scene, points[boxed])
+        return depth
 
     def _in_world(self, poses: np.ndarray) -> np.ndarray:
         return np.einsum("nij,kj->nki", poses[:, :3, :3], self.hand) + poses[:, None, :3, 3]
@@ -89,7 +98,7 @@ class Rejector:
         starts = self._in_world(start_poses(poses))
         table = at_grasp[..., 2].min(axis=1) < TABLE_CLEARANCE
         table_start = starts[..., 2].min(axis=1) < TABLE_CLEARANCE
-        depth = -signed_distance(self.scene, starts.reshape(-1, 3))
+        depth = self._depth(starts.reshape(-1, 3))
         inside = depth.reshape(len(poses), -1).max(axis=1) > OBJECT_CLEARANCE
         out: list[str | None] = []
         for below, below_start, hits in zip(table, table_start, inside, strict=True):
