@@ -172,7 +172,7 @@ def measure(name: str, world_file: Path, args: argparse.Namespace, folder: Path,
     world = PlannerWorld(mesh_file(mesh, folder), resolve_gripper(args.gripper),
                          params.object_mass, params.object_friction)  # fmt: skip
     try:
-        poses, *_ = candidates_to_simulate(mesh, params, world)
+        poses, *_ = candidates_to_simulate(mesh, params, args.gripper)
         if not poses:
             raise SystemExit(f"{name}: no candidate passed the geometric rejection")
         counted = CountedWorld(world)

@@ -75,7 +75,7 @@ def test_a_candidate_scores_the_same_whatever_its_worker_simulated_before_it(tmp
         mesh.apply_translation([0, 0, 0.06])
     world = PlannerWorld(mesh_file(mesh, tmp_path), resolve_gripper("barrett"), 0.2, 0.5)
     try:
-        poses, *_ = candidates_to_simulate(mesh, PlannerParams(samples=10, seed=2), world)
+        poses, *_ = candidates_to_simulate(mesh, PlannerParams(samples=10, seed=2), "barrett")
         forward = [world.score(pose, side_preference=False) for pose in poses]
         backward = [world.score(pose, side_preference=False) for pose in poses[::-1]]
     finally:

@@ -19,7 +19,7 @@ from shapegrasp.schemas import GraspCandidate, PlannerParams, PlanResult, Pose, 
 from shapegrasp.sim.gripper_spec import resolve_gripper
 
 from .candidates import Rejector, generate
-from .simulate import PlannerWorld, mesh_file
+from .simulate import PlannerWorld, hand_points, mesh_file
 
 
 def checked_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
@@ -49,12 +49,12 @@ def score_chunk(world: PlannerWorld, poses: list[np.ndarray], distances: list[fl
     return out
 
 
-def candidates_to_simulate(mesh: trimesh.Trimesh, params: PlannerParams, world: PlannerWorld,
+def candidates_to_simulate(mesh: trimesh.Trimesh, params: PlannerParams, gripper: str,
                            ) -> tuple[list[np.ndarray], list[float], Counter, int]:  # fmt: skip
     """(poses, approach distances, rejections by reason, candidates generated)."""
     candidates = generate(mesh, params.samples, params.approach_distances, params.rotations,
                           params.seed)  # fmt: skip
-    reasons = Rejector(mesh, world.hand_points()).reasons(candidates.poses)
+    reasons = Rejector(mesh, hand_points(gripper)).reasons(candidates.poses)
     keep = [i for i, reason in enumerate(reasons) if reason is None]
     rejected = Counter(r for r in reasons if r is not None)
     return ([candidates.poses[i] for i in keep], [float(candidates.distances[i]) for i in keep],
@@ -73,7 +73,7 @@ def plan_locally(mesh: trimesh.Trimesh, gripper: str, params: PlannerParams,
         try:
             built = time.perf_counter()
             poses, distances, rejected, generated_count = candidates_to_simulate(
-                mesh, params, world
+                mesh, params, gripper
             )
             generated = time.perf_counter()
             simulated = score_chunk(world, poses, distances, params.side_preference, worker)

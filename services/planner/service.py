@@ -92,14 +92,10 @@ class PlannerService(Service):
     def plan(self, job: PlanJob) -> PlanResult:
         started = time.perf_counter()
         mesh = checked_mesh(trimesh.Trimesh(job.mesh.vertices, job.mesh.faces))
-        gripper = resolve_gripper(job.gripper)  # an unknown gripper fails here, before any work
-        scratch = Path(self._scratch.name) / f"coordinator-{job.job_id}"
-        world = PlannerWorld(mesh_file(mesh, scratch), gripper,
-                             job.params.object_mass, job.params.object_friction)  # fmt: skip
-        try:
-            poses, distances, rejected, generated = candidates_to_simulate(mesh, job.params, world)
-        finally:
-            world.close()
+        resolve_gripper(job.gripper)  # an unknown gripper fails here, before any work
+        poses, distances, rejected, generated = candidates_to_simulate(
+            mesh, job.params, job.gripper
+        )
         prepared = time.perf_counter()
         board = JobBoard(job.job_id, poses, distances, job.chunk_size, LEASE_S)
         opened = time.time()

@@ -17,6 +17,7 @@ still touches it after the turns, T = 1 − |cos| between the approach axis and 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from shapegrasp.schemas import QualityTerms
 from shapegrasp.sim.collision import mesh_digest
 from shapegrasp.sim.execution import APPROACH_SPEED, held, lift_and_hold
 from shapegrasp.sim.gripper import SimGripper
-from shapegrasp.sim.gripper_spec import ResolvedGripper
+from shapegrasp.sim.gripper_spec import ResolvedGripper, resolve_gripper
 from shapegrasp.sim.world import SimWorld
 
 from .candidates import START_BACKOFF
@@ -74,13 +75,6 @@ class PlannerWorld:
 
     def close(self) -> None:
         self.world.close()
-
-    def hand_points(self, count: int = 600) -> np.ndarray:
-        """The open hand's surface points in its palm frame (for geometric rejection)."""
-        self.hand.teleport(np.eye(4))
-        points = self.hand.free_space(count)
-        self.world.client.restoreState(self.rest)
-        return points
 
     def _restore(self) -> None:
         """Back to the saved state, with no contact caches left over from the last candidate.
@@ -138,6 +132,21 @@ class PlannerWorld:
             t=float(1.0 - abs(palm[:3, 2] @ [0.0, 0.0, -1.0])) if side_preference else 0.0,
         )
         return Scored(quality(terms), terms, None)
+
+
+@functools.cache
+def hand_points(gripper: str, count: int = 600) -> np.ndarray:
+    """The open hand's surface points in its palm frame, for geometric rejection: once per
+    gripper and process, since they do not depend on the object (read-only)."""
+    world = SimWorld()
+    try:
+        hand = SimGripper(world.client, resolve_gripper(gripper), world.TIME_STEP)
+        hand.teleport(np.eye(4))
+        points = hand.free_space(count)
+    finally:
+        world.close()
+    points.setflags(write=False)
+    return points
 
 
 def _about_z(angle: float) -> np.ndarray:
