@@ -12,7 +12,7 @@ from urllib.parse import quote
 
 import httpx
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from shapegrasp import keys, schemas
@@ -112,6 +112,7 @@ rest_calls = st.one_of(
 def test_every_rest_endpoint_answers_hostile_requests_with_typed_errors(cluster, api, box) -> None:
     @FUZZ
     @given(call=rest_calls)
+    @example(call=("GET", "/runs/%2F", b""))  # once answered 307, a redirect to /runs/
     def answers_typed(call: tuple[str, str, bytes]) -> None:
         method, path, body = call
         response = api.request(method, path, content=body,

@@ -136,6 +136,7 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
         version=__version__,
         summary="Visuo-haptic shape completion and grasping, as distributed services.",
         lifespan=lifespan,
+        redirect_slashes=False,  # a run id with a slash in it gets a 404, not a redirect
     )
 
     def store(request: Request) -> RunStore:
