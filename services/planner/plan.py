@@ -51,10 +51,13 @@ def score_chunk(world: PlannerWorld, poses: list[np.ndarray], distances: list[fl
 
 def candidates_to_simulate(mesh: trimesh.Trimesh, params: PlannerParams, gripper: str,
                            ) -> tuple[list[np.ndarray], list[float], Counter, int]:  # fmt: skip
-    """(poses, approach distances, rejections by reason, candidates generated)."""
+    """(poses, approach distances, rejections by reason, candidates generated).
+
+    An unknown gripper fails first, before any candidate is made."""
+    rejector = Rejector(mesh, hand_points(gripper))
     candidates = generate(mesh, params.samples, params.approach_distances, params.rotations,
                           params.seed)  # fmt: skip
-    reasons = Rejector(mesh, hand_points(gripper)).reasons(candidates.poses)
+    reasons = rejector.reasons(candidates.poses)
     keep = [i for i, reason in enumerate(reasons) if reason is None]
     rejected = Counter(r for r in reasons if r is not None)
     return ([candidates.poses[i] for i in keep], [float(candidates.distances[i]) for i in keep],

@@ -92,7 +92,6 @@ class PlannerService(Service):
     def plan(self, job: PlanJob) -> PlanResult:
         started = time.perf_counter()
         mesh = checked_mesh(trimesh.Trimesh(job.mesh.vertices, job.mesh.faces))
-        resolve_gripper(job.gripper)  # an unknown gripper fails here, before any work
         poses, distances, rejected, generated = candidates_to_simulate(
             mesh, job.params, job.gripper
         )
