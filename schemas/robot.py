@@ -17,6 +17,13 @@ from .grasp import GripperRef
 from .perception import WorkspaceBox
 
 
+class DepthModel(StrEnum):
+    """How the simulated cameras measure depth."""
+
+    perfect = "perfect"
+    active_stereo = "active_stereo"
+
+
 class SceneRequest(Message):
     """Put one object upright on the table of the simulated world (replaces any other)."""
 
@@ -29,6 +36,12 @@ class SceneRequest(Message):
     gripper: GripperRef = "robotiq_2f85"
     workspace: WorkspaceBox = Field(
         default_factory=WorkspaceBox, description="where the palm may go (safety limit)"
+    )
+    depth: DepthModel = Field(
+        DepthModel.perfect,
+        description="the cameras' depth: perfect, or active_stereo (RealSense D435-like: noise "
+        "along the ray of 1.7 mm at 0.6 m growing with depth², no return beyond 75° incidence, "
+        "dropouts at depth edges and at random)",
     )
     seed: int = Field(0, ge=0, description="depth noise and sampling")
     failing_lifts: int = Field(

@@ -8,6 +8,7 @@ schema messages of `shapegrasp.schemas.robot` and raises `shapegrasp.errors` typ
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Protocol
 
@@ -36,6 +37,8 @@ from shapegrasp.schemas import (
     TriangleMesh,
     WorkspaceBox,
 )
+from shapegrasp.schemas.robot import DepthModel
+from shapegrasp.sim.depth_model import D435
 from shapegrasp.sim.execution import APPROACH_SPEED, held, lift_and_hold
 from shapegrasp.sim.gripper import SimGripper
 from shapegrasp.sim.gripper_spec import resolve_gripper
@@ -90,9 +93,11 @@ class SimulatedRobot:
     # -- simulation only -----------------------------------------------------------------
 
     def scene(self, request: SceneRequest) -> SceneReady:
-        """Replace the object, choose the hand, reset the sensors."""
+        """Replace the object, choose the hand, reset the sensors and set their depth model."""
         resolved = resolve_gripper(request.gripper)
         self.world.rng = np.random.default_rng(request.seed)
+        stereo = request.depth is DepthModel.active_stereo
+        self.world.camera = replace(self.world.camera, depth_model=D435 if stereo else None)
         self.world.load_object(
             Path(request.object), request.position, request.yaw,
             request.mass, request.friction, request.scale,

@@ -21,6 +21,7 @@ from scipy.spatial.transform import Rotation
 from shapegrasp.errors import InvalidRequest
 from shapegrasp.schemas import CameraIntrinsics, Pose, RGBDFrame
 from shapegrasp.sim.collision import convex_parts
+from shapegrasp.sim.depth_model import ActiveStereo, active_stereo_depth
 
 TABLE_SIZE = (1.2, 0.8, 0.05)
 MESH_SUFFIXES = (".obj", ".stl", ".ply")
@@ -40,7 +41,8 @@ class CameraSpec:
     azimuth_deg: float = 180.0
     near: float = 0.05
     far: float = 3.0
-    depth_noise_std: float = 0.0
+    depth_model: ActiveStereo | None = None
+    """how the camera measures depth; None: perfect depth"""
 
     def intrinsics(self) -> CameraIntrinsics:
         fy = 0.5 * self.height / math.tan(math.radians(self.vertical_fov_deg) / 2)
@@ -251,7 +253,8 @@ class SimWorld:
         return self.capture_from(optical_pose(eye, target).matrix())
 
     def capture_from(self, optical: np.ndarray) -> RGBDFrame:
-        """An RGB-D frame of a camera with the table camera's intrinsics at `optical`.
+        """An RGB-D frame of a camera with the table camera's intrinsics and depth model at
+        `optical`.
 
         `optical` is the OpenCV optical frame in the world (x right, y down, z forward).
         """
@@ -263,8 +266,8 @@ class SimWorld:
         )  # fmt: skip
         depth = spec.far * spec.near / (spec.far - (spec.far - spec.near) * buffer)
         depth[depth >= FAR_FRACTION * spec.far] = np.nan  # nothing within range
-        if spec.depth_noise_std > 0:
-            depth += self.rng.normal(0.0, spec.depth_noise_std, depth.shape)
+        if spec.depth_model is not None:
+            depth = active_stereo_depth(depth, spec.intrinsics(), self.rng, spec.depth_model)
         return RGBDFrame(
             color=color,
             depth=depth.astype(np.float32),
