@@ -20,7 +20,6 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from shapegrasp.schemas import Pose
-from shapegrasp.services.perception.free_space import camera_free_space
 from shapegrasp.services.perception.segment import segment
 from shapegrasp.services.perception.tracking import track
 from shapegrasp.sim.world import SimWorld
@@ -46,16 +45,13 @@ def main() -> None:
     objects = {"box": (box, 1.0), "mug": (DATA / "objects" / "mug.obj", 1.0),
                "duck": (DATA / "duck_vhacd.obj", 0.1),
                "blob000": (DATA / "random_urdfs" / "000" / "000.obj", 0.015)}  # fmt: skip
-    print(f"{'object':8s} {'segment median/p90 s':>22s} {'free space s':>13s} "
-          f"{'track median/p90 s':>20s} {'within 3 mm':>12s} {'track error':>16s}")  # fmt: skip
+    print(f"{'object':8s} {'segment median/p90 s':>22s} {'track median/p90 s':>20s} "
+          f"{'within 3 mm':>12s} {'track error':>16s}")  # fmt: skip
     for name, (path, scale) in objects.items():
         world = SimWorld()
         world.load_object(path, yaw=0.3, scale=scale)
         frame = world.capture()
         seg_med, seg_p90, found = timed(lambda f=frame: segment(f), args.repeats)
-        free_med, _, _ = timed(
-            lambda f=frame, p=found.points: camera_free_space(f, p), args.repeats
-        )
         distance = np.abs(
             trimesh.proximity.signed_distance(world.ground_truth_mesh(), found.points)
         )
@@ -78,7 +74,7 @@ def main() -> None:
         angle = np.degrees(
             Rotation.from_matrix(result.transform[:3, :3] @ truth[:3, :3].T).magnitude()
         )
-        print(f"{name:8s} {seg_med:10.3f} / {seg_p90:.3f} {free_med:13.3f} "
+        print(f"{name:8s} {seg_med:10.3f} / {seg_p90:.3f} "
               f"{trk_med:10.3f} / {trk_p90:.3f} {np.mean(distance < 0.003):12.4f} "
               f"{error * 1e3:6.1f} mm {angle:4.1f}°")  # fmt: skip
         world.close()

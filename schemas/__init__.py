@@ -5,7 +5,7 @@ ROS; `shapegrasp schemas export DIR` writes the same as JSON Schema for other la
 """
 
 from .base import Empty, Message, Timing
-from .camera import CameraIntrinsics, RGBDFrame
+from .camera import CameraIntrinsics, CameraView, RGBDFrame
 from .completion import CompletionRequest, CompletionResult
 from .errors import ErrorCode, ErrorReply
 from .events import EventKind, RunEvent
@@ -45,8 +45,11 @@ from .robot import (
     SceneRequest,
 )
 from .runs import (
+    DEFAULT_SOURCES,
     CompletionRecord,
+    EvidenceLimits,
     IterationRecord,
+    LeftOut,
     RunAccepted,
     RunCheckpoint,
     RunRef,
@@ -72,9 +75,11 @@ MESSAGES: tuple[type[Message], ...] = tuple(
 
 __all__ = [
     "BUILTIN_GRIPPERS",
+    "DEFAULT_SOURCES",
     "MESSAGES",
     "CameraIntrinsics",
     "CameraName",
+    "CameraView",
     "CaptureRequest",
     "ChunkResult",
     "CompletionRecord",
@@ -84,6 +89,7 @@ __all__ = [
     "ErrorCode",
     "ErrorReply",
     "EventKind",
+    "EvidenceLimits",
     "FingerJoint",
     "FreeSpace",
     "FreeSpaceSource",
@@ -98,6 +104,7 @@ __all__ = [
     "JobOpen",
     "Lease",
     "LeaseRequest",
+    "LeftOut",
     "LiftOutcome",
     "LiftRequest",
     "Message",

@@ -32,6 +32,17 @@ class CameraIntrinsics(Message):
     cy: float
 
 
+class CameraView(Message):
+    """Where a camera was and how it projects: what turns its cloud into free space.
+
+    `pose` maps the OpenCV optical frame (x right, y down, z forward) into the frame of the
+    cloud it saw (z up, table top at z = 0).
+    """
+
+    intrinsics: CameraIntrinsics
+    pose: Pose
+
+
 class RGBDFrame(Message):
     """One RGB-D capture. `camera_pose` maps the optical frame into the world frame."""
 
@@ -55,3 +66,6 @@ class RGBDFrame(Message):
                     f"{size[1]}×{size[0]}"
                 )
         return self
+
+    def view(self) -> CameraView:
+        return CameraView(intrinsics=self.intrinsics, pose=self.camera_pose)

@@ -9,6 +9,7 @@ from pydantic import Field
 
 from .arrays import ArraySpec
 from .base import Message, Timing
+from .camera import CameraView
 from .geometry import PointCloud, TriangleMesh
 from .sensing import FreeSpace, TactileReading
 
@@ -19,6 +20,11 @@ class CompletionRequest(Message):
     """Observed points (with normals) plus optional tactile and free-space constraints."""
 
     cloud: PointCloud
+    camera: CameraView | None = Field(
+        None,
+        description="the camera that saw `cloud`: the space it saw empty (outside the cloud's "
+        "silhouette, or in front of it) bounds the shape",
+    )
     tactile: TactileReading | None = None
     free_space: list[FreeSpace] = Field(default_factory=list, max_length=64)
     latent_init: Latent | None = Field(None, description="warm start from a previous iteration")

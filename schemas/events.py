@@ -17,6 +17,7 @@ class EventKind(StrEnum):
     stage_started = "stage_started"
     stage_ended = "stage_ended"
     grasp_outcome = "grasp_outcome"
+    evidence_left_out = "evidence_left_out"
     shape = "shape"
     error = "error"
     info = "info"

@@ -9,7 +9,6 @@ from pydantic import Field, model_validator
 from .base import Message, Timing, Vector3
 from .camera import RGBDFrame
 from .geometry import PointCloud, Pose
-from .sensing import FreeSpace
 
 
 class WorkspaceBox(Message):
@@ -31,12 +30,10 @@ class SegmentRequest(Message):
     frame: RGBDFrame
     workspace: WorkspaceBox = Field(default_factory=WorkspaceBox)
     target_points: int = Field(3000, ge=50, le=200_000)
-    camera_free_space: bool = Field(True, description="also return the space the camera saw empty")
 
 
 class SegmentResult(Message):
     cloud: PointCloud = Field(description="object points with normals towards the camera, world")
-    free_space: FreeSpace | None = None
     table_plane: tuple[float, float, float, float] | None = Field(
         None, description="a, b, c, d of a·x + b·y + c·z + d = 0, normal up; None with a mask"
     )
@@ -48,6 +45,15 @@ class TrackRequest(Message):
     canonical: PointCloud = Field(description="the object cloud of the first capture, world")
     frame: RGBDFrame
     workspace: WorkspaceBox = Field(default_factory=WorkspaceBox)
+    initial: Pose | None = Field(
+        None, description="start from this pose (the last one known), not from the centroids"
+    )
+    exclude: PointCloud | None = Field(
+        None,
+        description="points of other bodies in view, world (the closed hand): what the camera "
+        "sees within `exclude_radius_m` of them is not the object",
+    )
+    exclude_radius_m: float = Field(0.01, gt=0.0, le=0.1)
 
 
 class TrackResult(Message):
@@ -56,6 +62,12 @@ class TrackResult(Message):
     pose: Pose
     fitness: float = Field(ge=0.0, le=1.0)
     rmse_m: float = Field(ge=0.0)
+    seen_through: float = Field(
+        ge=0.0, le=1.0,
+        description="share of the canonical points, moved by `pose`, behind which the frame's "
+        "depth is more than 1 cm farther (where the object cannot be): ~0 for the right pose "
+        "however much of the object is hidden",
+    )  # fmt: skip
     method: str
     ok: bool
     reason: str = ""

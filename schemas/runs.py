@@ -7,6 +7,7 @@ from enum import StrEnum
 from pydantic import Field, field_validator
 
 from .base import Message, Timing
+from .camera import CameraView
 from .completion import Latent
 from .geometry import PointCloud, Pose, TriangleMesh
 from .grasp import GraspCandidate, GripperRef
@@ -23,6 +24,12 @@ class Source(StrEnum):
     wrist = "wrist"
 
 
+DEFAULT_SOURCES = (
+    Source.visual, Source.camera_free_space, Source.gripper_free_space, Source.tactile
+)  # fmt: skip
+"""What a run feeds its completions unless asked otherwise (`POST /runs`, `shapegrasp run`)."""
+
+
 class RunState(StrEnum):
     queued = "queued"
     running = "running"
@@ -35,6 +42,33 @@ class RunState(StrEnum):
         return self in (RunState.succeeded, RunState.failed, RunState.cancelled)
 
 
+class EvidenceLimits(Message):
+    """How well a tracked pose must fit for a grasp's evidence to be moved with it into the
+    canonical frame; evidence placed by a worse pose is left out."""
+
+    min_fitness: float = Field(
+        0.8, ge=0.0, le=1.0,
+        description="ICP fitness (share of the canonical cloud matched) of T_r, tracked before "
+        "the grasp, for the wrist view; tracking gives up below 0.6, enough to plan on but not "
+        "to place evidence with",
+    )  # fmt: skip
+    min_fitness_closed: float = Field(
+        0.3, ge=0.0, le=1.0,
+        description="ICP fitness of the pose tracked with the hand closed, for what the closed "
+        "hand sensed: the hand hides part of the object (0.45–1.0 for right poses in "
+        "simulation, so fitness alone does not tell)",
+    )  # fmt: skip
+    max_rmse_m: float = Field(
+        0.0025, gt=0.0, le=0.1, description="ICP inlier RMSE of either pose, m"
+    )
+    max_seen_through: float = Field(
+        0.04, ge=0.0, le=1.0,
+        description="share of the object's points, placed by either pose, that the camera sees "
+        "through (`TrackResult.seen_through`); in simulated grasps, ≤ 0.03 for poses within "
+        "2 mm of the truth, ≥ 0.12 for poses 9–75 mm off, some of those at a fitness of 0.76",
+    )  # fmt: skip
+
+
 class RunRequest(Message):
     """One grasp-and-complete run in the simulated world (body of `POST /runs`)."""
 
@@ -44,7 +78,7 @@ class RunRequest(Message):
     gripper: GripperRef = "robotiq_2f85"
     max_iters: int = Field(5, ge=1, le=20, description="R, the most grasp attempts")
     sources: list[Source] = Field(
-        default_factory=lambda: [Source.visual, Source.gripper_free_space, Source.tactile],
+        default_factory=lambda: list(DEFAULT_SOURCES),
         min_length=1,
         max_length=len(Source),
     )
@@ -66,6 +100,10 @@ class RunRequest(Message):
     )
     object_position: tuple[float, float] = Field((0.0, 0.0), description="x, y on the table, m")
     object_yaw: float = Field(0.0, ge=-6.2832, le=6.2832, description="rad about z")
+    evidence: EvidenceLimits = Field(
+        default_factory=EvidenceLimits,
+        description="a grasp's evidence is left out when the pose that places it fits worse",
+    )
     time_limit_s: float = Field(600.0, gt=0.0, le=86_400.0)
     service_wait_s: float = Field(
         0.0, ge=0.0, le=3600.0,
@@ -107,6 +145,16 @@ class CompletionRecord(Message):
     )
 
 
+class LeftOut(Message):
+    """Evidence of one grasp that no completion uses: the pose that would place it in the
+    canonical frame is doubtful."""
+
+    sources: list[Source] = Field(
+        min_length=1, max_length=len(Source), description="what of this grasp is left out"
+    )
+    reasons: list[str] = Field(min_length=1, max_length=8)
+
+
 class IterationRecord(Message):
     """Attempt r of a run, recorded as it happens."""
 
@@ -118,6 +166,13 @@ class IterationRecord(Message):
     note: str | None = Field(None, max_length=1024, description="why no grasp was tried, etc.")
     track_fitness: float | None = Field(None, ge=0.0, le=1.0, description="ICP fitness of T_r")
     resegmented: bool = Field(False, description="tracking failed: seen and segmented anew")
+    grasp_shift_m: float | None = Field(
+        None, ge=0.0,
+        description="how far the object moved while the hand closed: the largest displacement "
+        "of its points between the poses tracked before and after closing, m (what the closed "
+        "hand sensed is placed with the latter)",
+    )  # fmt: skip
+    left_out: LeftOut | None = Field(None, description="this grasp's evidence not used, and why")
     tactile_points: int = Field(0, ge=0)
     free_space_points: int = Field(0, ge=0)
     input_points: int = Field(0, ge=0, description="points the re-completion was given")
@@ -189,7 +244,9 @@ class RunCheckpoint(Message):
     run_id: str
     iteration: int = Field(ge=0, description="the last finished iteration (0: O_0 is done)")
     visual: PointCloud = Field(description="v_init, the canonical cloud of the first capture")
-    camera_free_space: FreeSpace | None = None
+    camera: CameraView | None = Field(
+        None, description="the camera of that capture (its optical frame in the canonical frame)"
+    )
     wrist: list[PointCloud] = Field(default_factory=list)
     tactile: TactileReading = Field(default_factory=TactileReading)
     gripper_free_space: list[FreeSpace] = Field(default_factory=list)

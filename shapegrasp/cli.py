@@ -10,6 +10,7 @@ from pathlib import Path
 from shapegrasp import __version__
 from shapegrasp.errors import ShapeGraspError
 from shapegrasp.runtime import SERVICES
+from shapegrasp.schemas import DEFAULT_SOURCES
 from shapegrasp.transport import DEFAULT_ENDPOINT, NetworkConfig
 
 
@@ -93,8 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec")
     run.add_argument("--max-iters", type=int, default=5, help="R, the most grasp attempts")
     run.add_argument(
-        "--sources", nargs="+", default=["visual", "gripper_free_space", "tactile"],
-        help="what feeds completion: visual camera_free_space gripper_free_space tactile wrist",
+        "--sources", nargs="+", default=[s.value for s in DEFAULT_SOURCES],
+        help="what feeds completion: visual camera_free_space gripper_free_space tactile wrist "
+        f"(default: {' '.join(DEFAULT_SOURCES)})",
     )  # fmt: skip
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--yaw", type=float, default=0.0, help="object yaw on the table, rad")
@@ -128,6 +130,11 @@ def build_parser() -> argparse.ArgumentParser:
     complete = commands.add_parser("complete", help="complete one shape from a cloud")
     complete.add_argument("--cloud", type=Path, required=True, help="PLY (normals optional)")
     complete.add_argument(
+        "--camera", type=Path, metavar="CAMERA.json",
+        help="the camera that saw the cloud (look-at or K and pose, in the cloud's frame): its "
+        "free space bounds the shape, as in a run",
+    )  # fmt: skip
+    complete.add_argument(
         "--free-space", type=Path, action="append", default=[], help="PLY of points outside"
     )
     complete.add_argument("--method", default="igr", choices=["igr", "convex_hull", "mirror"])
@@ -159,10 +166,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--work", type=Path, default=Path("runs/train-completion"))
     train.add_argument("--out", type=Path, help="weights file (default: the shipped prior.pt)")
-    train.add_argument("--steps", type=int, default=10_000, help="learning-rate schedule")
-    train.add_argument("--stop-after", type=int, default=2_000, help="steps trained")
+    train.add_argument("--steps", type=int, default=2_000, help="steps (cosine schedule)")
     train.add_argument("--procedural", type=int, default=480, help="procedural shapes")
     train.add_argument("--urdfs", type=int, default=240, help="pybullet_data random_urdfs")
+    train.add_argument(
+        "--household-copies", type=int, default=8, help="instances per household train object"
+    )
     train.add_argument("--seed", type=int, default=7)
     train.add_argument("--device", default=None, help="default: cuda when available, else cpu")
 
@@ -289,7 +298,9 @@ def _dispatch(args: argparse.Namespace) -> int:
         from shapegrasp.services.completion.train import SHIPPED, TrainConfig, train
 
         device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
-        config = TrainConfig(args.steps, args.stop_after, args.procedural, args.urdfs, args.seed)
+        config = TrainConfig(
+            args.steps, args.procedural, args.urdfs, args.household_copies, args.seed
+        )
         out = train(args.work, args.out or SHIPPED, config, device=device)
         print(f"wrote {out}")
         return 0
@@ -414,6 +425,7 @@ def _read(path: Path, what: str):
 def _complete(args: argparse.Namespace) -> int:
     import json
 
+    from shapegrasp.camera_file import read_camera
     from shapegrasp.files import read_cloud, write_mesh
     from shapegrasp.schemas import CompletionRequest, FreeSpace
     from shapegrasp.services.completion.complete import complete
@@ -421,6 +433,7 @@ def _complete(args: argparse.Namespace) -> int:
 
     request = CompletionRequest(
         cloud=read_cloud(args.cloud),
+        camera=read_camera(args.camera) if args.camera else None,
         free_space=[FreeSpace(source="camera", cloud=read_cloud(p)) for p in args.free_space],
         method=args.method,
     )

@@ -49,14 +49,14 @@ def follow(api: str, request: RunRequest, progress: bool = True) -> RunStatus:
                 elif event.kind is EventKind.grasp_outcome:
                     bar.update(1)
                     bar.write(event.message)
-                elif event.kind in (EventKind.error, EventKind.info):
+                elif event.kind in (EventKind.error, EventKind.info, EventKind.evidence_left_out):
                     bar.write(event.message)
         return RunStatus.model_validate(http.get(f"/runs/{run_id}").json())
 
 
 COLUMNS = ("iter", "grasp", "CD mm", "HD mm", "JS", "F1", "plan s", "grasp s", "complete s",
            "total s")  # fmt: skip
-GRASP_STAGES = ("check_s", "grasp_s", "sense_s", "lift_s", "release_s")
+GRASP_STAGES = ("check_s", "grasp_s", "sense_s", "retrack_s", "lift_s", "release_s")
 
 
 def _metric_cells(values: ShapeMetrics | None) -> list[str]:

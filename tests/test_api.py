@@ -56,7 +56,9 @@ def test_post_run_stores_it_and_hands_it_to_the_orchestrator(orchestrator, clien
     run_id = response.json()["run_id"]
     status = client.get(f"/runs/{run_id}").json()
     assert status["request"]["gripper"] == "barrett"
-    assert status["request"]["sources"] == ["visual", "gripper_free_space", "tactile"]
+    assert status["request"]["sources"] == [
+        "visual", "camera_free_space", "gripper_free_space", "tactile"
+    ]  # fmt: skip
     store = RunStore(client.app.state.store.data_dir)
     accepted = wait_until(
         lambda: [e for e in store.events(run_id) if e.kind == EventKind.accepted], 10, "accepted"

@@ -19,6 +19,7 @@ from PIL import Image
 
 from shapegrasp import keys
 from shapegrasp.bench import BenchConfig, run_bench
+from shapegrasp.camera_file import read_camera
 from shapegrasp.runtime import SERVICES
 from shapegrasp.schemas import Empty, RunCheckpoint, RunStatus, ViewerState
 from shapegrasp.services.orchestrator.store import RunStore
@@ -77,7 +78,15 @@ def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box)
     assert attempt.grasp_success and attempt.contact
     assert attempt.grasp.quality > 0 and attempt.planned[0].quality >= attempt.grasp.quality
     assert attempt.free_space_points > 0 and attempt.tactile_points > 0
+    placed = attempt.grasp_shift_m is not None  # by the pose tracked with the hand closed
+    assert placed != (attempt.left_out is not None), (attempt.grasp_shift_m, attempt.left_out)
     assert attempt.metrics.chamfer_mm < 30 and status.initial.metrics.jaccard > 0.3
+    folder = Path(attempt.mesh).parent
+    checkpoint = RunCheckpoint.model_validate_json((folder / "checkpoint.json").read_text())
+    assert checkpoint.camera is not None
+    saved = read_camera(folder / "camera_00.json")  # beside camera_cloud_00.ply
+    assert saved.intrinsics == checkpoint.camera.intrinsics
+    assert np.allclose(saved.pose.matrix(), checkpoint.camera.pose.matrix(), atol=1e-9)
     assert {"plan_s", "grasp_s", "lift_s", "complete_s"} <= set(attempt.timing.model_dump())
     for path in (status.initial.mesh, attempt.mesh):
         assert trimesh.load(path).is_watertight
@@ -90,17 +99,24 @@ def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box)
         "check",
         "grasp",
         "sense",
+        "retrack",
         "lift",
         "complete",
     ]
 
 
+KEEP_EVIDENCE = {"min_fitness": 0.0, "min_fitness_closed": 0.0, "max_rmse_m": 0.1,
+                 "max_seen_through": 1.0}  # fmt: skip
+"""evidence limits that trust every pose: a grasp's evidence is always used"""
+
+
 def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_again(api, box):
-    body = {"object": str(box), "failing_lifts": 1, "seed": 1, **SMALL}
+    body = {"object": str(box), "failing_lifts": 1, "seed": 1, "evidence": KEEP_EVIDENCE, **SMALL}
     status = finished(api, start_run(api, body))
     assert status.state == "succeeded", status.error
     first, second = status.iterations[:2]
     assert first.grasp_success is False and first.contact and first.tactile_points > 0
+    assert first.left_out is None and second.left_out is None, (first.left_out, second.left_out)
     assert second.track_fitness is not None and second.track_fitness > 0.6
     assert second.grasp is not None and second.contact is not None
     assert not second.resegmented
@@ -110,6 +126,24 @@ def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_agai
     )
     assert len(checkpoint.gripper_free_space) >= 2  # one per attempt, both in the last O_r
     assert Path(first.mesh).read_bytes() != Path(second.mesh).read_bytes()
+
+
+def test_evidence_placed_by_a_doubtful_pose_is_left_out_and_the_run_says_why(api, box):
+    body = {**SMALL, "object": str(box), "failing_lifts": 1, "max_iters": 1, "seed": 1,
+            "evidence": {"max_rmse_m": 1e-6}}  # fmt: skip
+    status = finished(api, start_run(api, body))
+    assert status.state == "succeeded", status.error
+    [attempt] = status.iterations
+    assert attempt.grasp_success is False and attempt.contact
+    assert attempt.left_out.sources == ["gripper_free_space", "tactile"]
+    assert attempt.left_out.reasons[0].startswith("the pose with the hand closed fits poorly")
+    checkpoint = RunCheckpoint.model_validate_json(
+        (Path(attempt.mesh).parent / "checkpoint.json").read_text()
+    )
+    assert checkpoint.gripper_free_space == [] and checkpoint.tactile.patches == []
+    assert attempt.input_points == len(checkpoint.visual.points), "O_1: the camera's view alone"
+    [event] = [e for e in event_messages(api, status.run_id) if e["kind"] == "evidence_left_out"]
+    assert event["iteration"] == 1 and "gripper_free_space, tactile left out" in event["message"]
 
 
 SUBSCRIBER = """
@@ -151,7 +185,7 @@ def test_a_subscriber_in_another_process_receives_every_shape_update(cluster, ap
     assert [r for r, _, _ in updates] == [0, *(it.iteration for it in status.iterations if it.mesh)]
     meshes = [status.initial.mesh, *(it.mesh for it in status.iterations if it.mesh)]
     assert [n for _, n, _ in updates] == [len(trimesh.load(m).vertices) for m in meshes]
-    assert updates[0][2] == "visual" and "tactile" in updates[1][2]
+    assert updates[0][2] == "visual,camera_free_space" and "tactile" in updates[1][2]
 
 
 def test_a_killed_orchestrator_is_replaced_and_the_run_resumes_after_its_last_iteration(

@@ -9,14 +9,18 @@ import pybullet_data
 import pytest
 import trimesh
 from pydantic import ValidationError
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from shapegrasp import keys
 from shapegrasp.errors import InvalidRequest
 from shapegrasp.schemas import (
+    CaptureRequest,
+    Empty,
     PointCloud,
     Pose,
     RGBDFrame,
+    SceneRequest,
     SegmentRequest,
     SegmentResult,
     TrackRequest,
@@ -24,14 +28,16 @@ from shapegrasp.schemas import (
     TransformRequest,
     TransformResult,
 )
-from shapegrasp.services.perception.free_space import camera_free_space
-from shapegrasp.services.perception.segment import segment
-from shapegrasp.services.perception.tracking import track
+from shapegrasp.services.perception.segment import SegmentConfig, segment
+from shapegrasp.services.perception.tracking import seen_through, track
+from shapegrasp.services.robot_bridge.backend import SimulatedRobot
+from shapegrasp.services.robot_bridge.picture import top_grasp
 from shapegrasp.sim.world import SimWorld
 
 from .conftest import wait_until
 
 DATA = Path(pybullet_data.getDataPath())
+BOTTLE = Path(__file__).parents[1] / "shapegrasp" / "assets" / "objects" / "bottle.obj"
 OBJECTS = {
     "box": (None, 1.0),
     "mug": (DATA / "objects" / "mug.obj", 1.0),
@@ -115,15 +121,33 @@ def test_tipped_object_is_tracked_correctly_or_flagged_never_wrong_and_good(name
     world.close()
 
 
-def test_camera_free_space_lies_outside_the_object_around_it_and_under_the_table(world):
-    frame = world.capture()
-    found = segment(frame)
-    free = camera_free_space(frame, found.points)
-    inside = trimesh.proximity.signed_distance(world.ground_truth_mesh(), free) > 0
-    assert inside.mean() < 0.005
-    assert (free[:, 2] < 0).any()
-    top = found.points[:, 2].max()
-    assert (free[:, 2] > top).any(), "the silhouette carves above the object too"
+def test_with_the_closed_hand_in_view_the_object_is_tracked_from_its_last_pose(tmp_path):
+    """The hand closing on the bottle pushes it a few millimetres: seen past the hand's points,
+    ICP from the pose before the grasp finds the pose after it."""
+    robot = SimulatedRobot()
+    try:
+        robot.scene(SceneRequest(object=str(BOTTLE)))
+        canonical = segment(robot.capture(CaptureRequest())).points
+        before = robot.world.ground_truth_pose().matrix()
+        height = float(canonical[:, 2].max())
+        robot.execute_grasp(top_grasp(height, depth=float(np.clip(0.17 - height, 0.10, 0.16))))
+        truth = robot.world.ground_truth_pose().matrix() @ np.linalg.inv(before)
+        hand = robot.free_space(Empty()).cloud.points
+        config = SegmentConfig(exclude=hand, exclude_radius=0.01)
+        seen = segment(robot.capture(CaptureRequest()), config)
+        assert cKDTree(hand).query(seen.points)[0].min() >= 0.01
+        result = track(canonical, seen.points, start=np.eye(4))
+        assert result.ok, result.reason
+        centre = robot.world.ground_truth_mesh().centroid
+        position_error, angle_error = pose_error(result.transform, truth, centre)
+        assert position_error < 0.002 and angle_error < 1.0, (position_error, angle_error)
+        assert np.linalg.norm(truth[:3, 3]) > 0.002, "the grasp moved the bottle"
+        frame = robot.capture(CaptureRequest())
+        placed = canonical @ result.transform[:3, :3].T + result.transform[:3, 3]
+        assert seen_through(placed, frame) < 0.03, "the hand hides, it does not see through"
+        assert seen_through(np.add(placed, (0.0, 0.03, 0.0)), frame) > 0.1, "3 cm off: seen through"
+    finally:
+        robot.close()
 
 
 def test_external_mask_replaces_table_removal(tmp_path):
@@ -174,8 +198,7 @@ def test_perception_service_segments_refuses_bad_frames_and_goes_on(hub, endpoin
     result = hub.request(keys.PERCEPTION_SEGMENT, SegmentRequest(frame=frame), SegmentResult, 30.0)
     assert len(result.cloud.points) == 3000
     assert np.mean(surface_distance(world, result.cloud.points) < 0.003) >= 0.99
-    assert result.free_space is not None and len(result.free_space.cloud.points) > 1000
-    assert set(result.timing.model_dump()) == {"total_s", "segment_s", "free_space_s"}
+    assert set(result.timing.model_dump()) == {"total_s", "segment_s"}
     truth = move(world, (0.03, 0.04), 30.0)
     request = TrackRequest(canonical=result.cloud, frame=world.capture())
     tracked = hub.request(keys.PERCEPTION_TRACK, request, TrackResult, 30.0)

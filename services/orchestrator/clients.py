@@ -156,14 +156,17 @@ class Services:
 
     # -- perception ----------------------------------------------------------------------
 
-    def segment(self, frame: RGBDFrame, camera_free_space: bool) -> SegmentResult:
-        request = SegmentRequest(frame=frame, camera_free_space=camera_free_space)
+    def segment(self, frame: RGBDFrame) -> SegmentResult:
+        request = SegmentRequest(frame=frame)
         return self._call(
             keys.PERCEPTION_SEGMENT, request, SegmentResult, self.timeouts.perception_s
         )
 
-    def track(self, canonical: PointCloud, frame: RGBDFrame) -> TrackResult:
-        request = TrackRequest(canonical=canonical, frame=frame)
+    def track(self, canonical: PointCloud, frame: RGBDFrame, initial: Pose | None = None,
+              exclude: PointCloud | None = None) -> TrackResult:  # fmt: skip
+        """T_r from `frame`: ICP from `initial` when given; what lies near `exclude` (the
+        closed hand) is not the object."""
+        request = TrackRequest(canonical=canonical, frame=frame, initial=initial, exclude=exclude)
         return self._call(keys.PERCEPTION_TRACK, request, TrackResult, self.timeouts.perception_s)
 
     def to_canonical(self, clouds: list[PointCloud], pose: Pose) -> list[PointCloud]:

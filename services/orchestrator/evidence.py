@@ -1,24 +1,31 @@
 """X_r and FS_r of Algorithm 2: what a run has gathered, turned into a completion request.
 
 Everything here is in the canonical frame (the world frame at the first capture); a
-`RunCheckpoint` holds it between iterations and across orchestrator restarts.
+`RunCheckpoint` holds it between iterations and across orchestrator restarts. A grasp's
+evidence is moved there with a tracked pose: the wrist view with T_r (tracked before the
+grasp), what the closed hand sensed with the pose tracked with the hand closed (closing
+pushes the object). `grasp_doubts` says when such a pose cannot be trusted with it: that
+evidence is left out.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from shapegrasp.schemas import (
     CompletionRequest,
+    EvidenceLimits,
     FreeSpace,
+    LeftOut,
     PointCloud,
     Pose,
     RunCheckpoint,
     Source,
     TactilePatch,
     TactileReading,
+    TrackResult,
     TriangleMesh,
 )
 
@@ -54,7 +61,7 @@ camera free space alone and with everything (this project's), and the two baseli
 def available(gathered: RunCheckpoint) -> set[Source]:
     """The sources of which `gathered` holds anything."""
     have = {Source.visual}
-    if gathered.camera_free_space is not None:
+    if gathered.camera is not None:
         have.add(Source.camera_free_space)
     if gathered.gripper_free_space:
         have.add(Source.gripper_free_space)
@@ -80,17 +87,16 @@ def completion_request(
     warm_start: bool = True,
     method: str = "igr",
 ) -> CompletionRequest:
-    """The completion of X_r (camera cloud, wrist clouds, tactile) with FS_r, per `sources`."""
+    """The completion of X_r (camera cloud, wrist clouds, tactile) with FS_r, per `sources`:
+    the camera's free space is the first capture's camera, which the completion carves with."""
     use = set(sources)
     visual = [gathered.visual, *(gathered.wrist if Source.wrist in use else [])]
-    free_space: list[FreeSpace] = []
-    if Source.camera_free_space in use and gathered.camera_free_space is not None:
-        free_space.append(gathered.camera_free_space)
-    if Source.gripper_free_space in use:
-        free_space.extend(gathered.gripper_free_space)
+    camera = gathered.camera if Source.camera_free_space in use else None
+    free_space = gathered.gripper_free_space if Source.gripper_free_space in use else []
     tactile = gathered.tactile if Source.tactile in use and gathered.tactile.patches else None
     return CompletionRequest(
         cloud=merged(visual),
+        camera=camera,
         tactile=tactile,
         free_space=free_space,
         latent_init=gathered.latent if warm_start else None,
@@ -106,15 +112,23 @@ def input_points(request: CompletionRequest) -> int:
     return len(request.cloud.points) + sum(len(p.patch.points) for p in patches)
 
 
-def with_grasp(gathered: RunCheckpoint, free_space: PointCloud, patches: list[TactilePatch],
-               wrist: list[PointCloud]) -> RunCheckpoint:  # fmt: skip
-    """`gathered` plus what one grasp revealed (already in the canonical frame)."""
+def with_grasp(
+    gathered: RunCheckpoint,
+    free_space: PointCloud,
+    patches: list[TactilePatch],
+    wrist: list[PointCloud],
+    left_out: LeftOut | None = None,
+) -> RunCheckpoint:
+    """`gathered` plus what one grasp revealed (already in the canonical frame), but for the
+    sources `left_out` names."""
+    left = set(left_out.sources) if left_out else set()
+    spaces = [FreeSpace(source="gripper", cloud=free_space)]
+    spaces = [] if Source.gripper_free_space in left else spaces
+    patches = [] if Source.tactile in left else patches
+    wrist = [] if Source.wrist in left else wrist
     return gathered.model_copy(
         update={
-            "gripper_free_space": [
-                *gathered.gripper_free_space,
-                FreeSpace(source="gripper", cloud=free_space),
-            ],
+            "gripper_free_space": [*gathered.gripper_free_space, *spaces],
             "tactile": TactileReading(patches=[*gathered.tactile.patches, *patches]),
             "wrist": [*gathered.wrist, *wrist],
         }
@@ -126,3 +140,74 @@ def moved(mesh: TriangleMesh, pose: Pose, frame: str = "world") -> TriangleMesh:
     matrix = pose.matrix()
     vertices = mesh.vertices @ matrix[:3, :3].T + matrix[:3, 3]
     return TriangleMesh(frame=frame, vertices=vertices, faces=mesh.faces)
+
+
+@dataclass(frozen=True)
+class Doubts:
+    """Where a grasp's evidence goes in the canonical frame, and why some of it cannot."""
+
+    closed: Pose | None = None
+    """T_r with the hand closed: where the object was when the closed hand sensed it (the
+    object moves as the hand closes); None when that cannot be trusted"""
+    pose: list[str] = field(default_factory=list)
+    """why T_r (before the grasp) is doubtful: the wrist view, taken then, is left out"""
+    sensed: list[str] = field(default_factory=list)
+    """why the pose with the hand closed is doubtful: what the closed hand sensed is left out"""
+    shift_m: float | None = None
+    """the largest displacement of the object's points while the hand closed, when `closed`"""
+
+    def left_out(self, sensed: list[Source], wrist: list[Source]) -> LeftOut | None:
+        """What of `sensed` (with the hand closed) and `wrist` (before) is left out, and why."""
+        sources: list[Source] = []
+        reasons: list[str] = []
+        for kept, doubts in ((sensed, self.sensed), (wrist, self.pose)):
+            if kept and doubts:
+                sources, reasons = [*sources, *kept], [*reasons, *doubts]
+        return LeftOut(sources=sources, reasons=reasons) if sources else None
+
+
+def grasp_doubts(canonical: np.ndarray, pose: Pose, tracked: TrackResult | None,
+                 closed: TrackResult | str, limits: EvidenceLimits | None = None,
+                 ) -> Doubts:  # fmt: skip
+    """Judge the poses that place one grasp's evidence in the canonical frame.
+
+    `canonical`: the object's canonical points; `pose`: T_r, tracked before the grasp by
+    `tracked` (None when T_r is exact: the first attempt, or just seen anew, when the
+    canonical frame is the world at that capture); `closed`: the object tracked with the hand
+    closed on it (ICP from T_r), or why that failed; `limits`: `EvidenceLimits()` if None.
+    """
+    limits = limits or EvidenceLimits()
+    before = []
+    if tracked is not None:
+        before = _fit_doubts("T_r", tracked, limits, limits.min_fitness)
+    if isinstance(closed, str):
+        return Doubts(None, before, [f"the object could not be tracked with the hand closed "
+                                     f"({closed}): where it was then is unknown"])  # fmt: skip
+    # judged here, not by tracking's `ok`: the hand hides part of the object, so fitness says
+    # little; the view, which sees past a wrongly placed object, says more
+    after = _fit_doubts("the pose with the hand closed", closed, limits, limits.min_fitness_closed)
+    if after:
+        return Doubts(None, before, after)
+    return Doubts(closed.pose, before, [], shift_between(canonical, pose, closed.pose))
+
+
+def _fit_doubts(name: str, track: TrackResult, limits: EvidenceLimits, min_fitness: float,
+                ) -> list[str]:  # fmt: skip
+    doubts = []
+    if track.fitness < min_fitness:
+        doubts.append(f"{name} fits poorly: ICP fitness {track.fitness:.2f} (evidence needs "
+                      f"≥ {min_fitness:.2f})")  # fmt: skip
+    if track.rmse_m > limits.max_rmse_m:
+        doubts.append(f"{name} fits poorly: ICP RMSE {track.rmse_m * 1e3:.1f} mm (evidence "
+                      f"needs ≤ {limits.max_rmse_m * 1e3:.1f} mm)")  # fmt: skip
+    if track.seen_through > limits.max_seen_through:
+        doubts.append(f"the view contradicts {name}: the camera sees through "
+                      f"{track.seen_through:.0%} of the object so placed (evidence allows "
+                      f"{limits.max_seen_through:.0%})")  # fmt: skip
+    return doubts
+
+
+def shift_between(points: np.ndarray, before: Pose, after: Pose) -> float:
+    """The largest distance any of `points` (canonical) moves from `before` to `after`."""
+    difference = after.matrix() - before.matrix()
+    return float(np.linalg.norm(points @ difference[:3, :3].T + difference[:3, 3], axis=1).max())

@@ -3,7 +3,13 @@
 capture → segment → complete O_0 → for r = 1..R: track T_r (from the second attempt, or
 after a restart) → plan on T_r · O_{r-1} → the first grasp the robot finds feasible →
 optional wrist capture at pre-grasp → grasp → free space (always) and tactile (on contact)
-moved by T_r^-1 into the canonical frame → lift → re-complete O_r → stop once held.
+→ the object tracked again with the hand closed (closing pushes it), and what the hand sensed
+moved by the inverse of that pose into the canonical frame → lift → re-complete O_r → stop
+once held.
+
+A grasp's evidence is left out, and the iteration says what and why, when the pose that
+places it is doubtful: the wrist view when T_r fits poorly, what the closed hand sensed when
+the object cannot be tracked well under it (`evidence.grasp_doubts`).
 
 When tracking flags its pose as poor (the object fell or rolled), the run sees and segments
 the object anew: a new canonical frame, and what was gathered in the old one is dropped.
@@ -24,6 +30,7 @@ import numpy as np
 import trimesh
 
 from shapegrasp import keys
+from shapegrasp.camera_file import write_camera
 from shapegrasp.errors import InvalidRequest, ShapeGraspError, Timeout, Unreachable
 from shapegrasp.files import write_cloud, write_mesh
 from shapegrasp.metrics import shape_metrics
@@ -37,7 +44,9 @@ from shapegrasp.schemas import (
     Message,
     PlanJob,
     PlannerParams,
+    PointCloud,
     Pose,
+    RGBDFrame,
     RunCheckpoint,
     RunState,
     RunStatus,
@@ -47,6 +56,7 @@ from shapegrasp.schemas import (
     ShapeUpdate,
     Source,
     Timing,
+    TrackResult,
     TriangleMesh,
 )
 from shapegrasp.services.orchestrator.clients import Services
@@ -55,6 +65,7 @@ from shapegrasp.services.orchestrator.evidence import (
     VARIANTS,
     available,
     completion_request,
+    grasp_doubts,
     input_points,
     merged,
     moved,
@@ -164,21 +175,23 @@ class RunLoop:
         self._store_checkpoint(gathered)
         return gathered
 
-    def _first_view(self, iteration: int, found: SegmentResult | None = None,
+    def _first_view(self, iteration: int, seen: tuple[RGBDFrame, SegmentResult] | None = None,
                     ) -> tuple[RunCheckpoint, ShapeMetrics | None]:  # fmt: skip
-        """Capture and segment (unless `found` is given), fix the canonical frame, and
-        complete from scratch: O_iteration (files `*_restart_*` when seen anew later)."""
-        restart = found is not None
-        if found is None:
+        """Capture and segment (unless `seen` gives both), fix the canonical frame as the
+        world now, and complete from scratch: O_iteration (files `*_restart_*` when seen anew
+        later)."""
+        restart = seen is not None
+        if seen is None:
             with self._stage("capture", iteration):
                 frame = self.services.capture()
             with self._stage("segment", iteration):
-                found = self.services.segment(frame, self._uses(Source.camera_free_space))
+                found = self.services.segment(frame)
+        else:
+            frame, found = seen
         truth = self._ground_truth()
         visual = found.cloud.model_copy(update={"frame": CANONICAL})
         gathered = RunCheckpoint(
-            run_id=self.run_id, iteration=iteration, visual=visual,
-            camera_free_space=found.free_space,
+            run_id=self.run_id, iteration=iteration, visual=visual, camera=frame.view(),
             mesh=TriangleMesh(vertices=np.zeros((0, 3)), faces=np.zeros((0, 3), np.int64)),
             ground_truth=truth,
         )  # fmt: skip
@@ -186,6 +199,7 @@ class RunLoop:
         if truth is not None:
             write_mesh(truth, self.folder / f"ground_truth_{tag}.obj")
         write_cloud(visual, self.folder / f"camera_cloud_{tag}.ply")
+        write_camera(frame.view(), self.folder / f"camera_{tag}.json")
         sources = self._initial_sources()
         request = completion_request(gathered, sources, self.request.seed, warm_start=False)
         return self._complete(gathered, sources, request, iteration, f"mesh_{tag}")
@@ -195,6 +209,7 @@ class RunLoop:
         record = IterationRecord(iteration=r)
         self.timing = {}
         pose = Pose()
+        tracked: TrackResult | None = None  # what gave T_r; None while T_r is exact (identity)
         if track:
             with self._stage("capture", r):
                 frame = self.services.capture()
@@ -207,9 +222,10 @@ class RunLoop:
                 self._event(EventKind.info, f"tracking failed ({tracked.reason}); seeing the "
                             "object anew", iteration=r)  # fmt: skip
                 with self._stage("segment", r):
-                    found = self.services.segment(frame, self._uses(Source.camera_free_space))
-                gathered, _ = self._first_view(r - 1, found)
+                    found = self.services.segment(frame)
+                gathered, _ = self._first_view(r - 1, (frame, found))
                 record.resegmented = True
+                tracked = None
 
         grasp = self._plan_and_choose(r, gathered, pose, record)
         if grasp is None:
@@ -227,11 +243,27 @@ class RunLoop:
         with self._stage("sense", r):
             free_space = self.services.free_space().cloud
             patches = self.services.tactile().patches if outcome.contact else []
-            canonical = self.services.to_canonical([free_space, *[p.patch for p in patches]], pose)
-        patches = [p.model_copy(update={"patch": c}) for p, c in zip(patches, canonical[1:],
-                                                                      strict=True)]  # fmt: skip
         record.free_space_points = len(free_space.points)
         record.tactile_points = sum(len(p.patch.points) for p in patches)
+        with self._stage("retrack", r):
+            closed = self._track_closed(gathered, pose, free_space)
+            doubts = grasp_doubts(gathered.visual.points, pose, tracked, closed,
+                                  self.request.evidence)  # fmt: skip
+            placed = self.services.to_canonical(
+                [free_space, *[p.patch for p in patches]], doubts.closed or pose
+            )
+        patches = [p.model_copy(update={"patch": c}) for p, c in zip(patches, placed[1:],
+                                                                      strict=True)]  # fmt: skip
+        record.grasp_shift_m = doubts.shift_m
+        sensed = [Source.gripper_free_space, *([Source.tactile] if patches else [])]
+        record.left_out = doubts.left_out(sensed, [Source.wrist] if wrist else [])
+        if record.left_out is not None:
+            self._event(
+                EventKind.evidence_left_out,
+                f"attempt {r}: {', '.join(record.left_out.sources)} left out: "
+                f"{'; '.join(record.left_out.reasons)}",
+                iteration=r,
+            )
         with self._stage("lift", r):
             held = self.services.lift(LIFT_HEIGHT).held
         record.grasp_success = held
@@ -245,8 +277,8 @@ class RunLoop:
             with self._stage("release", r):
                 self.services.release()
             self.grasping = False
-        write_cloud(canonical[0], self.folder / f"gripper_free_space_{r:02d}.ply")
-        gathered = with_grasp(gathered, canonical[0], patches, wrist)
+        write_cloud(placed[0], self.folder / f"gripper_free_space_{r:02d}.ply")
+        gathered = with_grasp(gathered, placed[0], patches, wrist, record.left_out)
         planned = [_in_canonical(g.pose, pose) for g in record.planned if g.quality > 0]
         executed = _in_canonical(grasp.pose, pose)
         request = completion_request(gathered, self.request.sources, self.request.seed)
@@ -298,13 +330,23 @@ class RunLoop:
         with self._stage("wrist", r):
             frame = self.services.capture(Pose.from_matrix(pre_grasp))
             try:
-                found = self.services.segment(frame, camera_free_space=False)
+                found = self.services.segment(frame)
             except ShapeGraspError as error:
                 self._event(EventKind.info, f"wrist view not used: {error.message}", iteration=r)
                 return []
             [cloud] = self.services.to_canonical([found.cloud], pose)
         write_cloud(cloud, self.folder / f"wrist_cloud_{r:02d}.ply")
         return [cloud]
+
+    def _track_closed(self, gathered: RunCheckpoint, pose: Pose, hand: PointCloud,
+                      ) -> TrackResult | str:  # fmt: skip
+        """The object tracked with the hand closed on it (ICP from T_r, what lies near the
+        hand's points left out of the view), or why it could not be."""
+        frame = self.services.capture()
+        try:
+            return self.services.track(gathered.visual, frame, initial=pose, exclude=hand)
+        except InvalidRequest as error:  # e.g. the hand hides the object
+            return error.message
 
     def _complete(
         self,

@@ -1,8 +1,9 @@
 """Segment the object from one RGB-D frame, with no model of the object.
 
 Deproject the depth into the world, crop to the workspace, remove the table plane (RANSAC),
-keep the cluster nearest the workspace centre among the sizeable ones (DBSCAN), downsample
-to a point count and estimate normals oriented towards the camera. An external mask
+leave out what lies near points of other bodies (the closed hand, when given), keep the
+cluster nearest the workspace centre among the sizeable ones (DBSCAN), downsample to a point
+count and estimate normals oriented towards the camera. An external mask
 replaces plane removal and clustering, so that any segmenter (SAM2, GroundingDINO, ...)
 can be plugged in.
 """
@@ -38,6 +39,10 @@ class SegmentConfig:
     """clusters smaller than this share of the largest (specks, table edges) are not objects"""
     normal_radius: float = 0.012
     normal_neighbours: int = 30
+    exclude: np.ndarray | None = None
+    """N×3 world points of other bodies in view (the closed hand): not the object"""
+    exclude_radius: float = 0.01
+    """what lies within this of `exclude` is left out, m"""
 
 
 @dataclass
@@ -109,6 +114,11 @@ def segment(frame: RGBDFrame, config: SegmentConfig | None = None) -> Segmentati
         plane = table_plane(world[inside], config)
         height = world @ plane[:3] + plane[3]
         selected = inside & (height > config.above_plane)
+        if config.exclude is not None and len(config.exclude):
+            near, _ = cKDTree(config.exclude).query(
+                world[selected], distance_upper_bound=config.exclude_radius
+            )
+            selected[selected] = ~np.isfinite(near)
         if not selected.any():
             raise InvalidRequest("no object left after table removal", ["depth"])
         selected[selected] = nearest_cluster(world[selected], config)

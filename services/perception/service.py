@@ -15,8 +15,6 @@ import numpy as np
 from shapegrasp import keys
 from shapegrasp.runtime import Handler, Service
 from shapegrasp.schemas import (
-    FreeSpace,
-    FreeSpaceSource,
     Message,
     PointCloud,
     Pose,
@@ -28,9 +26,8 @@ from shapegrasp.schemas import (
     TransformRequest,
     TransformResult,
 )
-from shapegrasp.services.perception.free_space import camera_free_space
 from shapegrasp.services.perception.segment import SegmentConfig, segment
-from shapegrasp.services.perception.tracking import track
+from shapegrasp.services.perception.tracking import seen_through, track
 from shapegrasp.services.perception.transforms import transform_cloud
 
 
@@ -47,32 +44,32 @@ class PerceptionService(Service):
     def segment(self, request: SegmentRequest) -> SegmentResult:
         start = time.perf_counter()
         found = segment(request.frame, SegmentConfig(request.workspace, request.target_points))
-        segmented = time.perf_counter()
-        free_space = None
-        if request.camera_free_space:
-            free = camera_free_space(request.frame, found.points)
-            free_space = FreeSpace(source=FreeSpaceSource.camera, cloud=PointCloud(points=free))
         done = time.perf_counter()
         return SegmentResult(
             cloud=PointCloud(points=found.points, normals=found.normals),
-            free_space=free_space,
             table_plane=None if found.plane is None else tuple(found.plane),
             object_pixels=int(found.mask.sum()),
-            timing=Timing(
-                total_s=done - start, segment_s=segmented - start, free_space_s=done - segmented
-            ),
+            timing=Timing(total_s=done - start, segment_s=done - start),
         )
 
     def track(self, request: TrackRequest) -> TrackResult:
         start = time.perf_counter()
-        found = segment(request.frame, SegmentConfig(request.workspace))
+        exclude = None if request.exclude is None else request.exclude.points
+        config = SegmentConfig(
+            request.workspace, exclude=exclude, exclude_radius=request.exclude_radius_m
+        )
+        found = segment(request.frame, config)
         segmented = time.perf_counter()
-        result = track(request.canonical.points, found.points)
+        initial = None if request.initial is None else request.initial.matrix()
+        result = track(request.canonical.points, found.points, start=initial)
+        placed = request.canonical.points @ result.transform[:3, :3].T + result.transform[:3, 3]
+        through = seen_through(placed, request.frame)
         done = time.perf_counter()
         return TrackResult(
             pose=Pose.from_matrix(result.transform),
             fitness=result.fitness,
             rmse_m=result.rmse,
+            seen_through=through,
             method=result.method,
             ok=result.ok,
             reason=result.reason,

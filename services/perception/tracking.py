@@ -3,9 +3,12 @@
 `track` returns T with p_now = T · p_canonical. It tries ICP from the centroid-aligned
 start (point-to-point within 2 cm, then point-to-plane within 5 mm); when that fits poorly
 (the object fell or rolled) it initialises from FPFH features matched by RANSAC and refines
-with ICP again. A pose whose fitness or
-RMSE is poor, or that the overlap leaves weakly constrained (a thin edge seen after the
-object tipped), is returned flagged (`ok = False`) with the reason, never as good.
+with ICP again. From a given start (a pose known a moment ago) it runs ICP alone. A pose
+whose fitness or RMSE is poor, or that the overlap leaves weakly constrained (a thin edge
+seen after the object tipped), is returned flagged (`ok = False`) with the reason, never as
+good. `seen_through` checks a pose against the frame itself, hidden parts and all: the share
+of the object's points, so placed, behind which the camera sees farther (where the object
+cannot be).
 """
 
 from __future__ import annotations
@@ -16,7 +19,12 @@ import numpy as np
 import open3d as o3d
 from scipy.spatial import cKDTree
 
+from shapegrasp.schemas import RGBDFrame
+
 reg = o3d.pipelines.registration
+
+SEE_THROUGH_MARGIN = 0.01
+"""how much farther than a placed point the camera must measure to see through it, m"""
 
 
 @dataclass(frozen=True)
@@ -77,14 +85,23 @@ def _global_start(
     return result.transformation
 
 
-def track(canonical: np.ndarray, current: np.ndarray, config: TrackConfig | None = None) -> Track:
-    """The rigid transform from the canonical cloud to the current one, judged."""
+def track(canonical: np.ndarray, current: np.ndarray, config: TrackConfig | None = None,
+          start: np.ndarray | None = None) -> Track:  # fmt: skip
+    """The rigid transform from the canonical cloud to the current one, judged.
+
+    ICP starts from the centroids aligned, with the global search when that fits poorly; or,
+    given `start` (4×4, a pose known a moment ago), from there alone: a partial view (the
+    object half hidden) fits poorly even where it is, and a global match would flip it.
+    """
     config = config or TrackConfig()
     source, target = _cloud(canonical, config.voxel), _cloud(current, config.voxel)
-    start = np.eye(4)
-    start[:3, 3] = np.asarray(target.points).mean(axis=0) - np.asarray(source.points).mean(axis=0)
+    known = start is not None
+    if start is None:
+        start = np.eye(4)
+        shift = np.asarray(target.points).mean(axis=0) - np.asarray(source.points).mean(axis=0)
+        start[:3, 3] = shift
     result, method = _refine(source, target, start, config), "icp"
-    if not _good(result, config):
+    if not known and not _good(result, config):
         fallback = _refine(source, target, _global_start(source, target, config), config)
         if fallback.fitness > result.fitness:
             result, method = fallback, "fpfh_ransac+icp"
@@ -142,3 +159,25 @@ def _turn_about_vertical(direction: np.ndarray) -> bool:
 
 def _good(result: reg.RegistrationResult, config: TrackConfig) -> bool:
     return result.fitness >= config.min_fitness and result.inlier_rmse <= config.max_rmse
+
+
+def seen_through(points: np.ndarray, frame: RGBDFrame, margin: float = SEE_THROUGH_MARGIN,
+                 ) -> float:  # fmt: skip
+    """The share of `points` (world, N×3) behind which `frame` measures a depth more than
+    `margin` farther, among those it measures at all: ~0 for the object at its true pose, even
+    half hidden (what hides it is nearer), large for a wrong one."""
+    world_to_camera = np.linalg.inv(frame.camera_pose.matrix())
+    camera = points @ world_to_camera[:3, :3].T + world_to_camera[:3, 3]
+    k, depth = frame.intrinsics, camera[:, 2]
+    ahead = depth > 1e-6
+    u = np.full(len(points), -1)
+    v = np.full(len(points), -1)
+    u[ahead] = np.round(k.fx * camera[ahead, 0] / depth[ahead] + k.cx).astype(int)
+    v[ahead] = np.round(k.fy * camera[ahead, 1] / depth[ahead] + k.cy).astype(int)
+    inside = ahead & (u >= 0) & (u < k.width) & (v >= 0) & (v < k.height)
+    measured = np.full(len(points), np.nan)
+    measured[inside] = frame.depth[v[inside], u[inside]]
+    known = np.isfinite(measured) & (measured > 0)  # no return (a dropout) says nothing
+    if not known.any():
+        return 0.0
+    return float(np.mean(measured[known] > depth[known] + margin))

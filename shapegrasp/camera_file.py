@@ -1,0 +1,172 @@
+"""Camera files (`--camera`): where a camera was and how it projects, in the frame of a cloud.
+
+JSON in the frame of the cloud (z up, table top at z = 0), one of two forms:
+
+- look-at: `{"eye": [x, y, z], "target": [x, y, z], "fov_deg": F, "width": W, "height": H}`,
+  F the vertical field of view in degrees; up is +z, square pixels, the principal point at
+  the image centre — the simulated table camera's conventions (`shapegrasp.sim.world`);
+- matrices: `{"K": 3×3 intrinsics, "pose": 4×4, "width": W, "height": H}`, `pose` mapping
+  the OpenCV optical frame (x right, y down, z forward) into the cloud's frame.
+
+`write_camera` writes the matrix form, so that a camera saved beside a cloud reads back as
+the same `CameraView`.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from pydantic import Field, ValidationError
+
+from shapegrasp.errors import InvalidRequest
+from shapegrasp.schemas import CameraIntrinsics, CameraView, Message, Pose
+from shapegrasp.schemas.base import Vector3
+
+ROTATION_TOLERANCE = 1e-3
+"""how far from orthonormal (‖RᵀR − I‖) the rotation of a `pose` may be"""
+EXACT = 1e-9
+"""how far from 0 or 1 the fixed entries of K and of the pose's last row may be"""
+LOOK_AT = ("eye", "target", "fov_deg")
+MATRICES = ("K", "pose")
+
+Matrix = list[list[float]]
+Size = Field(gt=0, le=4096, description="pixels")
+
+
+class LookAtCamera(Message):
+    """A camera at `eye` looking at `target`, up = +z."""
+
+    eye: Vector3
+    target: Vector3
+    fov_deg: float = Field(gt=0.0, lt=180.0, description="vertical field of view, degrees")
+    width: int = Size
+    height: int = Size
+
+
+class MatrixCamera(Message):
+    """Intrinsics K and the optical frame's pose (camera to the cloud's frame) as matrices."""
+
+    K: Matrix = Field(description="3×3: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]")
+    pose: Matrix = Field(
+        description="4×4 rigid transform of the OpenCV optical frame into the cloud's frame"
+    )
+    width: int = Size
+    height: int = Size
+
+
+def read_camera(path: Path) -> CameraView:
+    """The camera of a camera file; InvalidRequest naming the problem for a bad one."""
+    what = f"camera file {str(path)!r}"
+    if not path.is_file():
+        raise InvalidRequest(f"{what} does not exist")
+    try:
+        data = json.loads(path.read_text(), parse_constant=_not_json)
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise InvalidRequest(f"{what} is not readable JSON: {error}") from None
+    return parse_camera(data, what)
+
+
+def parse_camera(data: object, what: str = "camera") -> CameraView:
+    """The camera of a look-at or matrix camera object (see the module's docstring)."""
+    if not isinstance(data, dict):
+        raise InvalidRequest(f"{what} must hold a JSON object, not {type(data).__name__}")
+    look_at = [k for k in LOOK_AT if k in data]
+    matrices = [k for k in MATRICES if k in data]
+    if look_at and matrices:
+        raise InvalidRequest(
+            f"{what} mixes a look-at camera ({', '.join(look_at)}) with matrices "
+            f"({', '.join(matrices)}): give one form"
+        )
+    if not look_at and not matrices:
+        raise InvalidRequest(
+            f"{what} is neither a look-at camera (eye, target, fov_deg, width, height) nor "
+            "matrices (K, pose, width, height)"
+        )
+    try:
+        if look_at:
+            return _look_at(LookAtCamera.model_validate(data), what)
+        return _matrices(MatrixCamera.model_validate(data), what)
+    except ValidationError as error:
+        raise InvalidRequest.from_validation(error, what) from None
+
+
+def camera_matrices(view: CameraView) -> MatrixCamera:
+    """The matrix form of `view`."""
+    k = view.intrinsics
+    return MatrixCamera(
+        K=[[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy], [0.0, 0.0, 1.0]],
+        pose=view.pose.matrix().tolist(),
+        width=k.width,
+        height=k.height,
+    )
+
+
+def write_camera(view: CameraView, path: Path) -> Path:
+    """`view` as a camera file of the matrix form."""
+    path.write_text(camera_matrices(view).model_dump_json(indent=2) + "\n")
+    return path
+
+
+def _not_json(constant: str) -> float:
+    raise ValueError(f"{constant} is not a JSON number")
+
+
+def _look_at(camera: LookAtCamera, what: str) -> CameraView:
+    # the simulated camera's conventions, imported here: a camera file needs no PyBullet else
+    from shapegrasp.sim.world import CameraSpec, optical_pose
+
+    eye, target = np.array(camera.eye), np.array(camera.target)
+    forward = target - eye
+    if np.linalg.norm(forward) < 1e-6:
+        raise InvalidRequest(f"{what}: eye and target are the same point", ["eye", "target"])
+    if np.linalg.norm(np.cross(forward / np.linalg.norm(forward), [0.0, 0.0, 1.0])) < 1e-6:
+        raise InvalidRequest(
+            f"{what}: the camera looks straight up or down, where up = +z leaves its image axes "
+            "undefined; give K and pose instead",
+            ["eye", "target"],
+        )
+    spec = CameraSpec(width=camera.width, height=camera.height, vertical_fov_deg=camera.fov_deg)
+    return CameraView(intrinsics=spec.intrinsics(), pose=optical_pose(eye, target))
+
+
+def _matrices(camera: MatrixCamera, what: str) -> CameraView:
+    k = _square(camera.K, 3, "K", what)
+    if abs(k[0, 1]) > EXACT or abs(k[1, 0]) > EXACT:
+        raise InvalidRequest(
+            f"{what}: K must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew), got {k.tolist()}",
+            ["K"],
+        )
+    if np.any(np.abs(k[2] - [0.0, 0.0, 1.0]) > EXACT):
+        raise InvalidRequest(
+            f"{what}: the last row of K must be [0, 0, 1], got {k[2].tolist()}", ["K"]
+        )
+    pose = _square(camera.pose, 4, "pose", what)
+    if np.any(np.abs(pose[3] - [0.0, 0.0, 0.0, 1.0]) > EXACT):
+        raise InvalidRequest(
+            f"{what}: the last row of pose must be [0, 0, 0, 1], got {pose[3].tolist()}", ["pose"]
+        )
+    rotation = pose[:3, :3]
+    error = float(np.linalg.norm(rotation.T @ rotation - np.eye(3)))
+    if error > ROTATION_TOLERANCE or np.linalg.det(rotation) < 0:
+        raise InvalidRequest(
+            f"{what}: the rotation of pose is not a rotation (‖RᵀR − I‖ = {error:.2g}, "
+            f"det = {np.linalg.det(rotation):.3f})",
+            ["pose"],
+        )
+    try:
+        intrinsics = CameraIntrinsics(
+            width=camera.width, height=camera.height, fx=k[0, 0], fy=k[1, 1], cx=k[0, 2],
+            cy=k[1, 2],
+        )  # fmt: skip
+    except ValidationError as failure:
+        raise InvalidRequest.from_validation(failure, f"{what} K") from None
+    return CameraView(intrinsics=intrinsics, pose=Pose.from_matrix(pose))
+
+
+def _square(rows: Matrix, size: int, name: str, what: str) -> np.ndarray:
+    if len(rows) != size or any(len(row) != size for row in rows):
+        shape = f"{len(rows)} rows of {sorted({len(row) for row in rows})} numbers"
+        raise InvalidRequest(f"{what}: {name} must be {size}×{size}, got {shape}", [name])
+    return np.array(rows, dtype=float)
