@@ -1,8 +1,10 @@
-"""Training data for the shape prior, made here: procedural shapes and pybullet_data meshes.
+"""Training data for the shape prior, made here: procedural shapes, pybullet_data meshes and
+the train split of the real household meshes.
 
-No YCB object is used (they are the held-out test set, as in the paper). Each training
-instance is a shape at a random yaw with surface samples (points, outward normals) and space
-samples (points, signed distance) in the shape's upright frame.
+Each training instance is a shape at a random yaw with surface samples (points, outward
+normals) and space samples (points, signed distance) in the shape's upright frame. Household
+objects come in their natural resting poses on the table (as they lie in the set, and their
+likely stable poses) with a scale jitter; the test split (household.py) is never used.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
 from shapegrasp.raycast import raycasting_scene, signed_distance
+from shapegrasp.services.completion import household
 from shapegrasp.services.completion.shapes import Shape, random_shape
 from shapegrasp.services.completion.surface import extract
 
@@ -25,6 +28,9 @@ TRAIN_URDFS = range(0, 800)
 """pybullet_data random_urdfs used for training; 900–999 are held out for testing."""
 TEST_URDFS = range(900, 1000)
 MESH_PITCH = 0.003
+REST_POSE_PROBABILITY = 0.15
+"""Stable poses at least this likely (trimesh's estimate) count as natural resting poses."""
+SCALE_JITTER = (0.85, 1.15)
 
 
 @dataclass
@@ -38,12 +44,17 @@ class Instance:
     sdf: np.ndarray
 
 
+def standing(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """`mesh` moved to rest on z = 0, its bounding box centred on the z axis."""
+    centre = mesh.bounds.mean(axis=0)
+    return mesh.apply_translation([-centre[0], -centre[1], -mesh.bounds[0, 2]])
+
+
 def upright_mesh(mesh: trimesh.Trimesh, size: float) -> trimesh.Trimesh:
     """`mesh` scaled so its largest side is `size`, centred on z, resting on z = 0."""
     mesh = mesh.copy()
     mesh.apply_scale(size / mesh.extents.max())
-    centre = mesh.bounds.mean(axis=0)
-    return mesh.apply_translation([-centre[0], -centre[1], -mesh.bounds[0, 2]])
+    return standing(mesh)
 
 
 def urdf_mesh(index: int) -> trimesh.Trimesh | None:
@@ -53,6 +64,15 @@ def urdf_mesh(index: int) -> trimesh.Trimesh | None:
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0 or not mesh.is_watertight:
         return None
     return mesh
+
+
+def resting_poses(mesh: trimesh.Trimesh) -> list[trimesh.Trimesh]:
+    """The mesh as it lies, then in each stable pose likely enough, each standing on z = 0."""
+    transforms, probabilities = trimesh.poses.compute_stable_poses(mesh, n_samples=1)
+    poses = [standing(mesh.copy())]
+    for transform in transforms[probabilities >= REST_POSE_PROBABILITY][:2]:
+        poses.append(standing(mesh.copy().apply_transform(transform)))
+    return poses
 
 
 def shape_mesh(shape: Shape) -> trimesh.Trimesh:
@@ -84,8 +104,24 @@ def sample(name: str, mesh: trimesh.Trimesh, sdf, rng: np.random.Generator,
     return Instance(name, surface @ turn.T, normals @ turn.T, points @ turn.T, values)
 
 
-def training_set(procedural: int, urdfs: int, seed: int) -> list[Instance]:
-    """`procedural` random shapes and `urdfs` random_urdfs meshes (4–30 cm), sampled."""
+def household_set(per_object: int, rng: np.random.Generator) -> list[Instance]:
+    """`per_object` instances of every household train object: resting poses in turn, each
+    with a random yaw and scale."""
+    instances: list[Instance] = []
+    if per_object == 0:
+        return instances
+    for name in tqdm(household.names("train"), desc="household meshes", unit="mesh"):
+        poses = resting_poses(household.mesh(name))
+        for copy in range(per_object):
+            mesh = standing(poses[copy % len(poses)].copy().apply_scale(rng.uniform(*SCALE_JITTER)))
+            instances.append(sample(f"{name}-{copy}", mesh, mesh_sdf(mesh), rng))
+    return instances
+
+
+def training_set(procedural: int, urdfs: int, seed: int, household_copies: int = 0,
+                 ) -> list[Instance]:  # fmt: skip
+    """`procedural` random shapes, `urdfs` random_urdfs meshes (4–30 cm) and
+    `household_copies` instances of each household train object, sampled."""
     rng = np.random.default_rng(seed)
     instances = []
     for index in tqdm(range(procedural), desc="procedural shapes", unit="shape"):
@@ -101,7 +137,7 @@ def training_set(procedural: int, urdfs: int, seed: int) -> list[Instance]:
         instances.append(sample(f"urdf-{index:03d}", mesh, mesh_sdf(mesh), rng))
         bar.update()
     bar.close()
-    return instances
+    return instances + household_set(household_copies, rng)
 
 
 def stack(instances: list[Instance]) -> dict[str, np.ndarray]:

@@ -51,16 +51,22 @@ class ShapePrior(nn.Module):
 
     def forward(self, points: torch.Tensor, latent: torch.Tensor) -> torch.Tensor:
         """Signed distance in metres of `points` (B×N×3, metres) for latents (B×L)."""
+        return self.layer_inputs(points, latent)[0]
+
+    def layer_inputs(self, points: torch.Tensor, latent: torch.Tensor,
+                     ) -> tuple[torch.Tensor, list[torch.Tensor]]:  # fmt: skip
+        """(signed distance, each hidden layer's pre-activations B×N×width)."""
         c = self.config
         shift = points.new_tensor([0.0, 0.0, c.centre_z])
         x = (points - shift) / c.scale
         inputs = torch.cat([x, latent[:, None, :].expand(-1, x.shape[1], -1)], dim=-1)
-        h = inputs
+        h, pre = inputs, []
         for layer, linear in enumerate(self.linears):
             if layer == self.skip:
                 h = torch.cat([h, inputs], dim=-1) / math.sqrt(2)
-            h = self.activation(linear(h))
-        return self.out(h)[..., 0] * c.scale
+            pre.append(linear(h))
+            h = self.activation(pre[-1])
+        return self.out(h)[..., 0] * c.scale, pre
 
 
 def save(path: Path, model: ShapePrior, latents: torch.Tensor, extra: dict) -> None:

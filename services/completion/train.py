@@ -31,15 +31,12 @@ PROTOTYPES = 48
 
 @dataclass(frozen=True)
 class TrainConfig:
-    steps: int = 10_000
-    """length of the cosine learning-rate schedule"""
-    stop_after: int = 2_000
-    """steps actually trained: later ones let the latents grow until the softplus units die
-    (f constant) — near step 5,500 of this schedule, and also in 2,500- and 4,000-step runs
-    with gradient clipping and 10× the latent weight; of the checkpoints measured on held-out
-    shapes, step 2,000 of this schedule was the best"""
+    steps: int = 2_000
+    """length of the cosine learning-rate schedule, all of it trained"""
     procedural: int = 480
     urdfs: int = 240
+    household_copies: int = 8
+    """instances of each household train object (resting poses, yaws and scales)"""
     seed: int = 7
     shapes_per_step: int = 16
     surface_per_shape: int = 384
@@ -51,14 +48,19 @@ class TrainConfig:
     normal_weight: float = 0.3
     eikonal_weight: float = 0.1
     latent_weight: float = 1e-4
+    latent_bound: float = 1.0
+    """training latents are kept inside this ball (DeepSDF's code bound): unbounded, they grew
+    until the softplus units saturated and f went constant"""
     checkpoint_every: int = 500
 
 
 def _data(work: Path, config: TrainConfig) -> dict[str, np.ndarray]:
-    path = work / f"data-{config.procedural}-{config.urdfs}-{config.seed}.npz"
+    c = config
+    path = work / f"data-{c.procedural}-{c.urdfs}-{c.household_copies}-{c.seed}.npz"
     if not path.is_file():
         work.mkdir(parents=True, exist_ok=True)
-        arrays = dataset.stack(dataset.training_set(config.procedural, config.urdfs, config.seed))
+        found = dataset.training_set(c.procedural, c.urdfs, c.seed, c.household_copies)
+        arrays = dataset.stack(found)
         np.savez(path, **arrays)
     return dict(np.load(path))
 
@@ -79,6 +81,19 @@ def loss_terms(model: ShapePrior, latents: torch.Tensor, surface: torch.Tensor,
         "normal": config.normal_weight * (grad_surface - normals).norm(dim=-1).mean(),
         "eikonal": config.eikonal_weight * ((grad_space.norm(dim=-1) - 1) ** 2).mean(),
         "latent": config.latent_weight * (latents**2).sum(dim=-1).mean(),
+    }
+
+
+def health(model: ShapePrior, latents: torch.Tensor, points: torch.Tensor) -> dict[str, float]:
+    """What shows a dying network: the latents' mean norm, how much f still varies over
+    space (near 0: f went constant) and the share of hidden units that are off everywhere."""
+    with torch.no_grad():
+        values, pre = model.layer_inputs(points, latents)
+        off = [(p < 0).flatten(0, 1).all(dim=0).float().mean() for p in pre]
+    return {
+        "latent_norm": float(latents.norm(dim=-1).mean()),
+        "f_std_m": float(values.std(dim=1).mean()),
+        "dead_units": float(torch.stack(off).mean()),
     }
 
 
@@ -111,7 +126,8 @@ def _train(work: Path, out: Path, config: TrainConfig, prior: PriorConfig, devic
         start, spent, loss = state["step"], state["seconds"], torch.tensor(state["loss"])
     generator = torch.Generator(device="cpu").manual_seed(config.seed + start)
     began = time.perf_counter() - spent
-    last = min(config.stop_after, config.steps)
+    last = config.steps
+    history: list[dict] = state["history"] if checkpoint.is_file() else []
     bar = tqdm(range(start, last), desc="training", unit="step", initial=start,
                total=last)  # fmt: skip
     for step in bar:
@@ -129,13 +145,20 @@ def _train(work: Path, out: Path, config: TrainConfig, prior: PriorConfig, devic
         loss.backward()
         optimiser.step()
         schedule.step()
+        with torch.no_grad():
+            norms = latents.data.norm(dim=-1, keepdim=True)
+            latents.data.mul_((config.latent_bound / norms).clamp(max=1.0))
         if step % 50 == 0:
             bar.set_postfix({k: f"{v.item():.4f}" for k, v in terms.items()})
         if (step + 1) % config.checkpoint_every == 0 or step + 1 == last:
+            probe = data["points"][:64, :: data["points"].shape[1] // 512]
+            history.append({"step": step + 1, "loss": loss.item()}
+                           | health(model, latents[:64].detach(), probe))  # fmt: skip
             torch.save({
                 "model": model.state_dict(), "latents": latents.detach(),
                 "optimiser": optimiser.state_dict(), "schedule": schedule.state_dict(),
                 "step": step + 1, "seconds": time.perf_counter() - began, "loss": loss.item(),
+                "history": history,
             }, checkpoint)  # fmt: skip
     trained = latents.detach().cpu()
     clusters = min(PROTOTYPES, len(trained))
@@ -145,6 +168,7 @@ def _train(work: Path, out: Path, config: TrainConfig, prior: PriorConfig, devic
         "command": " ".join(shlex.quote(a) for a in ["shapegrasp", *sys.argv[1:]]),
         "train": asdict(config), "prior": asdict(prior),
         "seconds": round(time.perf_counter() - began, 1), "final_loss": float(loss.item()),
+        "instances": count, "history": history,
     }  # fmt: skip
     save(out, model.cpu(), trained,
          {"prototypes": torch.from_numpy(centres.astype(np.float32))} | record)  # fmt: skip
