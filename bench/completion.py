@@ -1,177 +1,279 @@
-"""Shape completion on held-out objects seen from one simulated camera view.
+"""Shape completion on objects the prior never saw, one simulated table-camera view each.
 
-    .venv/bin/python bench/completion.py [--procedural 12] [--urdfs 12] [--seed 100]
+    .venv/bin/python bench/completion.py [--sets household procedural urdfs]
+        [--depth perfect active_stereo] [--split test] [--limit N] [--cli N] [--json OUT]
 
-Objects never used in training: procedural shapes from another seed and pybullet_data
-random_urdfs 900–999, each on the simulated table at a random yaw. Per object: capture,
-segment (perception), then complete with every method on the same evidence:
+Sets (`--split test`, the default; never trained or tuned on):
+- household: the household test split (household.py's rule), as each object lies;
+- procedural: procedural shapes of a seed training never used;
+- urdfs: pybullet_data random_urdfs 900–999.
+`--split validation` gives the sets tuning may look at instead: the household train split,
+procedural shapes of another seed, random_urdfs 800–899.
 
-- hull: convex hull of the observed points extruded to the table (baseline)
-- mirror: mirror-symmetry completion (baseline, after Bohg et al. 2011)
-- igr: the learned prior on the observed points only (visual-only)
-- igr+cam: the same plus the camera's free space (silhouette)
-- igr+tactile: visual-only plus the tactile patches and gripper free space of one top grasp
-- igr+all: camera free space, tactile and gripper free space together
-
-Prints Chamfer, Jaccard, F1 and Hausdorff per method (means over objects), the median
-completion time with its breakdown, and writes per-object rows to --json.
+Each object stands on the simulated table at a random yaw and is seen by the table camera with
+perfect depth and with the active-stereo model (shapegrasp/sim/depth_model.py). On the same
+segmented cloud:
+- hull: the convex hull of the observed points and their table projection (the baseline);
+- prior: the learned completion from the points alone;
+- camera: the learned completion with the camera that saw them (`shapegrasp complete --camera`).
+Prints per object and per set the Chamfer distance and Jaccard similarity, the evidence-fit
+figures (observed points within 2 mm of the mesh; the camera's seen-empty samples inside it)
+and the median completion time, then times `shapegrasp complete --camera` on --cli views, one
+process each, and writes every row to --json.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
+import open3d as o3d
 import trimesh
-from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
+from shapegrasp.camera_file import write_camera
+from shapegrasp.errors import InvalidRequest
+from shapegrasp.files import write_cloud
 from shapegrasp.metrics import shape_metrics
+from shapegrasp.raycast import occupied, raycasting_scene
 from shapegrasp.schemas import (
     CaptureRequest,
     CompletionRequest,
-    Empty,
-    FreeSpace,
-    GraspRequest,
     PointCloud,
-    Pose,
+    RGBDFrame,
     SceneRequest,
 )
+from shapegrasp.schemas.robot import DepthModel
+from shapegrasp.services.completion import household
 from shapegrasp.services.completion.complete import complete
-from shapegrasp.services.completion.dataset import TEST_URDFS, shape_mesh, upright_mesh, urdf_mesh
+from shapegrasp.services.completion.dataset import shape_mesh, upright_mesh, urdf_mesh
 from shapegrasp.services.completion.infer import Completer
 from shapegrasp.services.completion.shapes import random_shape
-from shapegrasp.services.perception.free_space import camera_free_space
+from shapegrasp.services.perception.deproject import deproject
 from shapegrasp.services.perception.segment import segment
-from shapegrasp.services.perception.transforms import transform_cloud
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 
-METHODS = ("hull", "mirror", "igr", "igr+cam", "igr+tactile", "igr+all")
+METHODS = ("hull", "prior", "camera")
+SETS = ("household", "procedural", "urdfs")
+FIT_RADIUS = 0.002
+SEEN_EMPTY_GAP = 0.006
+"""Seen-empty samples stop this far before the observed depth (the depth noise), m."""
+SPLITS = {
+    "test": {"procedural_seed": 100, "urdfs": range(900, 1000), "household": "test"},
+    "validation": {"procedural_seed": 200, "urdfs": range(800, 900), "household": "train"},
+}
 
 
-def held_out(procedural: int, urdfs: int, seed: int, folder: Path) -> list[Path]:
-    """Mesh files of objects outside the training set."""
-    rng = np.random.default_rng(seed)
+def objects(name: str, split: str, limit: int, folder: Path) -> list[Path]:
+    """Mesh files of one set, at most `limit`."""
+    spec = SPLITS[split]
+    rng = np.random.default_rng(spec["procedural_seed"])
     paths = []
-    for index in range(procedural):
-        shape = random_shape(rng, index)
-        paths.append(folder / f"{shape.name}.obj")
-        shape_mesh(shape).export(paths[-1])
-    found = [i for i in TEST_URDFS if urdf_mesh(i) is not None]
-    for index in rng.choice(found, size=min(urdfs, len(found)), replace=False):
-        paths.append(folder / f"urdf-{index:03d}.obj")
-        upright_mesh(urdf_mesh(int(index)), rng.uniform(0.08, 0.22)).export(paths[-1])
+    if name == "household":
+        for item in household.names(spec["household"])[:limit]:
+            paths.append(folder / f"{item}.ply")
+            household.mesh(item).export(paths[-1])
+    elif name == "procedural":
+        for index in range(limit):
+            shape = random_shape(rng, index)
+            paths.append(folder / f"{shape.name}.obj")
+            shape_mesh(shape).export(paths[-1])
+    else:
+        found = [i for i in spec["urdfs"] if urdf_mesh(i) is not None]
+        for index in rng.choice(found, size=min(limit, len(found)), replace=False):
+            paths.append(folder / f"urdf-{index:03d}.obj")
+            upright_mesh(urdf_mesh(int(index)), rng.uniform(0.08, 0.22)).export(paths[-1])
     return paths
 
 
-FINGER_REACH = 0.165
-"""Palm to fingertip of the open Robotiq 2F-85, m."""
+def seen_empty(
+    frame: RGBDFrame, around: np.ndarray, rng: np.random.Generator, count: int = 4000
+) -> np.ndarray:
+    """Points the camera saw empty near the object: on pixel rays with a return, before it.
 
-
-def top_grasp_from(points: np.ndarray) -> GraspRequest:
-    """A top grasp over the observed points, closing across their narrower horizontal side,
-    as deep as the fingertips may go without touching the table."""
-    centre = points.mean(axis=0)
-    _, axes = np.linalg.eigh(np.cov((points[:, :2] - centre[:2]).T))
-    yaw = np.arctan2(axes[1, 0], axes[0, 0])  # the narrow axis: fingers close along palm y
-    turn = Rotation.from_euler("z", yaw - np.pi / 2) * Rotation.from_euler("x", np.pi)
-    height = points[:, 2].max()
-    depth = float(np.clip(FINGER_REACH + 0.005 - height, 0.10, 0.16))
-    position = (*centre[:2], height + depth)
-    return GraspRequest(pose=Pose(position=position, orientation=tuple(turn.as_quat())))
-
-
-def grasp_evidence(robot: SimulatedRobot, grasp: GraspRequest):
-    """Tactile reading and gripper free space of one grasp, in the first view's frame.
-
-    The grasp may push the object; the pipeline undoes that with the tracked pose, here with
-    the true one (evaluation only), so the bench measures completion, not tracking.
+    Drawn from the whole depth image, independently of the completion's own free-space field,
+    within the object's bounding box grown by 3 cm and above the table.
     """
-    before = robot.world.ground_truth_pose().matrix()
-    robot.execute_grasp(grasp)
-    back = before @ np.linalg.inv(robot.world.ground_truth_pose().matrix())
-    tactile = robot.tactile(Empty())
-    for patch in tactile.patches:
-        patch.patch = transform_cloud(patch.patch, back, "world")
-    free = robot.free_space(Empty())
-    return tactile, FreeSpace(source="gripper", cloud=transform_cloud(free.cloud, back, "world"))
+    world = deproject(frame.depth, frame.intrinsics, frame.camera_pose).reshape(-1, 3)
+    hit = np.isfinite(world).all(axis=1)
+    eye = np.array(frame.camera_pose.position)
+    ends = world[hit]
+    lengths = np.linalg.norm(ends - eye, axis=1)
+    t = rng.uniform(0.0, 1.0, (len(ends), 4)) * ((lengths - SEEN_EMPTY_GAP) / lengths)[:, None]
+    points = (eye + t[..., None] * (ends - eye)[:, None, :]).reshape(-1, 3)
+    low, high = around.min(axis=0) - 0.03, around.max(axis=0) + 0.03
+    low[2] = max(low[2], 0.003)
+    near = points[np.all((points >= low) & (points <= high), axis=1)]
+    return near[rng.choice(len(near), min(count, len(near)), replace=False)]
 
 
-def evaluate(path: Path, completer: Completer, yaw: float) -> dict:
+def evidence_fit(mesh: trimesh.Trimesh, observed: np.ndarray, empty: np.ndarray) -> dict:
+    scene = raycasting_scene(mesh)
+    distance = scene.compute_distance(o3d.core.Tensor(observed.astype(np.float32))).numpy()
+    return {
+        "observed_within_2mm": float(np.mean(distance <= FIT_RADIUS)),
+        "seen_empty_inside": float(np.mean(occupied(scene, empty))) if len(empty) else 0.0,
+    }
+
+
+def evaluate(path: Path, depth: DepthModel, yaw: float, completer: Completer, seed: int,
+             views: Path) -> dict:  # fmt: skip
+    """One view of one object: every method's metrics; the view's cloud and camera are
+    written to `views` as `shapegrasp complete` reads them."""
     robot = SimulatedRobot()
     try:
-        robot.scene(SceneRequest(object=str(path), yaw=yaw))
+        robot.scene(SceneRequest(object=str(path), yaw=yaw, depth=depth, seed=seed))
         truth = robot.world.ground_truth_mesh()
         frame = robot.capture(CaptureRequest())
         seen = segment(frame)
-        camera = FreeSpace(
-            source="camera", cloud=PointCloud(points=camera_free_space(frame, seen.points))
-        )
         cloud = PointCloud(points=seen.points, normals=seen.normals)
-        grasp = top_grasp_from(seen.points)
-        tactile = gripper = None
-        if robot.check_grasp(grasp).feasible:
-            tactile, gripper = grasp_evidence(robot, grasp)
+        stem = views / f"{path.stem}-{depth}"
+        write_cloud(cloud, stem.with_suffix(".ply"))
+        write_camera(frame.view(), stem.with_suffix(".json"))
+        empty = seen_empty(frame, seen.points, np.random.default_rng(seed))
         requests = {
             "hull": CompletionRequest(cloud=cloud, method="convex_hull"),
-            "mirror": CompletionRequest(cloud=cloud, free_space=[camera], method="mirror"),
-            "igr": CompletionRequest(cloud=cloud),
-            "igr+cam": CompletionRequest(cloud=cloud, free_space=[camera]),
-            "igr+tactile": CompletionRequest(
-                cloud=cloud, tactile=tactile, free_space=[gripper] if gripper else []
-            ),
-            "igr+all": CompletionRequest(
-                cloud=cloud, tactile=tactile, free_space=[camera] + ([gripper] if gripper else [])
-            ),
+            "prior": CompletionRequest(cloud=cloud, seed=seed),
+            "camera": CompletionRequest(cloud=cloud, camera=frame.view(), seed=seed),
         }
-        row = {"object": path.stem, "yaw": yaw, "tactile_patches":
-               len(tactile.patches) if tactile else 0}  # fmt: skip
+        row = {
+            "object": path.stem,
+            "depth": str(depth),
+            "yaw": yaw,
+            "points": len(seen.points),
+            "truth_fit": evidence_fit(truth, seen.points, empty),
+        }
         for method, request in requests.items():
-            result = complete(request, completer)
+            try:
+                result = complete(request, completer)
+            except InvalidRequest as error:  # e.g. a view too flat for any hull
+                return row | {"error": f"{method}: {error}"}
             mesh = trimesh.Trimesh(result.mesh.vertices, result.mesh.faces)
-            row[method] = shape_metrics(mesh, truth).model_dump() | {
-                "watertight": result.watertight, "timing": result.timing.model_dump(),
-                "warnings": result.warnings,
-            }  # fmt: skip
+            row[method] = (
+                shape_metrics(mesh, truth).model_dump()
+                | evidence_fit(mesh, seen.points, empty)
+                | {
+                    "watertight": result.watertight,
+                    "warnings": result.warnings,
+                    "timing": result.timing.model_dump(),
+                }
+            )
         return row
     finally:
         robot.close()
 
 
+def report(rows: list[dict]) -> None:
+    print(
+        f"\n{'set':<11}{'depth':<14}{'n':>3}  "
+        + "".join(f"{m + ' CD':>11}{m + ' JS':>10}" for m in METHODS)
+        + f"{'fit 2mm':>9}{'truth':>7}"
+        f"{'empty in':>10}{'closed':>8}"
+    )
+    for name in SETS:
+        for depth in DepthModel:
+            group = [r for r in rows if r["set"] == name and r["depth"] == str(depth)
+                     and "error" not in r]  # fmt: skip
+            if not group:
+                continue
+            line = f"{name:<11}{depth!s:<14}{len(group):>3}  "
+            for method in METHODS:
+                line += f"{np.mean([r[method]['chamfer_mm'] for r in group]):>11.1f}"
+                line += f"{np.mean([r[method]['jaccard'] for r in group]):>10.3f}"
+            fit = np.mean([r["camera"]["observed_within_2mm"] for r in group])
+            truth = np.mean([r["truth_fit"]["observed_within_2mm"] for r in group])
+            inside = np.mean([r["camera"]["seen_empty_inside"] for r in group])
+            closed = sum(r["camera"]["watertight"] and not r["camera"]["warnings"] for r in group)
+            print(line + f"{fit:>9.1%}{truth:>7.1%}{inside:>10.2%}{closed:>5}/{len(group)}")
+    for row in rows:
+        if "error" in row:
+            print(f"left out of every mean: {row['set']} {row['object']} {row['depth']}: "
+                  f"{row['error']}")  # fmt: skip
+    times = [r["camera"]["timing"]["total_s"] for r in rows if "error" not in r]
+    print(
+        f"\ncamera completion time: median {np.median(times):.2f} s, "
+        f"max {np.max(times):.2f} s over {len(times)} views"
+    )
+    print(
+        "fit 2mm: observed points within 2 mm of the camera completion; truth: of the true "
+        "surface (the depth noise's floor); empty in: seen-empty samples inside the mesh"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--procedural", type=int, default=12)
-    parser.add_argument("--urdfs", type=int, default=12)
+    parser.add_argument("--sets", nargs="+", choices=SETS, default=list(SETS))
+    parser.add_argument("--depth", nargs="+", type=DepthModel, default=list(DepthModel))
+    parser.add_argument("--split", choices=sorted(SPLITS), default="test")
+    parser.add_argument("--limit", type=int, default=15, help="objects per set at most")
     parser.add_argument("--seed", type=int, default=100)
     parser.add_argument("--weights", type=Path, default=None)
     parser.add_argument("--json", type=Path, default=Path("runs/bench-completion.json"))
+    parser.add_argument(
+        "--cli", type=int, default=10, help="views also timed through `shapegrasp complete`"
+    )
     args = parser.parse_args()
     completer = Completer(args.weights) if args.weights else Completer()
-    folder = Path(tempfile.mkdtemp(prefix="held-out-"))
-    paths = held_out(args.procedural, args.urdfs, args.seed, folder)
+    folder = Path(tempfile.mkdtemp(prefix="completion-bench-"))
+    (folder / "views").mkdir()
     rng = np.random.default_rng(args.seed)
-    rows = [evaluate(path, completer, float(rng.uniform(-np.pi, np.pi)))
-            for path in tqdm(paths, desc="objects", unit="object")]  # fmt: skip
+    views = [
+        (name, path, float(rng.uniform(-np.pi, np.pi)))
+        for name in args.sets
+        for path in objects(name, args.split, args.limit, folder)
+    ]
+    rows = []
+    bar = tqdm(total=len(views) * len(args.depth), desc="views", unit="view")
+    for name, path, yaw in views:
+        for depth in args.depth:
+            rows.append(
+                {"set": name} | evaluate(path, depth, yaw, completer, args.seed, folder / "views")
+            )
+            row = rows[-1]
+            if "error" in row:
+                bar.write(f"{name:<11}{path.stem:<22}{depth!s:<14}left out: {row['error']}")
+                bar.update()
+                continue
+            bar.write(
+                f"{name:<11}{path.stem:<22}{depth!s:<14}"
+                f"hull {row['hull']['chamfer_mm']:5.1f} mm {row['hull']['jaccard']:.2f}  "
+                f"camera {row['camera']['chamfer_mm']:5.1f} mm {row['camera']['jaccard']:.2f}"
+                f"  fit {row['camera']['observed_within_2mm']:.0%}"
+                f"  empty in {row['camera']['seen_empty_inside']:.1%}"
+            )
+            bar.update()
+    bar.close()
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(rows, indent=1))
-    print(f"\n{len(rows)} held-out objects, one camera view each")
-    print(f"{'method':<13}{'chamfer mm':>11}{'jaccard':>9}{'f1':>7}{'hausdorff mm':>13}"
-          f"{'watertight':>11}")  # fmt: skip
-    for method in METHODS:
-        values = [row[method] for row in rows]
-        mean = {k: np.mean([v[k] for v in values]) for k in ("chamfer_mm", "jaccard", "f1",
-                                                             "hausdorff_mm")}  # fmt: skip
-        closed = sum(v["watertight"] for v in values)
-        print(f"{method:<13}{mean['chamfer_mm']:>11.1f}{mean['jaccard']:>9.3f}{mean['f1']:>7.3f}"
-              f"{mean['hausdorff_mm']:>13.1f}{closed:>8}/{len(values)}")  # fmt: skip
-    times = [row["igr+all"]["timing"] for row in rows]
-    stages = sorted({k for t in times for k in t})
-    print("\nigr+all completion time, median over objects: " + ", ".join(
-        f"{k} {np.median([t.get(k, 0.0) for t in times]):.2f} s" for k in stages))  # fmt: skip
-    print(f"per-object rows: {args.json}")
+    report(rows)
+    if args.cli:
+        command_line_times(folder / "views", args.cli)
+    print(f"per-view rows: {args.json}")
+
+
+def command_line_times(folder: Path, count: int) -> None:
+    """`shapegrasp complete --cloud --camera` on the first `count` saved views, each in a
+    process of its own (so each is the first call of its process)."""
+    totals, walls = [], []
+    for cloud in sorted(folder.glob("*.ply"))[:count]:
+        summary = folder / f"{cloud.stem}-result.json"
+        command = [sys.executable, "-m", "shapegrasp", "complete", "--cloud", str(cloud),
+                   "--camera", str(cloud.with_suffix(".json")), "--out",
+                   str(folder / f"{cloud.stem}-mesh.obj"), "--json", str(summary)]  # fmt: skip
+        started = time.perf_counter()
+        subprocess.run(command, check=True, capture_output=True)
+        walls.append(time.perf_counter() - started)
+        totals.append(json.loads(summary.read_text())["timing"]["total_s"])
+    print(f"\nshapegrasp complete --camera, one process per view ({len(totals)} views): "
+          f"timing.total_s median {np.median(totals):.2f} s, max {np.max(totals):.2f} s; "
+          f"wall time with start-up, imports and loading the prior median "
+          f"{np.median(walls):.1f} s")  # fmt: skip
 
 
 if __name__ == "__main__":

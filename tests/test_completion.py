@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import open3d as o3d
 import pybullet_data
 import pytest
 import torch
@@ -13,21 +14,28 @@ from pydantic import ValidationError
 
 from shapegrasp import keys
 from shapegrasp.errors import InvalidRequest
+from shapegrasp.metrics import shape_metrics
+from shapegrasp.raycast import occupied, raycasting_scene
 from shapegrasp.schemas import (
     CaptureRequest,
     CompletionRequest,
     CompletionResult,
     Empty,
-    FreeSpace,
     PointCloud,
     SceneRequest,
 )
+from shapegrasp.services.completion import household
+from shapegrasp.services.completion.camera_space import CameraSpace
 from shapegrasp.services.completion.complete import complete
-from shapegrasp.services.completion.dataset import shape_mesh, upright_mesh, urdf_mesh
+from shapegrasp.services.completion.dataset import (
+    resting_poses,
+    shape_mesh,
+    upright_mesh,
+    urdf_mesh,
+)
 from shapegrasp.services.completion.infer import Completer
 from shapegrasp.services.completion.shapes import random_shape
 from shapegrasp.services.completion.train import TrainConfig, train
-from shapegrasp.services.perception.free_space import camera_free_space
 from shapegrasp.services.perception.segment import segment
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.services.robot_bridge.picture import top_grasp
@@ -54,15 +62,13 @@ def held_out_objects(folder: Path) -> list[Path]:
 
 
 def observe(path: Path, with_grasp: bool = False):
-    """(cloud, camera free space, tactile, gripper free space, true mesh) of one view."""
+    """(cloud, camera, tactile, gripper free space, true mesh) of one view."""
     robot = SimulatedRobot()
     try:
         robot.scene(SceneRequest(object=str(path), yaw=0.7))
         frame = robot.capture(CaptureRequest())
         seen = segment(frame)
-        camera = FreeSpace(
-            source="camera", cloud=PointCloud(points=camera_free_space(frame, seen.points))
-        )
+        camera = frame.view()
         tactile = gripper = None
         height = float(seen.points[:, 2].max())
         grasp = top_grasp(height, depth=float(np.clip(0.17 - height, 0.10, 0.16)))
@@ -73,6 +79,81 @@ def observe(path: Path, with_grasp: bool = False):
         return cloud, camera, tactile, gripper, robot.world.ground_truth_mesh()
     finally:
         robot.close()
+
+
+ASSETS = Path(__file__).resolve().parents[1] / "shapegrasp" / "assets" / "objects"
+
+
+def seen_once(path: Path, yaw: float = 0.7):
+    """(cloud, camera view, true mesh) of one table-camera view with perfect depth."""
+    robot = SimulatedRobot()
+    try:
+        robot.scene(SceneRequest(object=str(path), yaw=yaw))
+        frame = robot.capture(CaptureRequest())
+        seen = segment(frame)
+        cloud = PointCloud(points=seen.points, normals=seen.normals)
+        return cloud, frame.view(), robot.world.ground_truth_mesh()
+    finally:
+        robot.close()
+
+
+def chamfer_against_hull(path: Path, completer: Completer) -> tuple[float, float, CompletionResult]:
+    """(our Chamfer with the camera, the hull's Chamfer, our result), mm, on one view."""
+    cloud, camera, truth = seen_once(path)
+    ours = complete(CompletionRequest(cloud=cloud, camera=camera), completer)
+    hull = complete(CompletionRequest(cloud=cloud, method="convex_hull"), completer)
+    assert ours.warnings == [], "the hull fallback or a diverged latent stood in"
+    assert ours.watertight
+    scores = [shape_metrics(trimesh.Trimesh(r.mesh.vertices, r.mesh.faces), truth).chamfer_mm
+              for r in (ours, hull)]  # fmt: skip
+    return scores[0], scores[1], ours
+
+
+@pytest.mark.parametrize(
+    "solid",
+    [trimesh.creation.box((0.05, 0.075, 0.05)), trimesh.creation.cylinder(0.033, 0.10)],
+    ids=["brick", "soup can"],
+)
+def test_a_box_or_can_seen_with_its_top_stays_within_1_5_times_the_hull(completer, tmp_path, solid):
+    path = tmp_path / "solid.obj"
+    solid.export(path)
+    ours, hull, _ = chamfer_against_hull(path, completer)
+    assert ours <= 1.5 * hull, f"{ours:.1f} mm against the hull's {hull:.1f} mm"
+
+
+def test_a_bottle_comes_out_closer_than_the_hull(completer):
+    ours, hull, _ = chamfer_against_hull(ASSETS / "bottle.obj", completer)
+    assert ours < hull, f"{ours:.1f} mm against the hull's {hull:.1f} mm"
+
+
+def test_the_completion_passes_through_the_view_and_stays_out_of_seen_empty_space(
+    completer,
+):
+    cloud, camera, _ = seen_once(ASSETS / "bottle.obj")
+    result = complete(CompletionRequest(cloud=cloud, camera=camera), completer)
+    mesh = trimesh.Trimesh(result.mesh.vertices, result.mesh.faces)
+    scene = raycasting_scene(mesh)
+    distance = scene.compute_distance(o3d.core.Tensor(cloud.points.astype(np.float32))).numpy()
+    assert np.mean(distance <= 0.002) >= 0.95
+    space = CameraSpace(cloud.points, camera)
+    box = np.random.default_rng(0).uniform(mesh.bounds[0] - 0.03, mesh.bounds[1] + 0.03,
+                                           (20000, 3))  # fmt: skip
+    seen_empty = box[space.free(box) > 0.002]
+    assert np.mean(occupied(scene, seen_empty)) < 0.01
+
+
+def test_the_household_split_is_a_rule_over_whole_families():
+    test, train = household.names("test"), household.names("train")
+    assert len(test) >= 15 and not set(test) & set(train)
+    assert not {household.family(n) for n in test} & {household.family(n) for n in train}
+    assert household.family("extra_large_clamp") == household.family("small_clamp") == "clamp"
+
+
+def test_household_training_shapes_rest_on_the_table_in_their_natural_poses():
+    poses = resting_poses(household.mesh(household.names("train")[1]))
+    assert 2 <= len(poses) <= 3
+    for mesh in poses:
+        assert abs(mesh.bounds[0, 2]) < 1e-9 and mesh.is_watertight
 
 
 def test_procedural_shapes_are_closed_solids_standing_on_the_table():
@@ -89,25 +170,27 @@ def test_every_completion_of_held_out_objects_is_a_watertight_mesh(completer, tm
         cloud, camera, tactile, gripper, _ = observe(path, with_grasp=True)
         requests = [
             CompletionRequest(cloud=cloud),
-            CompletionRequest(cloud=cloud, free_space=[camera]),
+            CompletionRequest(cloud=cloud, camera=camera),
             CompletionRequest(
-                cloud=cloud, tactile=tactile, free_space=[camera] + ([gripper] if gripper else [])
+                cloud=cloud, camera=camera, tactile=tactile, free_space=[gripper] if gripper else []
             ),
             CompletionRequest(cloud=cloud, method="convex_hull"),
-            CompletionRequest(cloud=cloud, free_space=[camera], method="mirror"),
+            CompletionRequest(cloud=cloud, camera=camera, method="mirror"),
         ]
         for request in requests:
             result = complete(request, completer)
             mesh = trimesh.Trimesh(result.mesh.vertices, result.mesh.faces)
             assert result.watertight and mesh.is_watertight and mesh.volume > 0, path.name
+            if request.method == "igr":
+                assert result.warnings == [], f"{path.name}: {result.warnings}"
             assert len(result.cloud.points) == 3000
 
 
 def test_the_latent_warm_starts_from_a_previous_completion(completer, tmp_path):
     cloud, camera, *_ = observe(held_out_objects(tmp_path)[0])
-    first = complete(CompletionRequest(cloud=cloud, free_space=[camera]), completer)
+    first = complete(CompletionRequest(cloud=cloud, camera=camera), completer)
     again = complete(
-        CompletionRequest(cloud=cloud, free_space=[camera], latent_init=first.latent,
+        CompletionRequest(cloud=cloud, camera=camera, latent_init=first.latent,
                           offset_init=first.offset), completer,
     )  # fmt: skip
     assert again.latent.shape == first.latent.shape
@@ -134,10 +217,12 @@ def test_bad_clouds_get_typed_errors_and_the_next_request_works(completer, tmp_p
 
 
 def test_training_checkpoints_and_resumes(tmp_path):
-    config = TrainConfig(steps=6, procedural=3, urdfs=1, shapes_per_step=2, checkpoint_every=3)
+    config = TrainConfig(steps=6, procedural=3, urdfs=1, household_copies=0, shapes_per_step=2,
+                         checkpoint_every=3)  # fmt: skip
     out = train(tmp_path / "work", tmp_path / "prior.pt", config)
     assert torch.load(tmp_path / "work" / "checkpoint.pt", weights_only=False)["step"] == 6
-    longer = TrainConfig(steps=9, procedural=3, urdfs=1, shapes_per_step=2, checkpoint_every=3)
+    longer = TrainConfig(steps=9, procedural=3, urdfs=1, household_copies=0, shapes_per_step=2,
+                         checkpoint_every=3)  # fmt: skip
     train(tmp_path / "work", out, longer)
     assert torch.load(tmp_path / "work" / "checkpoint.pt", weights_only=False)["step"] == 9
     Completer(out)  # the written weights load
@@ -150,6 +235,6 @@ def test_the_service_completes_over_zenoh(hub, endpoint, spawn, tmp_path):
     with pytest.raises(InvalidRequest, match="needs 50"):
         hub.request(keys.COMPLETION_COMPLETE, few, CompletionResult, 30.0)
     cloud, camera, *_ = observe(held_out_objects(tmp_path)[0])
-    request = CompletionRequest(cloud=cloud, free_space=[camera])
+    request = CompletionRequest(cloud=cloud, camera=camera)
     result = hub.request(keys.COMPLETION_COMPLETE, request, CompletionResult, 60.0)
     assert result.watertight and result.method == "igr" and result.latent is not None

@@ -37,6 +37,21 @@ def convex_hull(points: np.ndarray) -> trimesh.Trimesh:
     return hull
 
 
+def hull_distance(hull: trimesh.Trimesh):
+    """Signed distance to a convex mesh: exact inside, a lower bound outside (the largest
+    distance beyond one of its face planes)."""
+    offsets = np.einsum("ij,ij->i", hull.face_normals, hull.vertices[hull.faces[:, 0]])
+    planes = np.unique(np.column_stack([hull.face_normals, offsets]).round(9), axis=0)
+    normals, offsets = planes[:, :3].astype(np.float32), planes[:, 3].astype(np.float32)
+
+    def distance(points: np.ndarray) -> np.ndarray:
+        chunks = np.array_split(points.astype(np.float32), max(1, len(points) // 8192))
+        values = [(chunk @ normals.T - offsets).max(axis=1) for chunk in chunks]
+        return np.concatenate(values).astype(np.float64)
+
+    return distance
+
+
 def mirror_plane(points: np.ndarray, free_space: np.ndarray) -> tuple[np.ndarray, float]:
     """(unit normal, offset) of the vertical symmetry plane n·x = offset.
 

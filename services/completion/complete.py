@@ -11,7 +11,9 @@ import trimesh
 from shapegrasp.errors import InvalidRequest
 from shapegrasp.schemas import CompletionRequest, CompletionResult, PointCloud, Timing, TriangleMesh
 from shapegrasp.services.completion.baselines import convex_hull, mirror
+from shapegrasp.services.completion.camera_space import CameraSpace
 from shapegrasp.services.completion.infer import Completer
+from shapegrasp.services.completion.smoothing import onto_local_planes
 
 MIN_POINTS = 50
 MAX_EXTENT = 0.6
@@ -29,8 +31,10 @@ def _normals(points: np.ndarray) -> np.ndarray:
     return normals
 
 
-def evidence(request: CompletionRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(surface points, their normals, free-space points) of a request, checked."""
+def evidence(request: CompletionRequest, smooth: bool = False,
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """(surface points, their normals, free-space points) of a request, checked; with
+    `smooth`, the cloud's points are moved onto their local surface (the depth noise)."""
     points = request.cloud.points.astype(np.float64)
     if len(points) < MIN_POINTS:
         raise InvalidRequest(f"the cloud has {len(points)} points; completion needs {MIN_POINTS}")
@@ -41,6 +45,8 @@ def evidence(request: CompletionRequest) -> tuple[np.ndarray, np.ndarray, np.nda
         )
     normals = (request.cloud.normals.astype(np.float64) if request.cloud.normals is not None
                else _normals(points))  # fmt: skip
+    if smooth:
+        points = onto_local_planes(points)
     if request.tactile is not None:
         for patch in request.tactile.patches:
             points = np.concatenate([points, patch.patch.points])
@@ -53,7 +59,7 @@ def evidence(request: CompletionRequest) -> tuple[np.ndarray, np.ndarray, np.nda
 def complete(request: CompletionRequest, completer: Completer | None) -> CompletionResult:
     """The completed watertight mesh and a cloud sampled from it, in the request's frame."""
     started = time.perf_counter()
-    points, normals, free = evidence(request)
+    points, normals, free = evidence(request, smooth=request.method == "igr")
     latent, offset, warnings, stages = None, None, [], {}
     if request.method == "convex_hull":
         mesh = convex_hull(points)
@@ -62,8 +68,10 @@ def complete(request: CompletionRequest, completer: Completer | None) -> Complet
     else:
         if completer is None:
             raise InvalidRequest("this completion service has no trained prior loaded")
-        result = completer.complete(points, normals, free, request.latent_init,
-                                    request.offset_init, request.seed)  # fmt: skip
+        seen = points[: len(request.cloud.points)]
+        camera = None if request.camera is None else CameraSpace(seen, request.camera)
+        result = completer.complete(points, normals, free, camera, request.latent_init,
+                                    request.offset_init, request.seed, seen)  # fmt: skip
         mesh, warnings = result.mesh, result.warnings
         latent, offset = result.latent.astype(np.float32), tuple(float(v) for v in result.offset)
         stages = {k: v for k, v in result.timing.items() if k != "total_s"}

@@ -1,31 +1,47 @@
-"""Shape completion with the trained prior: optimise the latent (θ frozen) on the evidence.
+"""Shape completion: the evidence bounds the shape, the trained prior fills what it leaves open.
+
+The prior's latent is optimised (θ frozen) on the evidence:
 
 loss = mean_c(|f(x_c)| + ||∇f(x_c) − n_c||) + E_x[(||∇f(x)|| − 1)²] + λ_z ||z||
        + λ_fs · mean_p max(0, −f(p))            (free-space points must lie outside)
 
 with x_c the surface evidence (camera points, tactile patches) and p the free-space points
-(gripper body, camera silhouette). The shape's horizontal position is optimised with z, since
-one view does not say where the object's centre is. The mesh is the zero level set of
-max(f, −z): nothing below the table.
+(gripper body, and space the camera saw empty). The shape's horizontal position is optimised
+with z, since one view does not say where the object's centre is.
+
+The mesh is then the zero level set of
+
+    max(min(f, h), c, g, −z)
+
+h: the signed distance of the convex hull of the surface evidence and its table footprint (the
+least solid that explains what was touched and seen); c: the camera's free-space field
+(camera_space.py: outside the silhouette, or in front of the observed depth); g: the gripper's
+free space (within `free_radius` of a point the hand occupied); −z: nothing below the table.
+So the surface passes through what was observed, never enters what is known to be free, and
+the prior decides only in the space the evidence leaves open.
 """
 
 from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 import trimesh
+from scipy.spatial import cKDTree
 
-from shapegrasp.services.completion.baselines import convex_hull
+from shapegrasp.services.completion.baselines import convex_hull, hull_distance
+from shapegrasp.services.completion.camera_space import CameraSpace
 from shapegrasp.services.completion.model import load
-from shapegrasp.services.completion.surface import extract
+from shapegrasp.services.completion.surface import Grid, closed_surface, coarse_to_fine
 
 WEIGHTS = Path(__file__).resolve().parent / "weights" / "prior.pt"
+COARSE_FACTOR = 4
+"""The prior is first evaluated on every 4th grid node, then exactly near its surface."""
 
 
 @contextlib.contextmanager
@@ -45,20 +61,36 @@ def flushed_denormals() -> Iterator[None]:
 
 @dataclass(frozen=True)
 class InferenceConfig:
-    steps: int = 60
+    steps: int = 40
     lr: float = 0.02
     offset_lr: float = 0.004
-    surface_batch: int = 1000
-    free_batch: int = 1000
-    eikonal_batch: int = 400
+    surface_batch: int = 600
+    free_batch: int = 500
+    """points per step of each constraint: outside, inside the hull, the open space"""
+    eikonal_batch: int = 300
     normal_weight: float = 0.3
     eikonal_weight: float = 0.1
     latent_weight: float = 0.01
     free_weight: float = 3.0
-    pitch: float = 0.004
+    pitch: float = 0.003
     """Marching-cubes grid spacing, m."""
     margin: float = 0.06
     """The mesh box reaches this far beyond the evidence, m."""
+    camera_free_samples: int = 3000
+    """Points of the box that the camera saw empty, drawn as free space for the latent fit."""
+    free_radius: float = 0.002
+    """Space within this distance of a free-space point is outside the shape, m (small: the
+    hand's surface touches the object's where it grasped)."""
+    open_samples: int = 1000
+    """Points of the space no evidence decides (outside the hull, not seen empty)."""
+    volume_weight: float = 1.0
+    """Weight of the share of that space the prior fills: of the shapes that explain the
+    evidence, the smaller is the likelier (the hull is the smallest convex one)."""
+    volume_softness: float = 0.002
+    """Width of the sigmoid that counts a point as filled, m."""
+    hull_samples: int = 2000
+    hull_depth: float = 0.003
+    """Points this deep inside the hull of the evidence must be inside the prior's shape, m."""
 
 
 @dataclass
@@ -80,10 +112,11 @@ class Completer:
         self.model.requires_grad_(False)
         self.prototypes = extra["prototypes"].to(self.device)
         self.config = config
+        self._warm_up()
 
-    def warm_up(self) -> None:
-        """One completion of a small sphere, so that the first request does not pay torch's
-        one-time set-up (about 2 s on CPU)."""
+    def _warm_up(self) -> None:
+        """One completion of a small sphere as part of loading, so that the first request does
+        not pay torch's one-time set-up of its kernels (about 2 s on 2 CPU cores)."""
         directions = np.random.default_rng(0).normal(size=(500, 3))
         directions /= np.linalg.norm(directions, axis=1, keepdims=True)
         visible = directions[directions[:, 0] < 0.3]
@@ -115,21 +148,56 @@ class Completer:
         return candidates[int(torch.argmin(score))].clone()
 
     def complete(self, points: np.ndarray, normals: np.ndarray, free_space: np.ndarray,
-                 latent_init: np.ndarray | None = None, offset_init: np.ndarray | None = None,
-                 seed: int = 0) -> Completion:  # fmt: skip
-        """A watertight mesh explaining the evidence (all in one frame, table at z = 0)."""
-        with flushed_denormals():
-            return self._complete(points, normals, free_space, latent_init, offset_init, seed)
+                 camera: CameraSpace | None = None, latent_init: np.ndarray | None = None,
+                 offset_init: np.ndarray | None = None, seed: int = 0,
+                 seen: np.ndarray | None = None) -> Completion:  # fmt: skip
+        """A watertight mesh explaining the evidence (all in one frame, table at z = 0).
 
-    def _complete(self, points, normals, free_space, latent_init, offset_init, seed) -> Completion:
-        c, started = self.config, time.perf_counter()
+        `seen` (default: all `points`) are the points the shape's hull is made of: what the
+        cameras saw. Touched points (tactile patches, placed by a tracked pose and a little
+        outside the surface where the hand's pads pressed) only pull the prior's surface.
+        """
+        started = time.perf_counter()
+        free_space = free_space.reshape(-1, 3)
+        hull = convex_hull(points if seen is None else seen)
+        bounds = Bounds(hull, camera, free_space, self.config)
+        samples = bounds.samples(np.random.default_rng(seed))
+        prepared = time.perf_counter()
+        with flushed_denormals():
+            latent, offset, warnings = self._fit(points, normals, samples, hull, latent_init,
+                                                 offset_init, seed)  # fmt: skip
+            fitted = time.perf_counter()
+            mesh = bounds.mesh(lambda p: self._prior(latent, offset, p))
+        if len(mesh.faces) == 0 or not mesh.is_watertight:
+            warnings.append("the prior gave no closed surface here; the convex hull stands in")
+            mesh = hull
+        done = time.perf_counter()
+        return Completion(
+            mesh=mesh,
+            latent=latent.cpu().numpy(),
+            offset=offset.cpu().numpy(),
+            warnings=warnings,
+            timing={"total_s": done - started, "prepare_s": prepared - started,
+                    "optimise_s": fitted - prepared, "mesh_s": done - fitted},
+        )  # fmt: skip
+
+    def _prior(self, latent: torch.Tensor, offset: torch.Tensor, points: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            values = [self.field(latent, offset, chunk)
+                      for chunk in torch.split(self._tensor(points), 65536)]  # fmt: skip
+        return torch.cat(values).cpu().numpy().astype(np.float64)
+
+    def _fit(self, points: np.ndarray, normals: np.ndarray, samples: EvidenceSamples,
+             hull: trimesh.Trimesh, latent_init: np.ndarray | None,
+             offset_init: np.ndarray | None, seed: int,
+             ) -> tuple[torch.Tensor, torch.Tensor, list[str]]:  # fmt: skip
+        """(latent, horizontal offset, warnings) of the lowest loss seen."""
+        c = self.config
         generator = torch.Generator(device="cpu").manual_seed(seed)
         surface, surface_normals = self._tensor(points), self._tensor(normals)
-        free = self._tensor(free_space.reshape(-1, 3))
-        hull = convex_hull(points)
-        low = torch.as_tensor(hull.bounds[0] - c.margin, dtype=torch.float32, device=self.device)
-        high = torch.as_tensor(hull.bounds[1] + c.margin, dtype=torch.float32, device=self.device)
-        low[2] = -2 * c.pitch  # the table's cut max(f, −z) lies inside the grid, not on its face
+        free, solid, unseen = (self._tensor(samples.free), self._tensor(samples.solid),
+                               self._tensor(samples.unseen))  # fmt: skip
+        low, high = self._tensor(samples.low), self._tensor(samples.high)
         start_offset = hull.centroid[:2] if offset_init is None else offset_init
         offset = self._tensor(start_offset).requires_grad_(True)
         latent = (self._start(surface, free, offset.detach()) if latent_init is None
@@ -138,28 +206,39 @@ class Completer:
             {"params": [latent], "lr": c.lr}, {"params": [offset], "lr": c.offset_lr},
         ])  # fmt: skip
         scale = self.model.config.scale
+
+        def batch(points: torch.Tensor, size: int) -> torch.Tensor:
+            return points[torch.randint(len(points), (size,), generator=generator)]
+
         best = (np.inf, latent.detach().clone(), offset.detach().clone())
         warnings: list[str] = []
-        prepared = time.perf_counter()
+        constraints = {"outside": free, "inside": solid, "open": unseen}
+        if c.volume_weight == 0:
+            del constraints["open"]
+        constraints = {name: points for name, points in constraints.items() if len(points)}
         for _ in range(c.steps):
             rows = torch.randint(len(surface), (c.surface_batch,), generator=generator)
-            x = surface[rows].clone().requires_grad_(True)
+            box = low + (high - low) * torch.rand(c.eikonal_batch, 3, generator=generator)
+            x = torch.cat([surface[rows], box]).requires_grad_(True)
             f = self.field(latent, offset, x)
             gradient = torch.autograd.grad(f.sum(), x, create_graph=True)[0]
-            box = low + (high - low) * torch.rand(c.eikonal_batch, 3, generator=generator)
-            box.requires_grad_(True)
-            g = torch.autograd.grad(self.field(latent, offset, box).sum(), box,
-                                    create_graph=True)[0]  # fmt: skip
-            loss = (f.abs().mean() / scale
-                    + c.normal_weight * (gradient - surface_normals[rows]).norm(dim=-1).mean()
+            on, g = f[: c.surface_batch], gradient[c.surface_batch :]
+            normal_error = (gradient[: c.surface_batch] - surface_normals[rows]).norm(dim=-1)
+            loss = (on.abs().mean() / scale
+                    + c.normal_weight * normal_error.mean()
                     + c.eikonal_weight * ((g.norm(dim=-1) - 1) ** 2).mean()
                     + c.latent_weight * latent.norm())  # fmt: skip
-            if len(free):
-                away = free[torch.randint(len(free), (c.free_batch,), generator=generator)]
-                loss = (
-                    loss
-                    + c.free_weight * torch.relu(-self.field(latent, offset, away)).mean() / scale
-                )
+            if constraints:
+                picked = torch.cat([batch(points, c.free_batch) for points in constraints.values()])
+                split = self.field(latent, offset, picked).split(c.free_batch)
+                values = dict(zip(constraints, split, strict=True))
+                if "outside" in values:
+                    loss = loss + c.free_weight * torch.relu(-values["outside"]).mean() / scale
+                if "inside" in values:
+                    loss = loss + c.free_weight * torch.relu(values["inside"]).mean() / scale
+                if "open" in values:
+                    filled = torch.sigmoid(-values["open"] / c.volume_softness).mean()
+                    loss = loss + c.volume_weight * filled
             if not torch.isfinite(loss):
                 warnings.append("the latent diverged; the best iterate before it is returned")
                 break
@@ -168,27 +247,81 @@ class Completer:
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
-        optimised = time.perf_counter()
-        _, latent_best, offset_best = best
+        return best[1], best[2], warnings
 
-        def sdf(p: np.ndarray) -> np.ndarray:
-            with torch.no_grad():
-                values = torch.cat([
-                    self.field(latent_best, offset_best, chunk)
-                    for chunk in torch.split(self._tensor(p), 65536)
-                ])  # fmt: skip
-            return np.maximum(values.cpu().numpy().astype(np.float64), -p[:, 2])
 
-        mesh = extract(sdf, low.cpu().numpy(), high.cpu().numpy(), c.pitch)
-        if len(mesh.faces) == 0 or not mesh.is_watertight:
-            warnings.append("the prior gave no closed surface here; the convex hull stands in")
-            mesh = hull
-        done = time.perf_counter()
-        return Completion(
-            mesh=mesh,
-            latent=latent_best.cpu().numpy(),
-            offset=offset_best.cpu().numpy(),
-            warnings=warnings,
-            timing={"total_s": done - started, "prepare_s": prepared - started,
-                    "optimise_s": optimised - prepared, "mesh_s": done - optimised},
+@dataclass
+class EvidenceSamples:
+    """Points drawn once per completion for the latent fit, and the box they lie in."""
+
+    low: np.ndarray
+    high: np.ndarray
+    free: np.ndarray
+    """known to be outside: the hand's free space and space the camera saw empty"""
+    solid: np.ndarray
+    """deep inside the hull of the surface evidence"""
+    unseen: np.ndarray
+    """decided by no evidence: outside the hull, above the table, not known free"""
+
+
+class Bounds:
+    """What the evidence says about space: the hull it fills and the space it knows is free."""
+
+    def __init__(self, hull: trimesh.Trimesh, camera: CameraSpace | None,
+                 free_space: np.ndarray, config: InferenceConfig) -> None:  # fmt: skip
+        self.config = config
+        self.hull, self.camera, self.free_space = hull, camera, free_space
+        self.to_hull = hull_distance(hull)
+        self._hand = cKDTree(free_space) if len(free_space) else None
+        self.low = hull.bounds[0] - config.margin
+        self.high = hull.bounds[1] + config.margin
+        self.low[2] = -1.5 * config.pitch  # the table (−z = 0) lies inside the grid, between nodes
+
+    def known_free(self, points: np.ndarray) -> np.ndarray:
+        """> 0 where the evidence says empty (m): below the table, seen empty, the hand's."""
+        bounds = [-points[:, 2]]
+        if self.camera is not None:
+            bounds.append(self.camera.free(points))
+        if self._hand is not None:
+            bounds.append(self.config.free_radius - self._hand.query(points)[0])
+        return np.max(bounds, axis=0)
+
+    def samples(self, rng: np.random.Generator) -> EvidenceSamples:
+        c = self.config
+        box = rng.uniform(self.low, self.high, (4 * c.camera_free_samples, 3))
+        seen_free = np.zeros((0, 3))
+        if self.camera is not None:
+            seen_free = box[self.camera.free(box) > 0][: c.camera_free_samples]
+        within = rng.uniform(self.hull.bounds[0], self.hull.bounds[1], (4 * c.hull_samples, 3))
+        box = rng.uniform(self.low, self.high, (4 * c.open_samples, 3))
+        unseen = box[(self.to_hull(box) > 0) & (self.known_free(box) <= 0)]
+        return EvidenceSamples(
+            low=self.low, high=self.high,
+            free=np.concatenate([self.free_space, seen_free]),
+            solid=within[self.to_hull(within) < -c.hull_depth][: c.hull_samples],
+            unseen=unseen[: c.open_samples],
         )  # fmt: skip
+
+    def mesh(self, prior: Callable[[np.ndarray], np.ndarray]) -> trimesh.Trimesh:
+        """The zero level set of max(min(prior, hull), known free), on a grid cropped to the
+        space the evidence does not know to be free; the prior is evaluated only where it
+        decides (outside the hull, not known free)."""
+        c = self.config
+        band = c.pitch * np.sqrt(3)
+        grid = Grid.covering(self.low, self.high, c.pitch, COARSE_FACTOR)
+        coarse = grid.every(COARSE_FACTOR)
+        maybe = np.argwhere(self.known_free(coarse.points()).reshape(coarse.shape)
+                            < COARSE_FACTOR * band)  # fmt: skip
+        if len(maybe) == 0:
+            return trimesh.Trimesh()
+        grid = grid.cropped((maybe.min(axis=0) - 1) * COARSE_FACTOR,
+                            (maybe.max(axis=0) + 1) * COARSE_FACTOR)  # fmt: skip
+        nodes = grid.points()
+        free_bound = self.known_free(nodes)
+        near = free_bound < band
+        hull_bound = np.full(len(nodes), np.inf)
+        hull_bound[near] = self.to_hull(nodes[near])
+        free_bound, hull_bound = free_bound.reshape(grid.shape), hull_bound.reshape(grid.shape)
+        decides = (free_bound < band) & (hull_bound > -band)
+        values = coarse_to_fine(prior, grid, decides, COARSE_FACTOR)
+        return closed_surface(np.maximum(np.minimum(values, hull_bound), free_bound), grid)

@@ -23,15 +23,11 @@ class CompletionService(Service):
 
     def __init__(self, context: ServiceContext) -> None:
         super().__init__(context)
-        self.completer = Completer()
+        self.completer = Completer()  # warmed up before the liveliness token: alive means ready
         self._lock = threading.Lock()
 
     def operations(self) -> dict[str, tuple[type[Message], Handler]]:
         return {keys.COMPLETION_COMPLETE: (CompletionRequest, self.complete)}
-
-    def start(self) -> None:
-        self.completer.warm_up()  # before the liveliness token: alive means ready
-        super().start()
 
     def complete(self, request: CompletionRequest) -> CompletionResult:
         with self._lock:

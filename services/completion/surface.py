@@ -1,13 +1,15 @@
 """Watertight meshes from signed distance functions: coarse-to-fine marching cubes.
 
-The function is evaluated on a coarse grid, upsampled, and evaluated again only where the
-upsampled values say the surface may pass; the volume is padded with outside values so the
-marching-cubes surface is closed. Only the largest closed piece is kept.
+A costly field is evaluated on a coarse lattice, upsampled, and evaluated again only where the
+upsampled values say the surface may pass (and where the caller says its value matters); the
+volume is padded with outside values so the marching-cubes surface is closed. Only the largest
+closed piece is kept.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import trimesh
@@ -18,33 +20,74 @@ Field = Callable[[np.ndarray], np.ndarray]
 """N×3 points → N signed distances (negative inside)."""
 
 
+@dataclass(frozen=True)
+class Grid:
+    """A regular lattice over the box [low, low + (shape − 1) · pitch]."""
+
+    low: np.ndarray
+    pitch: float
+    shape: tuple[int, int, int]
+
+    @classmethod
+    def covering(cls, low: np.ndarray, high: np.ndarray, pitch: float, multiple: int = 1) -> Grid:
+        """The lattice from `low` past `high`, with a number of cells per axis divisible by
+        `multiple` (so that a coarse lattice of every `multiple`-th node spans it)."""
+        low, high = np.asarray(low, float), np.asarray(high, float)
+        cells = np.maximum(np.ceil((high - low) / pitch / multiple).astype(int), 1) * multiple
+        return cls(low, pitch, tuple(int(n) + 1 for n in cells))
+
+    def every(self, step: int) -> Grid:
+        """The coarser lattice of every `step`-th node."""
+        return Grid(self.low, self.pitch * step, tuple((n - 1) // step + 1 for n in self.shape))
+
+    def cropped(self, first: np.ndarray, last: np.ndarray) -> Grid:
+        """The sub-lattice from node index `first` to `last` (inclusive, clipped to this one)."""
+        first = np.clip(first, 0, np.subtract(self.shape, 1))
+        last = np.clip(last, first, np.subtract(self.shape, 1))
+        shape = tuple(int(n) for n in last - first + 1)
+        return Grid(self.low + first * self.pitch, self.pitch, shape)
+
+    def points(self, index: np.ndarray | None = None) -> np.ndarray:
+        """Node positions, all (in C order) or of the given N×3 indices."""
+        if index is None:
+            index = np.indices(self.shape).reshape(3, -1).T
+        return self.low + index * self.pitch
+
+
+def coarse_to_fine(field: Field, grid: Grid, needed: np.ndarray | None = None,
+                   coarse_factor: int = 4) -> np.ndarray:  # fmt: skip
+    """`field` on every node of `grid`: exact near its zero level set, elsewhere upsampled
+    from every `coarse_factor`-th node; with `needed` (a boolean grid), exact only there."""
+    coarse_grid = grid.every(coarse_factor)
+    coarse = field(coarse_grid.points()).reshape(coarse_grid.shape)
+    values = zoom(coarse, np.divide(grid.shape, coarse_grid.shape), order=1)
+    values = values[: grid.shape[0], : grid.shape[1], : grid.shape[2]]
+    near = np.abs(values) < 1.5 * coarse_factor * grid.pitch * np.sqrt(3)
+    if needed is not None:
+        near &= needed
+    if near.any():
+        values[near] = field(grid.points(np.argwhere(near)))
+    return values
+
+
+def closed_surface(values: np.ndarray, grid: Grid) -> trimesh.Trimesh:
+    """The largest closed piece of the zero level set of grid values; empty when nothing is
+    inside."""
+    if not (values < 0).any():
+        return trimesh.Trimesh()
+    padded = np.pad(values, 1, constant_values=max(float(values.max()), grid.pitch))
+    vertices, faces, _, _ = marching_cubes(padded, 0.0, spacing=(grid.pitch,) * 3)
+    return largest_piece(trimesh.Trimesh(vertices + grid.low - grid.pitch, faces, process=True))
+
+
 def extract(field: Field, low: np.ndarray, high: np.ndarray, pitch: float,
             coarse_factor: int = 4) -> trimesh.Trimesh:  # fmt: skip
     """The zero level set of `field` inside the box [low, high] at grid spacing `pitch`.
 
     Returns an empty mesh when the field has no inside in the box.
     """
-    low, high = np.asarray(low, float), np.asarray(high, float)
-    shape = np.maximum(np.ceil((high - low) / pitch).astype(int) + 1, 2)
-    coarse_shape = np.maximum((shape - 1) // coarse_factor + 1, 2)
-    axes = [np.linspace(low[i], low[i] + (coarse_shape[i] - 1) * coarse_factor * pitch,
-                        coarse_shape[i]) for i in range(3)]  # fmt: skip
-    lattice = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-    coarse = field(lattice).reshape(coarse_shape)
-    fine_shape = (coarse_shape - 1) * coarse_factor + 1
-    values = zoom(coarse, fine_shape / coarse_shape, order=1)[
-        : fine_shape[0], : fine_shape[1], : fine_shape[2]
-    ]
-    near = np.abs(values) < 1.5 * coarse_factor * pitch * np.sqrt(3)
-    if near.any():
-        index = np.argwhere(near)
-        values[near] = field(low + index * pitch)
-    if not (values < 0).any():
-        return trimesh.Trimesh()
-    padded = np.pad(values, 1, constant_values=max(float(values.max()), pitch))
-    vertices, faces, _, _ = marching_cubes(padded, 0.0, spacing=(pitch,) * 3)
-    mesh = trimesh.Trimesh(vertices + low - pitch, faces, process=True)
-    return largest_piece(mesh)
+    grid = Grid.covering(low, high, pitch, coarse_factor)
+    return closed_surface(coarse_to_fine(field, grid, coarse_factor=coarse_factor), grid)
 
 
 def largest_piece(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
