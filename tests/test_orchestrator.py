@@ -111,7 +111,10 @@ KEEP_EVIDENCE = {"min_fitness": 0.0, "min_fitness_closed": 0.0, "max_rmse_m": 0.
 
 
 def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_again(api, box):
-    body = {"object": str(box), "failing_lifts": 1, "seed": 1, "evidence": KEEP_EVIDENCE, **SMALL}
+    # at a yaw the camera sees two sides: a box seen face-on leaves tracking nothing to pin its
+    # slide along the front edge by, and a run rightly sees it anew
+    body = {"object": str(box), "object_yaw": 0.9, "failing_lifts": 1, "seed": 1,
+            "evidence": KEEP_EVIDENCE, **SMALL}  # fmt: skip
     status = finished(api, start_run(api, body))
     assert status.state == "succeeded", status.error
     first, second = status.iterations[:2]
