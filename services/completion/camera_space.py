@@ -44,14 +44,14 @@ class CameraSpace:
         k = camera.intrinsics
         self._world_to_camera = np.linalg.inv(camera.pose.matrix())
         self._k = np.array([[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy]])
-        pixels, depth = self._project_full(points)
+        pixels, depth = self._project(points)
         ahead = depth > 0
         pixels, depth = pixels[ahead], depth[ahead]
         spacing = float(np.median(cKDTree(pixels).query(pixels, k=2)[0][:, 1]))
         self.pixel = max(1.0, SPLAT_COVERAGE * spacing)
         """side of one splat pixel, in camera pixels"""
         self.shape = (int(np.ceil(k.height / self.pixel)), int(np.ceil(k.width / self.pixel)))
-        rows, cols = self._cells(pixels)
+        cols, rows = np.floor(pixels / self.pixel).astype(np.int64).T
         inside = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
         cells = np.ravel_multi_index((rows[inside], cols[inside]), self.shape)
         count = np.bincount(cells, minlength=self.shape[0] * self.shape[1])
@@ -71,7 +71,7 @@ class CameraSpace:
         """signed distance to the grown silhouette, camera pixels (positive outside)"""
         self._focal = (k.fx + k.fy) / 2
 
-    def _project_full(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N×2 pixel coordinates (u, v), N depths along the optical axis)."""
         camera = points @ self._world_to_camera[:3, :3].T + self._world_to_camera[:3, 3]
         depth = camera[:, 2]
@@ -79,14 +79,10 @@ class CameraSpace:
             normalised = camera / depth[:, None]
         return normalised @ self._k.T, depth
 
-    def _cells(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        cells = np.floor(pixels / self.pixel).astype(np.int64)
-        return cells[:, 1], cells[:, 0]
-
     def free(self, points: np.ndarray) -> np.ndarray:
         """The field at N×3 points: > 0 where the camera saw them empty, m; −inf where the
         camera cannot tell (behind it or outside its image)."""
-        pixels, depth = self._project_full(points)
+        pixels, depth = self._project(points)
         cells = np.nan_to_num(pixels / self.pixel - 0.5, nan=-1.0, posinf=-1.0, neginf=-1.0)
         visible = (depth > 0) & np.all((cells >= 0) & (cells <= np.subtract(self.shape, 1)[::-1]),
                                        axis=1)  # fmt: skip
