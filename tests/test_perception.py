@@ -28,6 +28,7 @@ from shapegrasp.schemas import (
     TransformRequest,
     TransformResult,
 )
+from shapegrasp.services.completion.household import HOUSEHOLD
 from shapegrasp.services.perception.segment import SegmentConfig, segment
 from shapegrasp.services.perception.tracking import seen_through, track
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
@@ -104,6 +105,20 @@ def test_known_rigid_motion_is_tracked_within_5_mm_and_3_degrees(world):
     position_error, angle_error = pose_error(result.transform, truth, centre)
     assert position_error < 0.005
     assert angle_error < 3.0
+
+
+def test_a_round_objects_free_turn_is_not_flagged_and_the_pose_places_it_on_its_surface():
+    """A peach's view pins its position but not its turn about its centre; that turn is a
+    symmetry of what was seen, so the pose is good: the canonical points land on the surface."""
+    world = SimWorld()
+    world.load_object(HOUSEHOLD / "plastic_peach.ply", yaw=0.3)
+    canonical = segment(world.capture()).points
+    move(world, (0.02, 0.01), 20.0)
+    result = track(canonical, segment(world.capture()).points)
+    assert result.ok, result.reason
+    placed = canonical @ result.transform[:3, :3].T + result.transform[:3, 3]
+    assert np.mean(surface_distance(world, placed) < 0.003) >= 0.95
+    world.close()
 
 
 @pytest.mark.parametrize("name", ["box", "mug", "blob"])

@@ -4,11 +4,11 @@
 start (point-to-point within 2 cm, then point-to-plane within 5 mm); when that fits poorly
 (the object fell or rolled) it initialises from FPFH features matched by RANSAC and refines
 with ICP again. From a given start (a pose known a moment ago) it runs ICP alone. A pose
-whose fitness or RMSE is poor, or that the overlap leaves weakly constrained (a thin edge
-seen after the object tipped), is returned flagged (`ok = False`) with the reason, never as
-good. `seen_through` checks a pose against the frame itself, hidden parts and all: the share
-of the object's points, so placed, behind which the camera sees farther (where the object
-cannot be).
+whose fitness or RMSE is poor, or that the overlap leaves weakly constrained in a way that
+matters (a thin edge seen after the object tipped; not a round fruit's free turn), is
+returned flagged (`ok = False`) with the reason, never as good. `seen_through` checks a pose
+against the frame itself, hidden parts and all: the share of the object's points, so placed,
+behind which the camera sees farther (where the object cannot be).
 """
 
 from __future__ import annotations
@@ -85,8 +85,12 @@ def _global_start(
     return result.transformation
 
 
-def track(canonical: np.ndarray, current: np.ndarray, config: TrackConfig | None = None,
-          start: np.ndarray | None = None) -> Track:  # fmt: skip
+def track(
+    canonical: np.ndarray,
+    current: np.ndarray,
+    config: TrackConfig | None = None,
+    start: np.ndarray | None = None,
+) -> Track:
     """The rigid transform from the canonical cloud to the current one, judged.
 
     ICP starts from the centroids aligned, with the global search when that fits poorly; or,
@@ -95,13 +99,30 @@ def track(canonical: np.ndarray, current: np.ndarray, config: TrackConfig | None
     """
     config = config or TrackConfig()
     source, target = _cloud(canonical, config.voxel), _cloud(current, config.voxel)
-    known = start is not None
     if start is None:
-        start = np.eye(4)
-        shift = np.asarray(target.points).mean(axis=0) - np.asarray(source.points).mean(axis=0)
-        start[:3, 3] = shift
+        return _register(source, target, _centroids_aligned(source, target), config, True)
+    return _register(source, target, start, config, False)
+
+
+def _centroids_aligned(
+    source: o3d.geometry.PointCloud, target: o3d.geometry.PointCloud
+) -> np.ndarray:
+    start = np.eye(4)
+    start[:3, 3] = np.asarray(target.points).mean(axis=0) - np.asarray(source.points).mean(axis=0)
+    return start
+
+
+def _register(
+    source: o3d.geometry.PointCloud,
+    target: o3d.geometry.PointCloud,
+    start: np.ndarray,
+    config: TrackConfig,
+    search_globally: bool,
+) -> Track:
+    """ICP from `start` (and, when that fits poorly and `search_globally`, from a global
+    feature match), judged by fit and by how firmly the overlap pins the pose."""
     result, method = _refine(source, target, start, config), "icp"
-    if not known and not _good(result, config):
+    if search_globally and not _good(result, config):
         fallback = _refine(source, target, _global_start(source, target, config), config)
         if fallback.fitness > result.fitness:
             result, method = fallback, "fpfh_ransac+icp"
@@ -126,35 +147,42 @@ def constraint(
     transform: np.ndarray,
     config: TrackConfig,
 ) -> float:
-    """How firmly the matched points pin the pose down: the smallest eigenvalue of their
-    point-to-plane information, rotations scaled by `lever_arm`. 1 means pinned in every
-    direction; near 0, a direction in which the match can slide or turn freely.
+    """How firmly the matched points pin down every motion that would move the object's seen
+    surface: 1 means pinned in every such direction; near 0, one in which the match can slide
+    or turn freely although the object would not look the same.
 
-    A free turn about the vertical alone (an upright can or bottle) is left out: the view is
-    symmetric about that axis and so is the shape completed from it, so planning on the
-    shape does not depend on that angle.
+    Both are point-to-plane information matrices, rotations scaled by `lever_arm`: one of the
+    overlap (how the current view constrains the pose), one of the whole canonical cloud (how
+    far a motion moves it off itself). A motion that leaves the canonical surface where it was,
+    such as a turn about an upright can's axis or about a round fruit's centre, is a symmetry
+    of what was seen and so of the shape completed from it: planning on the shape does not
+    depend on it, and it is left out.
     """
-    points = np.asarray(source.points) @ transform[:3, :3].T + transform[:3, 3]
+    placed = np.asarray(source.points) @ transform[:3, :3].T + transform[:3, 3]
     distance, nearest = cKDTree(np.asarray(target.points)).query(
-        points, distance_upper_bound=config.fine_distance
+        placed, distance_upper_bound=config.fine_distance
     )
     matched = np.isfinite(distance)
     if matched.sum() < 6:
         return 0.0
-    normals = np.asarray(target.normals)[nearest[matched]]
-    lever = points[matched] - points[matched].mean(axis=0)
-    jacobian = np.hstack([np.cross(lever, normals) / config.lever_arm, normals])
-    values, vectors = np.linalg.eigh(jacobian.T @ jacobian / len(jacobian))
-    kept = [v for v, direction in zip(values, vectors.T, strict=True)
-            if not _turn_about_vertical(direction)]  # fmt: skip
-    return float(min(kept))
+    centre = placed[matched].mean(axis=0)
+    target_normals = np.asarray(target.normals)[nearest[matched]]
+    overlap = _information(placed[matched], target_normals, centre, config.lever_arm)
+    normals = np.asarray(source.normals) @ transform[:3, :3].T
+    own_values, own_motions = np.linalg.eigh(
+        _information(placed, normals, centre, config.lever_arm)
+    )
+    moving = own_motions[:, own_values >= config.min_constraint]
+    return float(np.linalg.eigvalsh(moving.T @ overlap @ moving).min())
 
 
-def _turn_about_vertical(direction: np.ndarray) -> bool:
-    """A motion (rotation, translation) that is mostly a turn about a vertical axis."""
-    turn, shift = direction[:3], direction[3:]
-    turning = np.linalg.norm(turn)
-    return bool(turning > 0.7 and abs(turn[2]) / turning > 0.95 and abs(shift[2]) < 0.1)
+def _information(
+    points: np.ndarray, normals: np.ndarray, centre: np.ndarray, lever_arm: float
+) -> np.ndarray:
+    """J^T J / N of point-to-plane residuals over the motion (rotation × lever_arm about
+    `centre`, translation): how much each small rigid motion moves the points off their planes."""
+    jacobian = np.hstack([np.cross(points - centre, normals) / lever_arm, normals])
+    return jacobian.T @ jacobian / len(jacobian)
 
 
 def _good(result: reg.RegistrationResult, config: TrackConfig) -> bool:
