@@ -46,6 +46,22 @@ class Pose(Message):
         out[:3, 3] = self.position
         return out
 
+    def backed_off(self, distance: float) -> Pose:
+        """This palm pose `distance` back along its approach axis (the pre-grasp pose)."""
+        return Pose.from_matrix(backed_off(self.matrix(), distance))
+
+
+def transformed(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """Points (N×3) moved by a 4×4 rigid transform."""
+    return points @ matrix[:3, :3].T + matrix[:3, 3]
+
+
+def backed_off(palm: np.ndarray, distance: float) -> np.ndarray:
+    """The 4×4 palm pose `distance` back along its approach axis (its z, toward the object)."""
+    out = palm.copy()
+    out[:3, 3] -= distance * palm[:3, 2]
+    return out
+
 
 class PointCloud(Message):
     """Points (and optional normals) in the frame named by `frame`."""

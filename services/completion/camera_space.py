@@ -21,6 +21,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from shapegrasp.schemas import CameraView
+from shapegrasp.schemas.geometry import transformed
 
 SPLAT_COVERAGE = 2.0
 """Pixel size in multiples of the cloud's median point spacing on the image: every pixel of
@@ -38,8 +39,12 @@ class CameraSpaceConfig:
 class CameraSpace:
     """The free-space field of one camera view of one object cloud (in the cloud's frame)."""
 
-    def __init__(self, points: np.ndarray, camera: CameraView,
-                 config: CameraSpaceConfig = CameraSpaceConfig()) -> None:  # fmt: skip
+    def __init__(
+        self,
+        points: np.ndarray,
+        camera: CameraView,
+        config: CameraSpaceConfig = CameraSpaceConfig(),
+    ) -> None:
         self.config = config
         k = camera.intrinsics
         self._world_to_camera = np.linalg.inv(camera.pose.matrix())
@@ -73,7 +78,7 @@ class CameraSpace:
 
     def _project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N×2 pixel coordinates (u, v), N depths along the optical axis)."""
-        camera = points @ self._world_to_camera[:3, :3].T + self._world_to_camera[:3, 3]
+        camera = transformed(points, self._world_to_camera)
         depth = camera[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             normalised = camera / depth[:, None]
@@ -84,8 +89,9 @@ class CameraSpace:
         camera cannot tell (behind it or outside its image)."""
         pixels, depth = self._project(points)
         cells = np.nan_to_num(pixels / self.pixel - 0.5, nan=-1.0, posinf=-1.0, neginf=-1.0)
-        visible = (depth > 0) & np.all((cells >= 0) & (cells <= np.subtract(self.shape, 1)[::-1]),
-                                       axis=1)  # fmt: skip
+        visible = (depth > 0) & np.all(
+            (cells >= 0) & (cells <= np.subtract(self.shape, 1)[::-1]), axis=1
+        )
         field = np.full(len(points), -np.inf)
         at, z = cells[visible][:, ::-1].T, depth[visible]
         beside = ndimage.map_coordinates(self.silhouette_distance, at, order=1) * z / self._focal

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from shapegrasp.schemas import CameraIntrinsics, Pose
+from shapegrasp.schemas.geometry import transformed
 
 
 def pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
@@ -20,4 +21,4 @@ def deproject(depth: np.ndarray, intrinsics: CameraIntrinsics, camera_pose: Pose
     depth = np.where(depth > 0, depth, np.nan)
     camera_points = pixel_rays(intrinsics) * depth[..., None]
     transform = camera_pose.matrix()
-    return camera_points @ transform[:3, :3].T + transform[:3, 3]
+    return transformed(camera_points, transform)

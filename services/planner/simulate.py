@@ -26,6 +26,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from shapegrasp.schemas import QualityTerms
+from shapegrasp.schemas.geometry import backed_off
 from shapegrasp.sim.collision import mesh_digest
 from shapegrasp.sim.execution import APPROACH_SPEED, held, lift_and_hold
 from shapegrasp.sim.gripper import SimGripper
@@ -63,8 +64,13 @@ def quality(terms: QualityTerms) -> float:
 class PlannerWorld:
     """A world to score candidates in, restored to the same state before each one."""
 
-    def __init__(self, mesh_file: Path, gripper: ResolvedGripper, mass: float, friction: float,
-                 ) -> None:  # fmt: skip
+    def __init__(
+        self,
+        mesh_file: Path,
+        gripper: ResolvedGripper,
+        mass: float,
+        friction: float,
+    ) -> None:
         self.world = SimWorld()
         self.world.load_object(mesh_file, mass=mass, friction=friction)
         self.world.settle(0.3)
@@ -97,9 +103,7 @@ class PlannerWorld:
         hand, target = self.hand, self.world.object
         self._restore()
         palm = self.object_frame @ palm
-        start = palm.copy()
-        start[:3, 3] -= START_BACKOFF * palm[:3, 2]
-        hand.teleport(start)
+        hand.teleport(backed_off(palm, START_BACKOFF))
         if hand.collides(target) or hand.collides(self.world.table):
             return Scored(0.0, None, "hand collides at the start pose")
         hand.move(palm, APPROACH_SPEED)

@@ -37,6 +37,7 @@ from shapegrasp.schemas import (
     TriangleMesh,
     WorkspaceBox,
 )
+from shapegrasp.schemas.geometry import backed_off
 from shapegrasp.schemas.robot import DepthModel
 from shapegrasp.sim.depth_model import D435
 from shapegrasp.sim.execution import APPROACH_SPEED, held, lift_and_hold
@@ -99,9 +100,13 @@ class SimulatedRobot:
         stereo = request.depth is DepthModel.active_stereo
         self.world.camera = replace(self.world.camera, depth_model=D435 if stereo else None)
         self.world.load_object(
-            Path(request.object), request.position, request.yaw,
-            request.mass, request.friction, request.scale,
-        )  # fmt: skip
+            Path(request.object),
+            request.position,
+            request.yaw,
+            request.mass,
+            request.friction,
+            request.scale,
+        )
         if request.gripper not in self.grippers:
             self.grippers[request.gripper] = SimGripper(
                 self.world.client, resolved, self.world.TIME_STEP
@@ -149,7 +154,7 @@ class SimulatedRobot:
             raise Infeasible(f"grasp refused: {reason}")
         self._forget_grasp()
         palm = request.pose.matrix()
-        self.gripper.teleport(_pre_grasp(palm, request.pre_grasp_distance))
+        self.gripper.teleport(backed_off(palm, request.pre_grasp_distance))
         self.gripper.move(palm, APPROACH_SPEED)
         moved = time.perf_counter()
         self.gripper.close()
@@ -178,7 +183,7 @@ class SimulatedRobot:
         self._need_grasp()
         self.gripper.open()
         palm = self.gripper.palm_pose()
-        self.gripper.move(_pre_grasp(palm, self._grasp.pre_grasp_distance), APPROACH_SPEED)
+        self.gripper.move(backed_off(palm, self._grasp.pre_grasp_distance), APPROACH_SPEED)
         self.gripper.park()
         self.world.settle(1.0)
         self._grasp = None
@@ -207,7 +212,7 @@ class SimulatedRobot:
             self.gripper.teleport(palm)
             if self.gripper.collides(self.world.table):
                 return "the open hand at the grasp pose would hit the table"
-            self.gripper.teleport(_pre_grasp(palm, request.pre_grasp_distance))
+            self.gripper.teleport(backed_off(palm, request.pre_grasp_distance))
             if self.gripper.collides(self.world.table):
                 return "the hand at pre-grasp would hit the table"
             if self.gripper.collides(self.world.object):
@@ -227,10 +232,3 @@ class SimulatedRobot:
         self._need_scene()
         if self._grasp is None:
             raise Conflict("no grasp in progress: execute_grasp first")
-
-
-def _pre_grasp(palm: np.ndarray, distance: float) -> np.ndarray:
-    """The palm pose `distance` back along the approach axis (the palm's −z)."""
-    out = palm.copy()
-    out[:3, 3] -= distance * palm[:3, 2]
-    return out

@@ -21,6 +21,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from shapegrasp.errors import InvalidRequest
 from shapegrasp.schemas import TactileReading
+from shapegrasp.schemas.geometry import transformed
 from shapegrasp.sim import tactile
 from shapegrasp.sim.body import BASE, collision_mesh, inertial_offset, link_frames, matrix
 from shapegrasp.sim.gripper_spec import ResolvedGripper
@@ -48,10 +49,14 @@ def _mimics(urdf: str, joints: dict[str, int]) -> list[Mimic]:
     found = []
     for joint in ElementTree.parse(urdf).getroot().iter("joint"):
         if (tag := joint.find("mimic")) is not None:
-            found.append(Mimic(
-                joints[joint.get("name")], joints[tag.get("joint")],
-                float(tag.get("multiplier", 1.0)), float(tag.get("offset", 0.0)),
-            ))  # fmt: skip
+            found.append(
+                Mimic(
+                    joints[joint.get("name")],
+                    joints[tag.get("joint")],
+                    float(tag.get("multiplier", 1.0)),
+                    float(tag.get("offset", 0.0)),
+                )
+            )
     return found
 
 
@@ -103,10 +108,15 @@ class SimGripper:
                 f"gripper {self.spec.name!r}: its tactile pads name links its URDF lacks: {unknown}"
             )
         self.pads = [
-            tactile.lay_out(client, self.body, self.links[pad.link], pad,
-                            tuple(self.links[name] for name in pad.force_links))
+            tactile.lay_out(
+                client,
+                self.body,
+                self.links[pad.link],
+                pad,
+                tuple(self.links[name] for name in pad.force_links),
+            )
             for pad in self.spec.tactile
-        ]  # fmt: skip
+        ]
         self._targets = np.array([f.open for f in self.spec.fingers])
         self.park()
 
@@ -164,15 +174,21 @@ class SimGripper:
         spec = self.spec.fingers
         for finger, target in zip(spec, self._targets, strict=True):
             self.client.setJointMotorControl2(
-                self.body, self.joints[finger.name], pybullet.POSITION_CONTROL,
-                targetPosition=float(target), force=finger.max_force,
+                self.body,
+                self.joints[finger.name],
+                pybullet.POSITION_CONTROL,
+                targetPosition=float(target),
+                force=finger.max_force,
                 maxVelocity=finger.max_velocity,
-            )  # fmt: skip
+            )
         for joint, position in self.fixed.items():
             self.client.setJointMotorControl2(
-                self.body, joint, pybullet.POSITION_CONTROL, targetPosition=position,
+                self.body,
+                joint,
+                pybullet.POSITION_CONTROL,
+                targetPosition=position,
                 force=LINKAGE_FORCE,
-            )  # fmt: skip
+            )
         self._follow()
 
     def _follow(self) -> None:
@@ -182,18 +198,26 @@ class SimGripper:
         states = self.client.getJointStates(self.body, leaders)
         now = {leader: state[0] for leader, state in zip(leaders, states, strict=True)}
         self.client.setJointMotorControlArray(
-            self.body, [m.joint for m in self.mimics], pybullet.POSITION_CONTROL,
+            self.body,
+            [m.joint for m in self.mimics],
+            pybullet.POSITION_CONTROL,
             targetPositions=[m.multiplier * now[m.leader] + m.offset for m in self.mimics],
-            forces=[LINKAGE_FORCE] * len(self.mimics), positionGains=[1.0] * len(self.mimics),
-        )  # fmt: skip
+            forces=[LINKAGE_FORCE] * len(self.mimics),
+            positionGains=[1.0] * len(self.mimics),
+        )
 
     def step(self, count: int = 1) -> None:
         for _ in range(count):
             self._follow()
             self.client.stepSimulation()
 
-    def move(self, palm: np.ndarray, speed: float = 0.25, until: Callable[[], bool] | None = None,
-             turn_speed: float = np.pi) -> bool:  # fmt: skip
+    def move(
+        self,
+        palm: np.ndarray,
+        speed: float = 0.25,
+        until: Callable[[], bool] | None = None,
+        turn_speed: float = np.pi,
+    ) -> bool:
         """Carry the palm to `palm` at `speed` m/s and `turn_speed` rad/s; False if stopped.
 
         The palm moves in a straight line and turns about its own origin. `until`, checked
@@ -201,8 +225,9 @@ class SimGripper:
         """
         palm_start = self.palm_pose()
         turn = Rotation.from_matrix(palm_start[:3, :3]).inv() * Rotation.from_matrix(palm[:3, :3])
-        duration = max(np.linalg.norm(palm[:3, 3] - palm_start[:3, 3]) / speed,
-                       turn.magnitude() / turn_speed)  # fmt: skip
+        duration = max(
+            np.linalg.norm(palm[:3, 3] - palm_start[:3, 3]) / speed, turn.magnitude() / turn_speed
+        )
         steps = max(1, int(duration / self.time_step))
         fractions = np.linspace(0, 1, steps + 1)[1:]
         # Every step's wrist target at once: the palm path mapped to the constraint's frame.
@@ -270,5 +295,5 @@ class SimGripper:
         for link, share in zip(links, shares, strict=True):
             if share:
                 local, _ = trimesh.sample.sample_surface(self.surfaces[link], int(share), seed=seed)
-                clouds.append(local @ frames[link][:3, :3].T + frames[link][:3, 3])
+                clouds.append(transformed(local, frames[link]))
         return np.concatenate(clouds) if clouds else np.zeros((0, 3))

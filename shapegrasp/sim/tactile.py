@@ -15,6 +15,7 @@ from pybullet_utils.bullet_client import BulletClient
 
 from shapegrasp.errors import InvalidRequest
 from shapegrasp.schemas import PointCloud, TactilePad, TactilePatch, TactileReading
+from shapegrasp.schemas.geometry import transformed
 from shapegrasp.sim.body import link_frames
 
 STANDOFF = 0.02
@@ -47,8 +48,9 @@ class Pad:
     """the links whose contacts press the pad: its own and those its spec names"""
 
 
-def lay_out(client: BulletClient, body: int, link: int, spec: TactilePad,
-            force_links: tuple[int, ...] = ()) -> Pad:  # fmt: skip
+def lay_out(
+    client: BulletClient, body: int, link: int, spec: TactilePad, force_links: tuple[int, ...] = ()
+) -> Pad:
     """Place the grid of `spec` on the collision surface of `link` as PyBullet sees it.
 
     Rays are cast in the world with the body where it stands; only hits on `link` count.
@@ -59,7 +61,7 @@ def lay_out(client: BulletClient, body: int, link: int, spec: TactilePad,
     rows = (np.arange(spec.rows) - (spec.rows - 1) / 2) * spec.pitch[0]
     cols = (np.arange(spec.cols) - (spec.cols - 1) / 2) * spec.pitch[1]
     grid = np.array([r * along + c * across for r in rows for c in cols]) + spec.centre
-    on_link = grid @ frame[:3, :3].T + frame[:3, 3]
+    on_link = transformed(grid, frame)
     reach = STANDOFF * (frame[:3, :3] @ normal)
     rays = client.rayTestBatch((on_link + reach).tolist(), (on_link - reach).tolist())
     hit = np.array([ray[0] == body and ray[1] == link for ray in rays])
@@ -82,8 +84,9 @@ def lay_out(client: BulletClient, body: int, link: int, spec: TactilePad,
     sizes = np.tile(spec.patch, (len(grid), 1))
     if spec.tip_rows:
         sizes[-spec.tip_rows * spec.cols :] = spec.tip_patch
-    return Pad(link, spec.link, centres, normals, tangents, sizes, spec.threshold,
-               (link, *force_links))  # fmt: skip
+    return Pad(
+        link, spec.link, centres, normals, tangents, sizes, spec.threshold, (link, *force_links)
+    )
 
 
 def _patch(centre, normal, along, size) -> np.ndarray:
@@ -98,8 +101,9 @@ def read(client: BulletClient, gripper: int, target: int, pads: list[Pad]) -> Ta
     frames = link_frames(client, gripper, sorted({pad.link for pad in pads}))
     patches: list[TactilePatch] = []
     for pad in pads:
-        force = sum(c[9] for link in pad.force_links
-                    for c in client.getContactPoints(gripper, target, link))  # fmt: skip
+        force = sum(
+            c[9] for link in pad.force_links for c in client.getContactPoints(gripper, target, link)
+        )
         if force <= 0.0:
             continue
         rotation, origin = frames[pad.link][:3, :3], frames[pad.link][:3, 3]
