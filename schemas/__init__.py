@@ -8,7 +8,7 @@ from .base import Empty, Message, Timing
 from .camera import CameraIntrinsics, CameraView, RGBDFrame
 from .completion import CompletionRequest, CompletionResult
 from .errors import ErrorCode, ErrorReply
-from .events import EventKind, RunEvent
+from .events import EventKind, RunEvent, Stage
 from .geometry import PointCloud, Pose, TriangleMesh
 from .grasp import BUILTIN_GRIPPERS, GraspCandidate, QualityTerms
 from .gripper import FingerJoint, GripperSpec, TactilePad
@@ -66,11 +66,14 @@ from .viewer import ViewerState
 
 MESSAGES: tuple[type[Message], ...] = tuple(
     sorted(
-        (v for v in dict(globals()).values()
-         if isinstance(v, type) and issubclass(v, Message) and v is not Message),
+        (
+            v
+            for v in dict(globals()).values()
+            if isinstance(v, type) and issubclass(v, Message) and v is not Message
+        ),
         key=lambda model: model.__name__,
     )
-)  # fmt: skip
+)
 """Every message model, for the JSON Schema export."""
 
 __all__ = [
@@ -132,6 +135,7 @@ __all__ = [
     "ShapeMetrics",
     "ShapeUpdate",
     "Source",
+    "Stage",
     "TactilePad",
     "TactilePatch",
     "TactileReading",
@@ -145,4 +149,4 @@ __all__ = [
     "Worker",
     "Workers",
     "WorkspaceBox",
-]  # fmt: skip
+]

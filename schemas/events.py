@@ -1,4 +1,4 @@
-"""Progress events of a run, published on `shapegrasp/runs/{run_id}/events`."""
+"""Progress events of a run, published on `keys.RUN_EVENTS`, and the stages they name."""
 
 from __future__ import annotations
 
@@ -23,13 +23,39 @@ class EventKind(StrEnum):
     info = "info"
 
 
+class Stage(StrEnum):
+    """The stages of a run (Algorithm 2), in the order an attempt goes through them: the
+    names of its `stage_*` events and of its iterations' `timing` entries (`plan_s`, ...)."""
+
+    start = "start"
+    scene = "scene"
+    capture = "capture"
+    segment = "segment"
+    track = "track"
+    plan = "plan"
+    check = "check"
+    wrist = "wrist"
+    grasp = "grasp"
+    sense = "sense"
+    retrack = "retrack"
+    lift = "lift"
+    release = "release"
+    complete = "complete"
+    metrics = "metrics"
+    variants = "variants"
+
+    @property
+    def timing_key(self) -> str:
+        return f"{self.value}_s"
+
+
 class RunEvent(Message):
     run_id: str
     seq: int = Field(ge=1, description="1, 2, ... per run, in order")
     time: float = Field(description="seconds since the epoch")
     kind: EventKind
     message: str = Field("", max_length=4096)
-    stage: str | None = Field(None, max_length=64)
+    stage: Stage | None = None
     iteration: int | None = Field(None, ge=0)
     state: RunState | None = None
     duration_s: float | None = Field(None, ge=0.0)

@@ -11,6 +11,7 @@ from .camera import CameraView
 from .completion import Latent
 from .geometry import PointCloud, Pose, TriangleMesh
 from .grasp import GraspCandidate, GripperRef
+from .robot import SceneRequest
 from .sensing import FreeSpace, TactileReading
 
 
@@ -25,8 +26,11 @@ class Source(StrEnum):
 
 
 DEFAULT_SOURCES = (
-    Source.visual, Source.camera_free_space, Source.gripper_free_space, Source.tactile
-)  # fmt: skip
+    Source.visual,
+    Source.camera_free_space,
+    Source.gripper_free_space,
+    Source.tactile,
+)
 """What a run feeds its completions unless asked otherwise (`POST /runs`, `shapegrasp run`)."""
 
 
@@ -47,26 +51,32 @@ class EvidenceLimits(Message):
     canonical frame; evidence placed by a worse pose is left out."""
 
     min_fitness: float = Field(
-        0.8, ge=0.0, le=1.0,
+        0.8,
+        ge=0.0,
+        le=1.0,
         description="ICP fitness (share of the canonical cloud matched) of T_r, tracked before "
         "the grasp, for the wrist view; tracking gives up below 0.6, enough to plan on but not "
         "to place evidence with",
-    )  # fmt: skip
+    )
     min_fitness_closed: float = Field(
-        0.3, ge=0.0, le=1.0,
+        0.3,
+        ge=0.0,
+        le=1.0,
         description="ICP fitness of the pose tracked with the hand closed, for what the closed "
         "hand sensed: the hand hides part of the object (0.45–1.0 for right poses in "
         "simulation, so fitness alone does not tell)",
-    )  # fmt: skip
+    )
     max_rmse_m: float = Field(
         0.0025, gt=0.0, le=0.1, description="ICP inlier RMSE of either pose, m"
     )
     max_seen_through: float = Field(
-        0.04, ge=0.0, le=1.0,
+        0.04,
+        ge=0.0,
+        le=1.0,
         description="share of the object's points, placed by either pose, that the camera sees "
         "through (`TrackResult.seen_through`); in simulated grasps, ≤ 0.03 for poses within "
         "2 mm of the truth, ≥ 0.12 for poses 9–75 mm off, some of those at a fitness of 0.76",
-    )  # fmt: skip
+    )
 
 
 class RunRequest(Message):
@@ -106,11 +116,13 @@ class RunRequest(Message):
     )
     time_limit_s: float = Field(600.0, gt=0.0, le=86_400.0)
     service_wait_s: float = Field(
-        0.0, ge=0.0, le=3600.0,
+        0.0,
+        ge=0.0,
+        le=3600.0,
         description="how long to wait for a restarted instance when perception, completion or "
         "the planner is gone (robot motions are never re-sent); 0 fails the run at once, "
         "naming the service",
-    )  # fmt: skip
+    )
 
     @field_validator("sources")
     @classmethod
@@ -120,6 +132,17 @@ class RunRequest(Message):
         if Source.visual not in sources:
             raise ValueError("sources must include 'visual': O_0 is completed from the camera")
         return sources
+
+    def scene(self) -> SceneRequest:
+        """The simulated scene this run starts from."""
+        return SceneRequest(
+            object=self.object,
+            position=self.object_position,
+            yaw=self.object_yaw,
+            gripper=self.gripper,
+            seed=self.seed,
+            failing_lifts=self.failing_lifts,
+        )
 
 
 class ShapeMetrics(Message):
@@ -167,11 +190,12 @@ class IterationRecord(Message):
     track_fitness: float | None = Field(None, ge=0.0, le=1.0, description="ICP fitness of T_r")
     resegmented: bool = Field(False, description="tracking failed: seen and segmented anew")
     grasp_shift_m: float | None = Field(
-        None, ge=0.0,
+        None,
+        ge=0.0,
         description="how far the object moved while the hand closed: the largest displacement "
         "of its points between the poses tracked before and after closing, m (what the closed "
         "hand sensed is placed with the latter)",
-    )  # fmt: skip
+    )
     left_out: LeftOut | None = Field(None, description="this grasp's evidence not used, and why")
     tactile_points: int = Field(0, ge=0)
     free_space_points: int = Field(0, ge=0)

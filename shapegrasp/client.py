@@ -12,7 +12,7 @@ import httpx
 from tqdm import tqdm
 
 from shapegrasp.errors import InvalidRequest, ShapeGraspError
-from shapegrasp.schemas import EventKind, RunEvent, RunRequest, RunStatus, ShapeMetrics
+from shapegrasp.schemas import EventKind, RunEvent, RunRequest, RunStatus, ShapeMetrics, Stage
 
 
 def submit(http: httpx.Client, request: RunRequest) -> str:
@@ -41,11 +41,16 @@ def follow(api: str, request: RunRequest, progress: bool = True) -> RunStatus:
     """Submit a run, show its progress (one step per grasp attempt), return its final status."""
     with httpx.Client(base_url=api, timeout=30.0) as http:
         run_id = submit(http, request)
-        with tqdm(total=request.max_iters, unit="attempt", desc=f"run {run_id}",
-                  disable=not progress, dynamic_ncols=True) as bar:  # fmt: skip
+        with tqdm(
+            total=request.max_iters,
+            unit="attempt",
+            desc=f"run {run_id}",
+            disable=not progress,
+            dynamic_ncols=True,
+        ) as bar:
             for event in events(http, run_id):
                 if event.kind is EventKind.stage_started:
-                    bar.set_postfix_str(f"iteration {event.iteration}: {event.stage}")
+                    bar.set_postfix_str(f"iteration {event.iteration}: {event.stage.value}")
                 elif event.kind is EventKind.grasp_outcome:
                     bar.update(1)
                     bar.write(event.message)
@@ -54,16 +59,33 @@ def follow(api: str, request: RunRequest, progress: bool = True) -> RunStatus:
         return RunStatus.model_validate(http.get(f"/runs/{run_id}").json())
 
 
-COLUMNS = ("iter", "grasp", "CD mm", "HD mm", "JS", "F1", "plan s", "grasp s", "complete s",
-           "total s")  # fmt: skip
-GRASP_STAGES = ("check_s", "grasp_s", "sense_s", "retrack_s", "lift_s", "release_s")
+COLUMNS = (
+    "iter",
+    "grasp",
+    "CD mm",
+    "HD mm",
+    "JS",
+    "F1",
+    "plan s",
+    "grasp s",
+    "complete s",
+    "total s",
+)
+GRASP_STAGES = [
+    s.timing_key
+    for s in (Stage.check, Stage.grasp, Stage.sense, Stage.retrack, Stage.lift, Stage.release)
+]
 
 
 def _metric_cells(values: ShapeMetrics | None) -> list[str]:
     if values is None:
         return ["—"] * 4
-    return [f"{values.chamfer_mm:.1f}", f"{values.hausdorff_mm:.1f}", f"{values.jaccard:.3f}",
-            f"{values.f1:.3f}"]  # fmt: skip
+    return [
+        f"{values.chamfer_mm:.1f}",
+        f"{values.hausdorff_mm:.1f}",
+        f"{values.jaccard:.3f}",
+        f"{values.f1:.3f}",
+    ]
 
 
 def iteration_table(status: RunStatus) -> str:
@@ -76,10 +98,15 @@ def iteration_table(status: RunStatus) -> str:
         outcome = "no grasp" if it.grasp is None else "held" if it.grasp_success else "not held"
         stages = it.timing.model_dump()
         grasp_s = sum(stages.get(k, 0.0) for k in GRASP_STAGES)
-        times = [stages.get("plan_s", 0.0), grasp_s, stages.get("complete_s", 0.0),
-                 it.timing.total_s]  # fmt: skip
-        rows.append([str(it.iteration), outcome, *_metric_cells(it.metrics),
-                     *(f"{t:.1f}" for t in times)])  # fmt: skip
+        times = [
+            stages.get(Stage.plan.timing_key, 0.0),
+            grasp_s,
+            stages.get(Stage.complete.timing_key, 0.0),
+            it.timing.total_s,
+        ]
+        rows.append(
+            [str(it.iteration), outcome, *_metric_cells(it.metrics), *(f"{t:.1f}" for t in times)]
+        )
     widths = [max(len(row[i]) for row in rows) for i in range(len(COLUMNS))]
     lines = []
     for row in rows:

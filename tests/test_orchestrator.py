@@ -21,7 +21,7 @@ from shapegrasp import keys
 from shapegrasp.bench import BenchConfig, run_bench
 from shapegrasp.camera_file import read_camera
 from shapegrasp.runtime import SERVICES
-from shapegrasp.schemas import Empty, RunCheckpoint, RunStatus, ViewerState
+from shapegrasp.schemas import Empty, RunCheckpoint, RunStatus
 from shapegrasp.services.orchestrator.store import RunStore
 from shapegrasp.supervisor import Cluster, running, wait_for_services
 from shapegrasp.tables import Result, write_summary
@@ -105,16 +105,26 @@ def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box)
     ]
 
 
-KEEP_EVIDENCE = {"min_fitness": 0.0, "min_fitness_closed": 0.0, "max_rmse_m": 0.1,
-                 "max_seen_through": 1.0}  # fmt: skip
+KEEP_EVIDENCE = {
+    "min_fitness": 0.0,
+    "min_fitness_closed": 0.0,
+    "max_rmse_m": 0.1,
+    "max_seen_through": 1.0,
+}
 """evidence limits that trust every pose: a grasp's evidence is always used"""
 
 
 def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_again(api, box):
     # at a yaw the camera sees two sides: a box seen face-on leaves tracking nothing to pin its
     # slide along the front edge by, and a run rightly sees it anew
-    body = {"object": str(box), "object_yaw": 0.9, "failing_lifts": 1, "seed": 1,
-            "evidence": KEEP_EVIDENCE, **SMALL}  # fmt: skip
+    body = {
+        "object": str(box),
+        "object_yaw": 0.9,
+        "failing_lifts": 1,
+        "seed": 1,
+        "evidence": KEEP_EVIDENCE,
+        **SMALL,
+    }
     status = finished(api, start_run(api, body))
     assert status.state == "succeeded", status.error
     first, second = status.iterations[:2]
@@ -132,8 +142,14 @@ def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_agai
 
 
 def test_evidence_placed_by_a_doubtful_pose_is_left_out_and_the_run_says_why(api, box):
-    body = {**SMALL, "object": str(box), "failing_lifts": 1, "max_iters": 1, "seed": 1,
-            "evidence": {"max_rmse_m": 1e-6}}  # fmt: skip
+    body = {
+        **SMALL,
+        "object": str(box),
+        "failing_lifts": 1,
+        "max_iters": 1,
+        "seed": 1,
+        "evidence": {"max_rmse_m": 1e-6},
+    }
     status = finished(api, start_run(api, body))
     assert status.state == "succeeded", status.error
     [attempt] = status.iterations
@@ -151,11 +167,11 @@ def test_evidence_placed_by_a_doubtful_pose_is_left_out_and_the_run_says_why(api
 
 SUBSCRIBER = """
 import sys, time
-from shapegrasp.schemas import ShapeUpdate
+from shapegrasp import keys
 from shapegrasp.transport import NetworkConfig, Node
 out = open(sys.argv[2], "w", buffering=1)
 with Node(NetworkConfig(connect=[sys.argv[1]])) as node:
-    node.subscribe("shapegrasp/runs/*/shape", ShapeUpdate, lambda u, _key: out.write(
+    node.subscribe(keys.RUN_SHAPE, lambda u, _key: out.write(
         f"{u.run_id} {u.iteration} {u.restart} {len(u.mesh.vertices)} {','.join(u.sources)}\\n"))
     out.write("ready\\n")
     time.sleep(600)
@@ -254,8 +270,9 @@ def test_a_run_waits_for_a_completion_service_killed_mid_run_and_continues_when_
     kill(cluster, api, "completion")
     waiting = wait_until(
         lambda: [e for e in store.events(run_id) if "waiting up to 240 s" in e.message],
-        120, "the run to wait for completion",
-    )  # fmt: skip
+        120,
+        "the run to wait for completion",
+    )
     assert "completion" in waiting[0].message
     cluster.restart("completion")
     status = finished(api, run_id, 300)
@@ -286,10 +303,20 @@ def _answers(api: httpx.Client) -> bool:
 
 def test_cli_run_with_a_missing_object_says_so_without_a_traceback(tmp_path):
     result = subprocess.run(
-        [sys.executable, "-m", "shapegrasp", "run", "--object", str(tmp_path / "nope.obj"),
-         "--data-dir", str(tmp_path)],
-        capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "shapegrasp",
+            "run",
+            "--object",
+            str(tmp_path / "nope.obj"),
+            "--data-dir",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 2
     assert "does not exist" in result.stderr
     assert "Traceback" not in result.stderr
@@ -298,8 +325,9 @@ def test_cli_run_with_a_missing_object_says_so_without_a_traceback(tmp_path):
 def test_bench_writes_its_tables_and_plots_and_resumes_without_rerunning(
     cluster, api, box, tmp_path
 ):
-    config = BenchConfig([box], "robotiq_2f85", runs=1, max_iters=1, out=tmp_path / "bench",
-                         planner_samples=30)  # fmt: skip
+    config = BenchConfig(
+        [box], "robotiq_2f85", runs=1, max_iters=1, out=tmp_path / "bench", planner_samples=30
+    )
     base = f"http://127.0.0.1:{cluster.api_port}"
     done = run_bench(config, base)
     [(_, run), (_, bound)] = done
@@ -319,13 +347,10 @@ def test_bench_writes_its_tables_and_plots_and_resumes_without_rerunning(
     assert len(api.get("/runs").json()) == runs_before
 
 
-BROWSER = shutil.which("chromium") and shutil.which("chromedriver")
-
-
-@pytest.mark.skipif(not BROWSER, reason="needs chromium and chromium-driver (Debian packages)")
 def test_the_viewer_page_draws_the_last_run_and_its_snapshot_and_recording_are_kept(
     cluster, api, box, tmp_path
 ):
+    assert shutil.which("chromium") and shutil.which("chromedriver"), "`make browser` first"
     from selenium import webdriver
     from selenium.webdriver.common.by import By
 
@@ -333,15 +358,20 @@ def test_the_viewer_page_draws_the_last_run_and_its_snapshot_and_recording_are_k
     url = api.get(f"/runs/{status.run_id}").json()["viewer"]
     assert url == f"http://127.0.0.1:{cluster.viewer_port}"
     with Node(NetworkConfig(connect=[cluster.zenoh_endpoint])) as node:
-        assert node.wait_for(keys.VIEWER_STATE, 10.0)  # a new session learns the routes first
-        state = node.request(keys.VIEWER_STATE, Empty(), ViewerState, 10.0)
+        assert node.reachable(keys.VIEWER_STATE, 10.0)  # a new session learns the routes first
+        state = node.call(keys.VIEWER_STATE, Empty(), 10.0)
     last = status.iterations[-1].iteration
     assert f"/runs/{status.run_id}/iteration_{last}/mesh" in state.nodes
     assert f"/runs/{status.run_id}/iteration_{last}/executed" in state.nodes
 
     options = webdriver.ChromeOptions()
-    for argument in ("--headless=new", "--no-sandbox", "--window-size=1200,800",
-                     "--enable-unsafe-swiftshader", "--use-angle=swiftshader"):  # fmt: skip
+    for argument in (
+        "--headless=new",
+        "--no-sandbox",
+        "--window-size=1200,800",
+        "--enable-unsafe-swiftshader",
+        "--use-angle=swiftshader",
+    ):
         options.add_argument(argument)
     service = webdriver.ChromeService(executable_path=shutil.which("chromedriver"))
     driver = webdriver.Chrome(options=options, service=service)

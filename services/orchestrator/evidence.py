@@ -28,6 +28,7 @@ from shapegrasp.schemas import (
     TrackResult,
     TriangleMesh,
 )
+from shapegrasp.schemas.geometry import transformed
 
 CANONICAL = "canonical"
 
@@ -40,8 +41,13 @@ class Variant:
     method: str = "igr"
 
 
-V, CFS, GFS, T, W = (Source.visual, Source.camera_free_space, Source.gripper_free_space,
-                     Source.tactile, Source.wrist)  # fmt: skip
+V, CFS, GFS, T, W = (
+    Source.visual,
+    Source.camera_free_space,
+    Source.gripper_free_space,
+    Source.tactile,
+    Source.wrist,
+)
 VARIANTS: dict[str, Variant] = {
     "visual_only": Variant((V,)),
     "free_space": Variant((V, GFS)),
@@ -138,8 +144,13 @@ def with_grasp(
 def moved(mesh: TriangleMesh, pose: Pose, frame: str = "world") -> TriangleMesh:
     """The mesh with every vertex moved by `pose` (p_now = T_r · p_canonical)."""
     matrix = pose.matrix()
-    vertices = mesh.vertices @ matrix[:3, :3].T + matrix[:3, 3]
+    vertices = transformed(mesh.vertices, matrix)
     return TriangleMesh(frame=frame, vertices=vertices, faces=mesh.faces)
+
+
+def in_canonical(world: Pose, pose: Pose) -> Pose:
+    """A world pose in the canonical frame: T_r^-1 · world."""
+    return Pose.from_matrix(np.linalg.inv(pose.matrix()) @ world.matrix())
 
 
 @dataclass(frozen=True)
@@ -166,9 +177,13 @@ class Doubts:
         return LeftOut(sources=sources, reasons=reasons) if sources else None
 
 
-def grasp_doubts(canonical: np.ndarray, pose: Pose, tracked: TrackResult | None,
-                 closed: TrackResult | str, limits: EvidenceLimits | None = None,
-                 ) -> Doubts:  # fmt: skip
+def grasp_doubts(
+    canonical: np.ndarray,
+    pose: Pose,
+    tracked: TrackResult | None,
+    closed: TrackResult | str,
+    limits: EvidenceLimits | None = None,
+) -> Doubts:
     """Judge the poses that place one grasp's evidence in the canonical frame.
 
     `canonical`: the object's canonical points; `pose`: T_r, tracked before the grasp by
@@ -181,8 +196,14 @@ def grasp_doubts(canonical: np.ndarray, pose: Pose, tracked: TrackResult | None,
     if tracked is not None:
         before = _fit_doubts("T_r", tracked, limits, limits.min_fitness)
     if isinstance(closed, str):
-        return Doubts(None, before, [f"the object could not be tracked with the hand closed "
-                                     f"({closed}): where it was then is unknown"])  # fmt: skip
+        return Doubts(
+            None,
+            before,
+            [
+                f"the object could not be tracked with the hand closed "
+                f"({closed}): where it was then is unknown"
+            ],
+        )
     # judged here, not by tracking's `ok`: the hand hides part of the object, so fitness says
     # little; the view, which sees past a wrongly placed object, says more
     after = _fit_doubts("the pose with the hand closed", closed, limits, limits.min_fitness_closed)
@@ -191,23 +212,33 @@ def grasp_doubts(canonical: np.ndarray, pose: Pose, tracked: TrackResult | None,
     return Doubts(closed.pose, before, [], shift_between(canonical, pose, closed.pose))
 
 
-def _fit_doubts(name: str, track: TrackResult, limits: EvidenceLimits, min_fitness: float,
-                ) -> list[str]:  # fmt: skip
+def _fit_doubts(
+    name: str,
+    track: TrackResult,
+    limits: EvidenceLimits,
+    min_fitness: float,
+) -> list[str]:
     doubts = []
     if track.fitness < min_fitness:
-        doubts.append(f"{name} fits poorly: ICP fitness {track.fitness:.2f} (evidence needs "
-                      f"≥ {min_fitness:.2f})")  # fmt: skip
+        doubts.append(
+            f"{name} fits poorly: ICP fitness {track.fitness:.2f} (evidence needs "
+            f"≥ {min_fitness:.2f})"
+        )
     if track.rmse_m > limits.max_rmse_m:
-        doubts.append(f"{name} fits poorly: ICP RMSE {track.rmse_m * 1e3:.1f} mm (evidence "
-                      f"needs ≤ {limits.max_rmse_m * 1e3:.1f} mm)")  # fmt: skip
+        doubts.append(
+            f"{name} fits poorly: ICP RMSE {track.rmse_m * 1e3:.1f} mm (evidence "
+            f"needs ≤ {limits.max_rmse_m * 1e3:.1f} mm)"
+        )
     if track.seen_through > limits.max_seen_through:
-        doubts.append(f"the view contradicts {name}: the camera sees through "
-                      f"{track.seen_through:.0%} of the object so placed (evidence allows "
-                      f"{limits.max_seen_through:.0%})")  # fmt: skip
+        doubts.append(
+            f"the view contradicts {name}: the camera sees through "
+            f"{track.seen_through:.0%} of the object so placed (evidence allows "
+            f"{limits.max_seen_through:.0%})"
+        )
     return doubts
 
 
 def shift_between(points: np.ndarray, before: Pose, after: Pose) -> float:
     """The largest distance any of `points` (canonical) moves from `before` to `after`."""
     difference = after.matrix() - before.matrix()
-    return float(np.linalg.norm(points @ difference[:3, :3].T + difference[:3, 3], axis=1).max())
+    return float(np.linalg.norm(transformed(points, difference), axis=1).max())

@@ -1,11 +1,8 @@
 """Wiring of the orchestrator: takes stored runs from the control plane and runs them.
 
-Keys served:
-- `shapegrasp/orchestrator/submit` (RunSubmission → RunAccepted)
-- `shapegrasp/orchestrator/cancel` (RunRef → RunStatus)
-
-Runs execute one at a time, in order (one robot). Every event is stored and published on
-`shapegrasp/runs/{run_id}/events`, every completed shape on `shapegrasp/runs/{run_id}/shape`.
+It answers `keys.ORCHESTRATOR_SUBMIT` and `ORCHESTRATOR_CANCEL`. Runs execute one at a time,
+in order (one robot). Every event is stored and published on `keys.RUN_EVENTS`, every
+completed shape on `keys.RUN_SHAPE`.
 Runs left queued or running by an orchestrator whose liveliness token is gone (it died) are
 taken over and resumed from their last finished iteration. On SIGTERM the run under way stops
 at its next stage boundary and stays resumable.
@@ -23,7 +20,6 @@ from shapegrasp.errors import Conflict
 from shapegrasp.runtime import Handler, Service, ServiceContext
 from shapegrasp.schemas import (
     EventKind,
-    Message,
     RunAccepted,
     RunRef,
     RunState,
@@ -31,7 +27,8 @@ from shapegrasp.schemas import (
     RunSubmission,
 )
 from shapegrasp.services.orchestrator.clients import Services
-from shapegrasp.services.orchestrator.loop import RunLoop
+from shapegrasp.services.orchestrator.control import RunControl
+from shapegrasp.services.orchestrator.journal import Journal
 from shapegrasp.services.orchestrator.store import RunStore
 
 log = logging.getLogger(__name__)
@@ -56,11 +53,8 @@ class OrchestratorService(Service):
         self._stopping = threading.Event()
         self._worker = threading.Thread(target=self._work, name="run-loop", daemon=True)
 
-    def operations(self) -> dict[str, tuple[type[Message], Handler]]:
-        return {
-            keys.ORCHESTRATOR_SUBMIT: (RunSubmission, self.submit),
-            keys.ORCHESTRATOR_CANCEL: (RunRef, self.cancel),
-        }
+    def operations(self) -> dict[keys.Operation, Handler]:
+        return {keys.ORCHESTRATOR_SUBMIT: self.submit, keys.ORCHESTRATOR_CANCEL: self.cancel}
 
     def start(self) -> None:
         super().start()
@@ -70,9 +64,8 @@ class OrchestratorService(Service):
         self._stopping.set()
         self._worker.join(timeout=120)
 
-    def record(self, run_id: str, kind: EventKind, message: str, **fields: object) -> None:
-        event = self.store.append_event(run_id, kind, message, **fields)
-        self.context.node.publish(keys.run_events(run_id), event)
+    def journal(self, run_id: str) -> Journal:
+        return Journal(self.store, self.context.node, run_id)
 
     def submit(self, submission: RunSubmission) -> RunAccepted:
         me = self.context.instance_id
@@ -85,8 +78,9 @@ class OrchestratorService(Service):
             if not self.store.claim(status.run_id, me):
                 raise Conflict(f"run {status.run_id} is held by another orchestrator")
             self._enqueue(status.run_id, resume=False, why=f"accepted by {me}")
-        return RunAccepted(run_id=status.run_id, orchestrator=me, queue_position=self._position(
-            status.run_id))  # fmt: skip
+        return RunAccepted(
+            run_id=status.run_id, orchestrator=me, queue_position=self._position(status.run_id)
+        )
 
     def cancel(self, ref: RunRef) -> RunStatus:
         self.store.request_cancel(ref.run_id)
@@ -97,8 +91,8 @@ class OrchestratorService(Service):
                 self.queue.remove(item)
         if waiting or status.state == RunState.queued:
             status = self.store.save(status.model_copy(update={"state": RunState.cancelled}))
-            self.record(
-                ref.run_id, EventKind.state, "cancelled before it started", state=RunState.cancelled
+            self.journal(ref.run_id).event(
+                EventKind.state, "cancelled before it started", state=RunState.cancelled
             )
         return status
 
@@ -108,7 +102,7 @@ class OrchestratorService(Service):
         with self._lock:
             self.queue.append((run_id, resume))
             position = len(self.queue) - 1 + (self.current is not None)
-        self.record(run_id, EventKind.accepted, f"{why}, at queue position {position}")
+        self.journal(run_id).event(EventKind.accepted, f"{why}, at queue position {position}")
 
     def _position(self, run_id: str) -> int:
         with self._lock:
@@ -131,9 +125,8 @@ class OrchestratorService(Service):
                 continue
             run_id, resume = item
             try:
-                loop = RunLoop(self.services, self.store, self.record, self.context.node.publish,
-                               run_id, self._stopping)  # fmt: skip
-                loop.execute(resume)
+                run = RunControl(self.services, self.store, self.journal(run_id), self._stopping)
+                run.execute(resume)
             except Exception:  # the store itself failed: keep serving the other runs
                 log.exception("run loop", extra={"run_id": run_id})
             finally:

@@ -14,9 +14,17 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from shapegrasp.errors import NotFound
-from shapegrasp.schemas import EventKind, RunEvent, RunRequest, RunState, RunStatus
+from shapegrasp.schemas import (
+    EventKind,
+    RunCheckpoint,
+    RunEvent,
+    RunRequest,
+    RunState,
+    RunStatus,
+)
 
 DATABASE = "shapegrasp.sqlite3"
+CHECKPOINT = "checkpoint.json"
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -70,6 +78,18 @@ class RunStore:
         path = self.data_dir / run_id
         path.mkdir(parents=True, exist_ok=True)
         return path
+
+    def save_checkpoint(self, checkpoint: RunCheckpoint) -> None:
+        """What a run has gathered, written whole or not at all."""
+        path = self.artifacts_dir(checkpoint.run_id) / CHECKPOINT
+        partial = path.with_suffix(".partial")
+        partial.write_text(checkpoint.model_dump_json())
+        partial.replace(path)
+
+    def checkpoint(self, run_id: str) -> RunCheckpoint | None:
+        """The run's last stored checkpoint, if it has one."""
+        path = self.artifacts_dir(run_id) / CHECKPOINT
+        return RunCheckpoint.model_validate_json(path.read_text()) if path.is_file() else None
 
     def create(self, request: RunRequest) -> RunStatus:
         now = time.time()

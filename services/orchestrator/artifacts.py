@@ -1,0 +1,50 @@
+"""The files of one run, named in one place.
+
+Each view of the object (`00`, or `restart_02` when the run saw it anew before attempt 2) has
+its camera cloud, camera (`camera_TAG.json`) and, in simulation, the true mesh; each
+completion its mesh (`mesh_TAG.obj`) and sampled cloud; each attempt the hand's free space
+and, when used, the wrist view. All in the run's folder, in the canonical frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from shapegrasp.camera_file import write_camera
+from shapegrasp.files import write_cloud, write_mesh
+from shapegrasp.schemas import CameraView, PointCloud, TriangleMesh
+
+
+def view_tag(iteration: int, restart: bool = False) -> str:
+    """`02`, or `restart_03` for a view taken anew before attempt 3."""
+    return f"restart_{iteration + 1:02d}" if restart else f"{iteration:02d}"
+
+
+@dataclass(frozen=True)
+class Artifacts:
+    folder: Path
+
+    def mesh(self, tag: str) -> Path:
+        return self.folder / f"mesh_{tag}.obj"
+
+    def mesh_cloud(self, tag: str) -> Path:
+        return self.folder / f"mesh_{tag}_cloud.ply"
+
+    def write_view(
+        self, tag: str, cloud: PointCloud, camera: CameraView, truth: TriangleMesh | None
+    ) -> None:
+        if truth is not None:
+            write_mesh(truth, self.folder / f"ground_truth_{tag}.obj")
+        write_cloud(cloud, self.folder / f"camera_cloud_{tag}.ply")
+        write_camera(camera, self.folder / f"camera_{tag}.json")
+
+    def write_shape(self, tag: str, mesh: TriangleMesh, cloud: PointCloud) -> None:
+        write_mesh(mesh, self.mesh(tag))
+        write_cloud(cloud, self.mesh_cloud(tag))
+
+    def write_gripper_free_space(self, r: int, cloud: PointCloud) -> None:
+        write_cloud(cloud, self.folder / f"gripper_free_space_{r:02d}.ply")
+
+    def write_wrist_view(self, r: int, cloud: PointCloud) -> None:
+        write_cloud(cloud, self.folder / f"wrist_cloud_{r:02d}.ply")

@@ -1,0 +1,76 @@
+"""A run's shapes measured against the true mesh: what a simulated robot lets a run attach."""
+
+from __future__ import annotations
+
+import trimesh
+
+from shapegrasp.errors import InvalidRequest, Unreachable
+from shapegrasp.metrics import shape_metrics
+from shapegrasp.schemas import RunCheckpoint, RunRequest, ShapeMetrics, Source, TriangleMesh
+from shapegrasp.services.orchestrator.clients import Services
+from shapegrasp.services.orchestrator.evidence import (
+    CANONICAL,
+    VARIANTS,
+    available,
+    completion_request,
+)
+
+
+class Evaluator:
+    """Metrics of O_r and of the ablation variants, where the robot knows the truth.
+
+    `truth()` is the true mesh now (simulation) or None (a real robot); the run keeps it in
+    its checkpoint, and every measure here is empty without it.
+    """
+
+    def __init__(self, services: Services, request: RunRequest) -> None:
+        self.services = services
+        self.request = request
+
+    def truth(self) -> TriangleMesh | None:
+        try:
+            mesh = self.services.ground_truth().mesh
+        except Unreachable:
+            return None
+        return mesh.model_copy(update={"frame": CANONICAL})
+
+    def metrics(self, gathered: RunCheckpoint) -> tuple[ShapeMetrics | None, str | None]:
+        """O_r against the truth, or None and why not (no truth: no reason)."""
+        if gathered.ground_truth is None:
+            return None, None
+        try:
+            return shape_metrics(_solid(gathered.mesh), _solid(gathered.ground_truth)), None
+        except InvalidRequest as error:  # e.g. a true mesh that is not a solid
+            return None, f"no metrics: {error.message}"
+
+    def wants_variants(self, gathered: RunCheckpoint) -> bool:
+        return self.request.variants and gathered.ground_truth is not None
+
+    def variants(self, gathered: RunCheckpoint) -> dict[str, ShapeMetrics]:
+        """One completion per ablation variant, from scratch, each measured."""
+        have, truth = available(gathered), _solid(gathered.ground_truth)
+        wrist = Source.wrist in self.request.sources
+        measured: dict[tuple, ShapeMetrics | None] = {}
+        out: dict[str, ShapeMetrics] = {}
+        for name, variant in VARIANTS.items():
+            if Source.wrist in variant.sources and not wrist:
+                continue
+            sources = sorted(set(variant.sources) & have)
+            key = (variant.method, tuple(sources))
+            if key not in measured:
+                request = completion_request(
+                    gathered, sources, self.request.seed, False, variant.method
+                )
+                try:
+                    measured[key] = shape_metrics(
+                        _solid(self.services.complete(request).mesh), truth
+                    )
+                except InvalidRequest:
+                    measured[key] = None
+            if measured[key] is not None:
+                out[name] = measured[key]
+        return out
+
+
+def _solid(mesh: TriangleMesh) -> trimesh.Trimesh:
+    return trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)

@@ -1,0 +1,56 @@
+"""What a run tells the world: its events (stored, then published), its shapes, its stages."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+from shapegrasp import keys
+from shapegrasp.schemas import EventKind, ShapeUpdate, Stage, Timing
+from shapegrasp.services.orchestrator.store import RunStore
+from shapegrasp.transport import Node
+
+
+class Journal:
+    """The events and shape updates of one run, and the time of each stage it goes through.
+
+    Every event is appended to the store first (the REST plane's event stream reads it back)
+    and then published on `keys.RUN_EVENTS`; shapes go out on `keys.RUN_SHAPE`.
+    """
+
+    def __init__(self, store: RunStore, node: Node, run_id: str) -> None:
+        self.store = store
+        self.node = node
+        self.run_id = run_id
+        self.current = Stage.start
+        self._timing: dict[str, float] = {}
+
+    def event(self, kind: EventKind, message: str, **fields: object) -> None:
+        event = self.store.append_event(self.run_id, kind, message, **fields)
+        self.node.publish(keys.RUN_EVENTS, event, run_id=self.run_id)
+
+    def shape(self, update: ShapeUpdate) -> None:
+        self.node.publish(keys.RUN_SHAPE, update, run_id=self.run_id)
+
+    @contextmanager
+    def stage(self, stage: Stage, iteration: int) -> Iterator[None]:
+        """Announce `stage`, time it, announce its end with the time it took."""
+        self.current = stage
+        self.event(EventKind.stage_started, stage.value, stage=stage, iteration=iteration)
+        start = time.perf_counter()
+        yield
+        took = time.perf_counter() - start
+        self._timing[stage.timing_key] = self._timing.get(stage.timing_key, 0.0) + took
+        self.event(
+            EventKind.stage_ended,
+            f"{stage.value} took {took:.2f} s",
+            stage=stage,
+            iteration=iteration,
+            duration_s=took,
+        )
+
+    def lap(self) -> Timing:
+        """The stage times since the last lap (one iteration's), and start anew."""
+        timing, self._timing = self._timing, {}
+        return Timing(total_s=sum(timing.values()), **timing)
