@@ -4,9 +4,13 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup test lint format demo up lock clean
+.PHONY: setup browser test lint format demo up lock clean
 
 setup: $(STAMP)
+
+# The viewer's browser test drives a real Chromium.
+browser:
+	@command -v chromedriver >/dev/null || { apt-get update -q && apt-get install -y -q chromium chromium-driver; }
 
 $(STAMP): pyproject.toml constraints.txt
 	@dpkg -s libusb-1.0-0 >/dev/null 2>&1 || { apt-get update -q && apt-get install -y -q libusb-1.0-0; }
@@ -15,8 +19,9 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/pip install -q -c constraints.txt -e '.[dev]'
 	@touch $(STAMP)
 
-test: setup
+test: setup browser
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q
 
 lint: setup

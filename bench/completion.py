@@ -122,8 +122,9 @@ def evidence_fit(mesh: trimesh.Trimesh, observed: np.ndarray, empty: np.ndarray)
     }
 
 
-def evaluate(path: Path, depth: DepthModel, yaw: float, completer: Completer, seed: int,
-             views: Path) -> dict:  # fmt: skip
+def evaluate(
+    path: Path, depth: DepthModel, yaw: float, completer: Completer, seed: int, views: Path
+) -> dict:
     """One view of one object: every method's metrics; the view's cloud and camera are
     written to `views` as `shapegrasp complete` reads them."""
     robot = SimulatedRobot()
@@ -178,8 +179,11 @@ def report(rows: list[dict]) -> None:
     )
     for name in SETS:
         for depth in DepthModel:
-            group = [r for r in rows if r["set"] == name and r["depth"] == str(depth)
-                     and "error" not in r]  # fmt: skip
+            group = [
+                r
+                for r in rows
+                if r["set"] == name and r["depth"] == str(depth) and "error" not in r
+            ]
             if not group:
                 continue
             line = f"{name:<11}{depth!s:<14}{len(group):>3}  "
@@ -193,8 +197,10 @@ def report(rows: list[dict]) -> None:
             print(line + f"{fit:>9.1%}{truth:>7.1%}{inside:>10.2%}{closed:>5}/{len(group)}")
     for row in rows:
         if "error" in row:
-            print(f"left out of every mean: {row['set']} {row['object']} {row['depth']}: "
-                  f"{row['error']}")  # fmt: skip
+            print(
+                f"left out of every mean: {row['set']} {row['object']} {row['depth']}: "
+                f"{row['error']}"
+            )
     times = [r["camera"]["timing"]["total_s"] for r in rows if "error" not in r]
     print(
         f"\ncamera completion time: median {np.median(times):.2f} s, "
@@ -263,17 +269,30 @@ def command_line_times(folder: Path, count: int) -> None:
     totals, walls = [], []
     for cloud in sorted(folder.glob("*.ply"))[:count]:
         summary = folder / f"{cloud.stem}-result.json"
-        command = [sys.executable, "-m", "shapegrasp", "complete", "--cloud", str(cloud),
-                   "--camera", str(cloud.with_suffix(".json")), "--out",
-                   str(folder / f"{cloud.stem}-mesh.obj"), "--json", str(summary)]  # fmt: skip
+        command = [
+            sys.executable,
+            "-m",
+            "shapegrasp",
+            "complete",
+            "--cloud",
+            str(cloud),
+            "--camera",
+            str(cloud.with_suffix(".json")),
+            "--out",
+            str(folder / f"{cloud.stem}-mesh.obj"),
+            "--json",
+            str(summary),
+        ]
         started = time.perf_counter()
         subprocess.run(command, check=True, capture_output=True)
         walls.append(time.perf_counter() - started)
         totals.append(json.loads(summary.read_text())["timing"]["total_s"])
-    print(f"\nshapegrasp complete --camera, one process per view ({len(totals)} views): "
-          f"timing.total_s median {np.median(totals):.2f} s, max {np.max(totals):.2f} s; "
-          f"wall time with start-up, imports and loading the prior median "
-          f"{np.median(walls):.1f} s")  # fmt: skip
+    print(
+        f"\nshapegrasp complete --camera, one process per view ({len(totals)} views): "
+        f"timing.total_s median {np.median(totals):.2f} s, max {np.max(totals):.2f} s; "
+        f"wall time with start-up, imports and loading the prior median "
+        f"{np.median(walls):.1f} s"
+    )
 
 
 if __name__ == "__main__":

@@ -59,23 +59,36 @@ def main() -> None:
             rows = []
             for name, path in OBJECTS.items():
                 for seed in range(args.seeds):
-                    request = RunRequest(object=str(path), gripper=args.gripper, max_iters=1,
-                                         seed=seed, object_yaw=0.4 * seed)  # fmt: skip
+                    request = RunRequest(
+                        object=str(path),
+                        gripper=args.gripper,
+                        max_iters=1,
+                        seed=seed,
+                        object_yaw=0.4 * seed,
+                    )
                     rows.append((name, seed, time_to_first_grasp(api, request)))
-    print(f"\nPOST /runs → first grasp attempt, {args.gripper}, default settings (planner "
-          f"samples {RunRequest.model_fields['planner_samples'].default}, first_k "
-          f"{RunRequest.model_fields['planner_first_k'].default})")  # fmt: skip
+    print(
+        f"\nPOST /runs → first grasp attempt, {args.gripper}, default settings (planner "
+        f"samples {RunRequest.model_fields['planner_samples'].default}, first_k "
+        f"{RunRequest.model_fields['planner_first_k'].default})"
+    )
     header = ["object", "seed", "first grasp s", *[f"{s} s" for s in BEFORE_GRASP]]
     print(" | ".join(header))
     print(" | ".join("---" for _ in header))
     for name, seed, t in rows:
         first = t["first_grasp_s"]
-        cells = [name, str(seed), "no grasp" if first is None else f"{first:.2f}",
-                 *[f"{t.get(s, 0.0):.2f}" for s in BEFORE_GRASP]]  # fmt: skip
+        cells = [
+            name,
+            str(seed),
+            "no grasp" if first is None else f"{first:.2f}",
+            *[f"{t.get(s, 0.0):.2f}" for s in BEFORE_GRASP],
+        ]
         print(" | ".join(cells))
     firsts = [t["first_grasp_s"] for _, _, t in rows if t["first_grasp_s"] is not None]
-    print(f"\nmedian {statistics.median(firsts):.2f} s, worst {max(firsts):.2f} s (goal < 10 s; "
-          "the paper: ≈ 5 s completion + 5.6–7 s planning, 20 cores + GPU)")  # fmt: skip
+    print(
+        f"\nmedian {statistics.median(firsts):.2f} s, worst {max(firsts):.2f} s (goal < 10 s; "
+        "the paper: ≈ 5 s completion + 5.6–7 s planning, 20 cores + GPU)"
+    )
 
 
 if __name__ == "__main__":

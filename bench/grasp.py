@@ -37,8 +37,10 @@ def main() -> None:
     box = scratch / "box.obj"
     trimesh.creation.box((0.05, 0.06, 0.10)).export(box)
     objects = {"box 5×6×10 cm": box, "mug": DATA / "objects" / "mug.obj"}
-    print(f"{'gripper':<14}{'object':<16}{'median s':>9}{'p90 s':>8}{'worst s':>9}"
-          f"{'budget':>8}{'held':>7}")  # fmt: skip
+    print(
+        f"{'gripper':<14}{'object':<16}{'median s':>9}{'p90 s':>8}{'worst s':>9}"
+        f"{'budget':>8}{'held':>7}"
+    )
     for gripper in ("robotiq_2f85", "barrett"):
         for name, path in objects.items():
             robot = SimulatedRobot()
@@ -58,8 +60,10 @@ def main() -> None:
                 robot.release(Empty())
             robot.close()
             median, p90, worst = np.median(times), np.percentile(times, 90), max(times)
-            print(f"{gripper:<14}{name:<16}{median:>9.3f}{p90:>8.3f}{worst:>9.3f}"
-                  f"{median / BUDGET_S:>7.0%} {held / args.attempts:>6.0%}")  # fmt: skip
+            print(
+                f"{gripper:<14}{name:<16}{median:>9.3f}{p90:>8.3f}{worst:>9.3f}"
+                f"{median / BUDGET_S:>7.0%} {held / args.attempts:>6.0%}"
+            )
 
 
 if __name__ == "__main__":

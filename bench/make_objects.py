@@ -16,14 +16,28 @@ from shapegrasp.services.completion.surface import extract
 OUT = Path(__file__).resolve().parents[1] / "shapegrasp" / "assets" / "objects"
 PITCH = 0.003
 
-BOTTLE = np.array([
-    [0.0, 0.0], [0.027, 0.0], [0.029, 0.01], [0.029, 0.13], [0.013, 0.165], [0.013, 0.19],
-    [0.0, 0.19],
-])  # fmt: skip
+BOTTLE = np.array(
+    [
+        [0.0, 0.0],
+        [0.027, 0.0],
+        [0.029, 0.01],
+        [0.029, 0.13],
+        [0.013, 0.165],
+        [0.013, 0.19],
+        [0.0, 0.19],
+    ]
+)
 """radius, height profile of a shampoo-sized bottle (5.8 × 19 cm)"""
-MUG = np.array([
-    [0.0, 0.0], [0.038, 0.0], [0.041, 0.095], [0.034, 0.095], [0.032, 0.006], [0.0, 0.006],
-])  # fmt: skip
+MUG = np.array(
+    [
+        [0.0, 0.0],
+        [0.038, 0.0],
+        [0.041, 0.095],
+        [0.034, 0.095],
+        [0.032, 0.006],
+        [0.0, 0.006],
+    ]
+)
 """a mug's cup (8 × 9.5 cm), with a handle added"""
 
 

@@ -42,11 +42,16 @@ def main() -> None:
     args = parser.parse_args()
     box = Path(tempfile.mkdtemp()) / "box.obj"
     trimesh.creation.box((0.06, 0.08, 0.12)).export(box)
-    objects = {"box": (box, 1.0), "mug": (DATA / "objects" / "mug.obj", 1.0),
-               "duck": (DATA / "duck_vhacd.obj", 0.1),
-               "blob000": (DATA / "random_urdfs" / "000" / "000.obj", 0.015)}  # fmt: skip
-    print(f"{'object':8s} {'segment median/p90 s':>22s} {'track median/p90 s':>20s} "
-          f"{'within 3 mm':>12s} {'track error':>16s}")  # fmt: skip
+    objects = {
+        "box": (box, 1.0),
+        "mug": (DATA / "objects" / "mug.obj", 1.0),
+        "duck": (DATA / "duck_vhacd.obj", 0.1),
+        "blob000": (DATA / "random_urdfs" / "000" / "000.obj", 0.015),
+    }
+    print(
+        f"{'object':8s} {'segment median/p90 s':>22s} {'track median/p90 s':>20s} "
+        f"{'within 3 mm':>12s} {'track error':>16s}"
+    )
     for name, (path, scale) in objects.items():
         world = SimWorld()
         world.load_object(path, yaw=0.3, scale=scale)
@@ -57,10 +62,12 @@ def main() -> None:
         )
         before = world.ground_truth_pose()
         turn = Rotation.from_euler("z", 30, degrees=True)
-        world.set_object_pose(Pose(
-            position=tuple(np.array(before.position) + np.array([0.03, 0.04, 0.0])),
-            orientation=tuple((turn * Rotation.from_quat(before.orientation)).as_quat()),
-        ))  # fmt: skip
+        world.set_object_pose(
+            Pose(
+                position=tuple(np.array(before.position) + np.array([0.03, 0.04, 0.0])),
+                orientation=tuple((turn * Rotation.from_quat(before.orientation)).as_quat()),
+            )
+        )
         moved = world.capture()
         truth = world.ground_truth_pose().matrix() @ np.linalg.inv(before.matrix())
         trk_med, trk_p90, result = timed(
@@ -68,15 +75,18 @@ def main() -> None:
         )
         centre = found.points.mean(axis=0)
         error = np.linalg.norm(
-            (result.transform[:3, :3] - truth[:3, :3]) @ centre + result.transform[:3, 3]
+            (result.transform[:3, :3] - truth[:3, :3]) @ centre
+            + result.transform[:3, 3]
             - truth[:3, 3]
-        )  # fmt: skip
+        )
         angle = np.degrees(
             Rotation.from_matrix(result.transform[:3, :3] @ truth[:3, :3].T).magnitude()
         )
-        print(f"{name:8s} {seg_med:10.3f} / {seg_p90:.3f} "
-              f"{trk_med:10.3f} / {trk_p90:.3f} {np.mean(distance < 0.003):12.4f} "
-              f"{error * 1e3:6.1f} mm {angle:4.1f}°")  # fmt: skip
+        print(
+            f"{name:8s} {seg_med:10.3f} / {seg_p90:.3f} "
+            f"{trk_med:10.3f} / {trk_p90:.3f} {np.mean(distance < 0.003):12.4f} "
+            f"{error * 1e3:6.1f} mm {angle:4.1f}°"
+        )
         world.close()
     print("tracking time includes segmenting the new frame")
 

@@ -32,8 +32,9 @@ def meshes(folder: Path) -> dict[str, Path]:
     for mesh in (box, can):
         mesh.apply_translation([0, 0, -mesh.bounds[0, 2]])
     rng = np.random.default_rng(3)
-    bottle = shape_mesh(next(s for s in (random_shape(rng) for _ in range(100))
-                             if s.name.startswith("bottle")))  # fmt: skip
+    bottle = shape_mesh(
+        next(s for s in (random_shape(rng) for _ in range(100)) if s.name.startswith("bottle"))
+    )
     out = {}
     for name, mesh in (("box 5×6×10 cm", box), ("can r3.3×12 cm", can), ("bottle", bottle)):
         out[name] = folder / f"{name.split()[0]}.obj"
@@ -44,10 +45,24 @@ def meshes(folder: Path) -> dict[str, Path]:
 def plan(path: Path, workers: int, samples: int, gripper: str, folder: Path) -> dict:
     result = folder / f"{path.stem}-{workers}.json"
     subprocess.run(
-        [sys.executable, "-m", "shapegrasp", "plan", str(path), "--gripper", gripper,
-         "--workers", str(workers), "--samples", str(samples), "--json", str(result)],
-        check=True, capture_output=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "shapegrasp",
+            "plan",
+            str(path),
+            "--gripper",
+            gripper,
+            "--workers",
+            str(workers),
+            "--samples",
+            str(samples),
+            "--json",
+            str(result),
+        ],
+        check=True,
+        capture_output=True,
+    )
     return json.loads(result.read_text())
 
 
@@ -60,8 +75,10 @@ def main() -> None:
     if args.repeats < 1:
         parser.error("--repeats must be at least 1")
     folder = Path(tempfile.mkdtemp(prefix="bench-planner-"))
-    print(f"{'mesh':<16}{'workers':>8}{'total s':>9}{'simulated':>10}{'per s':>8}"
-          f"{'speed-up':>10}{'best q':>8}")  # fmt: skip
+    print(
+        f"{'mesh':<16}{'workers':>8}{'total s':>9}{'simulated':>10}{'per s':>8}"
+        f"{'speed-up':>10}{'best q':>8}"
+    )
     medians = {}
     for name, path in meshes(folder).items():
         speedups = []
@@ -75,8 +92,11 @@ def main() -> None:
                 if workers == 2:
                     speedups.append(rates[2] / rates[1])
                 ratio = f"{speedups[-1]:.2f}×" if workers == 2 else ""
-                print(f"{name:<16}{workers:>8}{total:>9.1f}{simulated:>10}"
-                      f"{rates[workers]:>8.2f}{ratio:>10}{best:>8.1f}", flush=True)  # fmt: skip
+                print(
+                    f"{name:<16}{workers:>8}{total:>9.1f}{simulated:>10}"
+                    f"{rates[workers]:>8.2f}{ratio:>10}{best:>8.1f}",
+                    flush=True,
+                )
         medians[name] = statistics.median(speedups)
     print("\nmedian two-worker speed-up over", args.repeats, "interleaved pairs:")
     for name, speedup in medians.items():

@@ -86,8 +86,9 @@ class CountedWorld:
         client = world.world.client
         engine = client.getPhysicsEngineParameters()
         assert (engine["fixedTimeStep"], engine["numSolverIterations"]) == (
-            BRIDGE.time_step, BRIDGE.solver_iterations,
-        ), f"the bridge's world no longer runs at {BRIDGE}: {engine}"  # fmt: skip
+            BRIDGE.time_step,
+            BRIDGE.solver_iterations,
+        ), f"the bridge's world no longer runs at {BRIDGE}: {engine}"
         self._step = client.stepSimulation
 
         def counted() -> None:
@@ -161,16 +162,25 @@ def compare(name: str, setting: str, first: Pass, run: Pass, reference_s: float)
     agreeing = sum(
         (first.scored[i].rejected is None) == (run.scored[i].rejected is None) for i in stepped
     )
-    return Coarser(name, setting, statistics.mean(run.steps), reference_s / run.seconds,
-                   agreeing, len(stepped))  # fmt: skip
+    return Coarser(
+        name, setting, statistics.mean(run.steps), reference_s / run.seconds, agreeing, len(stepped)
+    )
 
 
-def measure(name: str, world_file: Path, args: argparse.Namespace, folder: Path,
-            ) -> tuple[Bound, list[Coarser]]:  # fmt: skip
+def measure(
+    name: str,
+    world_file: Path,
+    args: argparse.Namespace,
+    folder: Path,
+) -> tuple[Bound, list[Coarser]]:
     mesh = checked_mesh(trimesh.load(world_file, force="mesh"))
     params = PlannerParams(samples=args.samples)
-    world = PlannerWorld(mesh_file(mesh, folder), resolve_gripper(args.gripper),
-                         params.object_mass, params.object_friction)  # fmt: skip
+    world = PlannerWorld(
+        mesh_file(mesh, folder),
+        resolve_gripper(args.gripper),
+        params.object_mass,
+        params.object_friction,
+    )
     try:
         poses, *_ = candidates_to_simulate(mesh, params, args.gripper)
         if not poses:
@@ -195,26 +205,45 @@ def measure(name: str, world_file: Path, args: argparse.Namespace, folder: Path,
 
 
 def report(bounds: list[Bound], coarser: list[Coarser]) -> None:
-    header = ["object", "candidates", "steps/cand", "ms/step", "cand/s", "lone hand ms/step",
-              f"floor cand/s ({CORES} cores)", f"peer cand/s ({CORES} procs)", "10× peer",
-              "10× peer / floor"]  # fmt: skip
+    header = [
+        "object",
+        "candidates",
+        "steps/cand",
+        "ms/step",
+        "cand/s",
+        "lone hand ms/step",
+        f"floor cand/s ({CORES} cores)",
+        f"peer cand/s ({CORES} procs)",
+        "10× peer",
+        "10× peer / floor",
+    ]
     print(" | ".join(header))
     print(" | ".join("---" for _ in header))
     for b in bounds:
         target = None if b.peer_rate is None else 10 * b.peer_rate
-        print(" | ".join([
-            b.name, str(b.candidates), f"{b.steps / b.candidates:.0f}",
-            f"{1000 * b.seconds / b.steps:.3f}", f"{b.candidates / b.seconds:.1f}",
-            f"{1000 * b.lone_step_s:.3f}", f"{b.floor_rate:.1f}",
-            "-" if b.peer_rate is None else f"{b.peer_rate:.1f}",
-            "-" if target is None else f"{target:.1f}",
-            "-" if target is None else f"{target / b.floor_rate:.0%}",
-        ]))  # fmt: skip
+        print(
+            " | ".join(
+                [
+                    b.name,
+                    str(b.candidates),
+                    f"{b.steps / b.candidates:.0f}",
+                    f"{1000 * b.seconds / b.steps:.3f}",
+                    f"{b.candidates / b.seconds:.1f}",
+                    f"{1000 * b.lone_step_s:.3f}",
+                    f"{b.floor_rate:.1f}",
+                    "-" if b.peer_rate is None else f"{b.peer_rate:.1f}",
+                    "-" if target is None else f"{target:.1f}",
+                    "-" if target is None else f"{target / b.floor_rate:.0%}",
+                ]
+            )
+        )
     print("\nobject | coarser physics | steps/cand | speed-up | verdicts as at the bridge's")
     print("--- | --- | --- | --- | ---")
     for c in coarser:
-        print(f"{c.name} | {c.setting} | {c.steps_per_candidate:.0f} | {c.speedup:.2f}× | "
-              f"{c.agreeing}/{c.stepped} ({c.agreeing / max(c.stepped, 1):.0%})")  # fmt: skip
+        print(
+            f"{c.name} | {c.setting} | {c.steps_per_candidate:.0f} | {c.speedup:.2f}× | "
+            f"{c.agreeing}/{c.stepped} ({c.agreeing / max(c.stepped, 1):.0%})"
+        )
 
 
 def main() -> None:

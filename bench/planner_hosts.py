@@ -23,7 +23,7 @@ from planner import meshes
 
 from shapegrasp import keys
 from shapegrasp.netns import VirtualHosts, unavailable_reason
-from shapegrasp.schemas import PlanJob, PlannerParams, PlanResult, TriangleMesh
+from shapegrasp.schemas import PlanJob, PlannerParams, TriangleMesh
 from shapegrasp.transport import NetworkConfig, Node
 
 WORKERS = (1, 2, 4)
@@ -90,21 +90,37 @@ def main() -> None:
 
 
 def measure(
-    hosts: VirtualHosts, router: str, jobs: dict[str, TriangleMesh], gripper: str,
-    params: PlannerParams, folder: Path, started: list[subprocess.Popen],
-) -> None:  # fmt: skip
+    hosts: VirtualHosts,
+    router: str,
+    jobs: dict[str, TriangleMesh],
+    gripper: str,
+    params: PlannerParams,
+    folder: Path,
+    started: list[subprocess.Popen],
+) -> None:
     """Print a row per mesh and worker count; every process started joins `started`."""
     rates: dict[tuple[str, int], float] = {}
-    print(f"{'mesh':<16}{'workers':>8}{'total s':>9}{'simulated':>10}{'per s':>8}"
-          f"{'speed-up':>10}")  # fmt: skip
+    print(f"{'mesh':<16}{'workers':>8}{'total s':>9}{'simulated':>10}{'per s':>8}{'speed-up':>10}")
     with joined(router) as caller:
         for count in WORKERS:
             workers = [
-                start_in_host(hosts, 2 + k, folder / f"worker-h{2 + k}.log", "worker", "planner",
-                              "--mode", "client", "--connect", router,
-                              "--instance-id", f"planner-h{2 + k}", "--data-dir", str(folder))
+                start_in_host(
+                    hosts,
+                    2 + k,
+                    folder / f"worker-h{2 + k}.log",
+                    "worker",
+                    "planner",
+                    "--mode",
+                    "client",
+                    "--connect",
+                    router,
+                    "--instance-id",
+                    f"planner-h{2 + k}",
+                    "--data-dir",
+                    str(folder),
+                )
                 for k in range(count)
-            ]  # fmt: skip
+            ]
             started += workers
             while len(caller.members("planner", 1.0)) < count:
                 time.sleep(0.2)
@@ -112,13 +128,16 @@ def measure(
                 job = PlanJob(
                     job_id=f"{name.split()[0]}-{count}", gripper=gripper, mesh=mesh, params=params
                 )
-                result = caller.request(keys.PLANNER_PLAN, job, PlanResult, 900)
+                result = caller.call(keys.PLANNER_PLAN, job)
                 total = result.timing.total_s
                 rates[name, count] = result.candidates_simulated / total
                 speedup = rates[name, count] / rates[name, WORKERS[0]]
-                print(f"{name:<16}{len(result.chunks_by_worker):>8}{total:>9.1f}"
-                      f"{result.candidates_simulated:>10}{rates[name, count]:>8.2f}"
-                      f"{speedup:>9.2f}×", flush=True)  # fmt: skip
+                print(
+                    f"{name:<16}{len(result.chunks_by_worker):>8}{total:>9.1f}"
+                    f"{result.candidates_simulated:>10}{rates[name, count]:>8.2f}"
+                    f"{speedup:>9.2f}×",
+                    flush=True,
+                )
             stop(workers)
             while caller.members("planner", 1.0):
                 time.sleep(0.2)

@@ -64,23 +64,49 @@ def world_mesh(robot: SimulatedRobot, scene: SceneRequest, path: Path) -> Path:
 
 def ours(mesh: Path, gripper: str, samples: int, workers: int, out: Path) -> tuple[dict, list]:
     subprocess.run(
-        [sys.executable, "-m", "shapegrasp", "plan", str(mesh), "--gripper", gripper,
-         "--workers", str(workers), "--samples", str(samples), "--json", str(out)],
-        check=True, capture_output=True, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "shapegrasp",
+            "plan",
+            str(mesh),
+            "--gripper",
+            gripper,
+            "--workers",
+            str(workers),
+            "--samples",
+            str(samples),
+            "--json",
+            str(out),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     result = json.loads(out.read_text())
     poses = [Pose.model_validate(g["pose"]) for g in result["grasps"] if g["quality"] > 0]
-    stats = {"total_s": result["timing"]["total_s"],
-             "simulated": result["candidates_simulated"]}  # fmt: skip
+    stats = {"total_s": result["timing"]["total_s"], "simulated": result["candidates_simulated"]}
     return stats, poses
 
 
 def peer(python: str, mesh: Path, gripper: str, workers: int, out: Path) -> tuple[dict, list]:
     subprocess.run(
-        [python, str(PEER), str(mesh), PEER_GRIPPER[gripper], "--procs", str(workers),
-         "--json", str(out), "--top", "50"],
-        check=True, capture_output=True, text=True,
-    )  # fmt: skip
+        [
+            python,
+            str(PEER),
+            str(mesh),
+            PEER_GRIPPER[gripper],
+            "--procs",
+            str(workers),
+            "--json",
+            str(out),
+            "--top",
+            "50",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     result = json.loads(out.read_text())
     poses = []
     for grasp in result["best"]:
@@ -120,17 +146,29 @@ def main() -> None:
             for k in range(args.yaws):
                 scene = SceneRequest(object=str(path), gripper=args.gripper, yaw=0.7 * k + 0.3)
                 mesh = world_mesh(robot, scene, folder / f"{name}-{k}-world.obj")
-                mine, my_poses = ours(mesh, args.gripper, args.samples, args.workers,
-                                      folder / "ours.json")  # fmt: skip
-                theirs, their_poses = peer(args.peer_python, mesh, args.gripper, args.workers,
-                                           folder / "peer.json")  # fmt: skip
-                rows.append((name, k, mine, theirs, first_feasible_holds(robot, scene, my_poses),
-                             first_feasible_holds(robot, scene, their_poses)))  # fmt: skip
+                mine, my_poses = ours(
+                    mesh, args.gripper, args.samples, args.workers, folder / "ours.json"
+                )
+                theirs, their_poses = peer(
+                    args.peer_python, mesh, args.gripper, args.workers, folder / "peer.json"
+                )
+                rows.append(
+                    (
+                        name,
+                        k,
+                        mine,
+                        theirs,
+                        first_feasible_holds(robot, scene, my_poses),
+                        first_feasible_holds(robot, scene, their_poses),
+                    )
+                )
                 print(rows[-1], flush=True)
     robot.close()
 
-    print(f"\n{args.gripper}, {args.workers} worker processes each; this planner with "
-          f"{args.samples} samples × 3 approach distances\n")  # fmt: skip
+    print(
+        f"\n{args.gripper}, {args.workers} worker processes each; this planner with "
+        f"{args.samples} samples × 3 approach distances\n"
+    )
     header = [
         "object",
         "ours total s",
@@ -150,15 +188,28 @@ def main() -> None:
         my_rate = mine["simulated"] / mine["total_s"]
         their_rate = theirs["simulated"] / theirs["total_s"]
         speedups.append(my_rate / their_rate)
-        print(" | ".join([
-            f"{name}-{k}", f"{mine['total_s']:.1f}", str(mine["simulated"]), f"{my_rate:.1f}",
-            f"{theirs['total_s']:.1f}", str(theirs["simulated"]), f"{their_rate:.1f}",
-            f"{speedups[-1]:.2f}×", "yes" if my_held else "no", "yes" if their_held else "no",
-        ]))  # fmt: skip
+        print(
+            " | ".join(
+                [
+                    f"{name}-{k}",
+                    f"{mine['total_s']:.1f}",
+                    str(mine["simulated"]),
+                    f"{my_rate:.1f}",
+                    f"{theirs['total_s']:.1f}",
+                    str(theirs["simulated"]),
+                    f"{their_rate:.1f}",
+                    f"{speedups[-1]:.2f}×",
+                    "yes" if my_held else "no",
+                    "yes" if their_held else "no",
+                ]
+            )
+        )
     my_success = np.mean([r[4] for r in rows])
     their_success = np.mean([r[5] for r in rows])
-    print(f"\ncandidates/s: median speed-up {statistics.median(speedups):.2f}× (goal ≥ 10×); "
-          f"top-1 success: ours {my_success:.0%}, peer {their_success:.0%}")  # fmt: skip
+    print(
+        f"\ncandidates/s: median speed-up {statistics.median(speedups):.2f}× (goal ≥ 10×); "
+        f"top-1 success: ours {my_success:.0%}, peer {their_success:.0%}"
+    )
 
 
 if __name__ == "__main__":

@@ -56,9 +56,10 @@ class TactilePad(Message):
     tip_patch: tuple[float, float] | None = None
     threshold: float = Field(0.1, ge=0.0, description="force above which an element is active, N")
     force_links: list[str] = Field(
-        default_factory=list, max_length=16,
+        default_factory=list,
+        max_length=16,
         description="other links whose contact force presses this pad (e.g. the sensor's holder)",
-    )  # fmt: skip
+    )
 
     _unit_normal = field_validator("normal")(_unit)
     _unit_along = field_validator("along")(_unit)

@@ -63,11 +63,12 @@ class TrackResult(Message):
     fitness: float = Field(ge=0.0, le=1.0)
     rmse_m: float = Field(ge=0.0)
     seen_through: float = Field(
-        ge=0.0, le=1.0,
+        ge=0.0,
+        le=1.0,
         description="share of the canonical points, moved by `pose`, behind which the frame's "
         "depth is more than 1 cm farther (where the object cannot be): ~0 for the right pose "
         "however much of the object is hidden",
-    )  # fmt: skip
+    )
     method: str
     ok: bool
     reason: str = ""

@@ -20,8 +20,7 @@ from tqdm import tqdm
 from shapegrasp.client import follow
 from shapegrasp.schemas import RunRequest, RunStatus, Source
 
-BENCH_SOURCES = [Source.visual, Source.camera_free_space, Source.gripper_free_space,
-                 Source.tactile]  # fmt: skip
+BENCH_SOURCES = [Source.visual, Source.camera_free_space, Source.gripper_free_space, Source.tactile]
 """what each run gathers and feeds its own re-completions (the variants pick from it)"""
 
 
@@ -49,10 +48,16 @@ def planned_runs(config: BenchConfig) -> list[Planned]:
     for path in config.objects:
         for seed in range(config.runs):
             yaw = float(np.random.default_rng([seed, len(path.stem)]).uniform(-np.pi, np.pi))
-            base = {"object": str(path.resolve()), "gripper": config.gripper, "seed": seed,
-                    "object_yaw": yaw, "planner_samples": config.planner_samples}  # fmt: skip
-            run = RunRequest(**base, max_iters=config.max_iters, sources=BENCH_SOURCES,
-                             variants=True)  # fmt: skip
+            base = {
+                "object": str(path.resolve()),
+                "gripper": config.gripper,
+                "seed": seed,
+                "object_yaw": yaw,
+                "planner_samples": config.planner_samples,
+            }
+            run = RunRequest(
+                **base, max_iters=config.max_iters, sources=BENCH_SOURCES, variants=True
+            )
             bound = RunRequest(**base, max_iters=1, plan_on_ground_truth=True)
             folder = config.out / "runs"
             out.append(Planned(folder / f"{path.stem}-{seed}.json", run))
@@ -75,9 +80,19 @@ def run_bench(config: BenchConfig, api: str) -> list[tuple[Planned, RunStatus]]:
                 planned.path.write_text(status.model_dump_json(indent=1))
             done.append((planned, status))
             bar.update(1)
-    (config.out / "results.json").write_text(json.dumps([
-        {"file": p.path.name, "object": Path(p.request.object).stem, "seed": p.request.seed,
-         "bound": p.request.plan_on_ground_truth, "status": s.model_dump(mode="json")}
-        for p, s in done
-    ], indent=1))  # fmt: skip
+    (config.out / "results.json").write_text(
+        json.dumps(
+            [
+                {
+                    "file": p.path.name,
+                    "object": Path(p.request.object).stem,
+                    "seed": p.request.seed,
+                    "bound": p.request.plan_on_ground_truth,
+                    "status": s.model_dump(mode="json"),
+                }
+                for p, s in done
+            ],
+            indent=1,
+        )
+    )
     return done

@@ -157,9 +157,13 @@ def _matrices(camera: MatrixCamera, what: str) -> CameraView:
         )
     try:
         intrinsics = CameraIntrinsics(
-            width=camera.width, height=camera.height, fx=k[0, 0], fy=k[1, 1], cx=k[0, 2],
+            width=camera.width,
+            height=camera.height,
+            fx=k[0, 0],
+            fy=k[1, 1],
+            cx=k[0, 2],
             cy=k[1, 2],
-        )  # fmt: skip
+        )
     except ValidationError as failure:
         raise InvalidRequest.from_validation(failure, f"{what} K") from None
     return CameraView(intrinsics=intrinsics, pose=Pose.from_matrix(pose))

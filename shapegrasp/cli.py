@@ -51,9 +51,11 @@ def _network_options(parser: argparse.ArgumentParser, modes: bool = True) -> Non
 
 def _network(args: argparse.Namespace) -> NetworkConfig:
     return NetworkConfig(
-        mode=getattr(args, "mode", None), connect=args.connect, listen=args.listen or None,
+        mode=getattr(args, "mode", None),
+        connect=args.connect,
+        listen=args.listen or None,
         config_file=args.zenoh_config,
-    )  # fmt: skip
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -74,13 +76,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     up.add_argument("--data-dir", type=Path, default=Path("runs"))
     up.add_argument(
-        "--routed", action="store_true",
+        "--routed",
+        action="store_true",
         help="a router process on --zenoh with every service its client, as across hosts",
-    )  # fmt: skip
+    )
     up.add_argument(
-        "--secure", type=Path, metavar="DIR",
+        "--secure",
+        type=Path,
+        metavar="DIR",
         help="routed over TLS with a password per role and the ACL of `secure-setup DIR`",
-    )  # fmt: skip
+    )
 
     demo = commands.add_parser(
         "demo", help="start the services, one grasp-and-complete run, the iteration table"
@@ -94,10 +99,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec")
     run.add_argument("--max-iters", type=int, default=5, help="R, the most grasp attempts")
     run.add_argument(
-        "--sources", nargs="+", default=[s.value for s in DEFAULT_SOURCES],
+        "--sources",
+        nargs="+",
+        default=[s.value for s in DEFAULT_SOURCES],
         help="what feeds completion: visual camera_free_space gripper_free_space tactile wrist "
         f"(default: {' '.join(DEFAULT_SOURCES)})",
-    )  # fmt: skip
+    )
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--yaw", type=float, default=0.0, help="object yaw on the table, rad")
     run.add_argument("--samples", type=int, default=60, help="planner surface samples")
@@ -130,10 +137,12 @@ def build_parser() -> argparse.ArgumentParser:
     complete = commands.add_parser("complete", help="complete one shape from a cloud")
     complete.add_argument("--cloud", type=Path, required=True, help="PLY (normals optional)")
     complete.add_argument(
-        "--camera", type=Path, metavar="CAMERA.json",
+        "--camera",
+        type=Path,
+        metavar="CAMERA.json",
         help="the camera that saw the cloud (look-at or K and pose, in the cloud's frame): its "
         "free space bounds the shape, as in a run",
-    )  # fmt: skip
+    )
     complete.add_argument(
         "--free-space", type=Path, action="append", default=[], help="PLY of points outside"
     )
@@ -151,9 +160,11 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--first-k", type=int, help="answer once k good grasps are known")
     plan.add_argument("--connect", help="join this Zenoh endpoint instead of starting workers")
     plan.add_argument(
-        "--zenoh-config", type=Path, metavar="JSON5",
+        "--zenoh-config",
+        type=Path,
+        metavar="JSON5",
         help="with --connect: a Zenoh configuration (e.g. secure-setup's operator.json5)",
-    )  # fmt: skip
+    )
     plan.add_argument("--json", type=Path)
 
     metrics = commands.add_parser("metrics", help="CD, HD, JS, precision/recall/F1 of a mesh")
@@ -182,20 +193,24 @@ def build_parser() -> argparse.ArgumentParser:
     _network_options(worker)
 
     router = commands.add_parser(
-        "router", help="a Zenoh router for services on several hosts (default listen "
-        "tcp/0.0.0.0:7447)",
-    )  # fmt: skip
+        "router",
+        help="a Zenoh router for services on several hosts (default listen tcp/0.0.0.0:7447)",
+    )
     _network_options(router, modes=False)
 
     secure = commands.add_parser(
-        "secure-setup", help="CA, router certificate, a password per role, router ACL and "
+        "secure-setup",
+        help="CA, router certificate, a password per role, router ACL and "
         "one Zenoh configuration per role",
-    )  # fmt: skip
+    )
     secure.add_argument("out", type=Path, help="directory to write (keys are mode 600)")
     secure.add_argument(
-        "--router", action="append", required=True, metavar="NAME",
+        "--router",
+        action="append",
+        required=True,
+        metavar="NAME",
         help="DNS name or IP address clients reach the router by (repeatable)",
-    )  # fmt: skip
+    )
     secure.add_argument("--port", type=int, default=7447)
 
     viewer = commands.add_parser("viewer", help="the live 3D view of every run, in the browser")
@@ -207,10 +222,11 @@ def build_parser() -> argparse.ArgumentParser:
     api.add_argument("--host", default="127.0.0.1")
     api.add_argument("--port", type=int, default=8000)
     api.add_argument(
-        "--token-file", type=Path,
+        "--token-file",
+        type=Path,
         help="bearer token for mutating requests (default: $SHAPEGRASP_API_TOKEN); required "
         "beyond loopback",
-    )  # fmt: skip
+    )
     _network_options(api)
 
     schemas = commands.add_parser("schemas", help="the message schemas")
@@ -235,16 +251,25 @@ def _dispatch(args: argparse.Namespace) -> int:
         from shapegrasp.supervisor import Cluster, run_up
 
         configure_logging("up", "supervisor")
-        return run_up(Cluster(args.data_dir, args.zenoh, args.host, args.port,
-                              routed=args.routed, secure_dir=args.secure))  # fmt: skip
+        return run_up(
+            Cluster(
+                args.data_dir,
+                args.zenoh,
+                args.host,
+                args.port,
+                routed=args.routed,
+                secure_dir=args.secure,
+            )
+        )
     if args.command == "demo":
         from shapegrasp.demo import run_demo
         from shapegrasp.logs import configure_logging
         from shapegrasp.supervisor import Cluster
 
         configure_logging("demo", "supervisor", logging.WARNING)
-        return run_demo(Cluster(args.data_dir, args.zenoh, api_port=args.port,
-                                log_dir=args.data_dir / "logs"))  # fmt: skip
+        return run_demo(
+            Cluster(args.data_dir, args.zenoh, api_port=args.port, log_dir=args.data_dir / "logs")
+        )
     if args.command == "run":
         return _run(args)
     if args.command == "bench":
@@ -271,8 +296,9 @@ def _dispatch(args: argparse.Namespace) -> int:
         from shapegrasp.runtime import run_service
 
         os.environ["SHAPEGRASP_VIEWER_HOST"], os.environ["SHAPEGRASP_VIEWER_PORT"] = (
-            args.host, str(args.port),
-        )  # fmt: skip
+            args.host,
+            str(args.port),
+        )
         return run_service("viewer", _network(args), args.data_dir)
     if args.command == "api":
         import os
@@ -309,8 +335,8 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "schemas":
         from shapegrasp.schemas.export import export_json_schemas
 
-        written = export_json_schemas(args.directory)
-        print(f"wrote {len(written)} JSON Schema files to {args.directory}")
+        *schemas, table = export_json_schemas(args.directory)
+        print(f"wrote {len(schemas)} JSON Schema files and {table.name} to {args.directory}")
         return 0
     raise AssertionError(args.command)
 
@@ -328,10 +354,14 @@ def _run(args: argparse.Namespace) -> int:
 
     try:
         request = RunRequest(
-            object=str(Path(args.object).expanduser().resolve()), gripper=args.gripper,
-            max_iters=args.max_iters, sources=args.sources, seed=args.seed, object_yaw=args.yaw,
+            object=str(Path(args.object).expanduser().resolve()),
+            gripper=args.gripper,
+            max_iters=args.max_iters,
+            sources=args.sources,
+            seed=args.seed,
+            object_yaw=args.yaw,
             planner_samples=args.samples,
-        )  # fmt: skip
+        )
     except ValidationError as error:
         raise InvalidRequest.from_validation(error, "run request") from None
     if problem := object_problem(Path(request.object)):
@@ -367,8 +397,9 @@ def _bench(args: argparse.Namespace) -> int:
     for path in args.objects:
         if problem := object_problem(path.expanduser().resolve()):
             raise InvalidRequest(problem)
-    config = BenchConfig(args.objects, args.gripper, args.runs, args.max_iters, args.out,
-                         args.samples)  # fmt: skip
+    config = BenchConfig(
+        args.objects, args.gripper, args.runs, args.max_iters, args.out, args.samples
+    )
     started = time.perf_counter()
     if args.api:
         done = run_bench(config, args.api)
@@ -378,8 +409,10 @@ def _bench(args: argparse.Namespace) -> int:
         with running(cluster) as (node, _):
             wait_for_services(node, set(SERVICES), START_TIMEOUT_S)
             done = run_bench(config, f"http://{cluster.api_host}:{cluster.api_port}")
-    results = [Result(Path(p.request.object).stem, p.request.seed, p.request.plan_on_ground_truth,
-                      s) for p, s in done]  # fmt: skip
+    results = [
+        Result(Path(p.request.object).stem, p.request.seed, p.request.plan_on_ground_truth, s)
+        for p, s in done
+    ]
     command = "shapegrasp " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     written = write_summary(results, args.out, command)
     print(
@@ -441,10 +474,14 @@ def _complete(args: argparse.Namespace) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_mesh(result.mesh, args.out)
     summary = {
-        "mesh": str(args.out), "method": result.method, "watertight": result.watertight,
-        "vertices": len(result.mesh.vertices), "faces": len(result.mesh.faces),
-        "warnings": result.warnings, "timing": result.timing.model_dump(),
-    }  # fmt: skip
+        "mesh": str(args.out),
+        "method": result.method,
+        "watertight": result.watertight,
+        "vertices": len(result.mesh.vertices),
+        "faces": len(result.mesh.faces),
+        "warnings": result.warnings,
+        "timing": result.timing.model_dump(),
+    }
     if args.json:
         args.json.write_text(json.dumps(summary, indent=2) + "\n")
     print(f"wrote {args.out} ({result.method}, {result.timing.total_s:.2f} s)")
@@ -477,8 +514,7 @@ def _plan(args: argparse.Namespace) -> int:
 
     from shapegrasp import keys
     from shapegrasp.errors import InvalidRequest, Unreachable
-    from shapegrasp.schemas import PlanJob, PlannerParams, PlanResult, TriangleMesh
-    from shapegrasp.services.planner.service import JOB_TIMEOUT_S
+    from shapegrasp.schemas import PlanJob, PlannerParams, TriangleMesh
     from shapegrasp.supervisor import Cluster, running
     from shapegrasp.transport import Node
 
@@ -487,10 +523,12 @@ def _plan(args: argparse.Namespace) -> int:
         raise InvalidRequest(f"{str(args.mesh)!r} holds no single triangle mesh")
     try:
         job = PlanJob(
-            job_id=uuid.uuid4().hex[:12], gripper=args.gripper, first_k=args.first_k,
+            job_id=uuid.uuid4().hex[:12],
+            gripper=args.gripper,
+            first_k=args.first_k,
             mesh=TriangleMesh(vertices=mesh.vertices, faces=mesh.faces),
             params=PlannerParams(samples=args.samples, rotations=args.rotations, seed=args.seed),
-        )  # fmt: skip
+        )
     except ValidationError as error:
         raise InvalidRequest.from_validation(error, "plan request") from None
     with ExitStack() as stack:
@@ -499,16 +537,17 @@ def _plan(args: argparse.Namespace) -> int:
             node = stack.enter_context(Node(network))
         else:
             scratch = stack.enter_context(tempfile.TemporaryDirectory())
-            cluster = Cluster.on_free_ports(Path(scratch), services=("planner",) * args.workers,
-                                            api=False)  # fmt: skip
+            cluster = Cluster.on_free_ports(
+                Path(scratch), services=("planner",) * args.workers, api=False
+            )
             node, _ = stack.enter_context(running(cluster))
             deadline = time.monotonic() + 60
             while len(node.members("planner", 1.0)) < args.workers:
                 if time.monotonic() > deadline:
                     raise Unreachable(f"{args.workers} planner workers did not start in 60 s")
-        if not node.wait_for(keys.PLANNER_PLAN, 30.0):
+        if not node.reachable(keys.PLANNER_PLAN, 30.0):
             raise Unreachable("no planner answers on the network")
-        result = node.request(keys.PLANNER_PLAN, job, PlanResult, JOB_TIMEOUT_S)
+        result = node.call(keys.PLANNER_PLAN, job)
     if args.json:
         args.json.write_text(result.model_dump_json(indent=1) + "\n")
     t = result.timing

@@ -25,15 +25,22 @@ def demo_request() -> RunRequest:
         object=str(DEMO_OBJECT),
         gripper="robotiq_2f85",
         max_iters=5,
-        sources=[Source.visual, Source.camera_free_space, Source.gripper_free_space,
-                 Source.tactile],
+        sources=[
+            Source.visual,
+            Source.camera_free_space,
+            Source.gripper_free_space,
+            Source.tactile,
+        ],
         seed=0,
         object_yaw=0.5,
-    )  # fmt: skip
+    )
 
 
-def local_run(cluster: Cluster, request: RunRequest, progress: bool = True,
-              ) -> tuple[RunStatus, dict[str, int], float]:  # fmt: skip
+def local_run(
+    cluster: Cluster,
+    request: RunRequest,
+    progress: bool = True,
+) -> tuple[RunStatus, dict[str, int], float]:
     """Start the cluster, follow one run through its API, stop the cluster.
 
     Returns the run's final status, the exit code of every process and the start-up time.
@@ -42,8 +49,10 @@ def local_run(cluster: Cluster, request: RunRequest, progress: bool = True,
         started = wait_for_services(node, {*SERVICES}, START_TIMEOUT_S)
         api = f"http://{cluster.api_host}:{cluster.api_port}"
         if progress:
-            print(f"{len(cluster.children)} processes up in {started:.1f} s; API at {api}, 3D view "
-                  f"at http://127.0.0.1:{cluster.viewer_port}")  # fmt: skip
+            print(
+                f"{len(cluster.children)} processes up in {started:.1f} s; API at {api}, 3D view "
+                f"at http://127.0.0.1:{cluster.viewer_port}"
+            )
         status = follow(api, request, progress)
         recording = cluster.data_dir / status.run_id / "recording.viser"
         deadline = time.monotonic() + VIEWER_WAIT_S

@@ -42,8 +42,11 @@ def hausdorff(a: np.ndarray, b: np.ndarray) -> float:
     return float(max(ab.max(), ba.max()))
 
 
-def precision_recall_f1(pred: np.ndarray, truth: np.ndarray, radius: float = F1_RADIUS,
-                        ) -> tuple[float, float, float]:  # fmt: skip
+def precision_recall_f1(
+    pred: np.ndarray,
+    truth: np.ndarray,
+    radius: float = F1_RADIUS,
+) -> tuple[float, float, float]:
     to_truth, to_pred = directed_distances(pred, truth)
     precision, recall = float(np.mean(to_truth <= radius)), float(np.mean(to_pred <= radius))
     f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
@@ -65,9 +68,14 @@ def jaccard(pred: trimesh.Trimesh, truth: trimesh.Trimesh, pitch: float = VOXEL_
     return float(np.sum(a & b) / union) if union else 0.0
 
 
-def shape_metrics(pred: trimesh.Trimesh, truth: trimesh.Trimesh, samples: int = SAMPLES,
-                  pitch: float = VOXEL_PITCH, radius: float = F1_RADIUS,
-                  seed: int = 0) -> ShapeMetrics:  # fmt: skip
+def shape_metrics(
+    pred: trimesh.Trimesh,
+    truth: trimesh.Trimesh,
+    samples: int = SAMPLES,
+    pitch: float = VOXEL_PITCH,
+    radius: float = F1_RADIUS,
+    seed: int = 0,
+) -> ShapeMetrics:
     """Every metric of the design for a predicted mesh against the true one."""
     a, b = surface_points(pred, samples, seed), surface_points(truth, samples, seed + 1)
     precision, recall, f1 = precision_recall_f1(a, b, radius)

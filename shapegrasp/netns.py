@@ -64,8 +64,18 @@ class VirtualHosts:
             for host in range(1, self.count + 1):
                 namespace, outside = self.namespace(host), f"{self.name}v{host}"
                 _ip("netns", "add", namespace)
-                _ip("link", "add", outside, "type", "veth", "peer", "name", "eth0",
-                    "netns", namespace)  # fmt: skip
+                _ip(
+                    "link",
+                    "add",
+                    outside,
+                    "type",
+                    "veth",
+                    "peer",
+                    "name",
+                    "eth0",
+                    "netns",
+                    namespace,
+                )
                 _ip("link", "set", outside, "master", self._bridge, "up")
                 _ip("-n", namespace, "addr", "add", f"{self.address(host)}/24", "dev", "eth0")
                 _ip("-n", namespace, "link", "set", "eth0", "up")

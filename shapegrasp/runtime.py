@@ -46,7 +46,8 @@ Handler = Callable[[Any], Message]
 
 
 class Service:
-    """Base of every service. A subclass names itself and lists its operations."""
+    """Base of every service. A subclass names itself and lists the operations of
+    `shapegrasp.keys` it answers, with the fields of their keys (`key_fields`)."""
 
     name: ClassVar[str]
 
@@ -54,9 +55,20 @@ class Service:
         self.context = context
         self.started_at = time.time()
 
-    def operations(self) -> dict[str, tuple[type[Message], Handler]]:
-        """Key expression → (request model, handler) of every queryable this service serves."""
+    def operations(self) -> dict[keys.Operation, Handler]:
+        """Every operation this service answers, with its handler."""
         return {}
+
+    def key_fields(self) -> dict[str, str]:
+        """The values of the fields in the keys it serves (a robot's `robot_id`)."""
+        return {}
+
+    def _fields_of(self, op: keys.Operation) -> dict[str, str]:
+        fields = self.key_fields()
+        return {field: fields[field] for field in op.fields}
+
+    def served_keys(self) -> list[str]:
+        return sorted(op.at(**self._fields_of(op)) for op in self.operations())
 
     def info(self, _: Empty) -> ServiceInfo:
         return ServiceInfo(
@@ -66,14 +78,14 @@ class Service:
             pid=os.getpid(),
             version=__version__,
             started_at=self.started_at,
-            operations=sorted(self.operations()),
+            operations=self.served_keys(),
         )
 
     def start(self) -> None:
         node = self.context.node
-        for key, (request_model, handler) in self.operations().items():
-            node.serve(key, request_model, handler)
-        node.serve(keys.info(self.name, self.context.instance_id), Empty, self.info)
+        for op, handler in self.operations().items():
+            node.serve(op, handler, **self._fields_of(op))
+        node.serve(keys.INFO, self.info, service=self.name, instance_id=self.context.instance_id)
         node.declare_alive(self.name, self.context.instance_id)
 
     def stop(self) -> None:

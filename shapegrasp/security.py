@@ -28,8 +28,6 @@ from pathlib import Path
 from shapegrasp import keys
 from shapegrasp.errors import InvalidRequest
 
-P = keys.PREFIX
-
 
 @dataclass(frozen=True)
 class Role:
@@ -41,26 +39,18 @@ class Role:
     subscribes: tuple[str, ...] = ()
 
 
-ROLES: dict[str, Role] = {
-    "orchestrator": Role(
-        queries=(f"{P}/robot/**", f"{P}/perception/**", f"{P}/completion/**", keys.PLANNER_PLAN),
-        answers=(f"{P}/orchestrator/**",),
-        publishes=(f"{P}/runs/**",),
-    ),
-    "api": Role(queries=(f"{P}/orchestrator/**", keys.VIEWER_STATE)),
-    "planner": Role(
-        queries=(f"{P}/planner/jobs/**",), answers=(keys.PLANNER_PLAN, f"{P}/planner/jobs/**")
-    ),
-    "completion": Role(answers=(f"{P}/completion/**",)),
-    "perception": Role(answers=(f"{P}/perception/**",)),
-    "robot_bridge": Role(answers=(f"{P}/robot/**",)),
-    "viewer": Role(answers=(f"{P}/viewer/**",), subscribes=(f"{P}/runs/**",)),
-    "operator": Role(
-        queries=(keys.PLANNER_PLAN, f"{P}/completion/**", keys.VIEWER_STATE),
-        subscribes=(f"{P}/runs/**",),
-    ),
-}
-"""`operator` is a person's tools: `shapegrasp plan --connect`, subscribers; never the robot."""
+def role(name: str) -> Role:
+    """A role's rights, read off the operations and topics of `shapegrasp.keys`."""
+    ops = [op for op in keys.OPERATIONS if op is not keys.INFO]  # membership: `_membership`
+    return Role(
+        queries=tuple(op.pattern for op in ops if name in op.callers),
+        answers=tuple(op.pattern for op in ops if op.server == name),
+        publishes=tuple(t.pattern for t in keys.TOPICS if t.publisher == name),
+        subscribes=tuple(t.pattern for t in keys.TOPICS if name in t.subscribers),
+    )
+
+
+ROLES: dict[str, Role] = {name: role(name) for name in keys.ROLES}
 
 LIVELINESS_LOOKUPS = ["liveliness_query", "declare_liveliness_subscriber"]
 
@@ -68,18 +58,26 @@ LIVELINESS_LOOKUPS = ["liveliness_query", "declare_liveliness_subscriber"]
 def _membership(name: str) -> list[dict[str, object]]:
     """Every role announces itself and answers `info` under its own name only, and may list
     every member and ask any of them for `info`."""
-    alive, info = f"{P}/alive/{name}/**", f"{P}/info/{name}/**"
-    everyone_alive, everyone_info = f"{P}/alive/**", f"{P}/info/**"
+    alive, info = keys.alive(name, "*"), keys.INFO.at(service=name)
+    everyone_alive, everyone_info = keys.alive("*", "*"), keys.INFO.pattern
     return [
         _rule(f"{name} announces itself", "ingress", ["liveliness_token"], (alive,)),
         _rule(f"{name} answers info", "ingress", ["declare_queryable", "reply"], (info,)),
         _rule(f"{name} lists members", "ingress", LIVELINESS_LOOKUPS, (everyone_alive,)),
         _rule(f"{name} asks info", "ingress", ["query"], (everyone_info,)),
-        _rule(f"{name} sees members", "egress", ["liveliness_token", *LIVELINESS_LOOKUPS],
-              (everyone_alive,)),
-        _rule(f"{name} is asked and told info", "egress",
-              ["query", "reply", "declare_queryable"], (everyone_info,)),
-    ]  # fmt: skip
+        _rule(
+            f"{name} sees members",
+            "egress",
+            ["liveliness_token", *LIVELINESS_LOOKUPS],
+            (everyone_alive,),
+        ),
+        _rule(
+            f"{name} is asked and told info",
+            "egress",
+            ["query", "reply", "declare_queryable"],
+            (everyone_info,),
+        ),
+    ]
 
 
 def _rule(
@@ -191,16 +189,48 @@ def write_secure_setup(
     ca_key, ca, key, cert = (out / n for n in ("ca.key", "ca.pem", "router.key", "router.pem"))
     curve = ("-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes")
     days_valid = ("-days", str(days))
-    _openssl("req", "-x509", *curve, *days_valid, "-subj", "/CN=shapegrasp-ca",
-             "-keyout", str(ca_key), "-out", str(ca))  # fmt: skip
+    _openssl(
+        "req",
+        "-x509",
+        *curve,
+        *days_valid,
+        "-subj",
+        "/CN=shapegrasp-ca",
+        "-keyout",
+        str(ca_key),
+        "-out",
+        str(ca),
+    )
     with tempfile.TemporaryDirectory() as scratch:
         request, extensions = Path(scratch, "router.csr"), Path(scratch, "router.ext")
         extensions.write_text(_subject_alt_names(router_names) + "\n")
-        _openssl("req", *curve, "-subj", f"/CN={router_names[0]}", "-keyout", str(key),
-                 "-out", str(request))  # fmt: skip
-        _openssl("x509", "-req", "-in", str(request), "-CA", str(ca), "-CAkey", str(ca_key),
-                 "-set_serial", str(secrets.randbits(63)), *days_valid,
-                 "-extfile", str(extensions), "-out", str(cert))  # fmt: skip
+        _openssl(
+            "req",
+            *curve,
+            "-subj",
+            f"/CN={router_names[0]}",
+            "-keyout",
+            str(key),
+            "-out",
+            str(request),
+        )
+        _openssl(
+            "x509",
+            "-req",
+            "-in",
+            str(request),
+            "-CA",
+            str(ca),
+            "-CAkey",
+            str(ca_key),
+            "-set_serial",
+            str(secrets.randbits(63)),
+            *days_valid,
+            "-extfile",
+            str(extensions),
+            "-out",
+            str(cert),
+        )
     for secret in (ca_key, key):
         secret.chmod(0o600)
     passwords = {role: secrets.token_urlsafe(18) for role in ROLES}

@@ -77,8 +77,13 @@ class Cluster:
     def on_free_ports(cls, data_dir: Path, **options: object) -> Cluster:
         """A cluster whose Zenoh endpoint and API listen on ports free now, on loopback (the
         endpoint becomes `tls/` when secured)."""
-        return cls(data_dir, f"tcp/127.0.0.1:{free_port()}", api_port=free_port(),
-                   viewer_port=free_port(), **options)  # fmt: skip
+        return cls(
+            data_dir,
+            f"tcp/127.0.0.1:{free_port()}",
+            api_port=free_port(),
+            viewer_port=free_port(),
+            **options,
+        )
 
     def _joining(self, role: str) -> list[str]:
         """How a process of `role` joins: the endpoint, and when routed as a client."""
@@ -109,8 +114,16 @@ class Cluster:
             key = f"{name}-{self.services[:i].count(name) + 1}" if repeated else name
             out[key] = [*base, "worker", name, *self._joining(name), *data]
         if self.api:
-            out["api"] = [*base, "api", "--host", self.api_host, "--port", str(self.api_port),
-                          *self._joining("api"), *data]  # fmt: skip
+            out["api"] = [
+                *base,
+                "api",
+                "--host",
+                self.api_host,
+                "--port",
+                str(self.api_port),
+                *self._joining("api"),
+                *data,
+            ]
         return out
 
     def start(self) -> None:
@@ -131,9 +144,12 @@ class Cluster:
         if self.log_dir is not None:
             output = open(self.log_dir / f"{name}.log", "ab")  # noqa: SIM115 (the child's)
         child = subprocess.Popen(
-            self.commands()[name], stdout=output, stderr=subprocess.STDOUT if output else None,
-            env=environment, preexec_fn=_die_with_parent,
-        )  # fmt: skip
+            self.commands()[name],
+            stdout=output,
+            stderr=subprocess.STDOUT if output else None,
+            env=environment,
+            preexec_fn=_die_with_parent,
+        )
         if output is not None:
             output.close()
         self.children[name] = child

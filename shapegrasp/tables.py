@@ -70,8 +70,7 @@ def _mean_std(values: list[float], digits: int) -> str:
 
 
 def shape_table(results: list[Result]) -> str:
-    rows = ["| variant | " + " | ".join(METRICS.values()) + " |",
-            "|---" * (len(METRICS) + 1) + "|"]  # fmt: skip
+    rows = ["| variant | " + " | ".join(METRICS.values()) + " |", "|---" * (len(METRICS) + 1) + "|"]
     for variant in variant_names(results):
         cells = []
         for metric in METRICS:
@@ -108,8 +107,10 @@ def wilcoxon_table(results: list[Result], metric: str = "chamfer_mm") -> str:
 
 
 def grasp_table(results: list[Result]) -> str:
-    rows = ["| object | runs | GSR@1 | GSR | attempts | planning s | GSR@1 planner on true mesh |",
-            "|---|---|---|---|---|---|---|"]  # fmt: skip
+    rows = [
+        "| object | runs | GSR@1 | GSR | attempts | planning s | GSR@1 planner on true mesh |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for obj in dict.fromkeys(r.object for r in results):
         runs = [r.status for r in _runs(results) if r.object == obj]
         bounds = [r.status for r in results if r.bound and r.object == obj]
@@ -174,8 +175,13 @@ def plot_precision_recall(results: list[Result], path: Path) -> Path:
         precision = per_run(results, variant, "precision")
         recall = per_run(results, variant, "recall")
         keys = sorted(set(precision) & set(recall))
-        ax.scatter([recall[k] for k in keys], [precision[k] for k in keys], marker=marker,
-                   label=variant, alpha=0.8)  # fmt: skip
+        ax.scatter(
+            [recall[k] for k in keys],
+            [precision[k] for k in keys],
+            marker=marker,
+            label=variant,
+            alpha=0.8,
+        )
     ax.set_xlabel("recall (10 mm)")
     ax.set_ylabel("precision (10 mm)")
     ax.set_xlim(0, 1.02)
@@ -195,14 +201,24 @@ def write_summary(results: list[Result], out: Path, command: str) -> list[Path]:
         plot_precision_recall(results, out / "precision_recall.png"),
     ]
     pairs = list(itertools.combinations(variant_names(results), 2))
-    text = "\n\n".join([
-        "# ShapeGrasp bench", f"`{command}`",
-        "## Shape quality at the last iteration (mean ± std across objects)", shape_table(results),
-        "## Grasp success per object", grasp_table(results),
-        f"## Wilcoxon signed-rank tests on Chamfer distance ({len(pairs)} pairs; p-values, "
-        "two-sided, paired by run)", wilcoxon_table(results),
-        "## Plots", *[f"![{p.stem}]({p.name})" for p in plots],
-    ]) + "\n"  # fmt: skip
+    text = (
+        "\n\n".join(
+            [
+                "# ShapeGrasp bench",
+                f"`{command}`",
+                "## Shape quality at the last iteration (mean ± std across objects)",
+                shape_table(results),
+                "## Grasp success per object",
+                grasp_table(results),
+                f"## Wilcoxon signed-rank tests on Chamfer distance ({len(pairs)} pairs; p-values, "
+                "two-sided, paired by run)",
+                wilcoxon_table(results),
+                "## Plots",
+                *[f"![{p.stem}]({p.name})" for p in plots],
+            ]
+        )
+        + "\n"
+    )
     summary = out / "summary.md"
     summary.write_text(text)
     return [summary, *plots]

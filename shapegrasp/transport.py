@@ -2,11 +2,16 @@
 
 Every payload is a `shapegrasp.schemas` message encoded as JSON. A queryable answers either
 its reply model or an `ErrorReply` (sent with Zenoh's `reply_err`); a query raises the
-`ShapeGraspError` subclass of the error's code, so `except Unreachable` works across hosts::
+`ShapeGraspError` subclass of the error's code, so `except Unreachable` works across hosts.
+Services speak only the operations and topics of `shapegrasp.keys`, which fix the key, the
+messages and the timeout::
 
     with Node(NetworkConfig(connect=["tcp/127.0.0.1:7447"])) as node:
-        node.serve("shapegrasp/echo", PointCloud, lambda cloud: cloud)
-        cloud = node.request("shapegrasp/echo", cloud, PointCloud, timeout=2.0)
+        node.serve(keys.PERCEPTION_TRANSFORM, perception.transform)
+        moved = node.call(keys.PERCEPTION_TRANSFORM, TransformRequest(...))  # TransformResult
+
+Under them lies the key-level layer (`serve_key`, `request_key`, ...), which checks nothing
+against the table: it is for the transport's own tests.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from shapegrasp.errors import (
     Unreachable,
     error_from_reply,
 )
+from shapegrasp.keys import Operation, Topic
 from shapegrasp.schemas import ErrorCode, ErrorReply, Message
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -40,6 +46,7 @@ JSON = zenoh.Encoding.APPLICATION_JSON
 
 M = TypeVar("M", bound=Message)
 R = TypeVar("R", bound=Message)
+Req = TypeVar("Req", bound=Message)
 
 log = logging.getLogger(__name__)
 
@@ -130,10 +137,46 @@ class Node:
         with self._lock:
             self._entities.append(entity)
 
-    def publish(self, key: str, message: Message) -> None:
+    # -- the operations and topics of shapegrasp.keys ---------------------------------------
+
+    def serve(self, op: Operation[Req, R], handler: Callable[[Req], R], **fields: str) -> object:
+        """Answer `op` (at `fields`, e.g. `robot_id="sim"`) with `handler(request)`."""
+        return self.serve_key(_listed(op).at(**fields), op.request, handler)
+
+    def call(
+        self, op: Operation[Req, R], request: Req, timeout: float | None = None, **fields: str
+    ) -> R:
+        """Ask one instance serving `op` (at `fields`); its reply, or the typed error."""
+        key = _listed(op).at(**fields)
+        return self.request_key(key, request, op.reply, timeout or op.timeout_s)
+
+    def call_all(
+        self, op: Operation[Req, R], request: Req, timeout: float | None = None, **fields: str
+    ) -> list[R]:
+        """Ask every instance serving `op`; a field not given matches any value."""
+        key = _listed(op).at(**fields)
+        return self.request_all_key(key, request, op.reply, timeout or op.timeout_s)
+
+    def reachable(self, op: Operation, timeout: float, **fields: str) -> bool:
+        """Whether an instance serving `op` (at `fields`) is reachable within `timeout` s."""
+        return self.wait_for_key(_listed(op).at(**fields), timeout)
+
+    def publish(self, topic: Topic[M], message: M, **fields: str) -> None:
+        self.publish_key(_listed(topic).at(**fields), message)
+
+    def subscribe(
+        self, topic: Topic[M], callback: Callable[[M, str], None], **fields: str
+    ) -> object:
+        """Call `callback(message, key)` for every valid sample of `topic` (any field not
+        given matches every value)."""
+        return self.subscribe_key(_listed(topic).at(**fields), topic.message, callback)
+
+    # -- keys ------------------------------------------------------------------------------
+
+    def publish_key(self, key: str, message: Message) -> None:
         self.session.put(key, encode(message), encoding=JSON)
 
-    def subscribe(self, key: str, model: type[M], callback: Callable[[M, str], None]) -> object:
+    def subscribe_key(self, key: str, model: type[M], callback: Callable[[M, str], None]) -> object:
         """Call `callback(message, key)` for every valid sample; invalid ones are logged."""
 
         def on_sample(sample: zenoh.Sample) -> None:
@@ -152,7 +195,9 @@ class Node:
         self._keep(subscriber)
         return subscriber
 
-    def serve(self, key: str, request_model: type[M], handler: Callable[[M], Message]) -> object:
+    def serve_key(
+        self, key: str, request_model: type[M], handler: Callable[[M], Message]
+    ) -> object:
         """Answer queries on `key` with `handler(request)`, off Zenoh's own threads.
 
         A payload that does not parse, a ShapeGraspError raised by the handler, or any other
@@ -191,7 +236,7 @@ class Node:
             self._entities.remove(entity)
         entity.undeclare()
 
-    def request(self, key: str, request: Message, reply_model: type[R], timeout: float) -> R:
+    def request_key(self, key: str, request: Message, reply_model: type[R], timeout: float) -> R:
         """Query `key` and return the first answer, or raise the typed error of its failure."""
         replies = self.session.get(key, payload=encode(request), encoding=JSON, timeout=timeout)
         for reply in replies:
@@ -200,7 +245,7 @@ class Node:
             raise self._failure(reply.err.payload.to_bytes(), key, timeout)
         raise Unreachable(f"no service answers {key}")
 
-    def request_all(
+    def request_all_key(
         self, key: str, request: Message, reply_model: type[R], timeout: float
     ) -> list[R]:
         """Query every queryable matching `key` (wildcards allowed); failed answers are skipped."""
@@ -222,7 +267,7 @@ class Node:
                 log.warning("dropped reply", extra={"key": key, "error": error.message})
         return answers
 
-    def wait_for(self, key: str, timeout: float) -> bool:
+    def wait_for_key(self, key: str, timeout: float) -> bool:
         """Whether a queryable matching `key` is reachable within `timeout` seconds."""
         querier = self.session.declare_querier(key)
         try:
@@ -270,3 +315,9 @@ class Node:
             entity.undeclare()
         self._executor.shutdown(wait=True, cancel_futures=True)
         self.session.close()
+
+
+def _listed(entry: Operation | Topic) -> Operation | Topic:
+    if not keys.listed(entry):
+        raise ValueError(f"{entry.key} is not an operation or topic of shapegrasp.keys")
+    return entry

@@ -57,8 +57,11 @@ def test_post_run_stores_it_and_hands_it_to_the_orchestrator(orchestrator, clien
     status = client.get(f"/runs/{run_id}").json()
     assert status["request"]["gripper"] == "barrett"
     assert status["request"]["sources"] == [
-        "visual", "camera_free_space", "gripper_free_space", "tactile"
-    ]  # fmt: skip
+        "visual",
+        "camera_free_space",
+        "gripper_free_space",
+        "tactile",
+    ]
     store = RunStore(client.app.state.store.data_dir)
     accepted = wait_until(
         lambda: [e for e in store.events(run_id) if e.kind == EventKind.accepted], 10, "accepted"
@@ -195,16 +198,25 @@ def test_restarting_the_api_process_keeps_every_stored_run(hub, endpoint, spawn,
 @pytest.fixture
 def guarded(hub, endpoint, tmp_path) -> Iterator[TestClient]:
     """An API with a token, a 2 kB body limit and room for one waiting run."""
-    settings = ApiSettings(data_dir=tmp_path / "guarded", network=NetworkConfig(connect=[endpoint]),
-                           token="s3cret", max_body_bytes=2000, max_queued=1)  # fmt: skip
+    settings = ApiSettings(
+        data_dir=tmp_path / "guarded",
+        network=NetworkConfig(connect=[endpoint]),
+        token="s3cret",
+        max_body_bytes=2000,
+        max_queued=1,
+    )
     with TestClient(create_app(settings)) as client:
         yield client
 
 
 def test_mutating_requests_without_the_bearer_token_get_401(guarded, box):
     body = {"object": str(box)}
-    for headers in ({}, {"Authorization": "Token s3cret"}, {"X-Token": "s3cret"},
-                    {"Authorization": "Bearer wrong"}):  # fmt: skip
+    for headers in (
+        {},
+        {"Authorization": "Token s3cret"},
+        {"X-Token": "s3cret"},
+        {"Authorization": "Bearer wrong"},
+    ):
         response = guarded.post("/runs", json=body, headers=headers)
         assert response.status_code == 401, headers
         assert response.json()["code"] == "unauthorized"
@@ -226,9 +238,22 @@ def test_a_body_over_the_limit_gets_413_and_a_full_queue_429(guarded, box):
 
 def test_the_api_refuses_to_listen_beyond_loopback_without_a_token(tmp_path):
     result = subprocess.run(
-        [sys.executable, "-m", "shapegrasp", "api", "--host", "0.0.0.0", "--port",
-         str(free_port()), "--data-dir", str(tmp_path)],
-        capture_output=True, text=True, timeout=60, env=os.environ | {"SHAPEGRASP_API_TOKEN": ""},
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "shapegrasp",
+            "api",
+            "--host",
+            "0.0.0.0",
+            "--port",
+            str(free_port()),
+            "--data-dir",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=os.environ | {"SHAPEGRASP_API_TOKEN": ""},
+    )
     assert result.returncode == 2
     assert "beyond loopback, without a token" in result.stderr

@@ -12,8 +12,13 @@ from shapegrasp.camera_file import parse_camera, read_camera, write_camera
 from shapegrasp.errors import InvalidRequest
 from shapegrasp.sim.world import SimWorld, optical_pose
 
-LOOK_AT = {"eye": [-0.55, 0.0, 0.30], "target": [0.0, 0.0, 0.05], "fov_deg": 42.0,
-           "width": 640, "height": 480}  # fmt: skip
+LOOK_AT = {
+    "eye": [-0.55, 0.0, 0.30],
+    "target": [0.0, 0.0, 0.05],
+    "fov_deg": 42.0,
+    "width": 640,
+    "height": 480,
+}
 
 
 def write(folder: Path, data: object, name: str = "camera.json") -> Path:
@@ -30,8 +35,13 @@ def test_a_look_at_camera_is_the_simulated_table_camera_it_describes():
         frame = world.capture()
     finally:
         world.close()
-    data = {"eye": eye.tolist(), "target": target.tolist(), "fov_deg": spec.vertical_fov_deg,
-            "width": spec.width, "height": spec.height}  # fmt: skip
+    data = {
+        "eye": eye.tolist(),
+        "target": target.tolist(),
+        "fov_deg": spec.vertical_fov_deg,
+        "width": spec.width,
+        "height": spec.height,
+    }
     view = parse_camera(data)
     assert view.intrinsics == frame.intrinsics
     assert np.allclose(view.pose.matrix(), frame.camera_pose.matrix(), atol=1e-9)
@@ -61,8 +71,12 @@ def test_a_written_camera_reads_back_as_the_same_view(tmp_path):
 
 def test_a_matrix_camera_gives_its_intrinsics_and_pose():
     pose = optical_pose(np.array([0.3, -0.4, 0.5]), np.array([0.0, 0.0, 0.1])).matrix()
-    data = {"K": [[600.0, 0.0, 320.0], [0.0, 610.0, 240.0], [0.0, 0.0, 1.0]],
-            "pose": pose.tolist(), "width": 640, "height": 480}  # fmt: skip
+    data = {
+        "K": [[600.0, 0.0, 320.0], [0.0, 610.0, 240.0], [0.0, 0.0, 1.0]],
+        "pose": pose.tolist(),
+        "width": 640,
+        "height": 480,
+    }
     view = parse_camera(data)
     k = view.intrinsics
     assert (k.fx, k.fy, k.cx, k.cy, k.width, k.height) == (600, 610, 320, 240, 640, 480)
@@ -81,24 +95,80 @@ def test_a_matrix_camera_gives_its_intrinsics_and_pose():
         ({**LOOK_AT, "target": LOOK_AT["eye"]}, "eye and target are the same point"),
         ({**LOOK_AT, "eye": [0.0, 0.0, 1.0], "target": [0.0, 0.0, 0.0]}, "straight up or down"),
         ({**LOOK_AT, "width": 0}, "width: Input should be greater than 0"),
-        ({"K": [[600, 0, 320], [0, 600, 240]], "pose": np.eye(4).tolist(), "width": 640,
-          "height": 480}, r"K must be 3×3, got 2 rows of \[3\] numbers"),
-        ({"K": np.eye(3).tolist(), "pose": np.eye(4)[:, :3].tolist(), "width": 640,
-          "height": 480}, r"pose must be 4×4, got 4 rows of \[3\] numbers"),
-        ({"K": [[600, 1, 320], [0, 600, 240], [0, 0, 1]], "pose": np.eye(4).tolist(),
-          "width": 640, "height": 480}, "no skew"),
-        ({"K": [[600, 0, 320], [0, 600, 240], [0, 0, 2]], "pose": np.eye(4).tolist(),
-          "width": 640, "height": 480}, r"last row of K must be \[0, 0, 1\]"),
-        ({"K": [[-600, 0, 320], [0, 600, 240], [0, 0, 1]], "pose": np.eye(4).tolist(),
-          "width": 640, "height": 480}, "fx: Input should be greater than 0"),
-        ({"K": np.eye(3).tolist(), "pose": (2 * np.eye(4)).tolist(), "width": 640,
-          "height": 480}, r"last row of pose must be \[0, 0, 0, 1\]"),
-        ({"K": np.eye(3).tolist(), "pose": np.diag([1.0, 1.0, 2.0, 1.0]).tolist(), "width": 640,
-          "height": 480}, "the rotation of pose is not a rotation"),
-        ({"K": np.eye(3).tolist(), "pose": np.diag([1.0, 1.0, -1.0, 1.0]).tolist(), "width": 640,
-          "height": 480}, "det = -1.000"),
+        (
+            {
+                "K": [[600, 0, 320], [0, 600, 240]],
+                "pose": np.eye(4).tolist(),
+                "width": 640,
+                "height": 480,
+            },
+            r"K must be 3×3, got 2 rows of \[3\] numbers",
+        ),
+        (
+            {
+                "K": np.eye(3).tolist(),
+                "pose": np.eye(4)[:, :3].tolist(),
+                "width": 640,
+                "height": 480,
+            },
+            r"pose must be 4×4, got 4 rows of \[3\] numbers",
+        ),
+        (
+            {
+                "K": [[600, 1, 320], [0, 600, 240], [0, 0, 1]],
+                "pose": np.eye(4).tolist(),
+                "width": 640,
+                "height": 480,
+            },
+            "no skew",
+        ),
+        (
+            {
+                "K": [[600, 0, 320], [0, 600, 240], [0, 0, 2]],
+                "pose": np.eye(4).tolist(),
+                "width": 640,
+                "height": 480,
+            },
+            r"last row of K must be \[0, 0, 1\]",
+        ),
+        (
+            {
+                "K": [[-600, 0, 320], [0, 600, 240], [0, 0, 1]],
+                "pose": np.eye(4).tolist(),
+                "width": 640,
+                "height": 480,
+            },
+            "fx: Input should be greater than 0",
+        ),
+        (
+            {
+                "K": np.eye(3).tolist(),
+                "pose": (2 * np.eye(4)).tolist(),
+                "width": 640,
+                "height": 480,
+            },
+            r"last row of pose must be \[0, 0, 0, 1\]",
+        ),
+        (
+            {
+                "K": np.eye(3).tolist(),
+                "pose": np.diag([1.0, 1.0, 2.0, 1.0]).tolist(),
+                "width": 640,
+                "height": 480,
+            },
+            "the rotation of pose is not a rotation",
+        ),
+        (
+            {
+                "K": np.eye(3).tolist(),
+                "pose": np.diag([1.0, 1.0, -1.0, 1.0]).tolist(),
+                "width": 640,
+                "height": 480,
+            },
+            "det = -1.000",
+        ),
     ],
-)  # fmt: skip
+)
 def test_a_bad_camera_file_is_refused_naming_the_problem(tmp_path, data, words):
     with pytest.raises(InvalidRequest, match=words) as error:
         read_camera(write(tmp_path, data))

@@ -27,8 +27,9 @@ def partial(tmp_path_factory):
     finally:
         world.close()
     seen = segment(frame)
-    cloud = write_cloud(PointCloud(points=seen.points, normals=seen.normals),
-                        folder / "partial.ply")  # fmt: skip
+    cloud = write_cloud(
+        PointCloud(points=seen.points, normals=seen.normals), folder / "partial.ply"
+    )
     return cloud, write_camera(frame.view(), folder / "camera.json")
 
 
@@ -38,8 +39,19 @@ def test_complete_with_the_camera_writes_a_watertight_mesh_and_its_json(
 ):
     cloud, camera = partial
     out, summary = tmp_path / "mesh.obj", tmp_path / "complete.json"
-    argv = ["complete", "--cloud", str(cloud), "--camera", str(camera), "--method", method,
-            "--out", str(out), "--json", str(summary)]  # fmt: skip
+    argv = [
+        "complete",
+        "--cloud",
+        str(cloud),
+        "--camera",
+        str(camera),
+        "--method",
+        method,
+        "--out",
+        str(out),
+        "--json",
+        str(summary),
+    ]
     assert main(argv) == 0
     assert f"wrote {out}" in capsys.readouterr().out
     result = json.loads(summary.read_text())
@@ -51,10 +63,26 @@ def test_complete_with_the_camera_writes_a_watertight_mesh_and_its_json(
 def test_complete_with_a_bad_camera_file_says_why_and_exits_2(partial, tmp_path, capsys):
     cloud, _ = partial
     camera = tmp_path / "camera.json"
-    camera.write_text(json.dumps({"eye": [0.5, 0, 0.3], "target": [0.5, 0, 0.3], "fov_deg": 42,
-                                  "width": 640, "height": 480}))  # fmt: skip
-    argv = ["complete", "--cloud", str(cloud), "--camera", str(camera), "--out",
-            str(tmp_path / "mesh.obj")]  # fmt: skip
+    camera.write_text(
+        json.dumps(
+            {
+                "eye": [0.5, 0, 0.3],
+                "target": [0.5, 0, 0.3],
+                "fov_deg": 42,
+                "width": 640,
+                "height": 480,
+            }
+        )
+    )
+    argv = [
+        "complete",
+        "--cloud",
+        str(cloud),
+        "--camera",
+        str(camera),
+        "--out",
+        str(tmp_path / "mesh.obj"),
+    ]
     assert main(argv) == 2
     error = capsys.readouterr().err
     assert "invalid_request" in error and "eye and target are the same point" in error

@@ -104,8 +104,10 @@ def chamfer_against_hull(path: Path, completer: Completer) -> tuple[float, float
     hull = complete(CompletionRequest(cloud=cloud, method="convex_hull"), completer)
     assert ours.warnings == [], "the hull fallback or a diverged latent stood in"
     assert ours.watertight
-    scores = [shape_metrics(trimesh.Trimesh(r.mesh.vertices, r.mesh.faces), truth).chamfer_mm
-              for r in (ours, hull)]  # fmt: skip
+    scores = [
+        shape_metrics(trimesh.Trimesh(r.mesh.vertices, r.mesh.faces), truth).chamfer_mm
+        for r in (ours, hull)
+    ]
     return scores[0], scores[1], ours
 
 
@@ -136,8 +138,7 @@ def test_the_completion_passes_through_the_view_and_stays_out_of_seen_empty_spac
     distance = scene.compute_distance(o3d.core.Tensor(cloud.points.astype(np.float32))).numpy()
     assert np.mean(distance <= 0.002) >= 0.95
     space = CameraSpace(cloud.points, camera)
-    box = np.random.default_rng(0).uniform(mesh.bounds[0] - 0.03, mesh.bounds[1] + 0.03,
-                                           (20000, 3))  # fmt: skip
+    box = np.random.default_rng(0).uniform(mesh.bounds[0] - 0.03, mesh.bounds[1] + 0.03, (20000, 3))
     seen_empty = box[space.free(box) > 0.002]
     assert np.mean(occupied(scene, seen_empty)) < 0.01
 
@@ -190,9 +191,11 @@ def test_the_latent_warm_starts_from_a_previous_completion(completer, tmp_path):
     cloud, camera, *_ = observe(held_out_objects(tmp_path)[0])
     first = complete(CompletionRequest(cloud=cloud, camera=camera), completer)
     again = complete(
-        CompletionRequest(cloud=cloud, camera=camera, latent_init=first.latent,
-                          offset_init=first.offset), completer,
-    )  # fmt: skip
+        CompletionRequest(
+            cloud=cloud, camera=camera, latent_init=first.latent, offset_init=first.offset
+        ),
+        completer,
+    )
     assert again.latent.shape == first.latent.shape
     assert np.linalg.norm(again.latent - first.latent) < np.linalg.norm(first.latent) + 1.0
     assert again.watertight
@@ -207,8 +210,10 @@ def test_bad_clouds_get_typed_errors_and_the_next_request_works(completer, tmp_p
         complete(CompletionRequest(cloud=huge), completer)
     with pytest.raises(ValidationError, match="finite"):
         PointCloud(points=np.full((100, 3), np.nan))
-    flat = PointCloud(points=np.column_stack([np.random.default_rng(0).uniform(size=(100, 2)),
-                                              np.zeros(100)]) * 0.05)  # fmt: skip
+    flat = PointCloud(
+        points=np.column_stack([np.random.default_rng(0).uniform(size=(100, 2)), np.zeros(100)])
+        * 0.05
+    )
     with pytest.raises(InvalidRequest, match="degenerate"):
         complete(CompletionRequest(cloud=flat, method="convex_hull"), completer)
     cloud, *_ = observe(held_out_objects(tmp_path)[2])
@@ -217,12 +222,14 @@ def test_bad_clouds_get_typed_errors_and_the_next_request_works(completer, tmp_p
 
 
 def test_training_checkpoints_and_resumes(tmp_path):
-    config = TrainConfig(steps=6, procedural=3, urdfs=1, household_copies=0, shapes_per_step=2,
-                         checkpoint_every=3)  # fmt: skip
+    config = TrainConfig(
+        steps=6, procedural=3, urdfs=1, household_copies=0, shapes_per_step=2, checkpoint_every=3
+    )
     out = train(tmp_path / "work", tmp_path / "prior.pt", config)
     assert torch.load(tmp_path / "work" / "checkpoint.pt", weights_only=False)["step"] == 6
-    longer = TrainConfig(steps=9, procedural=3, urdfs=1, household_copies=0, shapes_per_step=2,
-                         checkpoint_every=3)  # fmt: skip
+    longer = TrainConfig(
+        steps=9, procedural=3, urdfs=1, household_copies=0, shapes_per_step=2, checkpoint_every=3
+    )
     train(tmp_path / "work", out, longer)
     assert torch.load(tmp_path / "work" / "checkpoint.pt", weights_only=False)["step"] == 9
     Completer(out)  # the written weights load
@@ -230,11 +237,11 @@ def test_training_checkpoints_and_resumes(tmp_path):
 
 def test_the_service_completes_over_zenoh(hub, endpoint, spawn, tmp_path):
     spawn("worker", "completion", "--connect", endpoint, "--data-dir", str(tmp_path))
-    assert hub.wait_for(keys.COMPLETION_COMPLETE, 60.0)
+    assert hub.reachable(keys.COMPLETION_COMPLETE, 60.0)
     few = CompletionRequest(cloud=PointCloud(points=np.zeros((5, 3))))
     with pytest.raises(InvalidRequest, match="needs 50"):
-        hub.request(keys.COMPLETION_COMPLETE, few, CompletionResult, 30.0)
+        hub.call(keys.COMPLETION_COMPLETE, few, 30.0)
     cloud, camera, *_ = observe(held_out_objects(tmp_path)[0])
     request = CompletionRequest(cloud=cloud, camera=camera)
-    result = hub.request(keys.COMPLETION_COMPLETE, request, CompletionResult, 60.0)
+    result = hub.call(keys.COMPLETION_COMPLETE, request, 60.0)
     assert result.watertight and result.method == "igr" and result.latent is not None

@@ -38,11 +38,25 @@ def can(centre=(0.1, 0.0, 0.06), radius=0.04, count=500) -> np.ndarray:
     return np.column_stack([radius * np.cos(angle), radius * np.sin(angle), height]) + centre
 
 
-def tracked(pose: Pose, fitness: float = 0.95, rmse_m: float = 0.001, ok: bool = True,
-            reason: str = "", seen_through: float = 0.01) -> TrackResult:  # fmt: skip
-    return TrackResult(pose=pose, fitness=fitness, rmse_m=rmse_m, seen_through=seen_through,
-                       method="icp", ok=ok, reason=reason, cloud=PointCloud(points=can()),
-                       timing=Timing(total_s=0.1))  # fmt: skip
+def tracked(
+    pose: Pose,
+    fitness: float = 0.95,
+    rmse_m: float = 0.001,
+    ok: bool = True,
+    reason: str = "",
+    seen_through: float = 0.01,
+) -> TrackResult:
+    return TrackResult(
+        pose=pose,
+        fitness=fitness,
+        rmse_m=rmse_m,
+        seen_through=seen_through,
+        method="icp",
+        ok=ok,
+        reason=reason,
+        cloud=PointCloud(points=can()),
+        timing=Timing(total_s=0.1),
+    )
 
 
 def shifted(x: float) -> Pose:
@@ -66,8 +80,9 @@ def test_what_the_closed_hand_sensed_is_placed_where_the_object_was_once_the_han
 def test_a_turn_while_the_hand_closed_counts_by_how_far_the_object_s_points_move():
     turn = Rotation.from_euler("z", 10, degrees=True)
     centre = np.array([0.1, 0.0, 0.06])
-    about_centre = Pose(position=tuple(centre - turn.apply(centre)),
-                        orientation=tuple(turn.as_quat()))  # fmt: skip
+    about_centre = Pose(
+        position=tuple(centre - turn.apply(centre)), orientation=tuple(turn.as_quat())
+    )
     doubts = grasp_doubts(can(centre), Pose(), None, tracked(about_centre))
     assert doubts.shift_m == pytest.approx(2 * 0.04 * np.sin(np.radians(5)), rel=0.02)
 
@@ -81,15 +96,21 @@ def test_the_shift_is_measured_from_the_tracked_pose_before_the_grasp_not_from_t
 
 def test_the_wrist_view_is_left_out_when_the_pose_before_the_grasp_fits_poorly():
     before = shifted(0.05)
-    doubts = grasp_doubts(can(), before, tracked(before, fitness=0.7, rmse_m=0.0024),
-                          tracked(before))  # fmt: skip
+    doubts = grasp_doubts(
+        can(), before, tracked(before, fitness=0.7, rmse_m=0.0024), tracked(before)
+    )
     left = doubts.left_out(SENSED, WRIST)
     assert left.sources == WRIST, "what the closed hand sensed is placed by the later pose"
     assert left.reasons == ["T_r fits poorly: ICP fitness 0.70 (evidence needs ≥ 0.80)"]
     assert doubts.left_out(SENSED, []) is None, "nothing to leave out without a wrist view"
     limits = EvidenceLimits(min_fitness=0.6, max_rmse_m=0.002)
-    strict = grasp_doubts(can(), before, tracked(before, fitness=0.7, rmse_m=0.0024),
-                          tracked(before, rmse_m=0.001), limits)  # fmt: skip
+    strict = grasp_doubts(
+        can(),
+        before,
+        tracked(before, fitness=0.7, rmse_m=0.0024),
+        tracked(before, rmse_m=0.001),
+        limits,
+    )
     assert strict.left_out(SENSED, WRIST).reasons == [
         "T_r fits poorly: ICP RMSE 2.4 mm (evidence needs ≤ 2.0 mm)"
     ]
@@ -99,8 +120,10 @@ def test_what_the_closed_hand_sensed_is_left_out_when_the_object_cannot_be_track
     doubts = grasp_doubts(can(), Pose(), None, "no object left after table removal")
     left = doubts.left_out(SENSED, WRIST)
     assert doubts.closed is None and doubts.shift_m is None and left.sources == SENSED
-    assert left.reasons == ["the object could not be tracked with the hand closed (no object "
-                            "left after table removal): where it was then is unknown"]  # fmt: skip
+    assert left.reasons == [
+        "the object could not be tracked with the hand closed (no object "
+        "left after table removal): where it was then is unknown"
+    ]
     hidden = grasp_doubts(can(), Pose(), None, tracked(Pose(), fitness=0.2, ok=False))
     assert hidden.closed is None and hidden.left_out(SENSED, WRIST).reasons == [
         "the pose with the hand closed fits poorly: ICP fitness 0.20 (evidence needs ≥ 0.30)"
@@ -133,10 +156,12 @@ def test_a_pose_the_view_sees_through_is_not_trusted_however_well_it_fits():
 
 def gathered(camera: CameraView | None = None) -> RunCheckpoint:
     return RunCheckpoint(
-        run_id="r", iteration=0, visual=PointCloud(frame="canonical", points=can()),
-        camera=camera, mesh=TriangleMesh(vertices=np.zeros((0, 3)),
-                                         faces=np.zeros((0, 3), np.int64)),
-    )  # fmt: skip
+        run_id="r",
+        iteration=0,
+        visual=PointCloud(frame="canonical", points=can()),
+        camera=camera,
+        mesh=TriangleMesh(vertices=np.zeros((0, 3)), faces=np.zeros((0, 3), np.int64)),
+    )
 
 
 def test_the_camera_of_the_first_capture_is_the_camera_free_space_of_a_completion():

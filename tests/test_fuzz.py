@@ -12,12 +12,13 @@ from urllib.parse import quote
 
 import httpx
 import pytest
+import zenoh
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from shapegrasp import keys, schemas
 from shapegrasp.runtime import SERVICES
-from shapegrasp.schemas import Empty, ErrorCode, ErrorReply, Message, ServiceInfo
+from shapegrasp.schemas import Empty, ErrorCode, ErrorReply, Message
 from shapegrasp.supervisor import Cluster, running, wait_for_services
 from shapegrasp.transport import Node
 
@@ -25,15 +26,23 @@ from .conftest import wait_until
 from .test_orchestrator import SMALL, finished, start_run
 
 FIELD_NAMES = sorted(
-    {name for model in vars(schemas).values()
-     if isinstance(model, type) and issubclass(model, Message) for name in model.model_fields}
-)  # fmt: skip
+    {
+        name
+        for model in vars(schemas).values()
+        if isinstance(model, type) and issubclass(model, Message)
+        for name in model.model_fields
+    }
+)
 """every field name of every message: hostile objects look almost like real requests"""
 
 scalars = (
-    st.none() | st.booleans() | st.integers(-(2**70), 2**70) | st.floats()
-    | st.text(max_size=40) | st.sampled_from(["", "/", "..", "/etc/passwd", "robotiq_2f85"])
-)  # fmt: skip
+    st.none()
+    | st.booleans()
+    | st.integers(-(2**70), 2**70)
+    | st.floats()
+    | st.text(max_size=40)
+    | st.sampled_from(["", "/", "..", "/etc/passwd", "robotiq_2f85"])
+)
 json_values = st.recursive(
     scalars,
     lambda inner: (
@@ -50,9 +59,7 @@ payloads = (
     )
 )
 
-FUZZ = settings(
-    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)  # fmt: skip
+FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @pytest.fixture(scope="module")
@@ -67,9 +74,9 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Cluster,
 @pytest.fixture(scope="module")
 def operations(cluster: tuple[Cluster, Node]) -> list[str]:
     """Every queryable the services announce, their `info` keys included."""
-    infos = cluster[1].request_all(keys.ALL_INFO, Empty(), ServiceInfo, timeout=2.0)
+    infos = cluster[1].call_all(keys.INFO, Empty(), timeout=2.0)
     served = {op for info in infos for op in info.operations}
-    served |= {keys.info(info.service, info.instance_id) for info in infos}
+    served |= {keys.INFO.at(service=i.service, instance_id=i.instance_id) for i in infos}
     assert len({info.service for info in infos}) == len(SERVICES)
     return sorted(served)
 
@@ -79,6 +86,12 @@ def api(cluster: tuple[Cluster, Node]) -> Iterator[httpx.Client]:
     with httpx.Client(base_url=f"http://127.0.0.1:{cluster[0].api_port}", timeout=30) as client:
         wait_until(lambda: client.get("/health").status_code == 200, 30, "API")
         yield client
+
+
+def test_every_key_a_live_service_serves_is_an_operation_of_the_table(operations) -> None:
+    patterns = [zenoh.KeyExpr(op.pattern) for op in keys.OPERATIONS]
+    unlisted = [k for k in operations if not any(p.includes(zenoh.KeyExpr(k)) for p in patterns)]
+    assert not unlisted, unlisted
 
 
 def test_every_queryable_answers_hostile_payloads_with_typed_errors(cluster, operations) -> None:
@@ -104,9 +117,12 @@ rest_calls = st.one_of(
     st.tuples(st.just("POST"), st.just("/runs"), payloads),
     st.tuples(st.just("GET"), run_ids.map(lambda t: f"/runs/{t}"), st.just(b"")),
     st.tuples(st.just("POST"), run_ids.map(lambda t: f"/runs/{t}/cancel"), payloads),
-    st.tuples(st.just("GET"), st.integers(-3, 10**12).map(
-        lambda i: f"/runs/nope/iterations/{i}/mesh?format=stl"), st.just(b"")),
-)  # fmt: skip
+    st.tuples(
+        st.just("GET"),
+        st.integers(-3, 10**12).map(lambda i: f"/runs/nope/iterations/{i}/mesh?format=stl"),
+        st.just(b""),
+    ),
+)
 
 
 def test_every_rest_endpoint_answers_hostile_requests_with_typed_errors(cluster, api, box) -> None:
@@ -115,8 +131,9 @@ def test_every_rest_endpoint_answers_hostile_requests_with_typed_errors(cluster,
     @example(call=("GET", "/runs/%2F", b""))  # once answered 307, a redirect to /runs/
     def answers_typed(call: tuple[str, str, bytes]) -> None:
         method, path, body = call
-        response = api.request(method, path, content=body,
-                               headers={"content-type": "application/json"})  # fmt: skip
+        response = api.request(
+            method, path, content=body, headers={"content-type": "application/json"}
+        )
         assert 400 <= response.status_code < 500, (path, response.status_code, response.text)
         reply = response.json()
         assert "detail" in reply or ErrorReply.model_validate(reply).code in set(ErrorCode)

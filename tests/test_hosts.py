@@ -13,7 +13,7 @@ import trimesh
 
 from shapegrasp import keys
 from shapegrasp.netns import VirtualHosts, unavailable_reason
-from shapegrasp.schemas import PlanJob, PlannerParams, PlanResult, TriangleMesh
+from shapegrasp.schemas import PlanJob, PlannerParams, TriangleMesh
 from shapegrasp.transport import NetworkConfig, Node
 
 from .conftest import stop_all, wait_until
@@ -51,8 +51,19 @@ def test_a_plan_is_shared_by_planner_workers_on_two_hosts_through_a_router_on_a_
     router = f"tcp/{hosts.address(1)}:{PORT}"
     on_host(1, "router", "--listen", router)
     for host in (2, 3):
-        on_host(host, "worker", "planner", "--mode", "client", "--connect", router,
-                "--instance-id", f"planner-h{host}", "--data-dir", str(tmp_path))  # fmt: skip
+        on_host(
+            host,
+            "worker",
+            "planner",
+            "--mode",
+            "client",
+            "--connect",
+            router,
+            "--instance-id",
+            f"planner-h{host}",
+            "--data-dir",
+            str(tmp_path),
+        )
 
     def joined() -> Node | None:
         try:
@@ -64,11 +75,13 @@ def test_a_plan_is_shared_by_planner_workers_on_two_hosts_through_a_router_on_a_
         wait_until(lambda: len(caller.members("planner", 1.0)) == 2, 60, "both workers")
         box = trimesh.creation.box((0.05, 0.06, 0.10))
         job = PlanJob(
-            job_id="two-hosts", gripper="robotiq_2f85", chunk_size=2,
+            job_id="two-hosts",
+            gripper="robotiq_2f85",
+            chunk_size=2,
             mesh=TriangleMesh(vertices=box.vertices, faces=box.faces),
             params=PlannerParams(samples=24, seed=1),
-        )  # fmt: skip
-        result = caller.request(keys.PLANNER_PLAN, job, PlanResult, 300)
+        )
+        result = caller.call(keys.PLANNER_PLAN, job, 300)
     assert result.complete
     assert set(result.chunks_by_worker) == {"planner-h2", "planner-h3"}
     assert {g.worker for g in result.grasps} == {"planner-h2", "planner-h3"}

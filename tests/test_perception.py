@@ -22,11 +22,8 @@ from shapegrasp.schemas import (
     RGBDFrame,
     SceneRequest,
     SegmentRequest,
-    SegmentResult,
     TrackRequest,
-    TrackResult,
     TransformRequest,
-    TransformResult,
 )
 from shapegrasp.services.completion.household import HOUSEHOLD
 from shapegrasp.services.perception.segment import SegmentConfig, segment
@@ -203,20 +200,20 @@ def test_bad_frames_get_typed_errors_that_say_why(tmp_path):
 
 def test_perception_service_segments_refuses_bad_frames_and_goes_on(hub, endpoint, spawn, tmp_path):
     spawn("worker", "perception", "--connect", endpoint, "--data-dir", str(tmp_path))
-    assert hub.wait_for(keys.PERCEPTION_SEGMENT, 30.0)
+    assert hub.reachable(keys.PERCEPTION_SEGMENT, 30.0)
     world = world_with("mug", tmp_path)
     frame = world.capture()
     empty = frame.model_copy(update={"depth": np.zeros_like(frame.depth)})
     with pytest.raises(InvalidRequest, match="no valid measurement") as error:
-        hub.request(keys.PERCEPTION_SEGMENT, SegmentRequest(frame=empty), SegmentResult, 30.0)
+        hub.call(keys.PERCEPTION_SEGMENT, SegmentRequest(frame=empty), 30.0)
     assert error.value.fields == ["depth"]
-    result = hub.request(keys.PERCEPTION_SEGMENT, SegmentRequest(frame=frame), SegmentResult, 30.0)
+    result = hub.call(keys.PERCEPTION_SEGMENT, SegmentRequest(frame=frame), 30.0)
     assert len(result.cloud.points) == 3000
     assert np.mean(surface_distance(world, result.cloud.points) < 0.003) >= 0.99
     assert set(result.timing.model_dump()) == {"total_s", "segment_s"}
     truth = move(world, (0.03, 0.04), 30.0)
     request = TrackRequest(canonical=result.cloud, frame=world.capture())
-    tracked = hub.request(keys.PERCEPTION_TRACK, request, TrackResult, 30.0)
+    tracked = hub.call(keys.PERCEPTION_TRACK, request, 30.0)
     assert tracked.ok, tracked.reason
     centre = world.ground_truth_mesh().centroid
     position_error, angle_error = pose_error(tracked.pose.matrix(), truth, centre)
@@ -226,13 +223,10 @@ def test_perception_service_segments_refuses_bad_frames_and_goes_on(hub, endpoin
 
 def test_transform_to_canonical_inverts_the_tracked_pose(hub, endpoint, spawn, tmp_path):
     spawn("worker", "perception", "--connect", endpoint, "--data-dir", str(tmp_path))
-    wait_until(lambda: hub.wait_for(keys.PERCEPTION_TRANSFORM, 1.0), 30, "perception")
+    wait_until(lambda: hub.reachable(keys.PERCEPTION_TRANSFORM, 1.0), 30, "perception")
     pose = Pose(position=(0.1, 0.0, 0.0), orientation=(0.0, 0.0, 0.7071068, 0.7071068))
     now = PointCloud(points=[[0.1, 1.0, 0.0]], normals=[[0.0, 1.0, 0.0]])
-    reply = hub.request(
-        keys.PERCEPTION_TRANSFORM, TransformRequest(clouds=[now], pose=pose),
-        TransformResult, 10.0,
-    )  # fmt: skip
+    reply = hub.call(keys.PERCEPTION_TRANSFORM, TransformRequest(clouds=[now], pose=pose))
     [canonical] = reply.clouds
     assert canonical.frame == "canonical"
     np.testing.assert_allclose(canonical.points, [[1.0, 0.0, 0.0]], atol=1e-6)

@@ -15,7 +15,6 @@ from shapegrasp.errors import InvalidRequest
 from shapegrasp.schemas import (
     Empty,
     GraspRequest,
-    JobOpen,
     LiftRequest,
     PlanJob,
     PlannerParams,
@@ -42,8 +41,11 @@ def test_quality_adds_the_inverse_motion_and_the_three_indicators():
 @pytest.mark.parametrize("gripper", ["robotiq_2f85", "barrett"])
 @pytest.mark.parametrize("shape", ["box", "cylinder"])
 def test_the_top_planned_grasp_holds_the_object_in_the_robots_world(tmp_path, gripper, shape):
-    mesh = (trimesh.creation.box((0.05, 0.06, 0.10)) if shape == "box"
-            else trimesh.creation.cylinder(radius=0.03, height=0.10, sections=48))  # fmt: skip
+    mesh = (
+        trimesh.creation.box((0.05, 0.06, 0.10))
+        if shape == "box"
+        else trimesh.creation.cylinder(radius=0.03, height=0.10, sections=48)
+    )
     mesh.apply_translation([0, 0, 0.05])
     plan = plan_locally(mesh, gripper, PlannerParams(samples=40, seed=1))
     assert plan.candidates_generated == 40 * 3
@@ -98,7 +100,7 @@ def test_a_killed_workers_chunks_are_rerun_and_every_candidate_is_accounted_for(
 ):
     common = ("--connect", endpoint, "--data-dir", str(tmp_path))
     coordinator = spawn("worker", "planner", *common, log_name="coordinator")
-    assert hub.wait_for(keys.PLANNER_PLAN, 60.0)
+    assert hub.reachable(keys.PLANNER_PLAN, 60.0)
     box = trimesh.creation.box((0.05, 0.06, 0.10))
     box.apply_translation([0, 0, 0.05])
     job = PlanJob(
@@ -110,11 +112,11 @@ def test_a_killed_workers_chunks_are_rerun_and_every_candidate_is_accounted_for(
     )
     answer: dict[str, PlanResult] = {}
     asking = threading.Thread(
-        target=lambda: answer.update(result=hub.request(keys.PLANNER_PLAN, job, PlanResult, 300))
+        target=lambda: answer.update(result=hub.call(keys.PLANNER_PLAN, job, 300))
     )
     asking.start()  # the only planner takes the job and coordinates it
-    opened = keys.planner_job(job.job_id, "open")
-    wait_until(lambda: hub.request_all(opened, Empty(), JobOpen, 1.0), 60.0, "the job to open")
+    opened = lambda: hub.call_all(keys.PLANNER_JOB_OPEN, Empty(), job_id=job.job_id)  # noqa: E731
+    wait_until(opened, 60.0, "the job to open")
     doomed = spawn("worker", "planner", *common, log_name="doomed")
     wait_until(lambda: len(hub.members("planner", 1.0)) == 2, 60.0, "the second worker")
     time.sleep(3.0)  # it has leased chunks by now

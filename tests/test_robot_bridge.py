@@ -19,18 +19,11 @@ from shapegrasp.errors import Conflict, Infeasible, InvalidRequest
 from shapegrasp.schemas import (
     CaptureRequest,
     Empty,
-    FreeSpace,
     GraspCheck,
-    GraspOutcome,
     GraspRequest,
-    GroundTruth,
-    LiftOutcome,
     LiftRequest,
     Pose,
-    RGBDFrame,
-    SceneReady,
     SceneRequest,
-    TactileReading,
 )
 from shapegrasp.services.perception.deproject import deproject
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
@@ -141,8 +134,11 @@ def test_grasps_under_the_table_outside_the_workspace_or_blocked_are_refused(rob
     # palm +z up above the box: backing off 0.15 m for pre-grasp puts the hand into the box
     through = GraspRequest(pose=Pose(position=(0, 0, 0.22)), pre_grasp_distance=0.15)
     before = robot.world.ground_truth_pose()
-    for grasp, words in ((from_below, "table"), (far, "outside the workspace"),
-                         (through, "pre-grasp would hit the object")):  # fmt: skip
+    for grasp, words in (
+        (from_below, "table"),
+        (far, "outside the workspace"),
+        (through, "pre-grasp would hit the object"),
+    ):
         check = robot.check_grasp(grasp)
         assert not check.feasible and words in check.reason
         with pytest.raises(Infeasible, match=words):
@@ -186,34 +182,38 @@ def test_bad_scenes_and_poses_get_typed_errors(robot, tmp_path):
 
 def test_the_service_runs_a_grasp_over_zenoh(hub, endpoint, spawn, tmp_path):
     spawn("worker", "robot_bridge", "--connect", endpoint, "--data-dir", str(tmp_path))
-    key = lambda op: keys.robot("sim", op)  # noqa: E731
-    assert hub.wait_for(key("scene"), 30.0)
+
+    def call(op, request, timeout=10.0):
+        return hub.call(op, request, timeout, robot_id="sim")
+
+    assert hub.reachable(keys.ROBOT_SCENE, 30.0, robot_id="sim")
     with pytest.raises(Conflict, match="no scene yet"):
-        hub.request(key("capture"), CaptureRequest(), RGBDFrame, 10.0)
+        call(keys.ROBOT_CAPTURE, CaptureRequest(), 10.0)
     (tmp_path / "broken.obj").write_text("this is not a mesh\n")
-    for name, words in (("none.obj", "does not exist"), ("broken.obj", "holds no triangles"),
-                        ("notes.txt", "is not a mesh")):  # fmt: skip
+    for name, words in (
+        ("none.obj", "does not exist"),
+        ("broken.obj", "holds no triangles"),
+        ("notes.txt", "is not a mesh"),
+    ):
         with pytest.raises(InvalidRequest, match=words):
-            hub.request(key("scene"), SceneRequest(object=str(tmp_path / name)), SceneReady, 10)
+            call(keys.ROBOT_SCENE, SceneRequest(object=str(tmp_path / name)), 10)
     scene = SceneRequest(object=box(tmp_path, (0.05, 0.06, 0.10)))
-    assert hub.request(key("scene"), scene, SceneReady, 30).extents == pytest.approx(
-        (0.05, 0.06, 0.1)
-    )
-    frame = hub.request(key("capture"), CaptureRequest(), RGBDFrame, 10.0)
+    assert call(keys.ROBOT_SCENE, scene, 30).extents == pytest.approx((0.05, 0.06, 0.1))
+    frame = call(keys.ROBOT_CAPTURE, CaptureRequest(), 10.0)
     on_box = deproject(frame.depth, frame.intrinsics, frame.camera_pose)[..., 2] > 0.005
     assert 0.55 < float(np.median(frame.depth[on_box])) < 0.61
 
     grasp = top_grasp(0.10)
-    assert hub.request(key("check_grasp"), grasp, GraspCheck, 10).feasible
-    assert hub.request(key("execute_grasp"), grasp, GraspOutcome, 30).contact
-    assert hub.request(key("lift"), LiftRequest(), LiftOutcome, 30).held
-    assert len(hub.request(key("tactile"), Empty(), TactileReading, 10).patches) == 18
-    assert len(hub.request(key("free_space"), Empty(), FreeSpace, 10).cloud.points) == 2000
-    hub.request(key("release"), Empty(), Empty, 30)
-    truth = hub.request(key("ground_truth"), Empty(), GroundTruth, 10)
+    assert call(keys.ROBOT_CHECK_GRASP, grasp, 10).feasible
+    assert call(keys.ROBOT_EXECUTE_GRASP, grasp, 30).contact
+    assert call(keys.ROBOT_LIFT, LiftRequest(), 30).held
+    assert len(call(keys.ROBOT_TACTILE, Empty(), 10).patches) == 18
+    assert len(call(keys.ROBOT_FREE_SPACE, Empty(), 10).cloud.points) == 2000
+    call(keys.ROBOT_RELEASE, Empty(), 30)
+    truth = call(keys.ROBOT_GROUND_TRUTH, Empty(), 10)
     assert truth.mesh.vertices[:, 2].min() == pytest.approx(0.0, abs=0.005)
     wrist = CaptureRequest(camera="wrist", palm=grasp.pose)
-    assert hub.request(key("capture"), wrist, RGBDFrame, 10).depth.shape == (480, 640)
+    assert call(keys.ROBOT_CAPTURE, wrist, 10).depth.shape == (480, 640)
 
 
 def test_objects_collide_as_their_shape_not_their_hull_and_decompose_once(robot, tmp_path):
@@ -232,17 +232,40 @@ def test_objects_collide_as_their_shape_not_their_hull_and_decompose_once(robot,
 def test_render_writes_a_picture_of_the_hand_at_the_grasp(tmp_path):
     out = tmp_path / "grasp.png"
     done = subprocess.run(
-        [sys.executable, "-m", "shapegrasp", "render", "--object", box(tmp_path, (0.05, 0.06, 0.1)),
-         "--gripper", "barrett", "--lift", "--out", str(out)],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "shapegrasp",
+            "render",
+            "--object",
+            box(tmp_path, (0.05, 0.06, 0.1)),
+            "--gripper",
+            "barrett",
+            "--lift",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr
     assert "(held)" in done.stdout
     picture = np.asarray(Image.open(out))
     assert picture.shape == (600, 800, 3) and picture.std() > 20
     bad = subprocess.run(
-        [sys.executable, "-m", "shapegrasp", "render", "--object", str(tmp_path / "no.obj"),
-         "--out", str(out)],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "shapegrasp",
+            "render",
+            "--object",
+            str(tmp_path / "no.obj"),
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert bad.returncode == 2 and "does not exist" in bad.stderr

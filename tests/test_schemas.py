@@ -64,4 +64,9 @@ def test_schemas_export_writes_a_valid_json_schema_for_every_message(tmp_path):
     points = cloud["properties"]["points"]
     assert points["required"] == ["dtype", "shape", "data"]
     assert cloud["additionalProperties"] is False
-    assert {p.name for p in tmp_path.iterdir()} == {f"{m.__name__}.schema.json" for m in MESSAGES}
+    names = {f"{m.__name__}.schema.json" for m in MESSAGES}
+    assert {p.name for p in tmp_path.iterdir()} == {*names, "operations.json"}
+    table = json.loads((tmp_path / "operations.json").read_text())
+    segment = next(op for op in table["operations"] if op["key"].endswith("perception/segment"))
+    assert (segment["request"], segment["reply"]) == ("SegmentRequest", "SegmentResult")
+    assert {f"{op['request']}.schema.json" for op in table["operations"]} <= names

@@ -12,7 +12,7 @@ import pytest
 from shapegrasp import keys
 from shapegrasp.errors import Unreachable
 from shapegrasp.runtime import SERVICES
-from shapegrasp.schemas import Empty, GroundTruth, Lease, LeaseRequest, SceneReady, SceneRequest
+from shapegrasp.schemas import Empty, Lease, LeaseRequest, SceneRequest
 from shapegrasp.security import write_secure_setup
 from shapegrasp.services.robot_bridge.picture import top_grasp
 from shapegrasp.supervisor import Cluster, running, wait_for_services
@@ -56,8 +56,10 @@ def test_no_session_joins_without_the_ca_and_a_valid_password(
     cluster: Cluster, secure: Path, tmp_path: Path
 ) -> None:
     role = json.loads(secure.joinpath("planner.json5").read_text().split("\n", 1)[1])
-    wrong_password = role | {"transport": role["transport"] | {
-        "auth": {"usrpwd": {"user": "planner", "password": "guessed"}}}}  # fmt: skip
+    wrong_password = role | {
+        "transport": role["transport"]
+        | {"auth": {"usrpwd": {"user": "planner", "password": "guessed"}}}
+    }
     no_password = role | {"transport": {"link": role["transport"]["link"]}}
     no_ca = role | {"transport": {"auth": role["transport"]["auth"]}}
     for name, config in [("wrong", wrong_password), ("none", no_password), ("no-ca", no_ca)]:
@@ -78,29 +80,29 @@ def test_planner_credentials_cannot_command_the_robot(
         joined(cluster, secure / "planner.json5") as planner,
     ):
         scene = SceneRequest(object=str(box))
-        ready = orchestrator.request(keys.robot(ROBOT, "scene"), scene, SceneReady, 60)
-        before = orchestrator.request(keys.robot(ROBOT, "ground_truth"), Empty(), GroundTruth, 10)
+        ready = orchestrator.call(keys.ROBOT_SCENE, scene, robot_id=ROBOT)
+        before = orchestrator.call(keys.ROBOT_GROUND_TRUTH, Empty(), robot_id=ROBOT)
         grasp = top_grasp(ready.extents[2])
         with pytest.raises(Unreachable):
-            planner.request(keys.robot(ROBOT, "execute_grasp"), grasp, Empty, 5)
+            planner.call(keys.ROBOT_EXECUTE_GRASP, grasp, 5, robot_id=ROBOT)
         wildcard = planner.session.get(f"{keys.PREFIX}/**", timeout=3.0)
         assert list(wildcard) == [], "a wildcard query reached queryables the planner may not"
-        after = orchestrator.request(keys.robot(ROBOT, "ground_truth"), Empty(), GroundTruth, 10)
+        after = orchestrator.call(keys.ROBOT_GROUND_TRUTH, Empty(), robot_id=ROBOT)
         assert after.pose == before.pose
 
 
 def test_only_planner_credentials_lease_planner_chunks(cluster: Cluster, secure: Path) -> None:
-    lease_key = keys.planner_job("acl-probe", "lease")
+    job = {"job_id": "acl-probe"}
     with (
         joined(cluster, secure / "planner.json5") as coordinator,
         joined(cluster, secure / "planner.json5") as worker,
         joined(cluster, secure / "orchestrator.json5") as orchestrator,
     ):
-        coordinator.serve(lease_key, LeaseRequest, lambda _: Lease(chunk=None))
-        assert worker.wait_for(lease_key, 10)
-        assert worker.request(lease_key, LeaseRequest(worker="w"), Lease, 5).chunk is None
+        coordinator.serve(keys.PLANNER_JOB_LEASE, lambda _: Lease(chunk=None), **job)
+        assert worker.reachable(keys.PLANNER_JOB_LEASE, 10, **job)
+        assert worker.call(keys.PLANNER_JOB_LEASE, LeaseRequest(worker="w"), **job).chunk is None
         with pytest.raises(Unreachable):
-            orchestrator.request(lease_key, LeaseRequest(worker="intruder"), Lease, 3)
+            orchestrator.call(keys.PLANNER_JOB_LEASE, LeaseRequest(worker="intruder"), 3, **job)
 
 
 def test_after_the_router_restarts_every_service_reconnects_and_a_run_works(

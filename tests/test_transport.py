@@ -9,7 +9,7 @@ import pytest
 
 from shapegrasp import keys
 from shapegrasp.errors import Infeasible, InvalidRequest, ShapeGraspError, Unreachable
-from shapegrasp.schemas import Empty, ErrorCode, ErrorReply, PointCloud, ServiceInfo
+from shapegrasp.schemas import Empty, ErrorCode, ErrorReply, PointCloud
 from shapegrasp.schemas.arrays import encode_array
 from shapegrasp.transport import NetworkConfig, Node
 
@@ -28,9 +28,9 @@ def cloud(n: int = 10) -> PointCloud:
 
 def test_query_returns_the_typed_reply_of_a_queryable_on_another_node(hub, node, endpoint):
     with Node(NetworkConfig(connect=[endpoint])) as caller:
-        node.serve(ECHO, PointCloud, double)
-        assert caller.wait_for(ECHO, 5.0)
-        reply = caller.request(ECHO, cloud(), PointCloud, 2.0)
+        node.serve_key(ECHO, PointCloud, double)
+        assert caller.wait_for_key(ECHO, 5.0)
+        reply = caller.request_key(ECHO, cloud(), PointCloud, 2.0)
     assert reply.points.dtype == np.float32
     assert float(reply.points.sum()) == 60.0
 
@@ -39,30 +39,30 @@ def test_a_query_is_answered_by_one_of_two_instances_serving_the_key_not_both(hu
     handled: list[str] = []
     with Node(NetworkConfig(connect=[endpoint])) as twin:
         for instance, serving in (("first", node), ("second", twin)):
-            serving.serve(ECHO, PointCloud, lambda c, i=instance: (handled.append(i), c)[1])
-        assert hub.wait_for(ECHO, 5.0)
+            serving.serve_key(ECHO, PointCloud, lambda c, i=instance: (handled.append(i), c)[1])
+        assert hub.wait_for_key(ECHO, 5.0)
         time.sleep(0.3)
         for _ in range(5):
-            hub.request(ECHO, cloud(), PointCloud, 2.0)
+            hub.request_key(ECHO, cloud(), PointCloud, 2.0)
         time.sleep(0.3)
     assert len(handled) == 5, f"handled by {handled}"
 
 
 def test_malformed_payload_gets_a_typed_error_naming_the_field_and_service_goes_on(hub, node):
-    node.serve(ECHO, PointCloud, double)
-    assert hub.wait_for(ECHO, 5.0)
+    node.serve_key(ECHO, PointCloud, double)
+    assert hub.wait_for_key(ECHO, 5.0)
     replies = list(hub.session.get(ECHO, payload=b'{"points": {"dtype": "float32"}}', timeout=2))
     assert replies[0].err is not None
     assert b'"code":"invalid_request"' in replies[0].err.payload.to_bytes()
     with pytest.raises(InvalidRequest, match="points") as error:
-        hub.request(ECHO, Empty(), PointCloud, 2.0)
+        hub.request_key(ECHO, Empty(), PointCloud, 2.0)
     assert error.value.fields == ["points"]
-    assert hub.request(ECHO, cloud(), PointCloud, 2.0).points.shape == (10, 3)
+    assert hub.request_key(ECHO, cloud(), PointCloud, 2.0).points.shape == (10, 3)
 
 
 def test_nan_and_wrong_types_over_the_wire_are_typed_errors(hub, node):
-    node.serve(ECHO, PointCloud, double)
-    assert hub.wait_for(ECHO, 5.0)
+    node.serve_key(ECHO, PointCloud, double)
+    assert hub.wait_for_key(ECHO, 5.0)
     nan = json.dumps({"points": encode_array(np.array([[np.nan, 0.0, 0.0]]))}).encode()
     wrong_type = cloud().model_dump_json().replace('"frame":"world"', '"frame":7').encode()
     huge = json.dumps({"points": {"dtype": "float32", "shape": [10**9, 3], "data": ""}}).encode()
@@ -87,30 +87,30 @@ def test_handler_errors_arrive_as_the_same_error_class(hub, node):
     def crash(_: PointCloud) -> PointCloud:
         raise ZeroDivisionError("division by zero")
 
-    node.serve("shapegrasp/test/refuse", PointCloud, refuse)
-    node.serve("shapegrasp/test/crash", PointCloud, crash)
-    assert hub.wait_for("shapegrasp/test/crash", 5.0)
+    node.serve_key("shapegrasp/test/refuse", PointCloud, refuse)
+    node.serve_key("shapegrasp/test/crash", PointCloud, crash)
+    assert hub.wait_for_key("shapegrasp/test/crash", 5.0)
     with pytest.raises(Infeasible, match="grasp below the table"):
-        hub.request("shapegrasp/test/refuse", cloud(), PointCloud, 2.0)
+        hub.request_key("shapegrasp/test/refuse", cloud(), PointCloud, 2.0)
     with pytest.raises(ShapeGraspError, match="ZeroDivisionError") as error:
-        hub.request("shapegrasp/test/crash", cloud(), PointCloud, 2.0)
+        hub.request_key("shapegrasp/test/crash", cloud(), PointCloud, 2.0)
     assert error.value.code == ErrorCode.internal
 
 
 def test_query_with_nobody_serving_fails_fast_as_unreachable(node):
     start = time.monotonic()
     with pytest.raises(Unreachable, match="no service answers shapegrasp/test/nobody"):
-        node.request("shapegrasp/test/nobody", cloud(), PointCloud, 5.0)
+        node.request_key("shapegrasp/test/nobody", cloud(), PointCloud, 5.0)
     assert time.monotonic() - start < 5.0
-    assert not node.wait_for("shapegrasp/test/nobody", 0.2)
+    assert not node.wait_for_key("shapegrasp/test/nobody", 0.2)
 
 
 def test_subscriber_receives_typed_messages_and_drops_invalid_ones(hub, node):
     received: list[tuple[PointCloud, str]] = []
-    node.subscribe("shapegrasp/test/clouds/*", PointCloud, lambda m, k: received.append((m, k)))
+    node.subscribe_key("shapegrasp/test/clouds/*", PointCloud, lambda m, k: received.append((m, k)))
     time.sleep(0.3)
     hub.session.put("shapegrasp/test/clouds/bad", b'{"points": 1}')
-    hub.publish("shapegrasp/test/clouds/good", cloud(4))
+    hub.publish_key("shapegrasp/test/clouds/good", cloud(4))
     wait_until(lambda: received, 5, "a sample")
     message, key = received[0]
     assert key == "shapegrasp/test/clouds/good"
@@ -138,7 +138,7 @@ def test_worker_process_joins_answers_and_stops_cleanly_on_sigterm(hub, endpoint
         str(tmp_path),
     )
     wait_until(lambda: ("planner", "p1") in hub.members(), 20, "worker to join")
-    info = hub.request(keys.info("planner", "p1"), Empty(), ServiceInfo, 2.0)
+    info = hub.call(keys.INFO, Empty(), service="planner", instance_id="p1")
     assert (info.service, info.pid) == ("planner", child.pid)
     child.send_signal(signal.SIGTERM)
     assert child.wait(10) == 0

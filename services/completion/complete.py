@@ -31,8 +31,10 @@ def _normals(points: np.ndarray) -> np.ndarray:
     return normals
 
 
-def evidence(request: CompletionRequest, smooth: bool = False,
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+def evidence(
+    request: CompletionRequest,
+    smooth: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(surface points, their normals, free-space points) of a request, checked; with
     `smooth`, the cloud's points are moved onto their local surface (the depth noise)."""
     points = request.cloud.points.astype(np.float64)
@@ -43,15 +45,24 @@ def evidence(request: CompletionRequest, smooth: bool = False,
         raise InvalidRequest(
             f"the cloud spans {extent:.2f} m; one object on the table spans at most {MAX_EXTENT} m"
         )
-    normals = (request.cloud.normals.astype(np.float64) if request.cloud.normals is not None
-               else _normals(points))  # fmt: skip
+    normals = (
+        request.cloud.normals.astype(np.float64)
+        if request.cloud.normals is not None
+        else _normals(points)
+    )
     if smooth:
         points = onto_local_planes(points)
     if request.tactile is not None:
         for patch in request.tactile.patches:
             points = np.concatenate([points, patch.patch.points])
-            normals = np.concatenate([normals, patch.patch.normals if patch.patch.normals
-                                      is not None else _normals(patch.patch.points)])  # fmt: skip
+            normals = np.concatenate(
+                [
+                    normals,
+                    patch.patch.normals
+                    if patch.patch.normals is not None
+                    else _normals(patch.patch.points),
+                ]
+            )
     free = [space.cloud.points.astype(np.float64) for space in request.free_space]
     return points, normals, np.concatenate(free) if free else np.zeros((0, 3))
 
@@ -70,8 +81,16 @@ def complete(request: CompletionRequest, completer: Completer | None) -> Complet
             raise InvalidRequest("this completion service has no trained prior loaded")
         seen = points[: len(request.cloud.points)]
         camera = None if request.camera is None else CameraSpace(seen, request.camera)
-        result = completer.complete(points, normals, free, camera, request.latent_init,
-                                    request.offset_init, request.seed, seen)  # fmt: skip
+        result = completer.complete(
+            points,
+            normals,
+            free,
+            camera,
+            request.latent_init,
+            request.offset_init,
+            request.seed,
+            seen,
+        )
         mesh, warnings = result.mesh, result.warnings
         latent, offset = result.latent.astype(np.float32), tuple(float(v) for v in result.offset)
         stages = {k: v for k, v in result.timing.items() if k != "total_s"}

@@ -86,18 +86,27 @@ def mesh_sdf(mesh: trimesh.Trimesh):
     return lambda points: signed_distance(scene, points)
 
 
-def sample(name: str, mesh: trimesh.Trimesh, sdf, rng: np.random.Generator,
-           surface_count: int = 3000, space_count: int = 6000) -> Instance:  # fmt: skip
+def sample(
+    name: str,
+    mesh: trimesh.Trimesh,
+    sdf,
+    rng: np.random.Generator,
+    surface_count: int = 3000,
+    space_count: int = 6000,
+) -> Instance:
     """Surface and space samples of one shape, turned by a random yaw."""
     surface, faces = trimesh.sample.sample_surface(mesh, surface_count, seed=rng)
     normals = mesh.face_normals[faces]
-    near = np.concatenate([
-        surface[: space_count // 3] + rng.normal(0, 0.004, (space_count // 3, 3)),
-        surface[: space_count // 3] + rng.normal(0, 0.02, (space_count // 3, 3)),
-    ])  # fmt: skip
+    near = np.concatenate(
+        [
+            surface[: space_count // 3] + rng.normal(0, 0.004, (space_count // 3, 3)),
+            surface[: space_count // 3] + rng.normal(0, 0.02, (space_count // 3, 3)),
+        ]
+    )
     reach = mesh.extents.max() / 2 + 0.05
-    far = rng.uniform([-reach, -reach, -0.02], [reach, reach, 2 * reach],
-                      (space_count - len(near), 3))  # fmt: skip
+    far = rng.uniform(
+        [-reach, -reach, -0.02], [reach, reach, 2 * reach], (space_count - len(near), 3)
+    )
     points = np.concatenate([near, far])
     values = sdf(points)
     turn = Rotation.from_euler("z", rng.uniform(0, 2 * np.pi)).as_matrix()
@@ -118,8 +127,12 @@ def household_set(per_object: int, rng: np.random.Generator) -> list[Instance]:
     return instances
 
 
-def training_set(procedural: int, urdfs: int, seed: int, household_copies: int = 0,
-                 ) -> list[Instance]:  # fmt: skip
+def training_set(
+    procedural: int,
+    urdfs: int,
+    seed: int,
+    household_copies: int = 0,
+) -> list[Instance]:
     """`procedural` random shapes, `urdfs` random_urdfs meshes (4–30 cm) and
     `household_copies` instances of each household train object, sampled."""
     rng = np.random.default_rng(seed)

@@ -20,8 +20,21 @@ import trimesh
 
 HOUSEHOLD = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "household"
 """Where the set lies beside a checkout (`../shared/data/household`)."""
-QUALIFIERS = {"black", "blue", "green", "grey", "orange", "red", "yellow", "clear",
-              "small", "medium", "large", "extra", "mini"}  # fmt: skip
+QUALIFIERS = {
+    "black",
+    "blue",
+    "green",
+    "grey",
+    "orange",
+    "red",
+    "yellow",
+    "clear",
+    "small",
+    "medium",
+    "large",
+    "extra",
+    "mini",
+}
 TEST_MODULUS = 3
 
 

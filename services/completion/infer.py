@@ -105,8 +105,12 @@ class Completion:
 class Completer:
     """The trained prior, loaded once; `complete` is safe to call repeatedly."""
 
-    def __init__(self, weights: Path = WEIGHTS, device: str | None = None,
-                 config: InferenceConfig = InferenceConfig()) -> None:  # fmt: skip
+    def __init__(
+        self,
+        weights: Path = WEIGHTS,
+        device: str | None = None,
+        config: InferenceConfig = InferenceConfig(),
+    ) -> None:
         self.device = device or ("cuda" if torch.cuda.is_available() else "cpu")
         self.model, _, extra = load(weights, self.device)
         self.model.requires_grad_(False)
@@ -130,8 +134,12 @@ class Completer:
         shift = torch.cat([offset, offset.new_zeros(1)])
         return self.model((points - shift)[None], latent[None])[0]
 
-    def _start(self, surface: torch.Tensor, free: torch.Tensor, offset: torch.Tensor,
-               ) -> torch.Tensor:  # fmt: skip
+    def _start(
+        self,
+        surface: torch.Tensor,
+        free: torch.Tensor,
+        offset: torch.Tensor,
+    ) -> torch.Tensor:
         """The prototype latent (or zero) that best explains a subsample of the evidence."""
         candidates = torch.cat(
             [self.prototypes, self.prototypes.new_zeros(1, self.model.config.latent_dim)]
@@ -147,10 +155,17 @@ class Completer:
                 score = score + torch.relu(-off).mean(dim=1) * self.config.free_weight
         return candidates[int(torch.argmin(score))].clone()
 
-    def complete(self, points: np.ndarray, normals: np.ndarray, free_space: np.ndarray,
-                 camera: CameraSpace | None = None, latent_init: np.ndarray | None = None,
-                 offset_init: np.ndarray | None = None, seed: int = 0,
-                 seen: np.ndarray | None = None) -> Completion:  # fmt: skip
+    def complete(
+        self,
+        points: np.ndarray,
+        normals: np.ndarray,
+        free_space: np.ndarray,
+        camera: CameraSpace | None = None,
+        latent_init: np.ndarray | None = None,
+        offset_init: np.ndarray | None = None,
+        seed: int = 0,
+        seen: np.ndarray | None = None,
+    ) -> Completion:
         """A watertight mesh explaining the evidence (all in one frame, table at z = 0).
 
         `seen` (default: all `points`) are the points the shape's hull is made of: what the
@@ -164,8 +179,9 @@ class Completer:
         samples = bounds.samples(np.random.default_rng(seed))
         prepared = time.perf_counter()
         with flushed_denormals():
-            latent, offset, warnings = self._fit(points, normals, samples, hull, latent_init,
-                                                 offset_init, seed)  # fmt: skip
+            latent, offset, warnings = self._fit(
+                points, normals, samples, hull, latent_init, offset_init, seed
+            )
             fitted = time.perf_counter()
             mesh = bounds.mesh(lambda p: self._prior(latent, offset, p))
         if len(mesh.faces) == 0 or not mesh.is_watertight:
@@ -177,34 +193,55 @@ class Completer:
             latent=latent.cpu().numpy(),
             offset=offset.cpu().numpy(),
             warnings=warnings,
-            timing={"total_s": done - started, "prepare_s": prepared - started,
-                    "optimise_s": fitted - prepared, "mesh_s": done - fitted},
-        )  # fmt: skip
+            timing={
+                "total_s": done - started,
+                "prepare_s": prepared - started,
+                "optimise_s": fitted - prepared,
+                "mesh_s": done - fitted,
+            },
+        )
 
     def _prior(self, latent: torch.Tensor, offset: torch.Tensor, points: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            values = [self.field(latent, offset, chunk)
-                      for chunk in torch.split(self._tensor(points), 65536)]  # fmt: skip
+            values = [
+                self.field(latent, offset, chunk)
+                for chunk in torch.split(self._tensor(points), 65536)
+            ]
         return torch.cat(values).cpu().numpy().astype(np.float64)
 
-    def _fit(self, points: np.ndarray, normals: np.ndarray, samples: EvidenceSamples,
-             hull: trimesh.Trimesh, latent_init: np.ndarray | None,
-             offset_init: np.ndarray | None, seed: int,
-             ) -> tuple[torch.Tensor, torch.Tensor, list[str]]:  # fmt: skip
+    def _fit(
+        self,
+        points: np.ndarray,
+        normals: np.ndarray,
+        samples: EvidenceSamples,
+        hull: trimesh.Trimesh,
+        latent_init: np.ndarray | None,
+        offset_init: np.ndarray | None,
+        seed: int,
+    ) -> tuple[torch.Tensor, torch.Tensor, list[str]]:
         """(latent, horizontal offset, warnings) of the lowest loss seen."""
         c = self.config
         generator = torch.Generator(device="cpu").manual_seed(seed)
         surface, surface_normals = self._tensor(points), self._tensor(normals)
-        free, solid, unseen = (self._tensor(samples.free), self._tensor(samples.solid),
-                               self._tensor(samples.unseen))  # fmt: skip
+        free, solid, unseen = (
+            self._tensor(samples.free),
+            self._tensor(samples.solid),
+            self._tensor(samples.unseen),
+        )
         low, high = self._tensor(samples.low), self._tensor(samples.high)
         start_offset = hull.centroid[:2] if offset_init is None else offset_init
         offset = self._tensor(start_offset).requires_grad_(True)
-        latent = (self._start(surface, free, offset.detach()) if latent_init is None
-                  else self._tensor(latent_init)).requires_grad_(True)  # fmt: skip
-        optimiser = torch.optim.Adam([
-            {"params": [latent], "lr": c.lr}, {"params": [offset], "lr": c.offset_lr},
-        ])  # fmt: skip
+        latent = (
+            self._start(surface, free, offset.detach())
+            if latent_init is None
+            else self._tensor(latent_init)
+        ).requires_grad_(True)
+        optimiser = torch.optim.Adam(
+            [
+                {"params": [latent], "lr": c.lr},
+                {"params": [offset], "lr": c.offset_lr},
+            ]
+        )
         scale = self.model.config.scale
 
         def batch(points: torch.Tensor, size: int) -> torch.Tensor:
@@ -224,10 +261,12 @@ class Completer:
             gradient = torch.autograd.grad(f.sum(), x, create_graph=True)[0]
             on, g = f[: c.surface_batch], gradient[c.surface_batch :]
             normal_error = (gradient[: c.surface_batch] - surface_normals[rows]).norm(dim=-1)
-            loss = (on.abs().mean() / scale
-                    + c.normal_weight * normal_error.mean()
-                    + c.eikonal_weight * ((g.norm(dim=-1) - 1) ** 2).mean()
-                    + c.latent_weight * latent.norm())  # fmt: skip
+            loss = (
+                on.abs().mean() / scale
+                + c.normal_weight * normal_error.mean()
+                + c.eikonal_weight * ((g.norm(dim=-1) - 1) ** 2).mean()
+                + c.latent_weight * latent.norm()
+            )
             if constraints:
                 picked = torch.cat([batch(points, c.free_batch) for points in constraints.values()])
                 split = self.field(latent, offset, picked).split(c.free_batch)
@@ -267,8 +306,13 @@ class EvidenceSamples:
 class Bounds:
     """What the evidence says about space: the hull it fills and the space it knows is free."""
 
-    def __init__(self, hull: trimesh.Trimesh, camera: CameraSpace | None,
-                 free_space: np.ndarray, config: InferenceConfig) -> None:  # fmt: skip
+    def __init__(
+        self,
+        hull: trimesh.Trimesh,
+        camera: CameraSpace | None,
+        free_space: np.ndarray,
+        config: InferenceConfig,
+    ) -> None:
         self.config = config
         self.hull, self.camera, self.free_space = hull, camera, free_space
         self.to_hull = hull_distance(hull)
@@ -296,11 +340,12 @@ class Bounds:
         box = rng.uniform(self.low, self.high, (4 * c.open_samples, 3))
         unseen = box[(self.to_hull(box) > 0) & (self.known_free(box) <= 0)]
         return EvidenceSamples(
-            low=self.low, high=self.high,
+            low=self.low,
+            high=self.high,
             free=np.concatenate([self.free_space, seen_free]),
             solid=within[self.to_hull(within) < -c.hull_depth][: c.hull_samples],
             unseen=unseen[: c.open_samples],
-        )  # fmt: skip
+        )
 
     def mesh(self, prior: Callable[[np.ndarray], np.ndarray]) -> trimesh.Trimesh:
         """The zero level set of max(min(prior, hull), known free), on a grid cropped to the
@@ -310,12 +355,14 @@ class Bounds:
         band = c.pitch * np.sqrt(3)
         grid = Grid.covering(self.low, self.high, c.pitch, COARSE_FACTOR)
         coarse = grid.every(COARSE_FACTOR)
-        maybe = np.argwhere(self.known_free(coarse.points()).reshape(coarse.shape)
-                            < COARSE_FACTOR * band)  # fmt: skip
+        maybe = np.argwhere(
+            self.known_free(coarse.points()).reshape(coarse.shape) < COARSE_FACTOR * band
+        )
         if len(maybe) == 0:
             return trimesh.Trimesh()
-        grid = grid.cropped((maybe.min(axis=0) - 1) * COARSE_FACTOR,
-                            (maybe.max(axis=0) + 1) * COARSE_FACTOR)  # fmt: skip
+        grid = grid.cropped(
+            (maybe.min(axis=0) - 1) * COARSE_FACTOR, (maybe.max(axis=0) + 1) * COARSE_FACTOR
+        )
         nodes = grid.points()
         free_bound = self.known_free(nodes)
         near = free_bound < band

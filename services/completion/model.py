@@ -53,8 +53,11 @@ class ShapePrior(nn.Module):
         """Signed distance in metres of `points` (B×N×3, metres) for latents (B×L)."""
         return self.layer_inputs(points, latent)[0]
 
-    def layer_inputs(self, points: torch.Tensor, latent: torch.Tensor,
-                     ) -> tuple[torch.Tensor, list[torch.Tensor]]:  # fmt: skip
+    def layer_inputs(
+        self,
+        points: torch.Tensor,
+        latent: torch.Tensor,
+    ) -> tuple[torch.Tensor, list[torch.Tensor]]:
         """(signed distance, each hidden layer's pre-activations B×N×width)."""
         c = self.config
         shift = points.new_tensor([0.0, 0.0, c.centre_z])

@@ -1,10 +1,7 @@
 """Wiring of the completion service: the trained shape prior behind one queryable.
 
-Keys served:
-- `shapegrasp/completion/complete` (CompletionRequest → CompletionResult)
-
-The prior is loaded once at start (CUDA when torch sees a GPU); requests run one at a time
-so each gets every CPU core.
+It answers `keys.COMPLETION_COMPLETE`. The prior is loaded once at start (CUDA when torch
+sees a GPU); requests run one at a time so each gets every CPU core.
 """
 
 from __future__ import annotations
@@ -13,7 +10,7 @@ import threading
 
 from shapegrasp import keys
 from shapegrasp.runtime import Handler, Service, ServiceContext
-from shapegrasp.schemas import CompletionRequest, CompletionResult, Message
+from shapegrasp.schemas import CompletionRequest, CompletionResult
 from shapegrasp.services.completion.complete import complete
 from shapegrasp.services.completion.infer import Completer
 
@@ -26,8 +23,8 @@ class CompletionService(Service):
         self.completer = Completer()  # warmed up before the liveliness token: alive means ready
         self._lock = threading.Lock()
 
-    def operations(self) -> dict[str, tuple[type[Message], Handler]]:
-        return {keys.COMPLETION_COMPLETE: (CompletionRequest, self.complete)}
+    def operations(self) -> dict[keys.Operation, Handler]:
+        return {keys.COMPLETION_COMPLETE: self.complete}
 
     def complete(self, request: CompletionRequest) -> CompletionResult:
         with self._lock:

@@ -102,29 +102,53 @@ def union(*parts: SDF) -> SDF:
 
 def _cup_profile(radius: float, height: float, wall: float, taper: float) -> np.ndarray:
     top = radius * (1 + taper)
-    return np.array([
-        [0.0, 0.0], [radius, 0.0], [top, height], [top - wall, height],
-        [radius - wall, wall], [0.0, wall],
-    ])  # fmt: skip
+    return np.array(
+        [
+            [0.0, 0.0],
+            [radius, 0.0],
+            [top, height],
+            [top - wall, height],
+            [radius - wall, wall],
+            [0.0, wall],
+        ]
+    )
 
 
 def _bottle_profile(rng: np.random.Generator, radius: float, height: float) -> np.ndarray:
     neck = radius * rng.uniform(0.25, 0.5)
     shoulder = height * rng.uniform(0.55, 0.8)
     neck_start = shoulder + (height - shoulder) * rng.uniform(0.3, 0.6)
-    return np.array([
-        [0.0, 0.0], [radius * 0.95, 0.0], [radius, 0.01], [radius, shoulder],
-        [neck, neck_start], [neck, height], [0.0, height],
-    ])  # fmt: skip
+    return np.array(
+        [
+            [0.0, 0.0],
+            [radius * 0.95, 0.0],
+            [radius, 0.01],
+            [radius, shoulder],
+            [neck, neck_start],
+            [neck, height],
+            [0.0, height],
+        ]
+    )
 
 
 def random_shape(rng: np.random.Generator, index: int = 0) -> Shape:
     """One household shape drawn at random: boxes, cans, bottles, cups, mugs, pitchers,
     bowls, ellipsoids, lying capsules, tools, cones."""
-    kind = rng.choice([
-        "box", "can", "bottle", "cup", "mug", "pitcher", "bowl", "ellipsoid", "capsule",
-        "tool", "cone",
-    ])  # fmt: skip
+    kind = rng.choice(
+        [
+            "box",
+            "can",
+            "bottle",
+            "cup",
+            "mug",
+            "pitcher",
+            "bowl",
+            "ellipsoid",
+            "capsule",
+            "tool",
+            "cone",
+        ]
+    )
     u = rng.uniform
     if kind == "box":
         size = np.array([u(0.04, 0.20), u(0.04, 0.20), u(0.03, 0.28)])

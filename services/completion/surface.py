@@ -54,8 +54,9 @@ class Grid:
         return self.low + index * self.pitch
 
 
-def coarse_to_fine(field: Field, grid: Grid, needed: np.ndarray | None = None,
-                   coarse_factor: int = 4) -> np.ndarray:  # fmt: skip
+def coarse_to_fine(
+    field: Field, grid: Grid, needed: np.ndarray | None = None, coarse_factor: int = 4
+) -> np.ndarray:
     """`field` on every node of `grid`: exact near its zero level set, elsewhere upsampled
     from every `coarse_factor`-th node; with `needed` (a boolean grid), exact only there."""
     coarse_grid = grid.every(coarse_factor)
@@ -80,8 +81,9 @@ def closed_surface(values: np.ndarray, grid: Grid) -> trimesh.Trimesh:
     return largest_piece(trimesh.Trimesh(vertices + grid.low - grid.pitch, faces, process=True))
 
 
-def extract(field: Field, low: np.ndarray, high: np.ndarray, pitch: float,
-            coarse_factor: int = 4) -> trimesh.Trimesh:  # fmt: skip
+def extract(
+    field: Field, low: np.ndarray, high: np.ndarray, pitch: float, coarse_factor: int = 4
+) -> trimesh.Trimesh:
     """The zero level set of `field` inside the box [low, high] at grid spacing `pitch`.
 
     Returns an empty mesh when the field has no inside in the box.

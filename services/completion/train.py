@@ -65,9 +65,15 @@ def _data(work: Path, config: TrainConfig) -> dict[str, np.ndarray]:
     return dict(np.load(path))
 
 
-def loss_terms(model: ShapePrior, latents: torch.Tensor, surface: torch.Tensor,
-               normals: torch.Tensor, points: torch.Tensor, sdf: torch.Tensor,
-               config: TrainConfig) -> dict[str, torch.Tensor]:  # fmt: skip
+def loss_terms(
+    model: ShapePrior,
+    latents: torch.Tensor,
+    surface: torch.Tensor,
+    normals: torch.Tensor,
+    points: torch.Tensor,
+    sdf: torch.Tensor,
+    config: TrainConfig,
+) -> dict[str, torch.Tensor]:
     """The training loss by term; distances in units of the model's input scale."""
     scale = model.config.scale
     surface, points = surface.requires_grad_(True), points.requires_grad_(True)
@@ -97,8 +103,13 @@ def health(model: ShapePrior, latents: torch.Tensor, points: torch.Tensor) -> di
     }
 
 
-def train(work: Path, out: Path, config: TrainConfig, prior: PriorConfig | None = None,
-          device: str = "cpu") -> Path:  # fmt: skip
+def train(
+    work: Path,
+    out: Path,
+    config: TrainConfig,
+    prior: PriorConfig | None = None,
+    device: str = "cpu",
+) -> Path:
     """Train (or resume) and write the weights to `out`."""
     with flushed_denormals():
         return _train(work, out, config, prior or PriorConfig(), device)
@@ -106,15 +117,18 @@ def train(work: Path, out: Path, config: TrainConfig, prior: PriorConfig | None 
 
 def _train(work: Path, out: Path, config: TrainConfig, prior: PriorConfig, device: str) -> Path:
     torch.manual_seed(config.seed)
-    data = {k: torch.from_numpy(v).to(device) for k, v in _data(work, config).items()
-            if k != "names"}  # fmt: skip
+    data = {
+        k: torch.from_numpy(v).to(device) for k, v in _data(work, config).items() if k != "names"
+    }
     count = data["surface"].shape[0]
     model = ShapePrior(prior).to(device)
     latents = torch.nn.Parameter(torch.randn(count, prior.latent_dim, device=device) * 0.01)
-    optimiser = torch.optim.Adam([
-        {"params": model.parameters(), "lr": config.lr},
-        {"params": [latents], "lr": config.latent_lr},
-    ])  # fmt: skip
+    optimiser = torch.optim.Adam(
+        [
+            {"params": model.parameters(), "lr": config.lr},
+            {"params": [latents], "lr": config.latent_lr},
+        ]
+    )
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, config.steps, 0.05)
     checkpoint, start, spent, loss = work / "checkpoint.pt", 0, 0.0, torch.tensor(float("nan"))
     if checkpoint.is_file():
@@ -128,18 +142,23 @@ def _train(work: Path, out: Path, config: TrainConfig, prior: PriorConfig, devic
     began = time.perf_counter() - spent
     last = config.steps
     history: list[dict] = state["history"] if checkpoint.is_file() else []
-    bar = tqdm(range(start, last), desc="training", unit="step", initial=start,
-               total=last)  # fmt: skip
+    bar = tqdm(range(start, last), desc="training", unit="step", initial=start, total=last)
     for step in bar:
         shapes = torch.randint(count, (config.shapes_per_step,), generator=generator)
-        s = torch.randint(data["surface"].shape[1], (config.surface_per_shape,),
-                          generator=generator)  # fmt: skip
+        s = torch.randint(
+            data["surface"].shape[1], (config.surface_per_shape,), generator=generator
+        )
         q = torch.randint(data["points"].shape[1], (config.space_per_shape,), generator=generator)
         rows = shapes[:, None]
         terms = loss_terms(
-            model, latents[shapes], data["surface"][rows, s], data["normals"][rows, s],
-            data["points"][rows, q], data["sdf"][rows, q], config,
-        )  # fmt: skip
+            model,
+            latents[shapes],
+            data["surface"][rows, s],
+            data["normals"][rows, s],
+            data["points"][rows, q],
+            data["sdf"][rows, q],
+            config,
+        )
         loss = sum(terms.values())
         optimiser.zero_grad()
         loss.backward()
@@ -152,25 +171,40 @@ def _train(work: Path, out: Path, config: TrainConfig, prior: PriorConfig, devic
             bar.set_postfix({k: f"{v.item():.4f}" for k, v in terms.items()})
         if (step + 1) % config.checkpoint_every == 0 or step + 1 == last:
             probe = data["points"][:64, :: data["points"].shape[1] // 512]
-            history.append({"step": step + 1, "loss": loss.item()}
-                           | health(model, latents[:64].detach(), probe))  # fmt: skip
-            torch.save({
-                "model": model.state_dict(), "latents": latents.detach(),
-                "optimiser": optimiser.state_dict(), "schedule": schedule.state_dict(),
-                "step": step + 1, "seconds": time.perf_counter() - began, "loss": loss.item(),
-                "history": history,
-            }, checkpoint)  # fmt: skip
+            history.append(
+                {"step": step + 1, "loss": loss.item()}
+                | health(model, latents[:64].detach(), probe)
+            )
+            torch.save(
+                {
+                    "model": model.state_dict(),
+                    "latents": latents.detach(),
+                    "optimiser": optimiser.state_dict(),
+                    "schedule": schedule.state_dict(),
+                    "step": step + 1,
+                    "seconds": time.perf_counter() - began,
+                    "loss": loss.item(),
+                    "history": history,
+                },
+                checkpoint,
+            )
     trained = latents.detach().cpu()
     clusters = min(PROTOTYPES, len(trained))
-    centres, _ = kmeans2(trained.numpy().astype(np.float64), clusters, seed=config.seed,
-                         minit="++")  # fmt: skip
+    centres, _ = kmeans2(trained.numpy().astype(np.float64), clusters, seed=config.seed, minit="++")
     record = {
         "command": " ".join(shlex.quote(a) for a in ["shapegrasp", *sys.argv[1:]]),
-        "train": asdict(config), "prior": asdict(prior),
-        "seconds": round(time.perf_counter() - began, 1), "final_loss": float(loss.item()),
-        "instances": count, "history": history,
-    }  # fmt: skip
-    save(out, model.cpu(), trained,
-         {"prototypes": torch.from_numpy(centres.astype(np.float32))} | record)  # fmt: skip
+        "train": asdict(config),
+        "prior": asdict(prior),
+        "seconds": round(time.perf_counter() - began, 1),
+        "final_loss": float(loss.item()),
+        "instances": count,
+        "history": history,
+    }
+    save(
+        out,
+        model.cpu(),
+        trained,
+        {"prototypes": torch.from_numpy(centres.astype(np.float32))} | record,
+    )
     out.with_suffix(".json").write_text(json.dumps(record, indent=2) + "\n")
     return out

@@ -36,14 +36,11 @@ from shapegrasp.schemas import (
     ErrorCode,
     EventKind,
     Health,
-    RunAccepted,
     RunRef,
     RunRequest,
     RunState,
     RunStatus,
     RunSubmission,
-    ServiceInfo,
-    ViewerState,
     Worker,
     Workers,
 )
@@ -178,10 +175,9 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
 
     def hand_over(request: Request, run_id: str, run: RunRequest) -> None:
         try:
-            accepted = node(request).request(
+            accepted = node(request).call(
                 keys.ORCHESTRATOR_SUBMIT,
                 RunSubmission(run_id=run_id, request=run),
-                RunAccepted,
                 timeout=settings.orchestrator_timeout_s,
             )
             log.info("run handed over", extra={"run_id": run_id, "to": accepted.orchestrator})
@@ -192,8 +188,9 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
                 f"not yet taken by an orchestrator ({error.message}); it waits in the queue",
             )
 
-    @app.post("/runs", status_code=202, response_model=RunCreated,
-              dependencies=[Depends(authorised)])  # fmt: skip
+    @app.post(
+        "/runs", status_code=202, response_model=RunCreated, dependencies=[Depends(authorised)]
+    )
     def create_run(body: RunRequest, request: Request, tasks: BackgroundTasks) -> RunCreated:
         """Validate and store a run, then hand it to an orchestrator; answers at once."""
         runs = store(request)
@@ -218,24 +215,20 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
         """The run, with the address of the live 3D view when a viewer runs."""
         status = store(request).get(run_id)
         try:
-            viewer = node(request).request(keys.VIEWER_STATE, Empty(), ViewerState, timeout=1.0)
+            viewer = node(request).call(keys.VIEWER_STATE, Empty())
         except ShapeGraspError:
             return status
         return status.model_copy(update={"viewer": viewer.url})
 
-    @app.post("/runs/{run_id}/cancel", response_model=RunStatus,
-              dependencies=[Depends(authorised)])  # fmt: skip
+    @app.post("/runs/{run_id}/cancel", response_model=RunStatus, dependencies=[Depends(authorised)])
     def cancel_run(run_id: str, request: Request) -> RunStatus:
         """Stop a run at its next stage boundary (at once when it has not started)."""
         status = store(request).get(run_id)
         if status.state.terminal:
             return status
         try:
-            return node(request).request(
-                keys.ORCHESTRATOR_CANCEL,
-                RunRef(run_id=run_id),
-                RunStatus,
-                timeout=settings.orchestrator_timeout_s,
+            return node(request).call(
+                keys.ORCHESTRATOR_CANCEL, RunRef(run_id=run_id), settings.orchestrator_timeout_s
             )
         except ShapeGraspError as error:
             if status.state != RunState.queued:
@@ -305,8 +298,7 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
         """Every live service instance and planner worker (from Zenoh liveliness)."""
         zenoh = node(request)
         infos = {
-            (i.service, i.instance_id): i
-            for i in zenoh.request_all(keys.ALL_INFO, Empty(), ServiceInfo, timeout=1.0)
+            (i.service, i.instance_id): i for i in zenoh.call_all(keys.INFO, Empty(), timeout=1.0)
         }
         return Workers(
             workers=[

@@ -1,18 +1,18 @@
 """Typed calls from the orchestrator to the other services, over Zenoh only.
 
-The orchestrator imports no service's internals: each call is a query on the service's key
-with its request schema, answered by its reply schema or a typed error.
+The orchestrator imports no service's internals: each call is an operation of
+`shapegrasp.keys`, which fixes its key, request, reply and timeout.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import TypeVar
 
 from shapegrasp import keys
 from shapegrasp.errors import Unreachable
+from shapegrasp.keys import Operation
 from shapegrasp.schemas import (
     CameraName,
     CaptureRequest,
@@ -40,24 +40,14 @@ from shapegrasp.schemas import (
     TrackRequest,
     TrackResult,
     TransformRequest,
-    TransformResult,
 )
 from shapegrasp.transport import Node
 
 NEEDED = ("perception", "completion", "planner", "robot_bridge")
 MAX_CLOUDS_PER_TRANSFORM = 256
 
+Req = TypeVar("Req", bound=Message)
 R = TypeVar("R", bound=Message)
-
-
-@dataclass(frozen=True)
-class Timeouts:
-    """Seconds to wait for each kind of reply."""
-
-    robot_s: float = 60.0
-    perception_s: float = 60.0
-    completion_s: float = 300.0
-    plan_s: float = 900.0
 
 
 class Services:
@@ -70,13 +60,15 @@ class Services:
     """
 
     def __init__(
-        self, node: Node, robot_id: str = "sim", timeouts: Timeouts | None = None,
-        wait_s: float = 0.0, on_wait: Callable[[str], None] = lambda _: None,
+        self,
+        node: Node,
+        robot_id: str = "sim",
+        wait_s: float = 0.0,
+        on_wait: Callable[[str], None] = lambda _: None,
         check: Callable[[], None] = lambda: None,
-    ) -> None:  # fmt: skip
+    ) -> None:
         self.node = node
         self.robot_id = robot_id
-        self.timeouts = timeouts or Timeouts()
         self.wait_s = wait_s
         self.on_wait = on_wait
         self.check = check
@@ -85,7 +77,7 @@ class Services:
         self, wait_s: float, on_wait: Callable[[str], None], check: Callable[[], None]
     ) -> Services:
         """These services, waiting up to `wait_s` for a restarted instance of a gone one."""
-        return Services(self.node, self.robot_id, self.timeouts, wait_s, on_wait, check)
+        return Services(self.node, self.robot_id, wait_s, on_wait, check)
 
     def _wait(self, what: str, back: Callable[[], bool]) -> bool:
         """Whether `back()` (taking about a second) turns True within `wait_s`."""
@@ -109,85 +101,79 @@ class Services:
         if missing and not self._wait(f"service {missing}", lambda: not self._missing(services)):
             raise Unreachable(f"service {missing} not reachable (no live instance)")
 
-    def _call(self, key: str, request: Message, reply: type[R], timeout: float) -> R:
+    def _call(self, op: Operation[Req, R], request: Req) -> R:
         try:
-            return self.node.request(key, request, reply, timeout)
+            return self.node.call(op, request)
         except Unreachable:
-            if not self._wait(key, lambda: self.node.wait_for(key, 1.0)):
+            if not self._wait(op.key, lambda: self.node.reachable(op, 1.0)):
                 raise
-        return self.node.request(key, request, reply, timeout)
+        return self.node.call(op, request)
 
     # -- robot ---------------------------------------------------------------------------
 
-    def _robot(self, operation: str, request: Message, reply: type[R]) -> R:
-        return self.node.request(
-            keys.robot(self.robot_id, operation), request, reply, self.timeouts.robot_s
-        )
+    def _robot(self, op: Operation[Req, R], request: Req) -> R:
+        return self.node.call(op, request, robot_id=self.robot_id)
 
     def scene(self, request: SceneRequest) -> SceneReady:
-        return self._robot("scene", request, SceneReady)
+        return self._robot(keys.ROBOT_SCENE, request)
 
     def ground_truth(self) -> GroundTruth:
         """Simulation only: a robot without it is Unreachable."""
-        return self._robot("ground_truth", Empty(), GroundTruth)
+        return self._robot(keys.ROBOT_GROUND_TRUTH, Empty())
 
     def capture(self, palm: Pose | None = None) -> RGBDFrame:
         """The table camera, or the wrist camera with the palm at `palm`."""
         camera = CameraName.table if palm is None else CameraName.wrist
-        return self._robot("capture", CaptureRequest(camera=camera, palm=palm), RGBDFrame)
+        return self._robot(keys.ROBOT_CAPTURE, CaptureRequest(camera=camera, palm=palm))
 
     def check_grasp(self, request: GraspRequest) -> GraspCheck:
-        return self._robot("check_grasp", request, GraspCheck)
+        return self._robot(keys.ROBOT_CHECK_GRASP, request)
 
     def execute_grasp(self, request: GraspRequest) -> GraspOutcome:
-        return self._robot("execute_grasp", request, GraspOutcome)
+        return self._robot(keys.ROBOT_EXECUTE_GRASP, request)
 
     def lift(self, height: float) -> LiftOutcome:
-        return self._robot("lift", LiftRequest(height=height), LiftOutcome)
+        return self._robot(keys.ROBOT_LIFT, LiftRequest(height=height))
 
     def release(self) -> None:
-        self._robot("release", Empty(), Empty)
+        self._robot(keys.ROBOT_RELEASE, Empty())
 
     def tactile(self) -> TactileReading:
-        return self._robot("tactile", Empty(), TactileReading)
+        return self._robot(keys.ROBOT_TACTILE, Empty())
 
     def free_space(self) -> FreeSpace:
-        return self._robot("free_space", Empty(), FreeSpace)
+        return self._robot(keys.ROBOT_FREE_SPACE, Empty())
 
     # -- perception ----------------------------------------------------------------------
 
     def segment(self, frame: RGBDFrame) -> SegmentResult:
-        request = SegmentRequest(frame=frame)
-        return self._call(
-            keys.PERCEPTION_SEGMENT, request, SegmentResult, self.timeouts.perception_s
-        )
+        return self._call(keys.PERCEPTION_SEGMENT, SegmentRequest(frame=frame))
 
-    def track(self, canonical: PointCloud, frame: RGBDFrame, initial: Pose | None = None,
-              exclude: PointCloud | None = None) -> TrackResult:  # fmt: skip
+    def track(
+        self,
+        canonical: PointCloud,
+        frame: RGBDFrame,
+        initial: Pose | None = None,
+        exclude: PointCloud | None = None,
+    ) -> TrackResult:
         """T_r from `frame`: ICP from `initial` when given; what lies near `exclude` (the
         closed hand) is not the object."""
         request = TrackRequest(canonical=canonical, frame=frame, initial=initial, exclude=exclude)
-        return self._call(keys.PERCEPTION_TRACK, request, TrackResult, self.timeouts.perception_s)
+        return self._call(keys.PERCEPTION_TRACK, request)
 
     def to_canonical(self, clouds: list[PointCloud], pose: Pose) -> list[PointCloud]:
         """World clouds moved by T_r^-1 into the canonical frame."""
         out: list[PointCloud] = []
         for start in range(0, len(clouds), MAX_CLOUDS_PER_TRANSFORM):
-            request = TransformRequest(
-                clouds=clouds[start : start + MAX_CLOUDS_PER_TRANSFORM], pose=pose, inverse=True
-            )
-            reply = self._call(
-                keys.PERCEPTION_TRANSFORM, request, TransformResult, self.timeouts.perception_s
-            )
-            out.extend(reply.clouds)
+            batch = clouds[start : start + MAX_CLOUDS_PER_TRANSFORM]
+            request = TransformRequest(clouds=batch, pose=pose, inverse=True)
+            out.extend(self._call(keys.PERCEPTION_TRANSFORM, request).clouds)
         return out
 
     # -- completion and planning ---------------------------------------------------------
 
     def complete(self, request: CompletionRequest) -> CompletionResult:
-        return self._call(
-            keys.COMPLETION_COMPLETE, request, CompletionResult, self.timeouts.completion_s
-        )
+        return self._call(keys.COMPLETION_COMPLETE, request)
 
     def plan(self, job: PlanJob) -> PlanResult:
-        return self._call(keys.PLANNER_PLAN, job, PlanResult, self.timeouts.plan_s)
+        return self._call(keys.PLANNER_PLAN, job)

@@ -1,9 +1,6 @@
 """Wiring of the perception service.
 
-Keys served:
-- `shapegrasp/perception/segment` (SegmentRequest → SegmentResult)
-- `shapegrasp/perception/track` (TrackRequest → TrackResult)
-- `shapegrasp/perception/transform` (TransformRequest → TransformResult)
+It answers `keys.PERCEPTION_SEGMENT`, `PERCEPTION_TRACK` and `PERCEPTION_TRANSFORM`.
 """
 
 from __future__ import annotations
@@ -15,7 +12,6 @@ import numpy as np
 from shapegrasp import keys
 from shapegrasp.runtime import Handler, Service
 from shapegrasp.schemas import (
-    Message,
     PointCloud,
     Pose,
     SegmentRequest,
@@ -26,6 +22,7 @@ from shapegrasp.schemas import (
     TransformRequest,
     TransformResult,
 )
+from shapegrasp.schemas.geometry import transformed
 from shapegrasp.services.perception.segment import SegmentConfig, segment
 from shapegrasp.services.perception.tracking import seen_through, track
 from shapegrasp.services.perception.transforms import transform_cloud
@@ -34,11 +31,11 @@ from shapegrasp.services.perception.transforms import transform_cloud
 class PerceptionService(Service):
     name = "perception"
 
-    def operations(self) -> dict[str, tuple[type[Message], Handler]]:
+    def operations(self) -> dict[keys.Operation, Handler]:
         return {
-            keys.PERCEPTION_SEGMENT: (SegmentRequest, self.segment),
-            keys.PERCEPTION_TRACK: (TrackRequest, self.track),
-            keys.PERCEPTION_TRANSFORM: (TransformRequest, self.transform),
+            keys.PERCEPTION_SEGMENT: self.segment,
+            keys.PERCEPTION_TRACK: self.track,
+            keys.PERCEPTION_TRANSFORM: self.transform,
         }
 
     def segment(self, request: SegmentRequest) -> SegmentResult:
@@ -62,7 +59,7 @@ class PerceptionService(Service):
         segmented = time.perf_counter()
         initial = None if request.initial is None else request.initial.matrix()
         result = track(request.canonical.points, found.points, start=initial)
-        placed = request.canonical.points @ result.transform[:3, :3].T + result.transform[:3, 3]
+        placed = transformed(request.canonical.points, result.transform)
         through = seen_through(placed, request.frame)
         done = time.perf_counter()
         return TrackResult(

@@ -20,6 +20,7 @@ import open3d as o3d
 from scipy.spatial import cKDTree
 
 from shapegrasp.schemas import RGBDFrame
+from shapegrasp.schemas.geometry import transformed
 
 reg = o3d.pipelines.registration
 
@@ -76,12 +77,20 @@ def _global_start(
     target_features = reg.compute_fpfh_feature(target, feature)
     o3d.utility.random.seed(config.seed)
     result = reg.registration_ransac_based_on_feature_matching(
-        source, target, source_features, target_features, True, 3 * config.voxel,
-        reg.TransformationEstimationPointToPoint(False), 3,
-        [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
-         reg.CorrespondenceCheckerBasedOnDistance(3 * config.voxel)],
+        source,
+        target,
+        source_features,
+        target_features,
+        True,
+        3 * config.voxel,
+        reg.TransformationEstimationPointToPoint(False),
+        3,
+        [
+            reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+            reg.CorrespondenceCheckerBasedOnDistance(3 * config.voxel),
+        ],
         reg.RANSACConvergenceCriteria(config.ransac_iterations, 0.999),
-    )  # fmt: skip
+    )
     return result.transformation
 
 
@@ -158,7 +167,7 @@ def constraint(
     of what was seen and so of the shape completed from it: planning on the shape does not
     depend on it, and it is left out.
     """
-    placed = np.asarray(source.points) @ transform[:3, :3].T + transform[:3, 3]
+    placed = transformed(np.asarray(source.points), transform)
     distance, nearest = cKDTree(np.asarray(target.points)).query(
         placed, distance_upper_bound=config.fine_distance
     )
@@ -189,13 +198,16 @@ def _good(result: reg.RegistrationResult, config: TrackConfig) -> bool:
     return result.fitness >= config.min_fitness and result.inlier_rmse <= config.max_rmse
 
 
-def seen_through(points: np.ndarray, frame: RGBDFrame, margin: float = SEE_THROUGH_MARGIN,
-                 ) -> float:  # fmt: skip
+def seen_through(
+    points: np.ndarray,
+    frame: RGBDFrame,
+    margin: float = SEE_THROUGH_MARGIN,
+) -> float:
     """The share of `points` (world, N×3) behind which `frame` measures a depth more than
     `margin` farther, among those it measures at all: ~0 for the object at its true pose, even
     half hidden (what hides it is nearer), large for a wrong one."""
     world_to_camera = np.linalg.inv(frame.camera_pose.matrix())
-    camera = points @ world_to_camera[:3, :3].T + world_to_camera[:3, 3]
+    camera = transformed(points, world_to_camera)
     k, depth = frame.intrinsics, camera[:, 2]
     ahead = depth > 1e-6
     u = np.full(len(points), -1)

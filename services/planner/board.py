@@ -34,8 +34,10 @@ class JobBoard:
     results: dict[int, ChunkResult] = field(default_factory=dict, init=False)
 
     def __post_init__(self) -> None:
-        self.chunks = [range(i, min(i + self.chunk_size, len(self.poses)))
-                       for i in range(0, len(self.poses), self.chunk_size)]  # fmt: skip
+        self.chunks = [
+            range(i, min(i + self.chunk_size, len(self.poses)))
+            for i in range(0, len(self.poses), self.chunk_size)
+        ]
         self.queued = list(range(len(self.chunks)))
         self._lock = threading.Lock()
 
@@ -56,10 +58,12 @@ class JobBoard:
             self.leased[chunk] = _Leased(worker, (now or time.monotonic()) + self.lease_s)
         span = self.chunks[chunk]
         return PlanChunk(
-            job_id=self.job_id, chunk_id=chunk,
+            job_id=self.job_id,
+            chunk_id=chunk,
             poses=[Pose.from_matrix(self.poses[i]) for i in span],
-            approach_distances=[self.distances[i] for i in span], lease_s=self.lease_s,
-        )  # fmt: skip
+            approach_distances=[self.distances[i] for i in span],
+            lease_s=self.lease_s,
+        )
 
     def finish(self, result: ChunkResult) -> bool:
         """Record a chunk's result; False when it was already done (a duplicate)."""
@@ -81,7 +85,7 @@ class JobBoard:
                 for chunk, lease in self.leased.items()
                 if lease.deadline < now or (alive is not None and lease.worker not in alive)
             ]
-            for chunk in lost:  # fmt: skip
+            for chunk in lost:
                 del self.leased[chunk]
                 self.queued.insert(0, chunk)
             return lost

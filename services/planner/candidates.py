@@ -50,8 +50,9 @@ def _approach_frames(normals: np.ndarray, angles: np.ndarray) -> np.ndarray:
     return base @ Rotation.from_euler("z", angles[:, None]).as_matrix()
 
 
-def generate(mesh: trimesh.Trimesh, samples: int, distances: list[float], rotations: int,
-             seed: int) -> Candidates:  # fmt: skip
+def generate(
+    mesh: trimesh.Trimesh, samples: int, distances: list[float], rotations: int, seed: int
+) -> Candidates:
     """Every (point, distance, rotation) combination on `samples` even surface samples."""
     points, faces = trimesh.sample.sample_surface_even(mesh, samples, seed=seed)
     normals = mesh.face_normals[faces]

@@ -36,43 +36,64 @@ def checked_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     return mesh
 
 
-def score_chunk(world: PlannerWorld, poses: list[np.ndarray], distances: list[float],
-                side_preference: bool, worker: str) -> list[GraspCandidate]:  # fmt: skip
+def score_chunk(
+    world: PlannerWorld,
+    poses: list[np.ndarray],
+    distances: list[float],
+    side_preference: bool,
+    worker: str,
+) -> list[GraspCandidate]:
     """Simulate each palm pose (mesh frame) in `world`; candidates keep the input order."""
     out = []
     for pose, distance in zip(poses, distances, strict=True):
         scored = world.score(pose, side_preference)
-        out.append(GraspCandidate(
-            pose=Pose.from_matrix(pose), approach_distance=distance, quality=scored.quality,
-            terms=scored.terms, rejected=scored.rejected, worker=worker,
-        ))  # fmt: skip
+        out.append(
+            GraspCandidate(
+                pose=Pose.from_matrix(pose),
+                approach_distance=distance,
+                quality=scored.quality,
+                terms=scored.terms,
+                rejected=scored.rejected,
+                worker=worker,
+            )
+        )
     return out
 
 
-def candidates_to_simulate(mesh: trimesh.Trimesh, params: PlannerParams, gripper: str,
-                           ) -> tuple[list[np.ndarray], list[float], Counter, int]:  # fmt: skip
+def candidates_to_simulate(
+    mesh: trimesh.Trimesh,
+    params: PlannerParams,
+    gripper: str,
+) -> tuple[list[np.ndarray], list[float], Counter, int]:
     """(poses, approach distances, rejections by reason, candidates generated).
 
     An unknown gripper fails first, before any candidate is made."""
     rejector = Rejector(mesh, hand_points(gripper))
-    candidates = generate(mesh, params.samples, params.approach_distances, params.rotations,
-                          params.seed)  # fmt: skip
+    candidates = generate(
+        mesh, params.samples, params.approach_distances, params.rotations, params.seed
+    )
     reasons = rejector.reasons(candidates.poses)
     keep = [i for i, reason in enumerate(reasons) if reason is None]
     rejected = Counter(r for r in reasons if r is not None)
-    return ([candidates.poses[i] for i in keep], [float(candidates.distances[i]) for i in keep],
-            rejected, len(reasons))  # fmt: skip
+    return (
+        [candidates.poses[i] for i in keep],
+        [float(candidates.distances[i]) for i in keep],
+        rejected,
+        len(reasons),
+    )
 
 
-def plan_locally(mesh: trimesh.Trimesh, gripper: str, params: PlannerParams,
-                 worker: str = "local") -> PlanResult:  # fmt: skip
+def plan_locally(
+    mesh: trimesh.Trimesh, gripper: str, params: PlannerParams, worker: str = "local"
+) -> PlanResult:
     """Every candidate of Algorithm 1 scored in this process, best first."""
     started = time.perf_counter()
     mesh = checked_mesh(mesh)
     resolved = resolve_gripper(gripper)
     with tempfile.TemporaryDirectory() as scratch:
-        world = PlannerWorld(mesh_file(mesh, Path(scratch)), resolved, params.object_mass,
-                             params.object_friction)  # fmt: skip
+        world = PlannerWorld(
+            mesh_file(mesh, Path(scratch)), resolved, params.object_mass, params.object_friction
+        )
         try:
             built = time.perf_counter()
             poses, distances, rejected, generated_count = candidates_to_simulate(

@@ -1,12 +1,8 @@
 """Wiring of the planner service: every instance is a worker, any instance a coordinator.
 
-Keys served:
-- `shapegrasp/planner/plan` (PlanJob → PlanResult): the instance that takes the query
-  generates and filters the candidates, splits them into chunks and coordinates the job
-  until it is done (or `first_k` good grasps are known)
-- while a job is open, that instance also serves `shapegrasp/planner/jobs/{job}/open`
-  (Empty → JobOpen), `.../job` (Empty → PlanJob), `.../lease` (LeaseRequest → Lease) and
-  `.../result` (ChunkResult → Empty)
+The instance that takes a `keys.PLANNER_PLAN` query generates and filters the candidates,
+splits them into chunks and coordinates the job until it is done (or `first_k` good grasps
+are known); while the job is open it also answers the job's `keys.PLANNER_JOB_*` operations.
 
 Every instance runs a worker loop: find the oldest open job, fetch it once, build its world,
 lease a chunk, simulate it, send the result, repeat. Chunks of a worker whose liveliness
@@ -32,7 +28,6 @@ from shapegrasp.schemas import (
     JobOpen,
     Lease,
     LeaseRequest,
-    Message,
     PlanJob,
     PlanResult,
     Timing,
@@ -45,7 +40,7 @@ from shapegrasp.sim.gripper_spec import resolve_gripper
 log = logging.getLogger(__name__)
 
 LEASE_S = 60.0
-JOB_TIMEOUT_S = 1800.0
+JOB_TIMEOUT_S = keys.PLANNER_PLAN.timeout_s
 POLL_S = 0.2
 
 
@@ -60,8 +55,8 @@ class PlannerService(Service):
         self._world: tuple[str, PlannerWorld] | None = None
         self._job: PlanJob | None = None
 
-    def operations(self) -> dict[str, tuple[type[Message], Handler]]:
-        return {keys.PLANNER_PLAN: (PlanJob, self.plan)}
+    def operations(self) -> dict[keys.Operation, Handler]:
+        return {keys.PLANNER_PLAN: self.plan}
 
     def start(self) -> None:
         super().start()
@@ -83,9 +78,11 @@ class PlannerService(Service):
             self._world[1].close()
         mesh = checked_mesh(trimesh.Trimesh(job.mesh.vertices, job.mesh.faces))
         world = PlannerWorld(
-            mesh_file(mesh, Path(self._scratch.name)), resolve_gripper(job.gripper),
-            job.params.object_mass, job.params.object_friction,
-        )  # fmt: skip
+            mesh_file(mesh, Path(self._scratch.name)),
+            resolve_gripper(job.gripper),
+            job.params.object_mass,
+            job.params.object_friction,
+        )
         self._world = (job.job_id, world)
         return world
 
@@ -100,15 +97,21 @@ class PlannerService(Service):
         opened = time.time()
         node = self.context.node
         served = [
-            node.serve(keys.planner_job(job.job_id, "open"), Empty,
-                       lambda _: JobOpen(job_id=job.job_id, created=opened,
-                                         remaining=board.remaining)),
-            node.serve(keys.planner_job(job.job_id, "job"), Empty, lambda _: job),
-            node.serve(keys.planner_job(job.job_id, "lease"), LeaseRequest,
-                       lambda request: Lease(chunk=board.lease(request.worker))),
-            node.serve(keys.planner_job(job.job_id, "result"), ChunkResult,
-                       lambda result: _recorded(board, result)),
-        ]  # fmt: skip
+            node.serve(
+                keys.PLANNER_JOB_OPEN,
+                lambda _: JobOpen(job_id=job.job_id, created=opened, remaining=board.remaining),
+                job_id=job.job_id,
+            ),
+            node.serve(keys.PLANNER_JOB_SPEC, lambda _: job, job_id=job.job_id),
+            node.serve(
+                keys.PLANNER_JOB_LEASE,
+                lambda request: Lease(chunk=board.lease(request.worker)),
+                job_id=job.job_id,
+            ),
+            node.serve(
+                keys.PLANNER_JOB_RESULT, lambda result: _recorded(board, result), job_id=job.job_id
+            ),
+        ]
         try:
             complete = self._coordinate(board, job)
         finally:
@@ -126,9 +129,10 @@ class PlannerService(Service):
             candidates_simulated=len(grasps),
             rejected_by_reason=dict(rejected),
             chunks_by_worker=board.chunks_by_worker(),
-            timing=Timing(total_s=done - started, generate_s=prepared - started,
-                          simulate_s=done - prepared),
-        )  # fmt: skip
+            timing=Timing(
+                total_s=done - started, generate_s=prepared - started, simulate_s=done - prepared
+            ),
+        )
 
     def _coordinate(self, board: JobBoard, job: PlanJob) -> bool:
         """Wait for the job; True when every chunk is done, False when first_k ended it."""
@@ -151,26 +155,28 @@ class PlannerService(Service):
         node, me = self.context.node, self.context.instance_id
         while not self._stopping.is_set():
             try:
-                jobs = node.request_all(keys.PLANNER_OPEN_JOBS, Empty(), JobOpen, 1.0)
+                jobs = node.call_all(keys.PLANNER_JOB_OPEN, Empty())
                 jobs = [j for j in jobs if j.remaining > 0]
                 if not jobs:
                     self._stopping.wait(POLL_S)
                     continue
                 job_id = min(jobs, key=lambda j: j.created).job_id
                 if self._world is None or self._world[0] != job_id:
-                    job = node.request(keys.planner_job(job_id, "job"), Empty(), PlanJob, 30.0)
+                    job = node.call(keys.PLANNER_JOB_SPEC, Empty(), job_id=job_id)
                     self._job = job
                     self._world_for(job)
-                lease = node.request(keys.planner_job(job_id, "lease"),
-                                     LeaseRequest(worker=me), Lease, 10.0)  # fmt: skip
+                lease = node.call(keys.PLANNER_JOB_LEASE, LeaseRequest(worker=me), job_id=job_id)
                 if lease.chunk is None:
                     self._stopping.wait(POLL_S)
                     continue
                 began = time.perf_counter()
                 grasps = score_chunk(
-                    self._world[1], [p.matrix() for p in lease.chunk.poses],
-                    lease.chunk.approach_distances, self._job.params.side_preference, me,
-                )  # fmt: skip
+                    self._world[1],
+                    [p.matrix() for p in lease.chunk.poses],
+                    lease.chunk.approach_distances,
+                    self._job.params.side_preference,
+                    me,
+                )
                 result = ChunkResult(
                     job_id=job_id,
                     chunk_id=lease.chunk.chunk_id,
@@ -178,7 +184,7 @@ class PlannerService(Service):
                     grasps=grasps,
                     simulate_s=time.perf_counter() - began,
                 )
-                node.request(keys.planner_job(job_id, "result"), result, Empty, 30.0)
+                node.call(keys.PLANNER_JOB_RESULT, result, job_id=job_id)
             except ShapeGraspError as error:  # a job that ended meanwhile, a lost coordinator
                 log.info("worker loop", extra={"error": error.message})
                 self._stopping.wait(POLL_S)

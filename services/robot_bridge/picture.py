@@ -26,8 +26,11 @@ def top_grasp(height: float, depth: float = TOP_GRASP_DEPTH) -> GraspRequest:
     return GraspRequest(pose=Pose(position=(0.0, 0.0, height + depth), orientation=tuple(down)))
 
 
-def grasp_picture(scene: SceneRequest, grasp: GraspRequest | None = None, lift: bool = False,
-                  ) -> tuple[np.ndarray, bool]:  # fmt: skip
+def grasp_picture(
+    scene: SceneRequest,
+    grasp: GraspRequest | None = None,
+    lift: bool = False,
+) -> tuple[np.ndarray, bool]:
     """(RGB picture, held) of the hand closed at `grasp` (a top grasp if None), lifted or not.
 
     `held` is the lift's outcome, or whether the hand touches the object when not lifting.

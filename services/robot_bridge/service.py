@@ -1,15 +1,7 @@
 """Wiring of the robot_bridge service: a robot backend behind the robot's key space.
 
-Keys served, for robot id R (`--robot-id`, default `sim`), each `request → reply`:
-- `shapegrasp/robot/R/capture` (CaptureRequest → RGBDFrame)
-- `shapegrasp/robot/R/check_grasp` (GraspRequest → GraspCheck)
-- `shapegrasp/robot/R/execute_grasp` (GraspRequest → GraspOutcome)
-- `shapegrasp/robot/R/lift` (LiftRequest → LiftOutcome)
-- `shapegrasp/robot/R/release` (Empty → Empty)
-- `shapegrasp/robot/R/tactile` (Empty → TactileReading)
-- `shapegrasp/robot/R/free_space` (Empty → FreeSpace)
-- simulation only: `.../scene` (SceneRequest → SceneReady), `.../ground_truth` (Empty →
-  GroundTruth, for evaluation)
+It answers the `keys.ROBOT_*` operations at its robot id (`--robot-id`, default `sim`),
+one motion at a time. `scene` and `ground_truth` exist in simulation only.
 """
 
 from __future__ import annotations
@@ -19,14 +11,7 @@ from collections.abc import Callable
 
 from shapegrasp import keys
 from shapegrasp.runtime import Handler, Service, ServiceContext
-from shapegrasp.schemas import (
-    CaptureRequest,
-    Empty,
-    GraspRequest,
-    LiftRequest,
-    Message,
-    SceneRequest,
-)
+from shapegrasp.schemas import Message
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 
 
@@ -38,23 +23,23 @@ class RobotBridgeService(Service):
         self.robot = SimulatedRobot()
         self._lock = threading.Lock()  # one robot: one motion at a time
 
-    def operations(self) -> dict[str, tuple[type[Message], Handler]]:
+    def operations(self) -> dict[keys.Operation, Handler]:
         robot = self.robot
-        table: dict[str, tuple[type[Message], Callable]] = {
-            "capture": (CaptureRequest, robot.capture),
-            "check_grasp": (GraspRequest, robot.check_grasp),
-            "execute_grasp": (GraspRequest, robot.execute_grasp),
-            "lift": (LiftRequest, robot.lift),
-            "release": (Empty, robot.release),
-            "tactile": (Empty, robot.tactile),
-            "free_space": (Empty, robot.free_space),
-            "scene": (SceneRequest, robot.scene),
-            "ground_truth": (Empty, robot.ground_truth),
+        methods: dict[keys.Operation, Callable] = {
+            keys.ROBOT_CAPTURE: robot.capture,
+            keys.ROBOT_CHECK_GRASP: robot.check_grasp,
+            keys.ROBOT_EXECUTE_GRASP: robot.execute_grasp,
+            keys.ROBOT_LIFT: robot.lift,
+            keys.ROBOT_RELEASE: robot.release,
+            keys.ROBOT_TACTILE: robot.tactile,
+            keys.ROBOT_FREE_SPACE: robot.free_space,
+            keys.ROBOT_SCENE: robot.scene,
+            keys.ROBOT_GROUND_TRUTH: robot.ground_truth,
         }
-        return {
-            keys.robot(self.context.robot_id, op): (schema, self._serialised(method))
-            for op, (schema, method) in table.items()
-        }
+        return {op: self._serialised(method) for op, method in methods.items()}
+
+    def key_fields(self) -> dict[str, str]:
+        return {"robot_id": self.context.robot_id}
 
     def _serialised(self, method: Callable[[Message], Message]) -> Handler:
         def handle(request: Message) -> Message:

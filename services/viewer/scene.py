@@ -63,33 +63,66 @@ class RunScenes:
         if update.restart:
             group += "_restart"
         scene = self.server.scene
-        handles = [(f"{group}/mesh", scene.add_mesh_simple(
-            f"{group}/mesh", update.mesh.vertices.astype(np.float32),
-            update.mesh.faces.astype(np.uint32), color=COLOURS["mesh"], opacity=0.85,
-        ))]  # fmt: skip
+        handles = [
+            (
+                f"{group}/mesh",
+                scene.add_mesh_simple(
+                    f"{group}/mesh",
+                    update.mesh.vertices.astype(np.float32),
+                    update.mesh.faces.astype(np.uint32),
+                    color=COLOURS["mesh"],
+                    opacity=0.85,
+                ),
+            )
+        ]
         clouds: dict[str, PointCloud | None] = {
-            "cloud": update.cloud, "camera": update.camera_cloud, "tactile": update.tactile,
+            "cloud": update.cloud,
+            "camera": update.camera_cloud,
+            "tactile": update.tactile,
             "free_space": update.free_space,
-        }  # fmt: skip
+        }
         for kind, cloud in clouds.items():
             if cloud is not None and len(cloud.points):
                 name = f"{group}/{kind}"
-                handles.append((name, scene.add_point_cloud(
-                    name, cloud.points.astype(np.float32), COLOURS[kind],
-                    point_size=POINT_SIZE[kind],
-                )))  # fmt: skip
+                handles.append(
+                    (
+                        name,
+                        scene.add_point_cloud(
+                            name,
+                            cloud.points.astype(np.float32),
+                            COLOURS[kind],
+                            point_size=POINT_SIZE[kind],
+                        ),
+                    )
+                )
         for k, pose in enumerate(update.grasps):
             name = f"{group}/grasps/{k}"
-            handles.append((name, scene.add_frame(
-                name, axes_length=0.03, axes_radius=0.001, wxyz=_wxyz(pose),
-                position=pose.position,
-            )))  # fmt: skip
+            handles.append(
+                (
+                    name,
+                    scene.add_frame(
+                        name,
+                        axes_length=0.03,
+                        axes_radius=0.001,
+                        wxyz=_wxyz(pose),
+                        position=pose.position,
+                    ),
+                )
+            )
         if update.executed is not None:
             name = f"{group}/executed"
-            handles.append((name, scene.add_frame(
-                name, axes_length=0.08, axes_radius=0.003, wxyz=_wxyz(update.executed),
-                position=update.executed.position,
-            )))  # fmt: skip
+            handles.append(
+                (
+                    name,
+                    scene.add_frame(
+                        name,
+                        axes_length=0.08,
+                        axes_radius=0.003,
+                        wxyz=_wxyz(update.executed),
+                        position=update.executed.position,
+                    ),
+                )
+            )
         with self._lock:
             self._handles[group] = handles
             self.iterations.setdefault(update.run_id, []).append(group)
@@ -112,10 +145,14 @@ class RunScenes:
 
 
 def _describe(update: ShapeUpdate) -> str:
-    lines = [f"**run {update.run_id}, O_{update.iteration}**" + (" (restart)" * update.restart),
-             f"sources: {', '.join(update.sources)}"]  # fmt: skip
+    lines = [
+        f"**run {update.run_id}, O_{update.iteration}**" + (" (restart)" * update.restart),
+        f"sources: {', '.join(update.sources)}",
+    ]
     if update.metrics is not None:
         m = update.metrics
-        lines.append(f"CD {m.chamfer_mm:.1f} mm · HD {m.hausdorff_mm:.1f} mm · "
-                     f"JS {m.jaccard:.3f} · F1 {m.f1:.3f}")  # fmt: skip
+        lines.append(
+            f"CD {m.chamfer_mm:.1f} mm · HD {m.hausdorff_mm:.1f} mm · "
+            f"JS {m.jaccard:.3f} · F1 {m.f1:.3f}"
+        )
     return "\n\n".join(lines)

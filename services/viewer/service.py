@@ -1,13 +1,10 @@
 """Wiring of the viewer: an app like any other, fed by the runs' shape updates over Zenoh.
 
-Subscribes to `shapegrasp/runs/*/shape` and `shapegrasp/runs/*/events`, serves the live 3D
+Subscribes to `keys.RUN_SHAPE` and `keys.RUN_EVENTS` of every run, serves the live 3D
 scene with viser at http://HOST:PORT (`SHAPEGRASP_VIEWER_HOST`, `SHAPEGRASP_VIEWER_PORT`;
 default 127.0.0.1:8080; the client is bundled, no CDN), and when a run ends writes into
 `DATA_DIR/{run_id}/` a PNG snapshot of its final shape and grasp and the recording of the
-scene (`recording.viser`, replayable in viser's client).
-
-Keys served:
-- `shapegrasp/viewer/state` (Empty → ViewerState)
+scene (`recording.viser`, replayable in viser's client). It answers `keys.VIEWER_STATE`.
 """
 
 from __future__ import annotations
@@ -20,7 +17,7 @@ import viser
 
 from shapegrasp import keys
 from shapegrasp.runtime import Handler, Service, ServiceContext
-from shapegrasp.schemas import Empty, Message, RunEvent, ShapeUpdate, ViewerState
+from shapegrasp.schemas import Empty, RunEvent, ShapeUpdate, ViewerState
 from shapegrasp.services.viewer.scene import RunScenes
 from shapegrasp.services.viewer.snapshot import snapshot
 
@@ -47,13 +44,13 @@ class ViewerService(Service):
     def url(self) -> str:
         return f"http://{self.host}:{self.server.get_port()}"
 
-    def operations(self) -> dict[str, tuple[type[Message], Handler]]:
-        return {keys.VIEWER_STATE: (Empty, self.state)}
+    def operations(self) -> dict[keys.Operation, Handler]:
+        return {keys.VIEWER_STATE: self.state}
 
     def start(self) -> None:
         node = self.context.node
-        node.subscribe(keys.ALL_RUN_SHAPES, ShapeUpdate, lambda update, _: self._shape(update))
-        node.subscribe(keys.ALL_RUN_EVENTS, RunEvent, lambda event, _: self._event(event))
+        node.subscribe(keys.RUN_SHAPE, lambda update, _: self._shape(update))
+        node.subscribe(keys.RUN_EVENTS, lambda event, _: self._event(event))
         super().start()
         log.info("viewer", extra={"url": self.url})
 
@@ -61,8 +58,9 @@ class ViewerService(Service):
         self.server.stop()
 
     def state(self, _: Empty) -> ViewerState:
-        return ViewerState(url=self.url, runs=dict(self.scenes.iterations),
-                           nodes=self.scenes.nodes())  # fmt: skip
+        return ViewerState(
+            url=self.url, runs=dict(self.scenes.iterations), nodes=self.scenes.nodes()
+        )
 
     def _shape(self, update: ShapeUpdate) -> None:
         with self._lock:

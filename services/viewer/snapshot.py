@@ -20,8 +20,9 @@ def snapshot(update: ShapeUpdate, path: Path) -> Path:
     figure = Figure(figsize=(9, 4.5))
     for k, azimuth in enumerate((-60, 30)):
         ax = figure.add_subplot(1, 2, k + 1, projection="3d")
-        ax.plot_trisurf(*vertices.T, triangles=faces, color=(0.35, 0.63, 0.9), alpha=0.6,
-                        linewidth=0)  # fmt: skip
+        ax.plot_trisurf(
+            *vertices.T, triangles=faces, color=(0.35, 0.63, 0.9), alpha=0.6, linewidth=0
+        )
         if update.tactile is not None:
             ax.scatter(*update.tactile.points.T, s=2, c="red")
         if update.executed is not None:
@@ -30,8 +31,11 @@ def snapshot(update: ShapeUpdate, path: Path) -> Path:
                 tip = frame[:3, 3] + 0.06 * frame[:3, axis]
                 ax.plot(*np.stack([frame[:3, 3], tip]).T, color=colour, linewidth=2)
         centre, half = vertices.mean(axis=0), np.ptp(vertices, axis=0).max() * 0.75
-        ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half, centre[1] + half),
-               zlim=(max(0.0, centre[2] - half), centre[2] + half))  # fmt: skip
+        ax.set(
+            xlim=(centre[0] - half, centre[0] + half),
+            ylim=(centre[1] - half, centre[1] + half),
+            zlim=(max(0.0, centre[2] - half), centre[2] + half),
+        )
         ax.view_init(elev=25, azim=azimuth)
         ax.set_box_aspect((1, 1, 1))
         ax.set_title(f"O_{update.iteration}, azimuth {azimuth}°", fontsize=9)

@@ -63,9 +63,12 @@ def convex_parts(mesh: trimesh.Trimesh) -> Path:
         parts = target.with_name(f"{target.stem}.{os.getpid()}.partial.obj")
         with _quiet_stdout():
             pybullet.vhacd(
-                str(source), str(parts), str(Path(scratch) / "vhacd.log"),
-                resolution=VHACD_RESOLUTION, maxNumVerticesPerCH=VHACD_MAX_VERTICES_PER_HULL,
-            )  # fmt: skip
+                str(source),
+                str(parts),
+                str(Path(scratch) / "vhacd.log"),
+                resolution=VHACD_RESOLUTION,
+                maxNumVerticesPerCH=VHACD_MAX_VERTICES_PER_HULL,
+            )
         if not parts.is_file() or parts.stat().st_size == 0:
             mesh.convex_hull.export(parts)
         os.replace(parts, target)  # atomic: concurrent workers never read half a file

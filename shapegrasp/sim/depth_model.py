@@ -37,16 +37,20 @@ D435 = ActiveStereo()
 """A RealSense D435 at its default settings, roughly."""
 
 
-def active_stereo_depth(depth: np.ndarray, intrinsics: CameraIntrinsics,
-                        rng: np.random.Generator, sensor: ActiveStereo = D435,
-                        ) -> np.ndarray:  # fmt: skip
+def active_stereo_depth(
+    depth: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    rng: np.random.Generator,
+    sensor: ActiveStereo = D435,
+) -> np.ndarray:
     """What `sensor` measures of the perfect H×W `depth` (m along the optical axis, NaN: none).
 
     Returns H×W depth in metres along the optical axis, NaN where there is no return.
     """
     u, v = np.meshgrid(np.arange(intrinsics.width), np.arange(intrinsics.height))
-    rays = np.dstack([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy,
-                      np.ones(u.shape)])  # fmt: skip
+    rays = np.dstack(
+        [(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, np.ones(u.shape)]
+    )
     edge = _edges(depth, sensor.edge_jump)
     grazing = ~edge & _grazing(rays * depth[..., None], rays, sensor.max_incidence)
     at_edge = edge & (rng.random(depth.shape) < sensor.edge_dropout)

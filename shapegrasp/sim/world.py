@@ -47,9 +47,13 @@ class CameraSpec:
     def intrinsics(self) -> CameraIntrinsics:
         fy = 0.5 * self.height / math.tan(math.radians(self.vertical_fov_deg) / 2)
         return CameraIntrinsics(
-            width=self.width, height=self.height, fx=fy, fy=fy,
-            cx=(self.width - 1) / 2, cy=(self.height - 1) / 2,
-        )  # fmt: skip
+            width=self.width,
+            height=self.height,
+            fx=fy,
+            fy=fy,
+            cx=(self.width - 1) / 2,
+            cy=(self.height - 1) / 2,
+        )
 
     def eye(self, target_xy: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
         """(eye, target) in the world for an object at `target_xy`."""
@@ -198,10 +202,12 @@ class SimWorld:
             pybullet.GEOM_MESH, fileName=str(convex_parts(mesh)), collisionFramePosition=offset
         )
         visual = self.client.createVisualShape(
-            pybullet.GEOM_MESH, vertices=mesh.vertices.tolist(),
-            indices=mesh.faces.reshape(-1).tolist(), rgbaColor=[0.2, 0.5, 0.9, 1],
+            pybullet.GEOM_MESH,
+            vertices=mesh.vertices.tolist(),
+            indices=mesh.faces.reshape(-1).tolist(),
+            rgbaColor=[0.2, 0.5, 0.9, 1],
             visualFramePosition=offset,
-        )  # fmt: skip
+        )
         self.object = self.client.createMultiBody(mass, collision, visual)
         self.client.changeDynamics(
             self.object, -1, lateralFriction=friction, rollingFriction=1e-4, spinningFriction=1e-3
@@ -222,19 +228,31 @@ class SimWorld:
         for _ in range(int(seconds / self.TIME_STEP)):
             self.client.stepSimulation()
 
-    def render(self, eye: np.ndarray, target: np.ndarray, width: int, height: int,
-               vertical_fov_deg: float, near: float = 0.05, far: float = 3.0,
-               up: tuple[float, float, float] = (0.0, 0.0, 1.0),
-               ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    def render(
+        self,
+        eye: np.ndarray,
+        target: np.ndarray,
+        width: int,
+        height: int,
+        vertical_fov_deg: float,
+        near: float = 0.05,
+        far: float = 3.0,
+        up: tuple[float, float, float] = (0.0, 0.0, 1.0),
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(RGB uint8 H×W×3, depth buffer H×W in [0, 1]) from TinyRenderer, which is headless."""
         view = self.client.computeViewMatrix(list(eye), list(target), list(up))
         projection = self.client.computeProjectionMatrixFOV(
             vertical_fov_deg, width / height, near, far
         )
         _, _, rgba, depth_buffer, _ = self.client.getCameraImage(
-            width, height, view, projection, renderer=pybullet.ER_TINY_RENDERER,
-            lightDirection=[0.4, -0.6, 1.0], shadow=1,
-        )  # fmt: skip
+            width,
+            height,
+            view,
+            projection,
+            renderer=pybullet.ER_TINY_RENDERER,
+            lightDirection=[0.4, -0.6, 1.0],
+            shadow=1,
+        )
         color = np.reshape(rgba, (height, width, 4))[..., :3].astype(np.uint8)
         return color, np.reshape(depth_buffer, (height, width))
 
@@ -242,9 +260,12 @@ class SimWorld:
         """An RGB picture of the scene from `view` (a 3/4 view of the table by default)."""
         view = view or View()
         color, _ = self.render(
-            np.array(view.eye), np.array(view.target), view.width, view.height,
+            np.array(view.eye),
+            np.array(view.target),
+            view.width,
+            view.height,
             view.vertical_fov_deg,
-        )  # fmt: skip
+        )
         return color
 
     def capture(self) -> RGBDFrame:
@@ -261,9 +282,15 @@ class SimWorld:
         spec = self.camera
         eye, forward, down = optical[:3, 3], optical[:3, 2], optical[:3, 1]
         color, buffer = self.render(
-            eye, eye + forward, spec.width, spec.height, spec.vertical_fov_deg, spec.near,
-            spec.far, up=tuple(-down),
-        )  # fmt: skip
+            eye,
+            eye + forward,
+            spec.width,
+            spec.height,
+            spec.vertical_fov_deg,
+            spec.near,
+            spec.far,
+            up=tuple(-down),
+        )
         depth = spec.far * spec.near / (spec.far - (spec.far - spec.near) * buffer)
         depth[depth >= FAR_FRACTION * spec.far] = np.nan  # nothing within range
         if spec.depth_model is not None:
