@@ -40,8 +40,9 @@ import numpy as np
 import trimesh
 from planner_vs_peer import objects, peer, world_mesh
 
+from shapegrasp.meshes import closed_mesh
 from shapegrasp.schemas import PlannerParams, SceneRequest
-from shapegrasp.services.planner.plan import candidates_to_simulate, checked_mesh
+from shapegrasp.services.planner.plan import candidates_to_simulate
 from shapegrasp.services.planner.simulate import PlannerWorld, Scored, mesh_file
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.sim.gripper_spec import resolve_gripper
@@ -173,7 +174,7 @@ def measure(
     args: argparse.Namespace,
     folder: Path,
 ) -> tuple[Bound, list[Coarser]]:
-    mesh = checked_mesh(trimesh.load(world_file, force="mesh"))
+    mesh = closed_mesh(trimesh.load(world_file, force="mesh"))
     params = PlannerParams(samples=args.samples)
     world = PlannerWorld(
         mesh_file(mesh, folder),
@@ -182,7 +183,7 @@ def measure(
         params.object_friction,
     )
     try:
-        poses, *_ = candidates_to_simulate(mesh, params, args.gripper)
+        poses = candidates_to_simulate(mesh, params, args.gripper).poses
         if not poses:
             raise SystemExit(f"{name}: no candidate passed the geometric rejection")
         counted = CountedWorld(world)

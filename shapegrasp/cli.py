@@ -348,8 +348,8 @@ def _run(args: argparse.Namespace) -> int:
     from shapegrasp.demo import local_run
     from shapegrasp.errors import InvalidRequest
     from shapegrasp.logs import configure_logging
+    from shapegrasp.meshes import object_file_problem
     from shapegrasp.schemas import RunRequest, RunState
-    from shapegrasp.services.orchestrator.api import object_problem
     from shapegrasp.supervisor import Cluster
 
     try:
@@ -364,7 +364,7 @@ def _run(args: argparse.Namespace) -> int:
         )
     except ValidationError as error:
         raise InvalidRequest.from_validation(error, "run request") from None
-    if problem := object_problem(Path(request.object)):
+    if problem := object_file_problem(Path(request.object)):
         raise InvalidRequest(problem)
     if args.api:
         status = follow(args.api, request)
@@ -389,13 +389,13 @@ def _bench(args: argparse.Namespace) -> int:
     from shapegrasp.demo import START_TIMEOUT_S
     from shapegrasp.errors import InvalidRequest
     from shapegrasp.logs import configure_logging
+    from shapegrasp.meshes import object_file_problem
     from shapegrasp.runtime import SERVICES
-    from shapegrasp.services.orchestrator.api import object_problem
     from shapegrasp.supervisor import Cluster, running, wait_for_services
     from shapegrasp.tables import Result, write_summary
 
     for path in args.objects:
-        if problem := object_problem(path.expanduser().resolve()):
+        if problem := object_file_problem(path.expanduser().resolve()):
             raise InvalidRequest(problem)
     config = BenchConfig(
         args.objects, args.gripper, args.runs, args.max_iters, args.out, args.samples

@@ -193,7 +193,7 @@ def test_the_service_runs_a_grasp_over_zenoh(hub, endpoint, spawn, tmp_path):
     for name, words in (
         ("none.obj", "does not exist"),
         ("broken.obj", "holds no triangles"),
-        ("notes.txt", "is not a mesh"),
+        ("notes.txt", "object must be one of .obj, .stl, .ply, .urdf"),
     ):
         with pytest.raises(InvalidRequest, match=words):
             call(keys.ROBOT_SCENE, SceneRequest(object=str(tmp_path / name)), 10)

@@ -31,6 +31,7 @@ from shapegrasp.errors import (
     TooManyRequests,
     Unauthorized,
 )
+from shapegrasp.meshes import object_file_problem
 from shapegrasp.schemas import (
     Empty,
     ErrorCode,
@@ -47,7 +48,6 @@ from shapegrasp.schemas import (
 from shapegrasp.services.orchestrator.store import RunStore
 from shapegrasp.transport import NetworkConfig, Node
 
-OBJECT_SUFFIXES = (".obj", ".stl", ".ply", ".urdf")
 HTTP_STATUS = {
     ErrorCode.invalid_request: 422,
     ErrorCode.payload_too_large: 413,
@@ -90,19 +90,10 @@ class RunCreated(BaseModel):
     state: RunState
 
 
-def object_problem(path: Path) -> str | None:
-    """What is wrong with an object file for the simulated world, if anything."""
-    if path.suffix.lower() not in OBJECT_SUFFIXES:
-        return f"object must be one of {', '.join(OBJECT_SUFFIXES)}, got {path.name!r}"
-    if not path.is_file():
-        return f"object file {str(path)!r} does not exist"
-    return None
-
-
 def checked_object_path(request: RunRequest) -> RunRequest:
     """The request with `object` made absolute, or a 422 naming the field."""
     path = Path(request.object).expanduser().resolve()
-    if problem := object_problem(path):
+    if problem := object_file_problem(path):
         raise RequestValidationError(
             [
                 {

@@ -9,31 +9,18 @@ from __future__ import annotations
 import tempfile
 import time
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
-from shapegrasp.errors import InvalidRequest
+from shapegrasp.meshes import closed_mesh
 from shapegrasp.schemas import GraspCandidate, PlannerParams, PlanResult, Pose, Timing
 from shapegrasp.sim.gripper_spec import resolve_gripper
 
 from .candidates import Rejector, generate
 from .simulate import PlannerWorld, hand_points, mesh_file
-
-
-def checked_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
-    """The mesh repaired where trimesh can (merge, fill holes, fix winding), else an error."""
-    mesh = mesh.copy()
-    mesh.merge_vertices()
-    if not mesh.is_watertight:
-        trimesh.repair.fill_holes(mesh)
-        trimesh.repair.fix_normals(mesh)
-    if not mesh.is_watertight:
-        raise InvalidRequest("the mesh is not watertight and trimesh cannot repair it")
-    if mesh.volume <= 1e-9 or mesh.extents.min() < 1e-3:
-        raise InvalidRequest(f"the mesh is degenerate (extents {np.round(mesh.extents, 4)} m)")
-    return mesh
 
 
 def score_chunk(
@@ -60,26 +47,58 @@ def score_chunk(
     return out
 
 
-def candidates_to_simulate(
-    mesh: trimesh.Trimesh,
-    params: PlannerParams,
-    gripper: str,
-) -> tuple[list[np.ndarray], list[float], Counter, int]:
-    """(poses, approach distances, rejections by reason, candidates generated).
+@dataclass(frozen=True)
+class ToSimulate:
+    """The candidates of Algorithm 1 that survived rejection, and a count of the others."""
 
-    An unknown gripper fails first, before any candidate is made."""
+    poses: list[np.ndarray]
+    """palm poses in the mesh frame"""
+    distances: list[float]
+    """each pose's approach distance, m"""
+    rejected: Counter
+    """candidates left out before simulation, by reason"""
+    generated: int
+
+
+def candidates_to_simulate(
+    mesh: trimesh.Trimesh, params: PlannerParams, gripper: str
+) -> ToSimulate:
+    """Generate and reject; an unknown gripper fails first, before any candidate is made."""
     rejector = Rejector(mesh, hand_points(gripper))
     candidates = generate(
         mesh, params.samples, params.approach_distances, params.rotations, params.seed
     )
     reasons = rejector.reasons(candidates.poses)
     keep = [i for i, reason in enumerate(reasons) if reason is None]
-    rejected = Counter(r for r in reasons if r is not None)
-    return (
-        [candidates.poses[i] for i in keep],
-        [float(candidates.distances[i]) for i in keep],
-        rejected,
-        len(reasons),
+    return ToSimulate(
+        poses=[candidates.poses[i] for i in keep],
+        distances=[float(candidates.distances[i]) for i in keep],
+        rejected=Counter(r for r in reasons if r is not None),
+        generated=len(reasons),
+    )
+
+
+def plan_result(
+    job_id: str,
+    to_simulate: ToSimulate,
+    simulated: list[GraspCandidate],
+    chunks_by_worker: dict[str, list[int]],
+    timing: Timing,
+    complete: bool = True,
+) -> PlanResult:
+    """The answer to a plan job: the simulated candidates best first, every other one counted
+    by the reason it was left out."""
+    rejected = to_simulate.rejected + Counter(g.rejected for g in simulated if g.rejected)
+    return PlanResult(
+        job_id=job_id,
+        complete=complete,
+        reason=None if to_simulate.poses else "every candidate hits the table or the object",
+        grasps=sorted(simulated, key=lambda g: -g.quality),
+        candidates_generated=to_simulate.generated,
+        candidates_simulated=len(simulated),
+        rejected_by_reason=dict(rejected),
+        chunks_by_worker=chunks_by_worker,
+        timing=timing,
     )
 
 
@@ -88,7 +107,7 @@ def plan_locally(
 ) -> PlanResult:
     """Every candidate of Algorithm 1 scored in this process, best first."""
     started = time.perf_counter()
-    mesh = checked_mesh(mesh)
+    mesh = closed_mesh(mesh)
     resolved = resolve_gripper(gripper)
     with tempfile.TemporaryDirectory() as scratch:
         world = PlannerWorld(
@@ -96,24 +115,20 @@ def plan_locally(
         )
         try:
             built = time.perf_counter()
-            poses, distances, rejected, generated_count = candidates_to_simulate(
-                mesh, params, gripper
-            )
+            to_simulate = candidates_to_simulate(mesh, params, gripper)
             generated = time.perf_counter()
-            simulated = score_chunk(world, poses, distances, params.side_preference, worker)
+            simulated = score_chunk(
+                world, to_simulate.poses, to_simulate.distances, params.side_preference, worker
+            )
         finally:
             world.close()
     done = time.perf_counter()
-    rejected.update(g.rejected for g in simulated if g.rejected)
-    return PlanResult(
-        job_id="local",
-        reason=None if simulated else "every candidate hits the table or the object",
-        grasps=sorted(simulated, key=lambda g: -g.quality),
-        candidates_generated=generated_count,
-        candidates_simulated=len(simulated),
-        rejected_by_reason=dict(rejected),
-        chunks_by_worker={worker: [0]},
-        timing=Timing(
+    return plan_result(
+        "local",
+        to_simulate,
+        simulated,
+        {worker: [0]},
+        Timing(
             total_s=done - started,
             world_s=built - started,
             generate_s=generated - built,

@@ -21,6 +21,7 @@ import trimesh
 
 from shapegrasp import keys
 from shapegrasp.errors import ShapeGraspError, Timeout
+from shapegrasp.meshes import closed_mesh
 from shapegrasp.runtime import Handler, Service, ServiceContext
 from shapegrasp.schemas import (
     ChunkResult,
@@ -33,7 +34,7 @@ from shapegrasp.schemas import (
     Timing,
 )
 from shapegrasp.services.planner.board import JobBoard
-from shapegrasp.services.planner.plan import candidates_to_simulate, checked_mesh, score_chunk
+from shapegrasp.services.planner.plan import candidates_to_simulate, plan_result, score_chunk
 from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file
 from shapegrasp.sim.gripper_spec import resolve_gripper
 
@@ -76,7 +77,7 @@ class PlannerService(Service):
             return self._world[1]
         if self._world is not None:
             self._world[1].close()
-        mesh = checked_mesh(trimesh.Trimesh(job.mesh.vertices, job.mesh.faces))
+        mesh = closed_mesh(trimesh.Trimesh(job.mesh.vertices, job.mesh.faces))
         world = PlannerWorld(
             mesh_file(mesh, Path(self._scratch.name)),
             resolve_gripper(job.gripper),
@@ -88,12 +89,12 @@ class PlannerService(Service):
 
     def plan(self, job: PlanJob) -> PlanResult:
         started = time.perf_counter()
-        mesh = checked_mesh(trimesh.Trimesh(job.mesh.vertices, job.mesh.faces))
-        poses, distances, rejected, generated = candidates_to_simulate(
-            mesh, job.params, job.gripper
-        )
+        mesh = closed_mesh(trimesh.Trimesh(job.mesh.vertices, job.mesh.faces))
+        to_simulate = candidates_to_simulate(mesh, job.params, job.gripper)
         prepared = time.perf_counter()
-        board = JobBoard(job.job_id, poses, distances, job.chunk_size, LEASE_S)
+        board = JobBoard(
+            job.job_id, to_simulate.poses, to_simulate.distances, job.chunk_size, LEASE_S
+        )
         opened = time.time()
         node = self.context.node
         served = [
@@ -117,21 +118,12 @@ class PlannerService(Service):
         finally:
             for entity in served:
                 node.withdraw(entity)
-        grasps = board.grasps()
-        rejected.update(g.rejected for g in grasps if g.rejected)
         done = time.perf_counter()
-        return PlanResult(
-            job_id=job.job_id,
-            complete=complete,
-            reason=None if poses else "every candidate hits the table or the object",
-            grasps=grasps,
-            candidates_generated=generated,
-            candidates_simulated=len(grasps),
-            rejected_by_reason=dict(rejected),
-            chunks_by_worker=board.chunks_by_worker(),
-            timing=Timing(
-                total_s=done - started, generate_s=prepared - started, simulate_s=done - prepared
-            ),
+        timing = Timing(
+            total_s=done - started, generate_s=prepared - started, simulate_s=done - prepared
+        )
+        return plan_result(
+            job.job_id, to_simulate, board.grasps(), board.chunks_by_worker(), timing, complete
         )
 
     def _coordinate(self, board: JobBoard, job: PlanJob) -> bool:

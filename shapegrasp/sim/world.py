@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from xml.etree import ElementTree
 
 import numpy as np
 import pybullet
@@ -18,13 +17,12 @@ import trimesh
 from pybullet_utils.bullet_client import BulletClient
 from scipy.spatial.transform import Rotation
 
-from shapegrasp.errors import InvalidRequest
+from shapegrasp.meshes import load_mesh
 from shapegrasp.schemas import CameraIntrinsics, Pose, RGBDFrame
 from shapegrasp.sim.collision import convex_parts
 from shapegrasp.sim.depth_model import ActiveStereo, active_stereo_depth
 
 TABLE_SIZE = (1.2, 0.8, 0.05)
-MESH_SUFFIXES = (".obj", ".stl", ".ply")
 FAR_FRACTION = 0.999
 
 
@@ -73,59 +71,6 @@ def optical_pose(eye: np.ndarray, target: np.ndarray) -> Pose:
     down = np.cross(forward, right)
     rotation = Rotation.from_matrix(np.column_stack([right, down, forward]))
     return Pose(position=tuple(eye), orientation=tuple(rotation.as_quat()))
-
-
-def load_mesh(path: Path, scale: float = 1.0) -> trimesh.Trimesh:
-    """A mesh file (or the visual mesh of a one-link URDF) as one trimesh in metres.
-
-    Raises InvalidRequest naming the problem: a wrong suffix, a missing or unreadable file,
-    no triangles, or edges shared by more than two faces (non-manifold).
-    """
-    if path.suffix.lower() == ".urdf":
-        return _urdf_visual_mesh(path, scale)
-    if path.suffix.lower() not in MESH_SUFFIXES:
-        raise InvalidRequest(
-            f"object {path.name!r} is not a mesh or URDF ({', '.join(MESH_SUFFIXES)}, .urdf)"
-        )
-    if not path.is_file():
-        raise InvalidRequest(f"object file {str(path)!r} does not exist")
-    try:
-        mesh = trimesh.load(path, force="mesh")
-    except Exception as error:
-        raise InvalidRequest(f"object file {path.name!r} is unreadable: {error}") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise InvalidRequest(f"object file {path.name!r} holds no triangles")
-    mesh.merge_vertices()
-    _, uses = np.unique(mesh.edges_sorted, axis=0, return_counts=True)
-    if (shared := int(np.sum(uses > 2))) > 0:
-        raise InvalidRequest(
-            f"object file {path.name!r} is non-manifold: {shared} edges belong to more than "
-            "two faces"
-        )
-    return mesh.apply_scale(scale)
-
-
-def _urdf_visual_mesh(path: Path, scale: float) -> trimesh.Trimesh:
-    """The first visual mesh of a URDF, with its origin and scale applied."""
-    if not path.is_file():
-        raise InvalidRequest(f"object file {str(path)!r} does not exist")
-    try:
-        visual = ElementTree.parse(path).getroot().find("link/visual")
-    except ElementTree.ParseError as error:
-        raise InvalidRequest(f"object URDF {path.name!r} is not valid XML: {error}") from None
-    geometry = None if visual is None else visual.find("geometry/mesh")
-    if geometry is None:
-        raise InvalidRequest(f"object URDF {path.name!r} has no link with a visual mesh")
-    mesh_scale = [float(v) for v in geometry.get("scale", "1 1 1").split()]
-    mesh = load_mesh(path.parent / geometry.get("filename", ""))
-    mesh.apply_transform(np.diag([*mesh_scale, 1.0]))
-    if (origin := visual.find("origin")) is not None:
-        rpy = [float(v) for v in origin.get("rpy", "0 0 0").split()]
-        transform = np.eye(4)
-        transform[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
-        transform[:3, 3] = [float(v) for v in origin.get("xyz", "0 0 0").split()]
-        mesh.apply_transform(transform)
-    return mesh.apply_scale(scale)
 
 
 @dataclass(frozen=True)
