@@ -32,7 +32,11 @@ class Workers(Message):
 
 
 class Health(Message):
+    """`ready` once every service a run needs has a live, warmed-up instance."""
+
     status: str
     version: str
     runs: int = Field(ge=0)
     members: int = Field(ge=0)
+    ready: bool
+    missing: list[str] = Field(description="services a run needs that have no live instance")

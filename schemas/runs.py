@@ -115,6 +115,13 @@ class RunRequest(Message):
         description="a grasp's evidence is left out when the pose that places it fits worse",
     )
     time_limit_s: float = Field(600.0, gt=0.0, le=86_400.0)
+    ready_wait_s: float = Field(
+        120.0,
+        ge=0.0,
+        le=3600.0,
+        description="how long a run that starts waits for every service it needs to be ready "
+        "(a cluster still starting); then it fails, naming the missing ones",
+    )
     service_wait_s: float = Field(
         0.0,
         ge=0.0,

@@ -323,6 +323,15 @@ def alive(service: str, instance_id: str) -> str:
     return ALIVE.format(service=service, instance_id=instance_id)
 
 
+RUN_SERVICES: tuple[str, ...] = tuple(
+    sorted(
+        {"orchestrator"}
+        | {op.server for op in OPERATIONS if "orchestrator" in op.callers and op.server != "*"}
+    )
+)
+"""The services a run cannot go without: the orchestrator and every service it asks."""
+
+
 def listed(entry: Operation | Topic) -> bool:
     """Whether `entry` is one of the table's (the same object, not a look-alike)."""
     return any(entry is listed_entry for listed_entry in (*OPERATIONS, *TOPICS))

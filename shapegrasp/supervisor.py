@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from shapegrasp.errors import Unreachable
+from shapegrasp.keys import RUN_SERVICES
 from shapegrasp.runtime import SERVICES, wait_for_stop_signal
 from shapegrasp.transport import NetworkConfig, Node
 
@@ -205,13 +206,18 @@ def running(cluster: Cluster) -> Iterator[tuple[Node, dict[str, int]]]:
         codes.update(cluster.stop())
 
 
+def alive_services(node: Node) -> set[str]:
+    """The services with at least one live (and so warmed-up) instance."""
+    return {service for service, _ in node.members(timeout=0.5)}
+
+
 def wait_for_services(node: Node, services: set[str], timeout: float) -> float:
     """Seconds until every one of `services` has a live instance, or Unreachable naming the
     missing ones."""
     start = time.monotonic()
-    while not services <= {service for service, _ in node.members(timeout=0.5)}:
+    while not services <= alive_services(node):
         if time.monotonic() - start > timeout:
-            missing = services - {s for s, _ in node.members()}
+            missing = services - alive_services(node)
             raise Unreachable(f"{', '.join(sorted(missing))} did not start in {timeout:g} s")
         time.sleep(0.2)
     return time.monotonic() - start
@@ -219,7 +225,7 @@ def wait_for_services(node: Node, services: set[str], timeout: float) -> float:
 
 def run_up(cluster: Cluster) -> int:
     """Run the cluster until SIGINT/SIGTERM; every child is gone when this returns."""
-    with running(cluster) as (_, codes):
+    with running(cluster) as (node, codes):
         print(
             f"shapegrasp up: {len(cluster.children)} processes, Zenoh at {cluster.zenoh_endpoint}, "
             f"API at http://{cluster.api_host}:{cluster.api_port} (docs at /docs), 3D view at "
@@ -227,13 +233,17 @@ def run_up(cluster: Cluster) -> int:
             flush=True,
         )
         reported: set[str] = set()
+        started = time.monotonic()
 
-        def report_exits() -> None:
+        def report() -> None:
+            if "ready" not in reported and set(RUN_SERVICES) <= alive_services(node):
+                reported.add("ready")
+                print(f"shapegrasp up: ready in {time.monotonic() - started:.1f} s", flush=True)
             for name, code in cluster.exited().items():
                 if name not in reported:
                     reported.add(name)
                     log.error("child exited", extra={"child": name, "code": code})
 
-        wait_for_stop_signal(report_exits)
+        wait_for_stop_signal(report)
     print(f"shapegrasp up: stopped {', '.join(f'{n}={c}' for n, c in codes.items())}", flush=True)
     return 0

@@ -70,12 +70,17 @@ def test_post_run_stores_it_and_hands_it_to_the_orchestrator(orchestrator, clien
     assert [r["run_id"] for r in client.get("/runs").json()] == [run_id]
 
 
-def test_a_run_without_the_other_services_fails_fast_naming_them(orchestrator, client, box):
-    run_id = client.post("/runs", json={"object": str(box)}).json()["run_id"]
+def test_a_run_without_the_other_services_waits_its_bound_then_fails_naming_them(
+    orchestrator, client, box
+):
+    health = client.get("/health").json()
+    assert not health["ready"]
+    assert health["missing"] == ["completion", "perception", "planner", "robot_bridge"]
+    run_id = client.post("/runs", json={"object": str(box), "ready_wait_s": 1}).json()["run_id"]
     status = wait_until(
-        lambda: (s := client.get(f"/runs/{run_id}").json())["state"] == "failed" and s, 10, "fail"
+        lambda: (s := client.get(f"/runs/{run_id}").json())["state"] == "failed" and s, 20, "fail"
     )
-    assert "not reachable" in status["error"]
+    assert "not ready" in status["error"]
     for service in ("perception", "completion", "planner", "robot_bridge"):
         assert service in status["error"]
     assert events(client, run_id)[-1]["kind"] == "error"

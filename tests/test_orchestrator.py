@@ -247,14 +247,21 @@ def kill(cluster: Cluster, api: httpx.Client, service: str) -> None:
     wait_until(lambda: not alive(api, service), 30, f"{service} to leave the network")
 
 
-def test_with_the_completion_service_killed_a_run_fails_at_once_naming_it(cluster, api, box):
+def test_with_the_completion_service_stopped_a_run_waits_its_bound_then_fails_naming_it(
+    cluster, api, box
+):
     kill(cluster, api, "completion")
     try:
+        health = api.get("/health").json()
+        assert not health["ready"] and health["missing"] == ["completion"]
         started = time.monotonic()
-        status = finished(api, start_run(api, {"object": str(box), **SMALL}), 60)
-        assert time.monotonic() - started < 30
+        run_id = start_run(api, {"object": str(box), "ready_wait_s": 3, **SMALL})
+        status = finished(api, run_id, 60)
+        assert time.monotonic() - started >= 3
         assert status.state == "failed"
-        assert "completion not reachable" in status.error
+        assert "completion not ready" in status.error, status.error
+        messages = [e["message"] for e in event_messages(api, run_id)]
+        assert any("completion not ready yet: waiting up to 3 s" in m for m in messages)
     finally:
         cluster.restart("completion")
 

@@ -1,4 +1,5 @@
-"""`shapegrasp up` as a user runs it: every service listed, Ctrl-C leaves nothing behind."""
+"""`shapegrasp up` as a user runs it: a run posted at once works, every service is listed,
+Ctrl-C leaves nothing behind."""
 
 import signal
 
@@ -10,7 +11,9 @@ from shapegrasp.runtime import SERVICES
 from .conftest import free_port, wait_until
 
 
-def test_up_lists_every_service_and_ctrl_c_stops_every_process(spawn, tmp_path):
+def test_a_run_posted_as_soon_as_the_api_answers_succeeds_and_ctrl_c_stops_every_process(
+    spawn, tmp_path, box
+):
     port = free_port()
     up = spawn(
         "up",
@@ -22,9 +25,28 @@ def test_up_lists_every_service_and_ctrl_c_stops_every_process(spawn, tmp_path):
         str(tmp_path / "runs"),
     )
 
+    api = f"http://127.0.0.1:{port}"
+
+    def answers() -> bool:
+        try:
+            return httpx.get(f"{api}/health", timeout=2).is_success
+        except httpx.TransportError:
+            return False
+
+    wait_until(answers, 30, "the API to answer")
+    body = {"object": str(box), "max_iters": 3, "planner_samples": 30, "planner_first_k": 4}
+    run_id = httpx.post(f"{api}/runs", json=body).json()["run_id"]
+
+    def run_state() -> str | None:
+        state = httpx.get(f"{api}/runs/{run_id}").json()["state"]
+        return state if state in ("succeeded", "failed", "cancelled") else None
+
+    assert wait_until(run_state, 180, "the run to end") == "succeeded"
+    assert httpx.get(f"{api}/health").json()["ready"]
+
     def services() -> set[str]:
         try:
-            workers = httpx.get(f"http://127.0.0.1:{port}/workers", timeout=2).json()["workers"]
+            workers = httpx.get(f"{api}/workers", timeout=2).json()["workers"]
         except httpx.TransportError:
             return set()
         return {w["service"] for w in workers if w["info"]}
@@ -37,5 +59,7 @@ def test_up_lists_every_service_and_ctrl_c_stops_every_process(spawn, tmp_path):
     assert up.wait(20) == 0
     _, alive = psutil.wait_procs(children, timeout=5)
     assert alive == []
-    summary = (tmp_path / "child-0.log").read_text().splitlines()[-1]
+    printed = (tmp_path / "child-0.log").read_text().splitlines()
+    assert any(line.startswith("shapegrasp up: ready in ") for line in printed)
+    summary = printed[-1]
     assert summary == "shapegrasp up: stopped " + ", ".join(f"{s}=0" for s in [*SERVICES, "api"])

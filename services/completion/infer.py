@@ -24,6 +24,7 @@ the prior decides only in the space the evidence leaves open.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -119,12 +120,17 @@ class Completer:
         self._warm_up()
 
     def _warm_up(self) -> None:
-        """One completion of a small sphere as part of loading, so that the first request does
-        not pay torch's one-time set-up of its kernels (about 2 s on 2 CPU cores)."""
+        """A two-step, coarse completion of a small sphere as part of loading, so that the
+        first request does not pay torch's one-time set-up of its kernels (about 1 s on 2 CPU
+        cores); a full completion here would cost the start-up twice that."""
         directions = np.random.default_rng(0).normal(size=(500, 3))
         directions /= np.linalg.norm(directions, axis=1, keepdims=True)
         visible = directions[directions[:, 0] < 0.3]
-        self.complete(0.04 * visible + [0.0, 0.0, 0.04], visible, np.zeros((0, 3)))
+        config, self.config = self.config, dataclasses.replace(self.config, steps=2, pitch=0.01)
+        try:
+            self.complete(0.04 * visible + [0.0, 0.0, 0.04], visible, np.zeros((0, 3)))
+        finally:
+            self.config = config
 
     def _tensor(self, array: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(np.asarray(array, np.float32), device=self.device)

@@ -300,11 +300,16 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
 
     @app.get("/health", response_model=Health)
     def health(request: Request) -> Health:
+        """The API answers; `ready` says whether a run posted now starts at once."""
+        members = node(request).members(timeout=0.5)
+        missing = sorted(set(keys.RUN_SERVICES) - {service for service, _ in members})
         return Health(
             status="ok",
             version=__version__,
             runs=store(request).count(),
-            members=len(node(request).members(timeout=0.5)),
+            members=len(members),
+            ready=not missing,
+            missing=missing,
         )
 
     return app

@@ -43,7 +43,6 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.transport import Node
 
-NEEDED = ("perception", "completion", "planner", "robot_bridge")
 MAX_CLOUDS_PER_TRANSFORM = 256
 
 Req = TypeVar("Req", bound=Message)
@@ -54,7 +53,7 @@ class Services:
     """The perception, completion, planner and robot services of one cluster.
 
     A call whose service is gone fails at once, or with `wait_s` > 0 waits that long for a
-    restarted instance and asks it again; `on_wait` hears what it waits for, and `check`,
+    restarted instance and asks it again; `on_wait` hears each wait and why, and `check`,
     called every second of a wait, may raise to end it (a cancel, a stop, the time limit).
     Robot operations are never asked again: a motion whose bridge died has an unknown outcome.
     """
@@ -79,12 +78,13 @@ class Services:
         """These services, waiting up to `wait_s` for a restarted instance of a gone one."""
         return Services(self.node, self.robot_id, wait_s, on_wait, check)
 
-    def _wait(self, what: str, back: Callable[[], bool]) -> bool:
-        """Whether `back()` (taking about a second) turns True within `wait_s`."""
-        if self.wait_s <= 0:
+    def _wait(self, wait_s: float, message: str, back: Callable[[], bool]) -> bool:
+        """Whether `back()` (taking about a second) turns True within `wait_s`; `on_wait`
+        hears `message` first."""
+        if wait_s <= 0:
             return False
-        self.on_wait(what)
-        deadline = time.monotonic() + self.wait_s
+        self.on_wait(message)
+        deadline = time.monotonic() + wait_s
         while time.monotonic() < deadline:
             self.check()
             if back():
@@ -95,17 +95,23 @@ class Services:
         alive = {service for service, _ in self.node.members(timeout=1.0)}
         return ", ".join(s for s in services if s not in alive)
 
-    def require(self, services: tuple[str, ...] = NEEDED) -> None:
-        """Fail, naming every service without a live instance (after `wait_s`, if set)."""
+    def require(self, wait_s: float, services: tuple[str, ...] = keys.RUN_SERVICES) -> None:
+        """Wait up to `wait_s` until each of `services` has a live instance (a service is
+        alive once warmed up); then fail, naming every one still missing."""
         missing = self._missing(services)
-        if missing and not self._wait(f"service {missing}", lambda: not self._missing(services)):
-            raise Unreachable(f"service {missing} not reachable (no live instance)")
+        if not missing:
+            return
+        waiting = f"{missing} not ready yet: waiting up to {wait_s:g} s"
+        if not self._wait(wait_s, waiting, lambda: not self._missing(services)):
+            missing = self._missing(services) or missing
+            raise Unreachable(f"service {missing} not ready (no live instance in {wait_s:g} s)")
 
     def _call(self, op: Operation[Req, R], request: Req) -> R:
         try:
             return self.node.call(op, request)
         except Unreachable:
-            if not self._wait(op.key, lambda: self.node.reachable(op, 1.0)):
+            gone = f"{op.key} gone: waiting up to {self.wait_s:g} s for a restarted instance"
+            if not self._wait(self.wait_s, gone, lambda: self.node.reachable(op, 1.0)):
                 raise
         return self.node.call(op, request)
 

@@ -57,10 +57,7 @@ class RunControl:
         self.stopping = stopping or threading.Event()
         self.status = store.get(self.run_id)
         self.request = self.status.request
-        wait = f"waiting up to {self.request.service_wait_s:g} s for a restarted instance"
-        self.services = services.waiting(
-            self.request.service_wait_s, lambda what: self.info(f"{what} gone: {wait}"), self.check
-        )
+        self.services = services.waiting(self.request.service_wait_s, self.info, self.check)
         self.artifacts = Artifacts(store.artifacts_dir(self.run_id))
         self.evaluator = Evaluator(self.services, self.request)
         self.grasping = False
@@ -73,7 +70,7 @@ class RunControl:
         self.journal.event(EventKind.state, how, state=RunState.running)
         loop = RunLoop(self)
         try:
-            self.services.require()
+            self.services.require(self.request.ready_wait_s)
             gathered = self.store.checkpoint(self.run_id) if resume else None
             gathered = loop.begin() if gathered is None else self._recover(gathered)
             for r in range(gathered.iteration + 1, self.request.max_iters + 1):
