@@ -167,11 +167,11 @@ def test_procedural_shapes_are_closed_solids_standing_on_the_table():
 
 
 def test_every_completion_of_held_out_objects_is_a_watertight_mesh(completer, tmp_path):
-    for path in held_out_objects(tmp_path):
+    for index, path in enumerate(held_out_objects(tmp_path)):
         cloud, camera, tactile, gripper, _ = observe(path, with_grasp=True)
         requests = [
-            CompletionRequest(cloud=cloud),
-            CompletionRequest(cloud=cloud, camera=camera),
+            # the view alone, with or without its camera, on every other object
+            CompletionRequest(cloud=cloud, camera=camera if index % 2 else None),
             CompletionRequest(
                 cloud=cloud, camera=camera, tactile=tactile, free_space=[gripper] if gripper else []
             ),

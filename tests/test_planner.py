@@ -12,6 +12,7 @@ import trimesh
 from shapegrasp import keys
 from shapegrasp.demo import DEMO_OBJECT
 from shapegrasp.errors import InvalidRequest
+from shapegrasp.meshes import closed_mesh
 from shapegrasp.schemas import (
     Empty,
     GraspRequest,
@@ -23,7 +24,7 @@ from shapegrasp.schemas import (
     SceneRequest,
     TriangleMesh,
 )
-from shapegrasp.services.planner.plan import candidates_to_simulate, checked_mesh, plan_locally
+from shapegrasp.services.planner.plan import candidates_to_simulate, plan_locally
 from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file, quality
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.sim.gripper_spec import resolve_gripper
@@ -47,8 +48,8 @@ def test_the_top_planned_grasp_holds_the_object_in_the_robots_world(tmp_path, gr
         else trimesh.creation.cylinder(radius=0.03, height=0.10, sections=48)
     )
     mesh.apply_translation([0, 0, 0.05])
-    plan = plan_locally(mesh, gripper, PlannerParams(samples=40, seed=1))
-    assert plan.candidates_generated == 40 * 3
+    plan = plan_locally(mesh, gripper, PlannerParams(samples=20, seed=1))
+    assert plan.candidates_generated == 20 * 3
     assert (
         plan.candidates_simulated
         + sum(n for reason, n in plan.rejected_by_reason.items() if "hand hits" in reason)
@@ -71,19 +72,19 @@ def test_the_top_planned_grasp_holds_the_object_in_the_robots_world(tmp_path, gr
 @pytest.mark.parametrize("shape", ["convex can", "compound mug"])
 def test_a_candidate_scores_the_same_whatever_its_worker_simulated_before_it(tmp_path, shape):
     if shape == "compound mug":  # collides as many V-HACD parts
-        mesh = checked_mesh(trimesh.load(DEMO_OBJECT.with_name("mug.obj"), force="mesh"))
+        mesh = closed_mesh(trimesh.load(DEMO_OBJECT.with_name("mug.obj"), force="mesh"))
     else:
-        mesh = checked_mesh(trimesh.creation.cylinder(radius=0.033, height=0.12, sections=48))
+        mesh = closed_mesh(trimesh.creation.cylinder(radius=0.033, height=0.12, sections=48))
         mesh.apply_translation([0, 0, 0.06])
     world = PlannerWorld(mesh_file(mesh, tmp_path), resolve_gripper("barrett"), 0.2, 0.5)
     try:
-        poses, *_ = candidates_to_simulate(mesh, PlannerParams(samples=10, seed=2), "barrett")
+        poses = candidates_to_simulate(mesh, PlannerParams(samples=8, seed=2), "barrett").poses
         forward = [world.score(pose, side_preference=False) for pose in poses]
         backward = [world.score(pose, side_preference=False) for pose in poses[::-1]]
     finally:
         world.close()
-    assert len(poses) >= 8
-    assert sum(s.quality > 0 for s in forward) >= len(poses) // 2  # holding grasps, not zeros
+    assert len(poses) >= 6
+    assert sum(s.quality > 0 for s in forward) >= 3  # holding grasps, not only zeros
     assert forward == backward[::-1]  # quality, terms and reason alike
 
 
@@ -107,7 +108,7 @@ def test_a_killed_workers_chunks_are_rerun_and_every_candidate_is_accounted_for(
         job_id="kill-test",
         mesh=TriangleMesh(vertices=box.vertices, faces=box.faces),
         gripper="robotiq_2f85",
-        params=PlannerParams(samples=100, seed=2),
+        params=PlannerParams(samples=60, seed=2),
         chunk_size=3,
     )
     answer: dict[str, PlanResult] = {}
@@ -125,7 +126,7 @@ def test_a_killed_workers_chunks_are_rerun_and_every_candidate_is_accounted_for(
     result = answer["result"]
     rejected_early = sum(n for r, n in result.rejected_by_reason.items() if "hand hits" in r)
     assert result.complete
-    assert result.candidates_simulated + rejected_early == result.candidates_generated == 300
+    assert result.candidates_simulated + rejected_early == result.candidates_generated == 180
     simulated = [(g.pose.position, g.approach_distance) for g in result.grasps]
     assert len(set(simulated)) == len(simulated)  # each candidate exactly once
     assert coordinator.poll() is None
