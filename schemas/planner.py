@@ -11,6 +11,13 @@ from .grasp import GraspCandidate, GripperRef
 
 class PlannerParams(Message):
     samples: int = Field(300, ge=1, le=20_000, description="surface points sampled")
+    min_candidates: int = Field(
+        0,
+        ge=0,
+        le=20_000,
+        description="sample `samples` more points, up to 8 rounds, until this many candidates "
+        "survive rejection (small and flat objects lose most to the table)",
+    )
     approach_distances: list[float] = Field(
         default_factory=lambda: [0.10, 0.11, 0.12], min_length=1, max_length=16
     )

@@ -69,6 +69,28 @@ def test_the_top_planned_grasp_holds_the_object_in_the_robots_world(tmp_path, gr
         robot.close()
 
 
+def test_a_low_lying_box_gets_enough_top_grasps_that_stop_over_the_table_and_hold(tmp_path):
+    box = trimesh.creation.box((0.18, 0.04, 0.035))  # a banana-sized bar, lying
+    box.apply_translation([0, 0, 0.0175])
+    params = PlannerParams(samples=20, seed=1, min_candidates=30)
+    plan = plan_locally(box, "robotiq_2f85", params)
+    assert plan.candidates_simulated >= 30
+    assert plan.candidates_generated > 60  # sampled again until the floor was reached
+    best = plan.grasps[0]
+    assert best.quality > 0
+    assert best.pose.matrix()[2, 2] < -0.9  # from above
+    path = tmp_path / "bar.obj"
+    box.export(path)
+    robot = SimulatedRobot()
+    try:
+        robot.scene(SceneRequest(object=str(path), gripper="robotiq_2f85"))
+        assert robot.check_grasp(GraspRequest(pose=best.pose)).feasible
+        robot.execute_grasp(GraspRequest(pose=best.pose))
+        assert robot.lift(LiftRequest()).held
+    finally:
+        robot.close()
+
+
 @pytest.mark.parametrize("shape", ["convex can", "compound mug"])
 def test_a_candidate_scores_the_same_whatever_its_worker_simulated_before_it(tmp_path, shape):
     if shape == "compound mug":  # collides as many V-HACD parts

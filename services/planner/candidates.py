@@ -2,7 +2,8 @@
 
 For each sampled surface point s with outward normal n and each approach distance d, the
 palm sits at p = s + d·n with its +z (the approach axis) along −n, turned about that axis by
-each of `rotations` angles in [0, π). Before any physics, a candidate is rejected when the
+each of `rotations` angles in [0, π). A grasp from above that would reach below the table
+stops a few mm over it instead. Before any physics, a candidate is rejected when the
 open hand's body, at the start pose (0.10 m further out) or at the grasp pose, reaches below
 the table, or at the start pose reaches into the object.
 """
@@ -23,6 +24,13 @@ TABLE_CLEARANCE = 0.002
 """Hand points lower than this at the grasp pose hit the table, m."""
 OBJECT_CLEARANCE = 0.001
 """Hand points deeper than this inside the object at the start pose collide with it, m."""
+TABLE_STOP = 0.003
+"""A grasp from above stops with the hand this high over the table, m (a real compliant
+grasp of a low object stops a few mm short of it)."""
+MAX_STOP_BACKOFF = 0.05
+"""A grasp from above backs off at most this far to stop over the table, m."""
+FROM_ABOVE = 0.5
+"""Approach axes at least this steeply downward (cosine with −z) count as from above."""
 
 
 @dataclass(frozen=True)
@@ -92,6 +100,24 @@ class Rejector:
 
     def _in_world(self, poses: np.ndarray) -> np.ndarray:
         return np.einsum("nij,kj->nki", poses[:, :3, :3], self.hand) + poses[:, None, :3, 3]
+
+    def stopped_over_the_table(self, candidates: Candidates) -> Candidates:
+        """Candidates from above whose open hand would reach below the table, backed off along
+        their approach just far enough to stop `TABLE_STOP` over it (and those that become
+        the same pose, once); others are left for `reasons` to judge."""
+        poses, distances = candidates.poses.copy(), candidates.distances.copy()
+        lowest = self._in_world(poses)[..., 2].min(axis=1)
+        downward = -poses[:, 2, 2]
+        backoff = (TABLE_STOP - lowest) / np.maximum(downward, 1e-9)
+        stop = (lowest < TABLE_CLEARANCE) & (downward >= FROM_ABOVE)
+        stop &= backoff <= MAX_STOP_BACKOFF
+        poses[stop, :3, 3] -= backoff[stop, None] * poses[stop, :3, 2]
+        distances[stop] += backoff[stop]
+        _, first = np.unique(np.round(poses.reshape(len(poses), -1), 5), axis=0, return_index=True)
+        keep = np.sort(first)
+        return Candidates(
+            poses[keep], candidates.points[keep], candidates.normals[keep], distances[keep]
+        )
 
     def reasons(self, poses: np.ndarray) -> list[str | None]:
         """Why each candidate is rejected before physics, or None to simulate it."""

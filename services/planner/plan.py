@@ -47,6 +47,11 @@ def score_chunk(
     return out
 
 
+SAMPLING_ROUNDS = 8
+ROUND_SEED_STRIDE = 7919
+"""each sampling round draws its surface points from the job's seed plus this times the round"""
+
+
 @dataclass(frozen=True)
 class ToSimulate:
     """The candidates of Algorithm 1 that survived rejection, and a count of the others."""
@@ -63,19 +68,28 @@ class ToSimulate:
 def candidates_to_simulate(
     mesh: trimesh.Trimesh, params: PlannerParams, gripper: str
 ) -> ToSimulate:
-    """Generate and reject; an unknown gripper fails first, before any candidate is made."""
+    """Generate and reject, in rounds of `params.samples` surface points until
+    `params.min_candidates` survive (at most `SAMPLING_ROUNDS`); an unknown gripper fails
+    first, before any candidate is made."""
     rejector = Rejector(mesh, hand_points(gripper))
-    candidates = generate(
-        mesh, params.samples, params.approach_distances, params.rotations, params.seed
-    )
-    reasons = rejector.reasons(candidates.poses)
-    keep = [i for i, reason in enumerate(reasons) if reason is None]
-    return ToSimulate(
-        poses=[candidates.poses[i] for i in keep],
-        distances=[float(candidates.distances[i]) for i in keep],
-        rejected=Counter(r for r in reasons if r is not None),
-        generated=len(reasons),
-    )
+    poses: list[np.ndarray] = []
+    distances: list[float] = []
+    rejected: Counter = Counter()
+    generated = 0
+    for round_index in range(SAMPLING_ROUNDS):
+        seed = params.seed + round_index * ROUND_SEED_STRIDE
+        candidates = rejector.stopped_over_the_table(
+            generate(mesh, params.samples, params.approach_distances, params.rotations, seed)
+        )
+        reasons = rejector.reasons(candidates.poses)
+        keep = [i for i, reason in enumerate(reasons) if reason is None]
+        poses.extend(candidates.poses[i] for i in keep)
+        distances.extend(float(candidates.distances[i]) for i in keep)
+        rejected.update(r for r in reasons if r is not None)
+        generated += len(reasons)
+        if len(poses) >= params.min_candidates:
+            break
+    return ToSimulate(poses, distances, rejected, generated)
 
 
 def plan_result(
