@@ -96,6 +96,13 @@ class RunRequest(Message):
     planner_samples: int = Field(
         60, ge=1, le=20_000, description="surface points the planner samples per iteration"
     )
+    planner_min_candidates: int = Field(
+        100,
+        ge=0,
+        le=20_000,
+        description="the planner samples more points until this many candidates survive "
+        "rejection (small and flat objects lose most to the table)",
+    )
     planner_first_k: int | None = Field(
         5, ge=1, description="plan until k good grasps are known (None: simulate every candidate)"
     )
@@ -194,6 +201,11 @@ class IterationRecord(Message):
     planned: list[GraspCandidate] = Field(default_factory=list, max_length=20)
     contact: bool | None = Field(None, description="the closed hand touched the object")
     note: str | None = Field(None, max_length=1024, description="why no grasp was tried, etc.")
+    plan_change: str | None = Field(
+        None,
+        max_length=1024,
+        description="how this attempt's plan differs from the default one, and why",
+    )
     track_fitness: float | None = Field(None, ge=0.0, le=1.0, description="ICP fitness of T_r")
     resegmented: bool = Field(False, description="tracking failed: seen and segmented anew")
     grasp_shift_m: float | None = Field(
@@ -285,3 +297,8 @@ class RunCheckpoint(Message):
     latent: Latent | None = None
     offset: tuple[float, float] | None = None
     ground_truth: TriangleMesh | None = Field(None, description="simulation only, canonical")
+    fruitless: list[str] = Field(
+        default_factory=list,
+        description="why each of the latest attempts taught nothing (no feasible grasp, or no "
+        "contact), in a row: the next attempt plans differently",
+    )

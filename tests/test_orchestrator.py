@@ -141,6 +141,29 @@ def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_agai
     assert Path(first.mesh).read_bytes() != Path(second.mesh).read_bytes()
 
 
+def test_an_attempt_after_one_with_no_feasible_grasp_plans_differently_and_says_why(api, tmp_path):
+    can = tmp_path / "wide_can.obj"  # 12 cm across: wider than the 2F-85 opens (85 mm)
+    trimesh.creation.cylinder(radius=0.06, height=0.12, sections=48).export(can)
+    body = {
+        "object": str(can),
+        "max_iters": 3,
+        "planner_samples": 6,
+        "planner_min_candidates": 0,
+        "planner_first_k": 2,
+    }
+    status = finished(api, start_run(api, body))
+    assert status.state == "succeeded" and status.success is False, status.error
+    first, second, third = status.iterations
+    assert first.grasp is None and first.note.startswith("no feasible grasp")
+    assert first.plan_change is None
+    assert second.grasp is None
+    assert second.plan_change.startswith("1 attempt(s) taught nothing (attempt 1: no feasible")
+    assert "the latest completion with 18 surface samples" in second.plan_change
+    assert "convex hull of the view with 18 surface samples" in third.plan_change
+    messages = [e["message"] for e in event_messages(api, status.run_id)]
+    assert any(m.startswith("attempt 2 plans differently: ") for m in messages)
+
+
 def test_evidence_placed_by_a_doubtful_pose_is_left_out_and_the_run_says_why(api, box):
     body = {
         **SMALL,

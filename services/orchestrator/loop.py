@@ -104,7 +104,8 @@ class RunLoop:
                 record.resegmented, tracked = True, None
         grasp = plan_and_choose(run, r, gathered, pose, record)
         if grasp is None:
-            gathered = gathered.model_copy(update={"iteration": r})
+            fruitless = [*gathered.fruitless, f"attempt {r}: {record.note}"]
+            gathered = gathered.model_copy(update={"iteration": r, "fruitless": fruitless})
             record.grasp_success = False
             run.finished(record, gathered)
             return gathered, False
@@ -148,7 +149,11 @@ class RunLoop:
                 self.services.release()
             run.grasping = False
         run.artifacts.write_gripper_free_space(r, placed[0])
-        gathered = with_grasp(gathered, placed[0], patches, wrist, left_out)
+        nothing = f"attempt {r}: the hand closed without touching the object"
+        fruitless = [] if outcome.contact else [*gathered.fruitless, nothing]
+        gathered = with_grasp(gathered, placed[0], patches, wrist, left_out).model_copy(
+            update={"fruitless": fruitless}
+        )
         planned = [in_canonical(g.pose, pose) for g in record.planned if g.quality > 0]
         request = completion_request(gathered, self.sources, run.request.seed)
         executed = in_canonical(grasp.pose, pose)

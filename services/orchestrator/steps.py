@@ -3,10 +3,12 @@ tracking under the closed hand."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from shapegrasp.errors import InvalidRequest, ShapeGraspError
 from shapegrasp.schemas import (
+    CompletionRequest,
     GraspCandidate,
     GraspRequest,
     IterationRecord,
@@ -17,6 +19,7 @@ from shapegrasp.schemas import (
     RunCheckpoint,
     Stage,
     TrackResult,
+    TriangleMesh,
 )
 from shapegrasp.services.orchestrator.evidence import moved
 
@@ -25,25 +28,67 @@ if TYPE_CHECKING:
 
 PLANNED_KEPT = 20
 PRE_GRASP_DISTANCE = 0.10
+WIDER = 3
+"""after an attempt that taught nothing, the next one samples this many times the surface
+points and waits for this many times the good grasps"""
+
+
+@dataclass(frozen=True)
+class Planning:
+    """What one attempt plans on, and how it differs from the default plan."""
+
+    mesh: TriangleMesh
+    """canonical frame"""
+    samples: int
+    first_k: int | None
+    change: str | None = None
+
+
+def planning(run: RunControl, gathered: RunCheckpoint) -> Planning:
+    """The plan of the next attempt. After attempts that taught nothing in a row (no feasible
+    grasp, or a grasp without contact) it widens: one such attempt, more samples and more good
+    grasps to check; two or more, that on the convex hull of what the camera saw, which passes
+    through the view where the completion may have bloated it."""
+    q = run.request
+    if q.plan_on_ground_truth:
+        if gathered.ground_truth is None:
+            raise InvalidRequest("plan_on_ground_truth needs a robot that knows the truth")
+        return Planning(gathered.ground_truth, q.planner_samples, q.planner_first_k)
+    if not gathered.fruitless:
+        return Planning(gathered.mesh, q.planner_samples, q.planner_first_k)
+    samples = q.planner_samples * WIDER
+    first_k = None if q.planner_first_k is None else q.planner_first_k * WIDER
+    mesh, shape = gathered.mesh, "the latest completion"
+    if len(gathered.fruitless) >= 2:
+        hull = CompletionRequest(cloud=gathered.visual, method="convex_hull")
+        mesh, shape = run.services.complete(hull).mesh, "the convex hull of the view"
+    why = f"{len(gathered.fruitless)} attempt(s) taught nothing ({gathered.fruitless[-1]})"
+    return Planning(
+        mesh, samples, first_k, f"{why}: planned on {shape} with {samples} surface samples"
+    )
 
 
 def plan_and_choose(
     run: RunControl, r: int, gathered: RunCheckpoint, pose: Pose, record: IterationRecord
 ) -> GraspCandidate | None:
     """Plan on the mesh at its current pose; the best grasp the robot finds feasible."""
-    q, mesh = run.request, gathered.mesh
-    if q.plan_on_ground_truth:
-        if gathered.ground_truth is None:
-            raise InvalidRequest("plan_on_ground_truth needs a robot that knows the truth")
-        mesh = gathered.ground_truth
-    job = PlanJob(
-        job_id=f"{run.run_id}-{r}",
-        mesh=moved(mesh, pose),
-        gripper=q.gripper,
-        params=PlannerParams(samples=q.planner_samples, seed=q.seed * 1000 + r),
-        first_k=q.planner_first_k,
-    )
+    q = run.request
     with run.stage(Stage.plan, r):
+        plan = planning(run, gathered)
+        if plan.change:
+            record.plan_change = plan.change
+            run.info(f"attempt {r} plans differently: {plan.change}", iteration=r)
+        job = PlanJob(
+            job_id=f"{run.run_id}-{r}",
+            mesh=moved(plan.mesh, pose),
+            gripper=q.gripper,
+            params=PlannerParams(
+                samples=plan.samples,
+                min_candidates=q.planner_min_candidates,
+                seed=q.seed * 1000 + r,
+            ),
+            first_k=plan.first_k,
+        )
         planned = run.services.plan(job)
     record.planned = planned.grasps[:PLANNED_KEPT]
     good = [g for g in planned.grasps if g.quality > 0]
