@@ -14,16 +14,20 @@ from shapegrasp.demo import DEMO_OBJECT
 from shapegrasp.errors import InvalidRequest
 from shapegrasp.meshes import closed_mesh
 from shapegrasp.schemas import (
+    ChunkResult,
     Empty,
+    GraspCandidate,
     GraspRequest,
     LiftRequest,
     PlanJob,
     PlannerParams,
     PlanResult,
+    Pose,
     QualityTerms,
     SceneRequest,
     TriangleMesh,
 )
+from shapegrasp.services.planner.board import JobBoard
 from shapegrasp.services.planner.plan import candidates_to_simulate, plan_locally
 from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file, quality
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
@@ -108,6 +112,26 @@ def test_a_candidate_scores_the_same_whatever_its_worker_simulated_before_it(tmp
     assert len(poses) >= 6
     assert sum(s.quality > 0 for s in forward) >= 3  # holding grasps, not only zeros
     assert forward == backward[::-1]  # quality, terms and reason alike
+
+
+def test_an_early_answer_is_the_same_whichever_chunks_finished_first():
+    qualities = [0.0, 5.0, 0.0, 7.0, 9.0, 3.0, 8.0, 6.0]  # one candidate per chunk
+
+    def answer(order: list[int]) -> list[float] | None:
+        board = JobBoard("j", [np.eye(4)] * len(qualities), [0.1] * len(qualities), 1, 60.0)
+        early = None
+        for chunk in order:
+            grasp = GraspCandidate(pose=Pose(), approach_distance=0.1, quality=qualities[chunk])
+            board.finish(
+                ChunkResult(job_id="j", chunk_id=chunk, worker="w", grasps=[grasp], simulate_s=0.0)
+            )
+            early = early or board.first_good(2)
+        return early and [g.quality for g in early]
+
+    in_order = answer(list(range(8)))
+    assert in_order == [7.0, 5.0, 0.0, 0.0]  # chunks 0-3: the shortest prefix with 2 good
+    assert answer([4, 6, 7, 3, 1, 0, 2, 5]) == in_order  # 9 and 8 came first, yet are not in it
+    assert answer([7, 6, 5, 4, 3, 2, 1, 0]) == in_order
 
 
 def test_meshes_that_cannot_be_closed_are_refused():

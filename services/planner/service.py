@@ -26,6 +26,7 @@ from shapegrasp.runtime import Handler, Service, ServiceContext
 from shapegrasp.schemas import (
     ChunkResult,
     Empty,
+    GraspCandidate,
     JobOpen,
     Lease,
     LeaseRequest,
@@ -114,7 +115,7 @@ class PlannerService(Service):
             ),
         ]
         try:
-            complete = self._coordinate(board, job)
+            early = self._coordinate(board, job)
         finally:
             for entity in served:
                 node.withdraw(entity)
@@ -122,16 +123,18 @@ class PlannerService(Service):
         timing = Timing(
             total_s=done - started, generate_s=prepared - started, simulate_s=done - prepared
         )
+        grasps = board.grasps() if early is None else early
         return plan_result(
-            job.job_id, to_simulate, board.grasps(), board.chunks_by_worker(), timing, complete
+            job.job_id, to_simulate, grasps, board.chunks_by_worker(), timing, early is None
         )
 
-    def _coordinate(self, board: JobBoard, job: PlanJob) -> bool:
-        """Wait for the job; True when every chunk is done, False when first_k ended it."""
+    def _coordinate(self, board: JobBoard, job: PlanJob) -> list[GraspCandidate] | None:
+        """Wait for the job: None once every chunk is done, or the early answer of `first_k`
+        (`JobBoard.first_good`, the same whatever the workers' timing)."""
         deadline = time.monotonic() + JOB_TIMEOUT_S
         while not board.done:
-            if job.first_k and sum(g.quality > 0 for g in board.grasps()) >= job.first_k:
-                return False
+            if job.first_k and (early := board.first_good(job.first_k)) is not None:
+                return early
             if time.monotonic() > deadline or self._stopping.is_set():
                 raise Timeout(f"planner job {job.job_id} did not finish in {JOB_TIMEOUT_S:g} s")
             if board.leased:
@@ -139,7 +142,7 @@ class PlannerService(Service):
                 for chunk in board.requeue(alive):
                     log.warning("chunk requeued", extra={"job": job.job_id, "chunk": chunk})
             time.sleep(POLL_S)
-        return True
+        return board.first_good(job.first_k) if job.first_k else None
 
     # -- working ---------------------------------------------------------------------------
 
