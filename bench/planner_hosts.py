@@ -21,8 +21,8 @@ from pathlib import Path
 import trimesh
 from planner import meshes
 
-from shapegrasp import keys
 from shapegrasp.netns import VirtualHosts, unavailable_reason
+from shapegrasp.plan_jobs import plan_on_workers
 from shapegrasp.schemas import PlanJob, PlannerParams, TriangleMesh
 from shapegrasp.transport import NetworkConfig, Node
 
@@ -128,7 +128,7 @@ def measure(
                 job = PlanJob(
                     job_id=f"{name.split()[0]}-{count}", gripper=gripper, mesh=mesh, params=params
                 )
-                result = caller.call(keys.PLANNER_PLAN, job)
+                result = plan_on_workers(caller, job)
                 total = result.timing.total_s
                 rates[name, count] = result.candidates_simulated / total
                 speedup = rates[name, count] / rates[name, WORKERS[0]]

@@ -31,6 +31,7 @@ from .planner import (
     PlanJob,
     PlannerParams,
     PlanResult,
+    PreparedJob,
 )
 from .robot import (
     CameraName,
@@ -117,6 +118,7 @@ __all__ = [
     "PlannerParams",
     "PointCloud",
     "Pose",
+    "PreparedJob",
     "QualityTerms",
     "RGBDFrame",
     "RunAccepted",

@@ -27,7 +27,7 @@ def export_json_schemas(directory: Path) -> list[Path]:
                 "key": op.key,
                 "request": op.request.__name__,
                 "reply": op.reply.__name__,
-                "server": op.server,
+                "servers": list(op.servers),
                 "callers": list(op.callers),
                 "timeout_s": op.timeout_s,
                 "summary": op.summary,

@@ -37,6 +37,18 @@ class PlanJob(Message):
     first_k: int | None = Field(None, ge=1, description="answer once k good grasps are known")
 
 
+class PreparedJob(Message):
+    """A job's candidates that survived rejection, made by one planner instance: the requester
+    keeps them on its own job board, so no planner process holds the job."""
+
+    job_id: str
+    poses: list[Pose] = Field(max_length=400_000, description="palm poses, world frame")
+    approach_distances: list[float] = Field(max_length=400_000)
+    rejected_by_reason: dict[str, int] = Field(default_factory=dict)
+    candidates_generated: int = Field(ge=0)
+    generate_s: float = Field(0.0, ge=0.0)
+
+
 class PlanChunk(Message):
     """Candidate palm poses leased to one worker until `lease_s` elapses."""
 

@@ -514,6 +514,7 @@ def _plan(args: argparse.Namespace) -> int:
 
     from shapegrasp import keys
     from shapegrasp.errors import InvalidRequest, Unreachable
+    from shapegrasp.plan_jobs import plan_on_workers
     from shapegrasp.schemas import PlanJob, PlannerParams, TriangleMesh
     from shapegrasp.supervisor import Cluster, running
     from shapegrasp.transport import Node
@@ -545,9 +546,9 @@ def _plan(args: argparse.Namespace) -> int:
             while len(node.members("planner", 1.0)) < args.workers:
                 if time.monotonic() > deadline:
                     raise Unreachable(f"{args.workers} planner workers did not start in 60 s")
-        if not node.reachable(keys.PLANNER_PLAN, 30.0):
+        if not node.reachable(keys.PLANNER_PREPARE, 30.0):
             raise Unreachable("no planner answers on the network")
-        result = node.call(keys.PLANNER_PLAN, job)
+        result = plan_on_workers(node, job)
     if args.json:
         args.json.write_text(result.model_dump_json(indent=1) + "\n")
     t = result.timing

@@ -38,7 +38,7 @@ from shapegrasp.schemas import (
     LiftRequest,
     Message,
     PlanJob,
-    PlanResult,
+    PreparedJob,
     RGBDFrame,
     RunAccepted,
     RunEvent,
@@ -75,6 +75,8 @@ ROLES = (
 --connect`, subscribers of shape updates), never the robot."""
 
 EVERY_ROLE = ROLES
+REQUESTERS = ("orchestrator", "operator")
+"""The roles that ask for plans, and so hold plan jobs that planner workers pull from."""
 
 Req = TypeVar("Req", bound=Message)
 Rep = TypeVar("Rep", bound=Message)
@@ -111,7 +113,8 @@ class Operation(_Key, Generic[Req, Rep]):
 
     request: type[Req]
     reply: type[Rep]
-    server: str
+    servers: tuple[str, ...]
+    """the roles that answer it (`("*",)`: every process, each for itself)"""
     callers: tuple[str, ...]
     timeout_s: float
 
@@ -129,12 +132,13 @@ def _op(
     key: str,
     request: type[Req],
     reply: type[Rep],
-    server: str,
+    servers: str | tuple[str, ...],
     callers: tuple[str, ...],
     summary: str,
     timeout_s: float = 60.0,
 ) -> Operation[Req, Rep]:
-    return Operation(f"{PREFIX}/{key}", summary, request, reply, server, callers, timeout_s)
+    servers = (servers,) if isinstance(servers, str) else servers
+    return Operation(f"{PREFIX}/{key}", summary, request, reply, servers, callers, timeout_s)
 
 
 def _robot(name: str, request: type[Req], reply: type[Rep], summary: str) -> Operation[Req, Rep]:
@@ -152,7 +156,7 @@ INFO = _op(
     "what a process is: host, pid, version, the keys it serves",
     2.0,
 )
-"""Served by every process under its own name (`server` "*": each role for itself)."""
+"""Served by every process under its own name (`servers` "*": each role for itself)."""
 
 ORCHESTRATOR_SUBMIT = _op(
     "orchestrator/submit",
@@ -208,29 +212,29 @@ COMPLETION_COMPLETE = _op(
     300.0,
 )
 
-PLANNER_PLAN = _op(
-    "planner/plan",
+PLANNER_PREPARE = _op(
+    "planner/prepare",
     PlanJob,
-    PlanResult,
+    PreparedJob,
     "planner",
-    ("orchestrator", "operator"),
-    "ranked, simulated grasps on a mesh",
-    1800.0,
+    REQUESTERS,
+    "a job's candidates, generated and rejected; the requester then holds the job",
+    120.0,
 )
 PLANNER_JOB_OPEN = _op(
     "planner/jobs/{job_id}/open",
     Empty,
     JobOpen,
-    "planner",
+    REQUESTERS,
     ("planner",),
-    "a job's coordinator says it has chunks to lease",
+    "a job's requester says it has chunks to lease",
     1.0,
 )
 PLANNER_JOB_SPEC = _op(
     "planner/jobs/{job_id}/job",
     Empty,
     PlanJob,
-    "planner",
+    REQUESTERS,
     ("planner",),
     "the job itself, fetched once per worker",
     30.0,
@@ -239,7 +243,7 @@ PLANNER_JOB_LEASE = _op(
     "planner/jobs/{job_id}/lease",
     LeaseRequest,
     Lease,
-    "planner",
+    REQUESTERS,
     ("planner",),
     "a chunk of candidates for one worker",
     10.0,
@@ -248,9 +252,9 @@ PLANNER_JOB_RESULT = _op(
     "planner/jobs/{job_id}/result",
     ChunkResult,
     Empty,
-    "planner",
+    REQUESTERS,
     ("planner",),
-    "a simulated chunk, back to the coordinator",
+    "a simulated chunk, back to the requester",
     30.0,
 )
 
@@ -297,7 +301,7 @@ OPERATIONS: tuple[Operation, ...] = (
     PERCEPTION_TRACK,
     PERCEPTION_TRANSFORM,
     COMPLETION_COMPLETE,
-    PLANNER_PLAN,
+    PLANNER_PREPARE,
     PLANNER_JOB_OPEN,
     PLANNER_JOB_SPEC,
     PLANNER_JOB_LEASE,
@@ -326,7 +330,13 @@ def alive(service: str, instance_id: str) -> str:
 RUN_SERVICES: tuple[str, ...] = tuple(
     sorted(
         {"orchestrator"}
-        | {op.server for op in OPERATIONS if "orchestrator" in op.callers and op.server != "*"}
+        | {
+            server
+            for op in OPERATIONS
+            if "orchestrator" in op.callers
+            for server in op.servers
+            if server != "*"
+        }
     )
 )
 """The services a run cannot go without: the orchestrator and every service it asks."""
@@ -341,7 +351,7 @@ def key_space_table() -> str:
     """The README's key-space table, in Markdown."""
     lines = ["| key | request → reply | answered by | asked by |", "|---|---|---|---|"]
     for op in OPERATIONS:
-        server = "every process" if op.server == "*" else op.server
+        server = "every process" if op.servers == ("*",) else ", ".join(op.servers)
         callers = "every process" if op.callers == EVERY_ROLE else ", ".join(op.callers)
         lines.append(
             f"| `{op.key}` | `{op.request.__name__}` → `{op.reply.__name__}`: "

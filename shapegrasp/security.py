@@ -44,7 +44,7 @@ def role(name: str) -> Role:
     ops = [op for op in keys.OPERATIONS if op is not keys.INFO]  # membership: `_membership`
     return Role(
         queries=tuple(op.pattern for op in ops if name in op.callers),
-        answers=tuple(op.pattern for op in ops if op.server == name),
+        answers=tuple(op.pattern for op in ops if name in op.servers),
         publishes=tuple(t.pattern for t in keys.TOPICS if t.publisher == name),
         subscribes=tuple(t.pattern for t in keys.TOPICS if name in t.subscribers),
     )

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 import trimesh
 
-from shapegrasp import keys
 from shapegrasp.netns import VirtualHosts, unavailable_reason
+from shapegrasp.plan_jobs import plan_on_workers
 from shapegrasp.schemas import PlanJob, PlannerParams, TriangleMesh
 from shapegrasp.transport import NetworkConfig, Node
 
@@ -81,7 +81,7 @@ def test_a_plan_is_shared_by_planner_workers_on_two_hosts_through_a_router_on_a_
             mesh=TriangleMesh(vertices=box.vertices, faces=box.faces),
             params=PlannerParams(samples=24, seed=1),
         )
-        result = caller.call(keys.PLANNER_PLAN, job, 300)
+        result = plan_on_workers(caller, job)
     assert result.complete
     assert set(result.chunks_by_worker) == {"planner-h2", "planner-h3"}
     assert {g.worker for g in result.grasps} == {"planner-h2", "planner-h3"}

@@ -68,7 +68,7 @@ def test_keys_fill_their_fields_and_put_a_wildcard_where_none_is_given():
     assert keys.ROBOT_CAPTURE.pattern == "shapegrasp/robot/*/capture"
     assert keys.INFO.at(service="planner") == "shapegrasp/info/planner/*"
     with pytest.raises(ValueError, match="no field"):
-        keys.PLANNER_PLAN.at(job_id="x")
+        keys.PLANNER_PREPARE.at(job_id="x")
 
 
 def test_every_role_may_do_exactly_what_the_table_gives_it():
@@ -89,7 +89,7 @@ def test_every_role_may_do_exactly_what_the_table_gives_it():
             continue
         for role in keys.ROLES:
             assert (op.pattern in allowed(role, "ingress", "query")) == (role in op.callers)
-            assert (op.pattern in allowed(role, "ingress", "reply")) == (role == op.server)
+            assert (op.pattern in allowed(role, "ingress", "reply")) == (role in op.servers)
     for topic in keys.TOPICS:
         for role in keys.ROLES:
             assert (topic.pattern in allowed(role, "ingress", "put")) == (role == topic.publisher)
@@ -107,7 +107,7 @@ def test_the_readme_shows_the_key_space_table_of_the_code():
 def test_every_topic_and_operation_names_real_messages_and_roles():
     roles = {*keys.ROLES, "*"}
     for op in keys.OPERATIONS:
-        assert op.server in roles and set(op.callers) <= roles, op.key
+        assert set(op.servers) <= roles and set(op.callers) <= roles, op.key
         assert op.request is Empty or op.request.model_fields, op.key
     for topic in keys.TOPICS:
         assert isinstance(topic, Topic)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -13,6 +14,8 @@ from shapegrasp import keys
 from shapegrasp.demo import DEMO_OBJECT
 from shapegrasp.errors import InvalidRequest
 from shapegrasp.meshes import closed_mesh
+from shapegrasp.plan_board import JobBoard
+from shapegrasp.plan_jobs import plan_on_workers
 from shapegrasp.schemas import (
     ChunkResult,
     Empty,
@@ -27,7 +30,6 @@ from shapegrasp.schemas import (
     SceneRequest,
     TriangleMesh,
 )
-from shapegrasp.services.planner.board import JobBoard
 from shapegrasp.services.planner.plan import candidates_to_simulate, plan_locally
 from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file, quality
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
@@ -142,32 +144,37 @@ def test_meshes_that_cannot_be_closed_are_refused():
         plan_locally(open_tube, "robotiq_2f85", PlannerParams(samples=10))
 
 
-def test_a_killed_workers_chunks_are_rerun_and_every_candidate_is_accounted_for(
-    hub, endpoint, spawn, tmp_path
-):
-    common = ("--connect", endpoint, "--data-dir", str(tmp_path))
-    coordinator = spawn("worker", "planner", *common, log_name="coordinator")
-    assert hub.reachable(keys.PLANNER_PLAN, 60.0)
+def bar_job(job_id: str, samples: int, seed: int, chunk_size: int) -> PlanJob:
     box = trimesh.creation.box((0.05, 0.06, 0.10))
     box.apply_translation([0, 0, 0.05])
-    job = PlanJob(
-        job_id="kill-test",
+    return PlanJob(
+        job_id=job_id,
         mesh=TriangleMesh(vertices=box.vertices, faces=box.faces),
         gripper="robotiq_2f85",
-        params=PlannerParams(samples=60, seed=2),
-        chunk_size=3,
+        params=PlannerParams(samples=samples, seed=seed),
+        chunk_size=chunk_size,
     )
+
+
+@pytest.mark.parametrize("doomed", ["first", "second"])
+def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
+    hub, endpoint, spawn, tmp_path, caplog, doomed
+):
+    """`first` prepares the job (it is the only planner when the plan is asked for), then
+    works on it; `second` joins later and only works."""
+    common = ("--connect", endpoint, "--data-dir", str(tmp_path))
+    workers = {"first": spawn("worker", "planner", *common, log_name="first")}
+    assert hub.reachable(keys.PLANNER_PREPARE, 60.0)
+    job = bar_job("kill-test", samples=60, seed=2, chunk_size=3)
     answer: dict[str, PlanResult] = {}
-    asking = threading.Thread(
-        target=lambda: answer.update(result=hub.call(keys.PLANNER_PLAN, job, 300))
-    )
-    asking.start()  # the only planner takes the job and coordinates it
+    asking = threading.Thread(target=lambda: answer.update(result=plan_on_workers(hub, job)))
+    asking.start()
     opened = lambda: hub.call_all(keys.PLANNER_JOB_OPEN, Empty(), job_id=job.job_id)  # noqa: E731
     wait_until(opened, 60.0, "the job to open")
-    doomed = spawn("worker", "planner", *common, log_name="doomed")
+    workers["second"] = spawn("worker", "planner", *common, log_name="second")
     wait_until(lambda: len(hub.members("planner", 1.0)) == 2, 60.0, "the second worker")
-    time.sleep(3.0)  # it has leased chunks by now
-    doomed.kill()
+    time.sleep(3.0)  # both have leased chunks by now
+    workers[doomed].kill()
     asking.join(300)
     result = answer["result"]
     rejected_early = sum(n for r, n in result.rejected_by_reason.items() if "hand hits" in r)
@@ -175,6 +182,25 @@ def test_a_killed_workers_chunks_are_rerun_and_every_candidate_is_accounted_for(
     assert result.candidates_simulated + rejected_early == result.candidates_generated == 180
     simulated = [(g.pose.position, g.approach_distance) for g in result.grasps]
     assert len(set(simulated)) == len(simulated)  # each candidate exactly once
-    assert coordinator.poll() is None
-    log = next(tmp_path.glob("coordinator-*.log")).read_text()
-    assert "chunk requeued" in log  # the dead worker's lease went back to the queue
+    survivor = "second" if doomed == "first" else "first"
+    assert workers[survivor].poll() is None
+    assert "chunk requeued" in caplog.text  # the dead worker's lease went back to the queue
+
+
+def test_sixteen_plans_asked_at_once_of_one_planner_all_complete_and_are_right(
+    hub, endpoint, spawn, tmp_path
+):
+    spawn("worker", "planner", "--connect", endpoint, "--data-dir", str(tmp_path))
+    assert hub.reachable(keys.PLANNER_PREPARE, 60.0)
+    jobs = [bar_job(f"at-once-{i}", samples=4, seed=i, chunk_size=4) for i in range(16)]
+    with ThreadPoolExecutor(len(jobs)) as pool:
+        results = list(pool.map(lambda job: plan_on_workers(hub, job), jobs))
+    for job, result in zip(jobs, results, strict=True):
+        rejected_early = sum(n for r, n in result.rejected_by_reason.items() if "hand hits" in r)
+        assert result.job_id == job.job_id and result.complete
+        assert result.candidates_simulated + rejected_early == result.candidates_generated
+    assert sum(r.candidates_simulated for r in results) >= 16
+    box = trimesh.Trimesh(jobs[0].mesh.vertices, jobs[0].mesh.faces)
+    for i in (0, -1):
+        alone = plan_locally(box, "robotiq_2f85", jobs[i].params)  # the job in one process
+        assert [g.quality for g in results[i].grasps] == [g.quality for g in alone.grasps]

@@ -91,18 +91,20 @@ def test_planner_credentials_cannot_command_the_robot(
         assert after.pose == before.pose
 
 
-def test_only_planner_credentials_lease_planner_chunks(cluster: Cluster, secure: Path) -> None:
+def test_only_planner_credentials_lease_the_chunks_of_a_requesters_job(
+    cluster: Cluster, secure: Path
+) -> None:
     job = {"job_id": "acl-probe"}
     with (
-        joined(cluster, secure / "planner.json5") as coordinator,
+        joined(cluster, secure / "orchestrator.json5") as requester,
         joined(cluster, secure / "planner.json5") as worker,
-        joined(cluster, secure / "orchestrator.json5") as orchestrator,
+        joined(cluster, secure / "api.json5") as intruder,
     ):
-        coordinator.serve(keys.PLANNER_JOB_LEASE, lambda _: Lease(chunk=None), **job)
+        requester.serve(keys.PLANNER_JOB_LEASE, lambda _: Lease(chunk=None), **job)
         assert worker.reachable(keys.PLANNER_JOB_LEASE, 10, **job)
         assert worker.call(keys.PLANNER_JOB_LEASE, LeaseRequest(worker="w"), **job).chunk is None
         with pytest.raises(Unreachable):
-            orchestrator.call(keys.PLANNER_JOB_LEASE, LeaseRequest(worker="intruder"), 3, **job)
+            intruder.call(keys.PLANNER_JOB_LEASE, LeaseRequest(worker="intruder"), 3, **job)
 
 
 def test_after_the_router_restarts_every_service_reconnects_and_a_run_works(

@@ -13,6 +13,7 @@ from typing import TypeVar
 from shapegrasp import keys
 from shapegrasp.errors import Unreachable
 from shapegrasp.keys import Operation
+from shapegrasp.plan_jobs import plan_on_workers
 from shapegrasp.schemas import (
     CameraName,
     CaptureRequest,
@@ -182,4 +183,6 @@ class Services:
         return self._call(keys.COMPLETION_COMPLETE, request)
 
     def plan(self, job: PlanJob) -> PlanResult:
-        return self._call(keys.PLANNER_PLAN, job)
+        """Prepared by a planner instance, then held by this process while the planner pool
+        simulates it: the loss of any planner process does not lose the job."""
+        return plan_on_workers(self.node, job, self._call(keys.PLANNER_PREPARE, job))

@@ -1,6 +1,7 @@
 """Algorithm 1 in one process: generate, reject, simulate, sort.
 
-Workers run `score_chunk` on the chunks they lease; `plan_locally` is the whole job in this
+A planner instance `prepare`s a requester's job (generate and reject); workers run
+`score_chunk` on the chunks they lease from it; `plan_locally` is the whole job in this
 process (for tests, the CLI without workers, and the benchmark's one-worker row).
 """
 
@@ -16,7 +17,16 @@ import numpy as np
 import trimesh
 
 from shapegrasp.meshes import closed_mesh
-from shapegrasp.schemas import GraspCandidate, PlannerParams, PlanResult, Pose, Timing
+from shapegrasp.plan_jobs import plan_result
+from shapegrasp.schemas import (
+    GraspCandidate,
+    PlanJob,
+    PlannerParams,
+    PlanResult,
+    Pose,
+    PreparedJob,
+    Timing,
+)
 from shapegrasp.sim.gripper_spec import resolve_gripper
 
 from .candidates import Rejector, generate
@@ -64,6 +74,16 @@ class ToSimulate:
     """candidates left out before simulation, by reason"""
     generated: int
 
+    def prepared(self, job_id: str, generate_s: float) -> PreparedJob:
+        return PreparedJob(
+            job_id=job_id,
+            poses=[Pose.from_matrix(pose) for pose in self.poses],
+            approach_distances=self.distances,
+            rejected_by_reason=dict(self.rejected),
+            candidates_generated=self.generated,
+            generate_s=generate_s,
+        )
+
 
 def candidates_to_simulate(
     mesh: trimesh.Trimesh, params: PlannerParams, gripper: str
@@ -92,28 +112,13 @@ def candidates_to_simulate(
     return ToSimulate(poses, distances, rejected, generated)
 
 
-def plan_result(
-    job_id: str,
-    to_simulate: ToSimulate,
-    simulated: list[GraspCandidate],
-    chunks_by_worker: dict[str, list[int]],
-    timing: Timing,
-    complete: bool = True,
-) -> PlanResult:
-    """The answer to a plan job: the simulated candidates best first, every other one counted
-    by the reason it was left out."""
-    rejected = to_simulate.rejected + Counter(g.rejected for g in simulated if g.rejected)
-    return PlanResult(
-        job_id=job_id,
-        complete=complete,
-        reason=None if to_simulate.poses else "every candidate hits the table or the object",
-        grasps=sorted(simulated, key=lambda g: -g.quality),
-        candidates_generated=to_simulate.generated,
-        candidates_simulated=len(simulated),
-        rejected_by_reason=dict(rejected),
-        chunks_by_worker=chunks_by_worker,
-        timing=timing,
-    )
+def prepare(job: PlanJob) -> PreparedJob:
+    """A job's candidates that survive rejection, for a requester's board
+    (`shapegrasp.plan_jobs`)."""
+    started = time.perf_counter()
+    mesh = closed_mesh(trimesh.Trimesh(job.mesh.vertices, job.mesh.faces))
+    kept = candidates_to_simulate(mesh, job.params, job.gripper)
+    return kept.prepared(job.job_id, time.perf_counter() - started)
 
 
 def plan_locally(
@@ -138,8 +143,7 @@ def plan_locally(
             world.close()
     done = time.perf_counter()
     return plan_result(
-        "local",
-        to_simulate,
+        to_simulate.prepared("local", generated - built),
         simulated,
         {worker: [0]},
         Timing(

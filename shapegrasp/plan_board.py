@@ -1,8 +1,8 @@
-"""The chunks of one planner job: queued, leased to a worker until a deadline, or done.
+"""The chunks of one plan job: queued, leased to a worker until a deadline, or done.
 
-Pure bookkeeping, no network: the coordinator hands out leases, takes results, and requeues
-the chunks of workers that vanished or overran their lease. The first result of a chunk
-counts; a late duplicate from a worker whose lease had expired is ignored.
+Pure bookkeeping, no network: the requester that holds the job hands out leases, takes
+results, and requeues the chunks of workers that vanished or overran their lease. The first
+result of a chunk counts; a late duplicate from a worker whose lease had expired is ignored.
 """
 
 from __future__ import annotations
