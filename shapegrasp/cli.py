@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from shapegrasp import __version__
@@ -239,106 +240,98 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return _dispatch(args)
+        return COMMANDS[args.command](args)
     except ShapeGraspError as error:
         print(f"shapegrasp {args.command}: {error.code.value}: {error.message}", file=sys.stderr)
         return 2
 
 
-def _dispatch(args: argparse.Namespace) -> int:
-    if args.command == "up":
-        from shapegrasp.logs import configure_logging
-        from shapegrasp.supervisor import Cluster, run_up
+def _up(args: argparse.Namespace) -> int:
+    from shapegrasp.logs import configure_logging
+    from shapegrasp.supervisor import Cluster, run_up
 
-        configure_logging("up", "supervisor")
-        return run_up(
-            Cluster(
-                args.data_dir,
-                args.zenoh,
-                args.host,
-                args.port,
-                routed=args.routed,
-                secure_dir=args.secure,
-            )
-        )
-    if args.command == "demo":
-        from shapegrasp.demo import run_demo
-        from shapegrasp.logs import configure_logging
-        from shapegrasp.supervisor import Cluster
+    configure_logging("up", "supervisor")
+    cluster = Cluster(
+        args.data_dir, args.zenoh, args.host, args.port, routed=args.routed, secure_dir=args.secure
+    )
+    return run_up(cluster)
 
-        configure_logging("demo", "supervisor", logging.WARNING)
-        return run_demo(
-            Cluster(args.data_dir, args.zenoh, api_port=args.port, log_dir=args.data_dir / "logs")
-        )
-    if args.command == "run":
-        return _run(args)
-    if args.command == "bench":
-        return _bench(args)
-    if args.command == "worker":
-        from shapegrasp.runtime import run_service
 
-        return run_service(
-            args.service, _network(args), args.data_dir, args.instance_id, args.robot_id
-        )
-    if args.command == "router":
-        from shapegrasp.router import run_router
+def _demo(args: argparse.Namespace) -> int:
+    from shapegrasp.demo import run_demo
+    from shapegrasp.logs import configure_logging
+    from shapegrasp.supervisor import Cluster
 
-        return run_router(_network(args))
-    if args.command == "secure-setup":
-        from shapegrasp.security import write_secure_setup
+    configure_logging("demo", "supervisor", logging.WARNING)
+    return run_demo(
+        Cluster(args.data_dir, args.zenoh, api_port=args.port, log_dir=args.data_dir / "logs")
+    )
 
-        written = write_secure_setup(args.out, args.router, args.port)
-        print(f"wrote {len(written)} configurations to {args.out}: {', '.join(sorted(written))}")
-        return 0
-    if args.command == "viewer":
-        import os
 
-        from shapegrasp.runtime import run_service
+def _worker(args: argparse.Namespace) -> int:
+    from shapegrasp.runtime import run_service
 
-        os.environ["SHAPEGRASP_VIEWER_HOST"], os.environ["SHAPEGRASP_VIEWER_PORT"] = (
-            args.host,
-            str(args.port),
-        )
-        return run_service("viewer", _network(args), args.data_dir)
-    if args.command == "api":
-        import os
+    return run_service(args.service, _network(args), args.data_dir, args.instance_id, args.robot_id)
 
-        from shapegrasp.logs import configure_logging
-        from shapegrasp.services.orchestrator.api import ApiSettings, serve
 
-        configure_logging("api", f"{args.host}:{args.port}")
-        token = os.environ.get("SHAPEGRASP_API_TOKEN") or None
-        if args.token_file:
-            token = args.token_file.read_text().strip()
-        settings = ApiSettings(data_dir=args.data_dir, network=_network(args), token=token)
-        return serve(settings, args.host, args.port)
-    if args.command == "complete":
-        return _complete(args)
-    if args.command == "plan":
-        return _plan(args)
-    if args.command == "metrics":
-        return _metrics(args)
-    if args.command == "train-completion":
-        import torch
+def _router(args: argparse.Namespace) -> int:
+    from shapegrasp.router import run_router
 
-        from shapegrasp.services.completion.train import SHIPPED, TrainConfig, train
+    return run_router(_network(args))
 
-        device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
-        config = TrainConfig(
-            args.steps, args.procedural, args.urdfs, args.household_copies, args.seed
-        )
-        out = train(args.work, args.out or SHIPPED, config, device=device)
-        print(f"wrote {out}")
-        return 0
-    if args.command == "render":
-        return _render(args)
-    if args.command == "schemas":
-        from shapegrasp.schemas.export import export_json_schemas
 
-        *schemas, table = export_json_schemas(args.directory)
-        print(f"wrote {len(schemas)} JSON Schema files and {table.name} to {args.directory}")
-        return 0
-    raise AssertionError(args.command)
+def _secure_setup(args: argparse.Namespace) -> int:
+    from shapegrasp.security import write_secure_setup
+
+    written = write_secure_setup(args.out, args.router, args.port)
+    print(f"wrote {len(written)} configurations to {args.out}: {', '.join(sorted(written))}")
+    return 0
+
+
+def _viewer(args: argparse.Namespace) -> int:
+    import os
+
+    from shapegrasp.runtime import run_service
+
+    os.environ["SHAPEGRASP_VIEWER_HOST"], os.environ["SHAPEGRASP_VIEWER_PORT"] = (
+        args.host,
+        str(args.port),
+    )
+    return run_service("viewer", _network(args), args.data_dir)
+
+
+def _api(args: argparse.Namespace) -> int:
+    import os
+
+    from shapegrasp.logs import configure_logging
+    from shapegrasp.services.orchestrator.api import ApiSettings, serve
+
+    configure_logging("api", f"{args.host}:{args.port}")
+    token = os.environ.get("SHAPEGRASP_API_TOKEN") or None
+    if args.token_file:
+        token = args.token_file.read_text().strip()
+    settings = ApiSettings(data_dir=args.data_dir, network=_network(args), token=token)
+    return serve(settings, args.host, args.port)
+
+
+def _train_completion(args: argparse.Namespace) -> int:
+    import torch
+
+    from shapegrasp.services.completion.train import SHIPPED, TrainConfig, train
+
+    device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
+    config = TrainConfig(args.steps, args.procedural, args.urdfs, args.household_copies, args.seed)
+    out = train(args.work, args.out or SHIPPED, config, device=device)
+    print(f"wrote {out}")
+    return 0
+
+
+def _schemas(args: argparse.Namespace) -> int:
+    from shapegrasp.schemas.export import export_json_schemas
+
+    *schemas, table = export_json_schemas(args.directory)
+    print(f"wrote {len(schemas)} JSON Schema files and {table.name} to {args.directory}")
+    return 0
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -565,3 +558,23 @@ def _plan(args: argparse.Namespace) -> int:
     if result.reason:
         print(f"no grasps: {result.reason}")
     return 0
+
+
+COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "up": _up,
+    "demo": _demo,
+    "run": _run,
+    "bench": _bench,
+    "render": _render,
+    "complete": _complete,
+    "plan": _plan,
+    "metrics": _metrics,
+    "train-completion": _train_completion,
+    "worker": _worker,
+    "router": _router,
+    "secure-setup": _secure_setup,
+    "viewer": _viewer,
+    "api": _api,
+    "schemas": _schemas,
+}
+"""Each subcommand of `build_parser` and the function that runs it."""
