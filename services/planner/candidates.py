@@ -13,10 +13,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import open3d as o3d
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from shapegrasp.raycast import raycasting_scene, signed_distance
+from shapegrasp.raycast import occupied, raycasting_scene, signed_distance
 
 START_BACKOFF = 0.10
 """The simulation starts the hand this much further out along the normal, m."""
@@ -31,6 +32,11 @@ MAX_STOP_BACKOFF = 0.05
 """A grasp from above backs off at most this far to stop over the table, m."""
 FROM_ABOVE = 0.5
 """Approach axes at least this steeply downward (cosine with −z) count as from above."""
+CLOSING_INSET = 0.01
+"""The fingers close this far short of their tips' reach along the approach, m."""
+COM_FALLOFF = 0.03
+"""The closing score falls by 1/e per this distance of the closing line from the centre of
+mass, m."""
 
 
 @dataclass(frozen=True)
@@ -118,6 +124,36 @@ class Rejector:
         return Candidates(
             poses[keep], candidates.points[keep], candidates.normals[keep], distances[keep]
         )
+
+    def closing_scores(self, poses: np.ndarray, center_of_mass: np.ndarray) -> np.ndarray:
+        """A cheap score in [0, 1] per palm pose, for simulating the likelier grasps first.
+
+        The fingers close along the palm's y axis at the depth their tips reach (the open
+        hand's farthest points along the approach, less `CLOSING_INSET`). Two rays along that
+        line, one from each side of the open hand, find where the fingers would touch: the
+        score is the antipodality of the two surface normals there (1 when both face the
+        fingers squarely) times a falloff with the line's distance from the centre of mass.
+        Zero when a ray misses (nothing to close on) or starts inside (wider than the hand).
+        """
+        reach = self.hand[:, 2].max() - CLOSING_INSET
+        half_open = np.abs(self.hand[:, 1]).max()
+        axes = poses[:, :3, 1]
+        centres = poses[:, :3, 3] + reach * poses[:, :3, 2]
+        starts = np.concatenate([centres + half_open * axes, centres - half_open * axes])
+        directions = np.concatenate([-axes, axes])
+        rays = o3d.core.Tensor(np.hstack([starts, directions]).astype(np.float32))
+        hits = self.scene.cast_rays(rays)
+        t = hits["t_hit"].numpy().reshape(2, -1)
+        normals = hits["primitive_normals"].numpy().reshape(2, -1, 3)
+        inside = occupied(self.scene, starts).reshape(2, -1).any(axis=0)
+        touches = np.all(t < half_open, axis=0) & ~inside
+        facing = np.einsum("nj,nj->n", normals[0], axes) * -np.einsum("nj,nj->n", normals[1], axes)
+        antipodal = np.clip(facing, 0.0, 1.0)
+        offset = center_of_mass - centres
+        off_line = np.linalg.norm(
+            offset - np.einsum("nj,nj->n", offset, axes)[:, None] * axes, axis=1
+        )
+        return np.where(touches, antipodal * np.exp(-off_line / COM_FALLOFF), 0.0)
 
     def reasons(self, poses: np.ndarray) -> list[str | None]:
         """Why each candidate is rejected before physics, or None to simulate it."""

@@ -89,8 +89,10 @@ def candidates_to_simulate(
     mesh: trimesh.Trimesh, params: PlannerParams, gripper: str
 ) -> ToSimulate:
     """Generate and reject, in rounds of `params.samples` surface points until
-    `params.min_candidates` survive (at most `SAMPLING_ROUNDS`); an unknown gripper fails
-    first, before any candidate is made."""
+    `params.min_candidates` survive (at most `SAMPLING_ROUNDS`), and order the survivors
+    best first by `Rejector.closing_scores`, so that chunks are simulated, and a `first_k`
+    answer drawn, in that order. An unknown gripper fails first, before any candidate is
+    made."""
     rejector = Rejector(mesh, hand_points(gripper))
     poses: list[np.ndarray] = []
     distances: list[float] = []
@@ -109,6 +111,10 @@ def candidates_to_simulate(
         generated += len(reasons)
         if len(poses) >= params.min_candidates:
             break
+    if poses:
+        scores = rejector.closing_scores(np.array(poses), mesh.center_mass)
+        order = np.argsort(-scores, kind="stable")
+        poses, distances = [poses[i] for i in order], [distances[i] for i in order]
     return ToSimulate(poses, distances, rejected, generated)
 
 
