@@ -17,7 +17,7 @@ from typing import Annotated
 
 import trimesh
 import uvicorn
-from fastapi import BackgroundTasks, Depends, FastAPI, Header, Query, Request
+from fastapi import APIRouter, BackgroundTasks, Depends, FastAPI, Header, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from pydantic import BaseModel, Field
@@ -107,11 +107,211 @@ def checked_object_path(request: RunRequest) -> RunRequest:
     return request.model_copy(update={"object": str(path)})
 
 
+router = APIRouter()
+"""Every endpoint; `create_app` mounts it with the store, node and settings it depends on."""
+
+
+def get_store(request: Request) -> RunStore:
+    return request.app.state.store
+
+
+def get_node(request: Request) -> Node:
+    return request.app.state.node
+
+
+def get_settings(request: Request) -> ApiSettings:
+    return request.app.state.settings
+
+
+Store = Annotated[RunStore, Depends(get_store)]
+Zenoh = Annotated[Node, Depends(get_node)]
+Settings = Annotated[ApiSettings, Depends(get_settings)]
+
+
+def authorised(request: Request, settings: Settings) -> None:
+    """Mutating requests carry `Authorization: Bearer <token>` when a token is set."""
+    if settings.token is None:
+        return
+    given = request.headers.get("authorization", "")
+    if not secrets.compare_digest(given.encode(), f"Bearer {settings.token}".encode()):
+        raise Unauthorized("this endpoint needs the header 'Authorization: Bearer <token>'")
+
+
+def hand_over(
+    node: Node, runs: RunStore, settings: ApiSettings, run_id: str, run: RunRequest
+) -> None:
+    try:
+        accepted = node.call(
+            keys.ORCHESTRATOR_SUBMIT,
+            RunSubmission(run_id=run_id, request=run),
+            timeout=settings.orchestrator_timeout_s,
+        )
+        log.info("run handed over", extra={"run_id": run_id, "to": accepted.orchestrator})
+    except ShapeGraspError as error:
+        runs.append_event(
+            run_id,
+            EventKind.info,
+            f"not yet taken by an orchestrator ({error.message}); it waits in the queue",
+        )
+
+
+@router.post(
+    "/runs", status_code=202, response_model=RunCreated, dependencies=[Depends(authorised)]
+)
+def create_run(
+    body: RunRequest, runs: Store, node: Zenoh, settings: Settings, tasks: BackgroundTasks
+) -> RunCreated:
+    """Validate and store a run, then hand it to an orchestrator; answers at once."""
+    if len(runs.list(RunState.queued, settings.max_queued)) >= settings.max_queued:
+        raise TooManyRequests(
+            f"{settings.max_queued} runs are waiting already; try again when one has started"
+        )
+    status = runs.create(checked_object_path(body))
+    tasks.add_task(hand_over, node, runs, settings, status.run_id, status.request)
+    return RunCreated(run_id=status.run_id, state=status.state)
+
+
+@router.get("/runs", response_model=list[RunStatus])
+def list_runs(
+    runs: Store,
+    state: RunState | None = None,
+    limit: Annotated[int, Query(ge=1, le=10_000)] = 1000,
+) -> list[RunStatus]:
+    return runs.list(state, limit)
+
+
+@router.get("/runs/{run_id}", response_model=RunStatus)
+def get_run(run_id: str, runs: Store, node: Zenoh) -> RunStatus:
+    """The run, with the address of the live 3D view when a viewer runs."""
+    status = runs.get(run_id)
+    try:
+        viewer = node.call(keys.VIEWER_STATE, Empty())
+    except ShapeGraspError:
+        return status
+    return status.model_copy(update={"viewer": viewer.url})
+
+
+@router.post("/runs/{run_id}/cancel", response_model=RunStatus, dependencies=[Depends(authorised)])
+def cancel_run(run_id: str, runs: Store, node: Zenoh, settings: Settings) -> RunStatus:
+    """Stop a run at its next stage boundary (at once when it has not started)."""
+    status = runs.get(run_id)
+    if status.state.terminal:
+        return status
+    try:
+        return node.call(
+            keys.ORCHESTRATOR_CANCEL, RunRef(run_id=run_id), settings.orchestrator_timeout_s
+        )
+    except ShapeGraspError as error:
+        if status.state != RunState.queued:
+            raise
+        runs.request_cancel(run_id)
+        runs.append_event(
+            run_id,
+            EventKind.state,
+            f"cancelled while queued ({error.message})",
+            state=RunState.cancelled,
+        )
+        return runs.save(status.model_copy(update={"state": RunState.cancelled}))
+
+
+@router.get("/runs/{run_id}/events")
+async def run_events(
+    run_id: str,
+    request: Request,
+    runs: Store,
+    settings: Settings,
+    last_event_id: Annotated[int, Header(ge=0)] = 0,
+) -> StreamingResponse:
+    """Server-sent events: the run's stored events, then new ones, until it ends."""
+    runs.get(run_id)
+
+    async def stream() -> AsyncIterator[str]:
+        after = last_event_id
+        while True:
+            events = await asyncio.to_thread(runs.events, run_id, after)
+            for event in events:
+                after = event.seq
+                data = event.model_dump_json()
+                yield f"id: {event.seq}\nevent: {event.kind.value}\ndata: {data}\n\n"
+            if not events and (await asyncio.to_thread(runs.get, run_id)).state.terminal:
+                return
+            if await request.is_disconnected():
+                return
+            await asyncio.sleep(settings.event_poll_s)
+
+    return StreamingResponse(
+        stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"}
+    )
+
+
+@router.get("/runs/{run_id}/iterations/{iteration}/mesh", response_class=Response)
+def iteration_mesh(
+    run_id: str,
+    iteration: int,
+    runs: Store,
+    format: Annotated[str, Query(pattern="^(obj|ply)$")] = "obj",
+) -> Response:
+    """The completed mesh of iteration r (0 = the visual-only O_0) as OBJ or PLY."""
+    status = runs.get(run_id)
+    if iteration == 0:
+        path = status.initial.mesh if status.initial else None
+    else:
+        found = [it.mesh for it in status.iterations if it.iteration == iteration]
+        path = found[0] if found else None
+    if path is None or not Path(path).is_file():
+        raise NotFound(f"run {run_id} has no mesh for iteration {iteration}")
+    media = {"obj": "model/obj", "ply": "application/ply"}[format]
+    if Path(path).suffix.lower() == f".{format}":
+        return FileResponse(path, media_type=media, filename=f"{run_id}_{iteration}.{format}")
+    data = trimesh.load(path, force="mesh").export(file_type=format)
+    return Response(data if isinstance(data, bytes) else data.encode(), media_type=media)
+
+
+@router.get("/workers", response_model=Workers)
+def workers(node: Zenoh) -> Workers:
+    """Every live service instance and planner worker (from Zenoh liveliness)."""
+    infos = {(i.service, i.instance_id): i for i in node.call_all(keys.INFO, Empty(), timeout=1.0)}
+    return Workers(
+        workers=[
+            Worker(service=s, instance_id=i, info=infos.get((s, i)))
+            for s, i in node.members(timeout=1.0)
+        ]
+    )
+
+
+@router.get("/health", response_model=Health)
+def health(runs: Store, node: Zenoh) -> Health:
+    """The API answers; `ready` says whether a run posted now starts at once."""
+    members = node.members(timeout=0.5)
+    missing = sorted(set(keys.RUN_SERVICES) - {service for service, _ in members})
+    return Health(
+        status="ok",
+        version=__version__,
+        runs=runs.count(),
+        members=len(members),
+        ready=not missing,
+        missing=missing,
+    )
+
+
+async def invalid_request(_: Request, error: RequestValidationError) -> JSONResponse:
+    """422 naming each bad field; the offending input is left out (it may be NaN)."""
+    detail = [{k: e[k] for k in ("type", "loc", "msg")} for e in error.errors()]
+    return JSONResponse({"detail": detail}, 422)
+
+
+async def typed_error(_: Request, error: ShapeGraspError) -> JSONResponse:
+    return JSONResponse(error.reply().model_dump(mode="json"), HTTP_STATUS[error.code])
+
+
 def create_app(settings: ApiSettings | None = None) -> FastAPI:
+    """The app: the router's endpoints over one run store and one Zenoh node, opened at
+    start-up and closed at shutdown."""
     settings = settings or ApiSettings()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        app.state.settings = settings
         app.state.store = RunStore(settings.data_dir)
         app.state.node = Node(settings.network)
         try:
@@ -126,22 +326,8 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
         lifespan=lifespan,
         redirect_slashes=False,  # a run id with a slash in it gets a 404, not a redirect
     )
-
-    def store(request: Request) -> RunStore:
-        return request.app.state.store
-
-    def node(request: Request) -> Node:
-        return request.app.state.node
-
-    @app.exception_handler(RequestValidationError)
-    async def invalid_request(_: Request, error: RequestValidationError) -> JSONResponse:
-        """422 naming each bad field; the offending input is left out (it may be NaN)."""
-        detail = [{k: e[k] for k in ("type", "loc", "msg")} for e in error.errors()]
-        return JSONResponse({"detail": detail}, 422)
-
-    @app.exception_handler(ShapeGraspError)
-    async def typed_error(_: Request, error: ShapeGraspError) -> JSONResponse:
-        return JSONResponse(error.reply().model_dump(mode="json"), HTTP_STATUS[error.code])
+    app.add_exception_handler(RequestValidationError, invalid_request)
+    app.add_exception_handler(ShapeGraspError, typed_error)
 
     @app.middleware("http")
     async def limit_body(
@@ -156,162 +342,7 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
             return JSONResponse(error.reply().model_dump(mode="json"), 413)
         return await call_next(request)
 
-    def authorised(request: Request) -> None:
-        """Mutating requests carry `Authorization: Bearer <token>` when a token is set."""
-        if settings.token is None:
-            return
-        given = request.headers.get("authorization", "")
-        if not secrets.compare_digest(given.encode(), f"Bearer {settings.token}".encode()):
-            raise Unauthorized("this endpoint needs the header 'Authorization: Bearer <token>'")
-
-    def hand_over(request: Request, run_id: str, run: RunRequest) -> None:
-        try:
-            accepted = node(request).call(
-                keys.ORCHESTRATOR_SUBMIT,
-                RunSubmission(run_id=run_id, request=run),
-                timeout=settings.orchestrator_timeout_s,
-            )
-            log.info("run handed over", extra={"run_id": run_id, "to": accepted.orchestrator})
-        except ShapeGraspError as error:
-            store(request).append_event(
-                run_id,
-                EventKind.info,
-                f"not yet taken by an orchestrator ({error.message}); it waits in the queue",
-            )
-
-    @app.post(
-        "/runs", status_code=202, response_model=RunCreated, dependencies=[Depends(authorised)]
-    )
-    def create_run(body: RunRequest, request: Request, tasks: BackgroundTasks) -> RunCreated:
-        """Validate and store a run, then hand it to an orchestrator; answers at once."""
-        runs = store(request)
-        if len(runs.list(RunState.queued, settings.max_queued)) >= settings.max_queued:
-            raise TooManyRequests(
-                f"{settings.max_queued} runs are waiting already; try again when one has started"
-            )
-        status = runs.create(checked_object_path(body))
-        tasks.add_task(hand_over, request, status.run_id, status.request)
-        return RunCreated(run_id=status.run_id, state=status.state)
-
-    @app.get("/runs", response_model=list[RunStatus])
-    def list_runs(
-        request: Request,
-        state: RunState | None = None,
-        limit: Annotated[int, Query(ge=1, le=10_000)] = 1000,
-    ) -> list[RunStatus]:
-        return store(request).list(state, limit)
-
-    @app.get("/runs/{run_id}", response_model=RunStatus)
-    def get_run(run_id: str, request: Request) -> RunStatus:
-        """The run, with the address of the live 3D view when a viewer runs."""
-        status = store(request).get(run_id)
-        try:
-            viewer = node(request).call(keys.VIEWER_STATE, Empty())
-        except ShapeGraspError:
-            return status
-        return status.model_copy(update={"viewer": viewer.url})
-
-    @app.post("/runs/{run_id}/cancel", response_model=RunStatus, dependencies=[Depends(authorised)])
-    def cancel_run(run_id: str, request: Request) -> RunStatus:
-        """Stop a run at its next stage boundary (at once when it has not started)."""
-        status = store(request).get(run_id)
-        if status.state.terminal:
-            return status
-        try:
-            return node(request).call(
-                keys.ORCHESTRATOR_CANCEL, RunRef(run_id=run_id), settings.orchestrator_timeout_s
-            )
-        except ShapeGraspError as error:
-            if status.state != RunState.queued:
-                raise
-            runs = store(request)
-            runs.request_cancel(run_id)
-            runs.append_event(
-                run_id,
-                EventKind.state,
-                f"cancelled while queued ({error.message})",
-                state=RunState.cancelled,
-            )
-            return runs.save(status.model_copy(update={"state": RunState.cancelled}))
-
-    @app.get("/runs/{run_id}/events")
-    async def run_events(
-        run_id: str,
-        request: Request,
-        last_event_id: Annotated[int, Header(ge=0)] = 0,
-    ) -> StreamingResponse:
-        """Server-sent events: the run's stored events, then new ones, until it ends."""
-        runs = store(request)
-        runs.get(run_id)
-
-        async def stream() -> AsyncIterator[str]:
-            after = last_event_id
-            while True:
-                events = await asyncio.to_thread(runs.events, run_id, after)
-                for event in events:
-                    after = event.seq
-                    data = event.model_dump_json()
-                    yield f"id: {event.seq}\nevent: {event.kind.value}\ndata: {data}\n\n"
-                if not events and (await asyncio.to_thread(runs.get, run_id)).state.terminal:
-                    return
-                if await request.is_disconnected():
-                    return
-                await asyncio.sleep(settings.event_poll_s)
-
-        return StreamingResponse(
-            stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"}
-        )
-
-    @app.get("/runs/{run_id}/iterations/{iteration}/mesh", response_class=Response)
-    def iteration_mesh(
-        run_id: str,
-        iteration: int,
-        request: Request,
-        format: Annotated[str, Query(pattern="^(obj|ply)$")] = "obj",
-    ) -> Response:
-        """The completed mesh of iteration r (0 = the visual-only O_0) as OBJ or PLY."""
-        status = store(request).get(run_id)
-        if iteration == 0:
-            path = status.initial.mesh if status.initial else None
-        else:
-            found = [it.mesh for it in status.iterations if it.iteration == iteration]
-            path = found[0] if found else None
-        if path is None or not Path(path).is_file():
-            raise NotFound(f"run {run_id} has no mesh for iteration {iteration}")
-        media = {"obj": "model/obj", "ply": "application/ply"}[format]
-        if Path(path).suffix.lower() == f".{format}":
-            return FileResponse(path, media_type=media, filename=f"{run_id}_{iteration}.{format}")
-        data = trimesh.load(path, force="mesh").export(file_type=format)
-        return Response(data if isinstance(data, bytes) else data.encode(), media_type=media)
-
-    @app.get("/workers", response_model=Workers)
-    def workers(request: Request) -> Workers:
-        """Every live service instance and planner worker (from Zenoh liveliness)."""
-        zenoh = node(request)
-        infos = {
-            (i.service, i.instance_id): i for i in zenoh.call_all(keys.INFO, Empty(), timeout=1.0)
-        }
-        return Workers(
-            workers=[
-                Worker(service=s, instance_id=i, info=infos.get((s, i)))
-                for s, i in zenoh.members(timeout=1.0)
-            ]
-        )
-
-    @app.get("/health", response_model=Health)
-    def health(request: Request) -> Health:
-        """The API answers; `ready` says whether a run posted now starts at once."""
-        members = node(request).members(timeout=0.5)
-        missing = sorted(set(keys.RUN_SERVICES) - {service for service, _ in members})
-        return Health(
-            status="ok",
-            version=__version__,
-            runs=store(request).count(),
-            members=len(members),
-            ready=not missing,
-            missing=missing,
-        )
-
+    app.include_router(router)
     return app
 
 
