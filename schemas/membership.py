@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pydantic import Field
+from pydantic import Field, JsonValue
 
 from .base import Message
 
@@ -17,6 +17,9 @@ class ServiceInfo(Message):
     version: str
     started_at: float
     operations: list[str] = Field(default_factory=list, description="key expressions served")
+    settings: dict[str, JsonValue] = Field(
+        default_factory=dict, description="the instance's settings model, as JSON"
+    )
 
 
 class Worker(Message):

@@ -191,6 +191,16 @@ def build_parser() -> argparse.ArgumentParser:
     worker.add_argument("service", choices=sorted(SERVICES))
     worker.add_argument("--instance-id", help="default: service-host-random")
     worker.add_argument("--robot-id", default="sim", help="robot_bridge: the robot's id")
+    worker.add_argument(
+        "--settings", type=Path, metavar="FILE", help="the service's settings, JSON or TOML"
+    )
+    worker.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="one setting, over the file and SHAPEGRASP_<SERVICE>_<FIELD> (repeatable)",
+    )
     _network_options(worker)
 
     router = commands.add_parser(
@@ -271,7 +281,15 @@ def _demo(args: argparse.Namespace) -> int:
 def _worker(args: argparse.Namespace) -> int:
     from shapegrasp.runtime import run_service
 
-    return run_service(args.service, _network(args), args.data_dir, args.instance_id, args.robot_id)
+    return run_service(
+        args.service,
+        _network(args),
+        args.data_dir,
+        args.instance_id,
+        args.robot_id,
+        args.settings,
+        args.set,
+    )
 
 
 def _router(args: argparse.Namespace) -> int:
@@ -289,15 +307,10 @@ def _secure_setup(args: argparse.Namespace) -> int:
 
 
 def _viewer(args: argparse.Namespace) -> int:
-    import os
-
     from shapegrasp.runtime import run_service
 
-    os.environ["SHAPEGRASP_VIEWER_HOST"], os.environ["SHAPEGRASP_VIEWER_PORT"] = (
-        args.host,
-        str(args.port),
-    )
-    return run_service("viewer", _network(args), args.data_dir)
+    overrides = [f"host={args.host}", f"port={args.port}"]
+    return run_service("viewer", _network(args), args.data_dir, overrides=overrides)
 
 
 def _api(args: argparse.Namespace) -> int:

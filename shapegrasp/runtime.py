@@ -10,14 +10,15 @@ import socket
 import threading
 import time
 import uuid
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
 from shapegrasp import __version__, keys
 from shapegrasp.logs import configure_logging
 from shapegrasp.schemas import Empty, Message, ServiceInfo
+from shapegrasp.settings import ServiceSettings, load_settings
 from shapegrasp.transport import NetworkConfig, Node
 
 SERVICES: dict[str, str] = {
@@ -34,12 +35,14 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class ServiceContext:
-    """What every service is given: its node, its identity and where it may keep files."""
+    """What every service is given: its node, its identity, where it may keep files and its
+    settings (an instance of its class's `settings_model`)."""
 
     node: Node
     instance_id: str
     data_dir: Path
     robot_id: str = "sim"
+    settings: ServiceSettings = field(default_factory=ServiceSettings)
 
 
 Handler = Callable[[Any], Message]
@@ -50,6 +53,8 @@ class Service:
     `shapegrasp.keys` it answers, with the fields of their keys (`key_fields`)."""
 
     name: ClassVar[str]
+    settings_model: ClassVar[type[ServiceSettings]] = ServiceSettings
+    """what a deployer may set (`shapegrasp.settings`)"""
 
     def __init__(self, context: ServiceContext) -> None:
         self.context = context
@@ -79,6 +84,7 @@ class Service:
             version=__version__,
             started_at=self.started_at,
             operations=self.served_keys(),
+            settings=self.context.settings.model_dump(mode="json"),
         )
 
     def start(self) -> None:
@@ -127,13 +133,17 @@ def run_service(
     data_dir: Path,
     instance_id: str | None = None,
     robot_id: str = "sim",
+    settings_file: Path | None = None,
+    overrides: Sequence[str] = (),
 ) -> int:
-    """The main of `shapegrasp worker NAME`: serve until SIGTERM/SIGINT, then stop cleanly."""
+    """The main of `shapegrasp worker NAME`: serve until SIGTERM/SIGINT, then stop cleanly.
+    Its settings come from `settings_file`, the environment and `overrides`, in that order."""
     cls = service_class(name)
+    settings = load_settings(cls.settings_model, name, settings_file, overrides)
     instance_id = instance_id or new_instance_id(name)
     configure_logging(name, instance_id)
     node = Node(network)
-    service = cls(ServiceContext(node, instance_id, data_dir, robot_id))
+    service = cls(ServiceContext(node, instance_id, data_dir, robot_id, settings))
     try:
         service.start()
         log.info("started", extra={"pid": os.getpid(), "zid": node.zid, "connect": network.connect})

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import ctypes
 import logging
-import os
 import signal
 import socket
 import subprocess
@@ -114,6 +113,8 @@ class Cluster:
             repeated = self.services.count(name) > 1
             key = f"{name}-{self.services[:i].count(name) + 1}" if repeated else name
             out[key] = [*base, "worker", name, *self._joining(name), *data]
+            if name == "viewer":
+                out[key] += ["--set", f"port={self.viewer_port}"]
         if self.api:
             out["api"] = [
                 *base,
@@ -140,7 +141,6 @@ class Cluster:
         """Start child `name` (again, after it died or was killed)."""
         if name in self.children and self.children[name].poll() is None:
             raise ValueError(f"{name} is still running (pid {self.children[name].pid})")
-        environment = os.environ | {"SHAPEGRASP_VIEWER_PORT": str(self.viewer_port)}
         output = None
         if self.log_dir is not None:
             output = open(self.log_dir / f"{name}.log", "ab")  # noqa: SIM115 (the child's)
@@ -148,7 +148,6 @@ class Cluster:
             self.commands()[name],
             stdout=output,
             stderr=subprocess.STDOUT if output else None,
-            env=environment,
             preexec_fn=_die_with_parent,
         )
         if output is not None:

@@ -7,20 +7,35 @@ sees a GPU); requests run one at a time so each gets every CPU core.
 from __future__ import annotations
 
 import threading
+from pathlib import Path
+from typing import cast
+
+from pydantic import Field
 
 from shapegrasp import keys
 from shapegrasp.runtime import Handler, Service, ServiceContext
 from shapegrasp.schemas import CompletionRequest, CompletionResult
 from shapegrasp.services.completion.complete import complete
-from shapegrasp.services.completion.infer import Completer
+from shapegrasp.services.completion.infer import WEIGHTS, Completer
+from shapegrasp.settings import ServiceSettings
+
+
+class CompletionSettings(ServiceSettings):
+    device: str | None = Field(
+        None, description="torch device (default: cuda when torch sees one, else cpu)"
+    )
+    weights: Path = Field(WEIGHTS, description="the prior's weights (`train-completion`)")
 
 
 class CompletionService(Service):
     name = "completion"
+    settings_model = CompletionSettings
 
     def __init__(self, context: ServiceContext) -> None:
         super().__init__(context)
-        self.completer = Completer()  # warmed up before the liveliness token: alive means ready
+        settings = cast(CompletionSettings, context.settings)
+        # warmed up before the liveliness token: alive means ready
+        self.completer = Completer(settings.weights, settings.device)
         self._lock = threading.Lock()
 
     def operations(self) -> dict[keys.Operation, Handler]:

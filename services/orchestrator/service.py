@@ -14,6 +14,9 @@ import logging
 import threading
 import time
 from collections import deque
+from typing import cast
+
+from pydantic import Field
 
 from shapegrasp import keys
 from shapegrasp.errors import Conflict
@@ -30,17 +33,25 @@ from shapegrasp.services.orchestrator.clients import Services
 from shapegrasp.services.orchestrator.control import RunControl
 from shapegrasp.services.orchestrator.journal import Journal
 from shapegrasp.services.orchestrator.store import RunStore
+from shapegrasp.settings import ServiceSettings
 
 log = logging.getLogger(__name__)
 
-ADOPT_EVERY_S = 2.0
-"""how often to look for runs whose orchestrator died"""
-FIRST_ADOPTION_S = 1.5
-"""wait this long after start (liveliness of the others arrives) before the first look"""
+
+class OrchestratorSettings(ServiceSettings):
+    adopt_every_s: float = Field(
+        2.0, gt=0.0, description="how often to look for runs whose orchestrator died, s"
+    )
+    first_adoption_s: float = Field(
+        1.5,
+        ge=0.0,
+        description="the wait after start (the others' liveliness arrives) before the first look",
+    )
 
 
 class OrchestratorService(Service):
     name = "orchestrator"
+    settings_model = OrchestratorSettings
 
     def __init__(self, context: ServiceContext) -> None:
         super().__init__(context)
@@ -112,11 +123,12 @@ class OrchestratorService(Service):
             return ahead.index(run_id) + (self.current is not None) if run_id in ahead else 0
 
     def _work(self) -> None:
-        next_adoption = time.monotonic() + FIRST_ADOPTION_S
+        settings = cast(OrchestratorSettings, self.context.settings)
+        next_adoption = time.monotonic() + settings.first_adoption_s
         while not self._stopping.is_set():
             if time.monotonic() >= next_adoption:
                 self._adopt_orphans()
-                next_adoption = time.monotonic() + ADOPT_EVERY_S
+                next_adoption = time.monotonic() + settings.adopt_every_s
             with self._lock:
                 item = self.queue.popleft() if self.queue else None
                 self.current = item[0] if item else None

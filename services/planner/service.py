@@ -15,8 +15,10 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import cast
 
 import trimesh
+from pydantic import Field
 
 from shapegrasp import keys
 from shapegrasp.errors import ShapeGraspError
@@ -30,15 +32,21 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.services.planner.plan import prepare, score_chunk
 from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file
+from shapegrasp.settings import ServiceSettings
 from shapegrasp.sim.gripper_spec import resolve_gripper
 
 log = logging.getLogger(__name__)
 
-POLL_S = 0.2
+
+class PlannerSettings(ServiceSettings):
+    poll_s: float = Field(
+        0.2, gt=0.0, le=10.0, description="a worker's wait between looks for open jobs, s"
+    )
 
 
 class PlannerService(Service):
     name = "planner"
+    settings_model = PlannerSettings
 
     def __init__(self, context: ServiceContext) -> None:
         super().__init__(context)
@@ -81,12 +89,13 @@ class PlannerService(Service):
 
     def _work(self) -> None:
         node, me = self.context.node, self.context.instance_id
+        poll_s = cast(PlannerSettings, self.context.settings).poll_s
         while not self._stopping.is_set():
             try:
                 jobs = node.call_all(keys.PLANNER_JOB_OPEN, Empty())
                 jobs = [j for j in jobs if j.remaining > 0]
                 if not jobs:
-                    self._stopping.wait(POLL_S)
+                    self._stopping.wait(poll_s)
                     continue
                 job_id = min(jobs, key=lambda j: j.created).job_id
                 if self._world is None or self._world[0] != job_id:
@@ -95,7 +104,7 @@ class PlannerService(Service):
                     self._world_for(job)
                 lease = node.call(keys.PLANNER_JOB_LEASE, LeaseRequest(worker=me), job_id=job_id)
                 if lease.chunk is None:
-                    self._stopping.wait(POLL_S)
+                    self._stopping.wait(poll_s)
                     continue
                 began = time.perf_counter()
                 grasps = score_chunk(
@@ -115,4 +124,4 @@ class PlannerService(Service):
                 node.call(keys.PLANNER_JOB_RESULT, result, job_id=job_id)
             except ShapeGraspError as error:  # a job that ended meanwhile, a lost requester
                 log.info("worker loop", extra={"error": error.message})
-                self._stopping.wait(POLL_S)
+                self._stopping.wait(poll_s)

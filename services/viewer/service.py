@@ -1,8 +1,8 @@
 """Wiring of the viewer: an app like any other, fed by the runs' shape updates over Zenoh.
 
 Subscribes to `keys.RUN_SHAPE` and `keys.RUN_EVENTS` of every run, serves the live 3D
-scene with viser at http://HOST:PORT (`SHAPEGRASP_VIEWER_HOST`, `SHAPEGRASP_VIEWER_PORT`;
-default 127.0.0.1:8080; the client is bundled, no CDN), and when a run ends writes into
+scene with viser at http://HOST:PORT (`ViewerSettings`; default 127.0.0.1:8080; the client
+is bundled, no CDN), and when a run ends writes into
 `DATA_DIR/{run_id}/` a PNG snapshot of its final shape and grasp and the recording of the
 scene (`recording.viser`, replayable in viser's client). It answers `keys.VIEWER_STATE`.
 """
@@ -10,30 +10,36 @@ scene (`recording.viser`, replayable in viser's client). It answers `keys.VIEWER
 from __future__ import annotations
 
 import logging
-import os
 import threading
+from typing import cast
 
 import viser
+from pydantic import Field
 
 from shapegrasp import keys
 from shapegrasp.runtime import Handler, Service, ServiceContext
 from shapegrasp.schemas import Empty, RunEvent, ShapeUpdate, ViewerState
 from shapegrasp.services.viewer.scene import RunScenes
 from shapegrasp.services.viewer.snapshot import snapshot
+from shapegrasp.settings import ServiceSettings
 
 log = logging.getLogger(__name__)
 
-DEFAULT_PORT = 8080
+
+class ViewerSettings(ServiceSettings):
+    host: str = Field("127.0.0.1", description="address the 3D view listens on")
+    port: int = Field(8080, ge=0, le=65535, description="its port (0: any free one)")
 
 
 class ViewerService(Service):
     name = "viewer"
+    settings_model = ViewerSettings
 
     def __init__(self, context: ServiceContext) -> None:
         super().__init__(context)
-        self.host = os.environ.get("SHAPEGRASP_VIEWER_HOST", "127.0.0.1")
-        self.port = int(os.environ.get("SHAPEGRASP_VIEWER_PORT", DEFAULT_PORT))
-        self.server = viser.ViserServer(host=self.host, port=self.port, verbose=False)
+        settings = cast(ViewerSettings, context.settings)
+        self.host = settings.host
+        self.server = viser.ViserServer(host=self.host, port=settings.port, verbose=False)
         self.scenes = RunScenes(self.server)
         self.last: dict[str, ShapeUpdate] = {}
         self.recorders: dict[str, object] = {}
