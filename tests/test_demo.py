@@ -4,9 +4,12 @@ import json
 import subprocess
 import sys
 
+import pytest
 import trimesh
 
 from .conftest import free_port
+
+pytestmark = pytest.mark.slow  # every test here runs real service processes
 
 
 def test_demo_runs_a_grasp_and_complete_loop_prints_the_table_and_exits_0(tmp_path):

@@ -25,6 +25,9 @@ from shapegrasp.transport import Node
 from .conftest import wait_until
 from .test_orchestrator import SMALL, finished, start_run
 
+pytestmark = pytest.mark.slow  # every test here runs real service processes
+
+
 FIELD_NAMES = sorted(
     {
         name

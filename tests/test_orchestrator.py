@@ -29,6 +29,9 @@ from shapegrasp.transport import NetworkConfig, Node
 
 from .conftest import wait_until
 
+pytestmark = pytest.mark.slow  # every test here runs real service processes
+
+
 SMALL = {"max_iters": 3, "planner_samples": 30, "planner_first_k": 4}
 """small settings: a box is held within a few seconds of planning"""
 

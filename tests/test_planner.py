@@ -45,6 +45,7 @@ def test_quality_adds_the_inverse_motion_and_the_three_indicators():
     assert quality(still) == pytest.approx(1000.0 + 1.0)  # the motion floor, 1 mm
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gripper", ["robotiq_2f85", "barrett"])
 @pytest.mark.parametrize("shape", ["box", "cylinder"])
 def test_the_top_planned_grasp_holds_the_object_in_the_robots_world(tmp_path, gripper, shape):
@@ -156,6 +157,7 @@ def bar_job(job_id: str, samples: int, seed: int, chunk_size: int) -> PlanJob:
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("doomed", ["first", "second"])
 def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     hub, endpoint, spawn, tmp_path, caplog, doomed
@@ -187,6 +189,7 @@ def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     assert "chunk requeued" in caplog.text  # the dead worker's lease went back to the queue
 
 
+@pytest.mark.slow
 def test_sixteen_plans_asked_at_once_of_one_planner_all_complete_and_are_right(
     hub, endpoint, spawn, tmp_path
 ):

@@ -21,6 +21,9 @@ from shapegrasp.transport import NetworkConfig, Node
 from .conftest import wait_until
 from .test_orchestrator import SMALL, finished, start_run
 
+pytestmark = pytest.mark.slow  # every test here runs real service processes
+
+
 ROBOT = "sim"
 
 

@@ -5,10 +5,13 @@ import signal
 
 import httpx
 import psutil
+import pytest
 
 from shapegrasp.runtime import SERVICES
 
 from .conftest import free_port, wait_until
+
+pytestmark = pytest.mark.slow  # every test here runs real service processes
 
 
 def test_a_run_posted_as_soon_as_the_api_answers_succeeds_and_ctrl_c_stops_every_process(
