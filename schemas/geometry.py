@@ -38,6 +38,16 @@ class Pose(Message):
         quaternion = Rotation.from_matrix(matrix[:3, :3]).as_quat()
         return cls(position=tuple(matrix[:3, 3]), orientation=tuple(quaternion))
 
+    def rounded(self, decimals: int = 9) -> Pose:
+        """This pose with its position (m) and quaternion rounded to `decimals` places: two
+        registrations that differ only in the order of multithreaded float sums (about 1e-16)
+        give the same pose, and what is planned on it repeats."""
+        quaternion = np.round(self.orientation, decimals)
+        quaternion /= np.linalg.norm(quaternion)
+        return Pose(
+            position=tuple(np.round(self.position, decimals)), orientation=tuple(quaternion)
+        )
+
     def matrix(self) -> np.ndarray:
         """The 4×4 homogeneous matrix of this pose."""
         rotation = Rotation.from_quat(self.orientation).as_matrix()

@@ -20,6 +20,7 @@ from PIL import Image
 from shapegrasp import keys
 from shapegrasp.bench import BenchConfig, run_bench
 from shapegrasp.camera_file import read_camera
+from shapegrasp.metrics import chamfer, surface_points
 from shapegrasp.runtime import SERVICES
 from shapegrasp.schemas import Empty, RunCheckpoint, RunStatus
 from shapegrasp.services.orchestrator.store import RunStore
@@ -165,6 +166,18 @@ def test_an_attempt_after_one_with_no_feasible_grasp_plans_differently_and_says_
     assert "convex hull of the view with 18 surface samples" in third.plan_change
     messages = [e["message"] for e in event_messages(api, status.run_id)]
     assert any(m.startswith("attempt 2 plans differently: ") for m in messages)
+
+
+def test_the_same_request_twice_gives_the_same_shape_and_the_same_grasps(api, box):
+    body = {"object": str(box), "object_yaw": 0.7, "failing_lifts": 1, "seed": 3, **SMALL}
+    first, again = (finished(api, start_run(api, body)) for _ in range(2))
+    assert first.state == again.state == "succeeded", (first.error, again.error)
+    o_0 = [trimesh.load(s.initial.mesh, force="mesh") for s in (first, again)]
+    assert chamfer(surface_points(o_0[0]), surface_points(o_0[1])) < 1e-4  # 0.1 mm
+    grasps = [[it.grasp.pose for it in s.iterations if it.grasp] for s in (first, again)]
+    assert len(grasps[0]) >= 2 and len(grasps[0]) == len(grasps[1])
+    for a, b in zip(*grasps, strict=True):
+        assert np.allclose(a.matrix(), b.matrix(), atol=1e-9)
 
 
 def test_evidence_placed_by_a_doubtful_pose_is_left_out_and_the_run_says_why(api, box):

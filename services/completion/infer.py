@@ -145,18 +145,19 @@ class Completer:
         surface: torch.Tensor,
         free: torch.Tensor,
         offset: torch.Tensor,
+        generator: torch.Generator,
     ) -> torch.Tensor:
         """The prototype latent (or zero) that best explains a subsample of the evidence."""
         candidates = torch.cat(
             [self.prototypes, self.prototypes.new_zeros(1, self.model.config.latent_dim)]
         )
-        pick = surface[torch.randperm(len(surface), device=self.device)[:256]]
+        pick = surface[torch.randperm(len(surface), generator=generator)[:256].to(self.device)]
         shift = torch.cat([offset, offset.new_zeros(1)])
         with torch.no_grad():
             on = self.model((pick - shift).expand(len(candidates), -1, -1), candidates)
             score = on.abs().mean(dim=1)
             if len(free):
-                away = free[torch.randperm(len(free), device=self.device)[:256]]
+                away = free[torch.randperm(len(free), generator=generator)[:256].to(self.device)]
                 off = self.model((away - shift).expand(len(candidates), -1, -1), candidates)
                 score = score + torch.relu(-off).mean(dim=1) * self.config.free_weight
         return candidates[int(torch.argmin(score))].clone()
@@ -238,7 +239,7 @@ class Completer:
         start_offset = hull.centroid[:2] if offset_init is None else offset_init
         offset = self._tensor(start_offset).requires_grad_(True)
         latent = (
-            self._start(surface, free, offset.detach())
+            self._start(surface, free, offset.detach(), generator)
             if latent_init is None
             else self._tensor(latent_init)
         ).requires_grad_(True)

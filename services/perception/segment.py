@@ -43,6 +43,8 @@ class SegmentConfig:
     """N×3 world points of other bodies in view (the closed hand): not the object"""
     exclude_radius: float = 0.01
     """what lies within this of `exclude` is left out, m"""
+    seed: int = 0
+    """of the table plane's RANSAC"""
 
 
 @dataclass
@@ -72,6 +74,7 @@ def table_plane(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
     cloud = cloud.voxel_down_sample(config.plane_voxel)
     if len(cloud.points) < 3:
         raise InvalidRequest("too few points in the workspace to find the table", ["depth"])
+    o3d.utility.random.seed(config.seed)  # the same frame gives the same plane
     plane, _ = cloud.segment_plane(config.plane_distance, ransac_n=3, num_iterations=200)
     plane = np.asarray(plane)
     return plane if plane[2] >= 0 else -plane

@@ -63,7 +63,7 @@ class PerceptionService(Service):
         through = seen_through(placed, request.frame)
         done = time.perf_counter()
         return TrackResult(
-            pose=Pose.from_matrix(result.transform),
+            pose=Pose.from_matrix(result.transform).rounded(),
             fitness=result.fitness,
             rmse_m=result.rmse,
             seen_through=through,

@@ -80,7 +80,6 @@ class SimulatedRobot:
 
     def __init__(self, seed: int = 0) -> None:
         self.world = SimWorld(seed=seed)
-        self.grippers: dict[str, SimGripper] = {}
         self.gripper: SimGripper | None = None
         self.workspace = WorkspaceBox()
         self._grasp: GraspRequest | None = None
@@ -94,11 +93,15 @@ class SimulatedRobot:
     # -- simulation only -----------------------------------------------------------------
 
     def scene(self, request: SceneRequest) -> SceneReady:
-        """Replace the object, choose the hand, reset the sensors and set their depth model."""
+        """A new world: the table, the object, the hand, the sensors with their depth model.
+
+        Built afresh from the request alone (nothing carries over from an earlier scene, not
+        even the physics engine's caches), so the same request gives the same run."""
         resolved = resolve_gripper(request.gripper)
-        self.world.rng = np.random.default_rng(request.seed)
         stereo = request.depth is DepthModel.active_stereo
-        self.world.camera = replace(self.world.camera, depth_model=D435 if stereo else None)
+        camera = replace(self.world.camera, depth_model=D435 if stereo else None)
+        self.world.close()
+        self.world = SimWorld(camera, seed=request.seed)
         self.world.load_object(
             Path(request.object),
             request.position,
@@ -107,13 +110,8 @@ class SimulatedRobot:
             request.friction,
             request.scale,
         )
-        if request.gripper not in self.grippers:
-            self.grippers[request.gripper] = SimGripper(
-                self.world.client, resolved, self.world.TIME_STEP
-            )
-        for gripper in self.grippers.values():
-            gripper.park()
-        self.gripper = self.grippers[request.gripper]
+        self.gripper = SimGripper(self.world.client, resolved, self.world.TIME_STEP)
+        self.gripper.park()
         self.workspace = request.workspace
         self._failing_lifts = request.failing_lifts
         self._forget_grasp()
