@@ -11,6 +11,7 @@ warm ones.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
 import tempfile
 import time
@@ -19,6 +20,7 @@ from pathlib import Path
 import httpx
 
 from shapegrasp.runtime import SERVICES
+from shapegrasp.schemas import Health
 from shapegrasp.supervisor import Cluster, running
 
 
@@ -30,13 +32,13 @@ def one_start(folder: Path) -> dict[str, float]:
     with running(cluster) as (node, _):
         base = f"http://127.0.0.1:{cluster.api_port}"
         while "ready" not in seen and time.monotonic() - began < 120:
-            try:
-                health = httpx.get(f"{base}/health", timeout=1.0).json()
+            with contextlib.suppress(httpx.HTTPError):  # the API is not listening yet
+                health = Health.model_validate_json(
+                    httpx.get(f"{base}/health", timeout=1.0).content
+                )
                 seen.setdefault("api", time.monotonic() - began)
-                if health.get("ready"):
+                if health.ready:
                     seen["ready"] = time.monotonic() - began
-            except httpx.HTTPError:
-                pass
             for service, _ in node.members(timeout=0.2):
                 seen.setdefault(service, time.monotonic() - began)
             time.sleep(0.05)

@@ -22,6 +22,16 @@ def signed_distance(scene: o3d.t.geometry.RaycastingScene, points: np.ndarray) -
     return values.numpy().astype(np.float64)
 
 
+def first_hits(
+    scene: o3d.t.geometry.RaycastingScene, origins: np.ndarray, directions: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(distance along each ray to the first surface it meets, inf if none; that surface's
+    normal) for rays from `origins` along unit `directions` (N×3 each)."""
+    rays = o3d.core.Tensor(np.hstack([origins, directions]).astype(np.float32))
+    hits = scene.cast_rays(rays)
+    return hits["t_hit"].numpy(), hits["primitive_normals"].numpy()
+
+
 def occupied(scene: o3d.t.geometry.RaycastingScene, points: np.ndarray) -> np.ndarray:
     """Whether each point lies inside the (watertight) mesh."""
     return scene.compute_occupancy(o3d.core.Tensor(points.astype(np.float32))).numpy() > 0

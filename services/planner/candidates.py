@@ -13,11 +13,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import open3d as o3d
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from shapegrasp.raycast import occupied, raycasting_scene, signed_distance
+from shapegrasp.raycast import first_hits, occupied, raycasting_scene, signed_distance
 
 START_BACKOFF = 0.10
 """The simulation starts the hand this much further out along the normal, m."""
@@ -141,10 +140,8 @@ class Rejector:
         centres = poses[:, :3, 3] + reach * poses[:, :3, 2]
         starts = np.concatenate([centres + half_open * axes, centres - half_open * axes])
         directions = np.concatenate([-axes, axes])
-        rays = o3d.core.Tensor(np.hstack([starts, directions]).astype(np.float32))
-        hits = self.scene.cast_rays(rays)
-        t = hits["t_hit"].numpy().reshape(2, -1)
-        normals = hits["primitive_normals"].numpy().reshape(2, -1, 3)
+        t, normals = first_hits(self.scene, starts, directions)
+        t, normals = t.reshape(2, -1), normals.reshape(2, -1, 3)
         inside = occupied(self.scene, starts).reshape(2, -1).any(axis=0)
         touches = np.all(t < half_open, axis=0) & ~inside
         facing = np.einsum("nj,nj->n", normals[0], axes) * -np.einsum("nj,nj->n", normals[1], axes)
