@@ -1,108 +1,125 @@
-"""This planner against the authors' (`pybullet-grasper` 0.0.2), side by side on the same
-meshes and the same cores: total time, candidates simulated per second, and the success of
-each planner's best feasible grasp executed in the robot bridge's world on the true mesh.
-
-Both plan on the true mesh as it stands in the bridge's world (world coordinates), with two
-worker processes. The peer runs in its own virtual environment (it pins numpy<2):
+"""This planner against the authors' (`pybullet-grasper` 0.0.2), on the same meshes, the same
+surface points and the same two cores: time to a good verified top-1, time to the full
+ranked set, and whether each planner's top-1 holds in the robot bridge's world.
 
     python3 -m venv /tmp/peer && /tmp/peer/bin/pip install "numpy<2" pybullet open3d \\
         scipy pyyaml scikit-learn matplotlib pybullet-grasper==0.0.2
-    .venv/bin/python bench/planner_vs_peer.py [--peer-python /tmp/peer/bin/python]
+    .venv/bin/python bench/planner_vs_peer.py [--yaws 3] [--out runs/planner-vs-peer.jsonl]
 
-The peer's poses are its hand's base at the start pose (0.10 m out); its grasp is that pose
-moved 0.10 m along the hand's z, which is this project's palm frame (the same URDF rooted at
-the hand). A grasp succeeds when the object is held after the bridge's 0.10 m lift.
+Meshes: the household test split (`services/completion/household.py`, never trained on; one
+of each identical file), two held-out random_urdfs (12 cm) and the bundled bottle, each set on
+the bridge's table at `--yaws` yaws; both planners plan on the true mesh as it stands there.
+Ours samples as many surface points as the peer does (its rule: area × 10⁴ per m², clamped to
+250–500) and runs on a cluster of two planner workers, started once (as `shapegrasp up`
+does), with three jobs per placement: `first_k` 1, `first_k` 5 and the full ranked set. The
+peer runs in its own virtual environment (it pins numpy<2) with two processes.
+
+"Good top-1 at" is the wall time of the first of those three answers whose top-1 has a q at
+least the 10th-best q of our full ranked set (the full set's own top-1 always does). A top-1
+"holds" when the bridge finds that planner's best feasible grasp feasible, executes it and
+the object is still held after the 0.10 m lift. The peer's poses are its hand's base at the
+start pose (0.10 m out); its grasp is that pose moved 0.10 m along the hand's z, which is this
+project's palm frame (the same URDF rooted at the hand).
+
+Each finished placement is appended to `--out` as one JSON line; a rerun skips those already
+there, so an interrupted benchmark resumes.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import statistics
 import subprocess
-import sys
 import tempfile
+import time
+import uuid
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
 from shapegrasp.demo import DEMO_OBJECT
-from shapegrasp.schemas import Empty, GraspRequest, LiftRequest, Pose, SceneRequest
+from shapegrasp.plan_jobs import plan_on_workers
+from shapegrasp.schemas import (
+    Empty,
+    GraspRequest,
+    LiftRequest,
+    PlanJob,
+    PlannerParams,
+    PlanResult,
+    Pose,
+    SceneRequest,
+    TriangleMesh,
+)
+from shapegrasp.services.completion import household
 from shapegrasp.services.completion.dataset import upright_mesh, urdf_mesh
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
+from shapegrasp.supervisor import Cluster, running
+from shapegrasp.transport import Node
 
 ROOT = Path(__file__).resolve().parents[1]
 PEER = ROOT.parent / "shared" / "bench" / "peer_planner.py"
 PEER_GRIPPER = {"robotiq_2f85": "robotiq", "barrett": "barrett"}
 APPROACH = 0.10
 """the peer's hand moves this far along its z from the pose it reports to the grasp"""
+HELD_OUT_URDFS = (906, 912)
+TOP = 10
+"""a good top-1 is one of this many best of our full ranked set"""
+WORKERS = 2
+
+
+def peer_points(mesh: trimesh.Trimesh) -> int:
+    """The number of surface points the peer samples on `mesh` (its own rule)."""
+    return int(np.clip(int(mesh.area * 10_000), 250, 500))
 
 
 def objects(folder: Path) -> dict[str, Path]:
-    """YCB-sized test meshes: the bundled bottle and mug, a box, a can, a held-out shape."""
-    made = {
-        "box": trimesh.creation.box((0.05, 0.06, 0.10)),
-        "can": trimesh.creation.cylinder(0.033, 0.12, sections=48),
-        "blob": upright_mesh(urdf_mesh(906), 0.12),
-    }
-    out = {"bottle": DEMO_OBJECT, "mug": DEMO_OBJECT.with_name("mug.obj")}
-    for name, mesh in made.items():
-        mesh.apply_translation([0.0, 0.0, -mesh.bounds[0, 2]])
-        out[name] = folder / f"{name}.obj"
-        mesh.export(out[name])
+    """Object files by name: the household test split (one per distinct file), two held-out
+    random_urdfs and the bundled bottle."""
+    out: dict[str, Path] = {"bottle": DEMO_OBJECT}
+    seen: set[str] = set()
+    for name in household.names("test"):
+        path = household.HOUSEHOLD / f"{name}.ply"
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        if digest not in seen:
+            seen.add(digest)
+            out[name] = path
+    for index in HELD_OUT_URDFS:
+        mesh = urdf_mesh(index)
+        if mesh is not None:
+            out[f"urdf_{index}"] = folder / f"urdf_{index}.obj"
+            upright_mesh(mesh, 0.12).export(out[f"urdf_{index}"])
     return out
 
 
-def world_mesh(robot: SimulatedRobot, scene: SceneRequest, path: Path) -> Path:
-    """The object set on the bridge's table; its true mesh in world coordinates, as OBJ."""
+def world_mesh(robot: SimulatedRobot, scene: SceneRequest) -> trimesh.Trimesh:
+    """The object set on the bridge's table: its true mesh in world coordinates."""
     robot.scene(scene)
     truth = robot.ground_truth(Empty()).mesh
-    trimesh.Trimesh(truth.vertices, truth.faces).export(path)
-    return path
+    return trimesh.Trimesh(truth.vertices, truth.faces)
 
 
-def ours(mesh: Path, gripper: str, samples: int, workers: int, out: Path) -> tuple[dict, list]:
+def ours(node: Node, mesh: trimesh.Trimesh, gripper: str, points: int) -> dict[str, PlanResult]:
+    """Our three answers on `mesh`: `first_k` 1, `first_k` 5 and the full ranked set."""
+    out = {}
+    for mode, first_k in (("first_k=1", 1), ("first_k=5", 5), ("full", None)):
+        job = PlanJob(
+            job_id=uuid.uuid4().hex[:12],
+            mesh=TriangleMesh(vertices=mesh.vertices, faces=mesh.faces),
+            gripper=gripper,
+            params=PlannerParams(samples=points),
+            first_k=first_k,
+        )
+        out[mode] = plan_on_workers(node, job)
+    return out
+
+
+def peer(python: str, mesh: Path, gripper: str, out: Path) -> tuple[dict, list[Pose]]:
+    command = [python, str(PEER), str(mesh), PEER_GRIPPER[gripper], "--procs", str(WORKERS)]
     subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "shapegrasp",
-            "plan",
-            str(mesh),
-            "--gripper",
-            gripper,
-            "--workers",
-            str(workers),
-            "--samples",
-            str(samples),
-            "--json",
-            str(out),
-        ],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    result = json.loads(out.read_text())
-    poses = [Pose.model_validate(g["pose"]) for g in result["grasps"] if g["quality"] > 0]
-    stats = {"total_s": result["timing"]["total_s"], "simulated": result["candidates_simulated"]}
-    return stats, poses
-
-
-def peer(python: str, mesh: Path, gripper: str, workers: int, out: Path) -> tuple[dict, list]:
-    subprocess.run(
-        [
-            python,
-            str(PEER),
-            str(mesh),
-            PEER_GRIPPER[gripper],
-            "--procs",
-            str(workers),
-            "--json",
-            str(out),
-            "--top",
-            "50",
-        ],
+        [*command, "--json", str(out), "--top", "50"],
         check=True,
         capture_output=True,
         text=True,
@@ -115,11 +132,10 @@ def peer(python: str, mesh: Path, gripper: str, workers: int, out: Path) -> tupl
         start = Pose(position=grasp["position"], orientation=grasp["quaternion_xyzw"]).matrix()
         start[:3, 3] += APPROACH * start[:3, 2]
         poses.append(Pose.from_matrix(start))
-    stats = {"total_s": result["total_s"], "simulated": result["candidates"]}
-    return stats, poses
+    return result, poses
 
 
-def first_feasible_holds(robot: SimulatedRobot, scene: SceneRequest, poses: list[Pose]) -> bool:
+def top1_holds(robot: SimulatedRobot, scene: SceneRequest, poses: list[Pose]) -> bool:
     """Execute the best grasp the bridge finds feasible; whether the lift holds the object."""
     for pose in poses:
         robot.scene(scene)
@@ -130,86 +146,135 @@ def first_feasible_holds(robot: SimulatedRobot, scene: SceneRequest, poses: list
     return False
 
 
+def good_top1_at(answers: dict[str, PlanResult]) -> tuple[str, float]:
+    """The first answer whose top-1 is among the TOP best of the full set, and its time."""
+    full = [g.quality for g in answers["full"].grasps]
+    bar = sorted(full, reverse=True)[min(TOP, len(full)) - 1] if full else 0.0
+    for mode, answer in answers.items():
+        best = answer.grasps[0].quality if answer.grasps else 0.0
+        if best > 0 and best >= bar:
+            return mode, answer.timing.total_s
+    return "full", answers["full"].timing.total_s
+
+
+def placement(
+    node: Node, robot: SimulatedRobot, python: str, gripper: str, name: str, path: Path, yaw: float
+) -> dict:
+    scene = SceneRequest(object=str(path), gripper=gripper, yaw=yaw)
+    mesh = world_mesh(robot, scene)
+    points = peer_points(mesh)
+    answers = ours(node, mesh, gripper, points)
+    with tempfile.TemporaryDirectory() as scratch:
+        mesh_path = Path(scratch) / "object.obj"
+        mesh.export(mesh_path)
+        theirs, their_poses = peer(python, mesh_path, gripper, Path(scratch) / "peer.json")
+    full = answers["full"]
+    my_poses = [g.pose for g in full.grasps if g.quality > 0]
+    good_mode, good_s = good_top1_at(answers)
+    return {
+        "object": name,
+        "yaw": yaw,
+        "points": points,
+        "ours": {
+            mode: {
+                "total_s": a.timing.total_s,
+                "generated": a.candidates_generated,
+                "simulated": a.candidates_simulated,
+                "top1_q": a.grasps[0].quality if a.grasps else 0.0,
+            }
+            for mode, a in answers.items()
+        },
+        "ours_q10": sorted((g.quality for g in full.grasps), reverse=True)[:TOP][-1]
+        if full.grasps
+        else 0.0,
+        "good_top1": {"mode": good_mode, "s": good_s},
+        "peer": {
+            "total_s": theirs["total_s"],
+            "generated": theirs["candidates"],
+            "simulated": theirs["simulated_to_end"],
+        },
+        "ours_holds": top1_holds(robot, scene, my_poses),
+        "peer_holds": top1_holds(robot, scene, their_poses),
+    }
+
+
+def report(rows: list[dict], gripper: str) -> None:
+    header = (
+        "object | yaw | points | ours generated / simulated | peer generated / simulated | "
+        "ours good top-1 s (answer) | ours first_k=1 s | first_k=5 s | full s | peer s | "
+        "good/peer | full/peer | ours holds | peer holds"
+    )
+    print(f"\n{gripper}, {WORKERS} planner workers each, the peer's number of surface points\n")
+    print(header)
+    print(" | ".join("---" for _ in header.split(" | ")))
+    for r in rows:
+        o, p = r["ours"], r["peer"]
+        print(
+            f"{r['object']} | {r['yaw']:.1f} | {r['points']} | "
+            f"{o['full']['generated']} / {o['full']['simulated']} | "
+            f"{p['generated']} / {p['simulated']} | "
+            f"{r['good_top1']['s']:.2f} ({r['good_top1']['mode']}) | "
+            f"{o['first_k=1']['total_s']:.2f} | {o['first_k=5']['total_s']:.2f} | "
+            f"{o['full']['total_s']:.1f} | {p['total_s']:.1f} | "
+            f"{r['good_top1']['s'] / p['total_s']:.3f} | "
+            f"{o['full']['total_s'] / p['total_s']:.2f} | "
+            f"{'yes' if r['ours_holds'] else 'no'} | {'yes' if r['peer_holds'] else 'no'}"
+        )
+    good = [r["good_top1"]["s"] for r in rows]
+    full = [r["ours"]["full"]["total_s"] for r in rows]
+    peer_s = [r["peer"]["total_s"] for r in rows]
+    print(
+        f"\n{len(rows)} placements. Median wall time: good top-1 {statistics.median(good):.2f} s, "
+        f"our full set {statistics.median(full):.1f} s, peer {statistics.median(peer_s):.1f} s."
+    )
+    print(
+        "Median of per-placement ratios: good top-1 / peer "
+        f"{statistics.median(g / p for g, p in zip(good, peer_s, strict=True)):.3f} (goal ≤ 0.1), "
+        "full / peer "
+        f"{statistics.median(f / p for f, p in zip(full, peer_s, strict=True)):.2f} (goal ≤ 0.33)."
+    )
+    mine = sum(r["ours_holds"] for r in rows)
+    theirs = sum(r["peer_holds"] for r in rows)
+    print(f"Top-1 held in the bridge: ours {mine}/{len(rows)}, peer {theirs}/{len(rows)}.")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--peer-python", default="/tmp/peer/bin/python")
     parser.add_argument("--gripper", default="robotiq_2f85", choices=sorted(PEER_GRIPPER))
-    parser.add_argument("--samples", type=int, default=300, help="this planner's surface points")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--yaws", type=int, default=1, help="placements per object")
+    parser.add_argument("--yaws", type=int, default=3, help="placements per object")
+    parser.add_argument("--only", nargs="*", help="these objects only")
+    parser.add_argument("--out", type=Path, default=ROOT / "runs" / "planner-vs-peer.jsonl")
     args = parser.parse_args()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    rows = (
+        [json.loads(line) for line in args.out.read_text().splitlines()]
+        if args.out.is_file()
+        else []
+    )
+    done = {(r["object"], round(r["yaw"], 3)) for r in rows}
     robot = SimulatedRobot()
-    rows = []
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch)
-        for name, path in objects(folder).items():
-            for k in range(args.yaws):
-                scene = SceneRequest(object=str(path), gripper=args.gripper, yaw=0.7 * k + 0.3)
-                mesh = world_mesh(robot, scene, folder / f"{name}-{k}-world.obj")
-                mine, my_poses = ours(
-                    mesh, args.gripper, args.samples, args.workers, folder / "ours.json"
-                )
-                theirs, their_poses = peer(
-                    args.peer_python, mesh, args.gripper, args.workers, folder / "peer.json"
-                )
-                rows.append(
-                    (
-                        name,
-                        k,
-                        mine,
-                        theirs,
-                        first_feasible_holds(robot, scene, my_poses),
-                        first_feasible_holds(robot, scene, their_poses),
-                    )
-                )
-                print(rows[-1], flush=True)
+        cluster = Cluster.on_free_ports(folder, services=("planner",) * WORKERS, api=False)
+        with running(cluster) as (node, _):
+            deadline = time.monotonic() + 60
+            while len(node.members("planner", 1.0)) < WORKERS and time.monotonic() < deadline:
+                time.sleep(0.2)
+            for name, path in objects(folder).items():
+                if args.only and name not in args.only:
+                    continue
+                for k in range(args.yaws):
+                    yaw = round(0.3 + 2.0 * np.pi * k / args.yaws, 3)
+                    if (name, yaw) in done:
+                        continue
+                    row = placement(node, robot, args.peer_python, args.gripper, name, path, yaw)
+                    with args.out.open("a") as out:
+                        out.write(json.dumps(row) + "\n")
+                    rows.append(row)
+                    print(json.dumps(row), flush=True)
     robot.close()
-
-    print(
-        f"\n{args.gripper}, {args.workers} worker processes each; this planner with "
-        f"{args.samples} samples × 3 approach distances\n"
-    )
-    header = [
-        "object",
-        "ours total s",
-        "ours simulated",
-        "ours cand/s",
-        "peer total s",
-        "peer simulated",
-        "peer cand/s",
-        "speed-up",
-        "ours top-1 held",
-        "peer top-1 held",
-    ]
-    print(" | ".join(header))
-    print(" | ".join("---" for _ in header))
-    speedups = []
-    for name, k, mine, theirs, my_held, their_held in rows:
-        my_rate = mine["simulated"] / mine["total_s"]
-        their_rate = theirs["simulated"] / theirs["total_s"]
-        speedups.append(my_rate / their_rate)
-        print(
-            " | ".join(
-                [
-                    f"{name}-{k}",
-                    f"{mine['total_s']:.1f}",
-                    str(mine["simulated"]),
-                    f"{my_rate:.1f}",
-                    f"{theirs['total_s']:.1f}",
-                    str(theirs["simulated"]),
-                    f"{their_rate:.1f}",
-                    f"{speedups[-1]:.2f}×",
-                    "yes" if my_held else "no",
-                    "yes" if their_held else "no",
-                ]
-            )
-        )
-    my_success = np.mean([r[4] for r in rows])
-    their_success = np.mean([r[5] for r in rows])
-    print(
-        f"\ncandidates/s: median speed-up {statistics.median(speedups):.2f}× (goal ≥ 10×); "
-        f"top-1 success: ours {my_success:.0%}, peer {their_success:.0%}"
-    )
+    report(rows, args.gripper)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,13 @@ class PlannerParams(Message):
         default_factory=lambda: [0.10, 0.11, 0.12], min_length=1, max_length=16
     )
     rotations: int = Field(1, ge=1, le=16, description="rotations about the approach axis")
+    variants_per_point: int | None = Field(
+        1,
+        ge=1,
+        le=256,
+        description="simulate this many of a surface point's (approach distance, rotation) "
+        "variants that survive rejection, best closing score first; None simulates them all",
+    )
     side_preference: bool = Field(False, description="add the T term")
     object_mass: float = Field(0.2, gt=0.0, le=50.0, description="kg")
     object_friction: float = Field(1.0, gt=0.0, le=10.0)

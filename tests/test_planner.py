@@ -30,7 +30,7 @@ from shapegrasp.schemas import (
     SceneRequest,
     TriangleMesh,
 )
-from shapegrasp.services.planner.plan import candidates_to_simulate, plan_locally
+from shapegrasp.services.planner.plan import ANOTHER_VARIANT, candidates_to_simulate, plan_locally
 from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file, quality
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.sim.gripper_spec import resolve_gripper
@@ -43,6 +43,15 @@ def test_quality_adds_the_inverse_motion_and_the_three_indicators():
     assert quality(terms) == pytest.approx(1 / (0.002 + 0.003 + 0.005) + 1 + 1 + 0.25)
     still = QualityTerms(dh_r=0.0, dl=0.0, dh=0.0, f=0.0, s=1.0)
     assert quality(still) == pytest.approx(1000.0 + 1.0)  # the motion floor, 1 mm
+
+
+def left_out_before_physics(plan: PlanResult) -> int:
+    """Candidates rejected by geometry, or for a better-scoring variant of their point."""
+    return sum(
+        n
+        for reason, n in plan.rejected_by_reason.items()
+        if "hand hits" in reason or reason == ANOTHER_VARIANT
+    )
 
 
 @pytest.mark.slow
@@ -58,9 +67,7 @@ def test_the_top_planned_grasp_holds_the_object_in_the_robots_world(tmp_path, gr
     plan = plan_locally(mesh, gripper, PlannerParams(samples=20, seed=1))
     assert plan.candidates_generated == 20 * 3
     assert (
-        plan.candidates_simulated
-        + sum(n for reason, n in plan.rejected_by_reason.items() if "hand hits" in reason)
-        == plan.candidates_generated
+        plan.candidates_simulated + left_out_before_physics(plan) == plan.candidates_generated
     )  # every candidate is accounted for
     best = plan.grasps[0]
     assert best.quality > 0 and best.rejected is None
@@ -107,7 +114,7 @@ def test_a_candidate_scores_the_same_whatever_its_worker_simulated_before_it(tmp
         mesh.apply_translation([0, 0, 0.06])
     world = PlannerWorld(mesh_file(mesh, tmp_path), resolve_gripper("barrett"), 0.2, 0.5)
     try:
-        poses = candidates_to_simulate(mesh, PlannerParams(samples=8, seed=2), "barrett").poses
+        poses = candidates_to_simulate(mesh, PlannerParams(samples=20, seed=2), "barrett").poses
         forward = [world.score(pose, side_preference=False) for pose in poses]
         backward = [world.score(pose, side_preference=False) for pose in poses[::-1]]
     finally:
@@ -145,14 +152,16 @@ def test_meshes_that_cannot_be_closed_are_refused():
         plan_locally(open_tube, "robotiq_2f85", PlannerParams(samples=10))
 
 
-def bar_job(job_id: str, samples: int, seed: int, chunk_size: int) -> PlanJob:
+def bar_job(
+    job_id: str, samples: int, seed: int, chunk_size: int, variants: int | None = 1
+) -> PlanJob:
     box = trimesh.creation.box((0.05, 0.06, 0.10))
     box.apply_translation([0, 0, 0.05])
     return PlanJob(
         job_id=job_id,
         mesh=TriangleMesh(vertices=box.vertices, faces=box.faces),
         gripper="robotiq_2f85",
-        params=PlannerParams(samples=samples, seed=seed),
+        params=PlannerParams(samples=samples, seed=seed, variants_per_point=variants),
         chunk_size=chunk_size,
     )
 
@@ -167,7 +176,7 @@ def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     common = ("--connect", endpoint, "--data-dir", str(tmp_path))
     workers = {"first": spawn("worker", "planner", *common, log_name="first")}
     assert hub.reachable(keys.PLANNER_PREPARE, 60.0)
-    job = bar_job("kill-test", samples=60, seed=2, chunk_size=3)
+    job = bar_job("kill-test", samples=60, seed=2, chunk_size=3, variants=None)  # a long job
     answer: dict[str, PlanResult] = {}
     asking = threading.Thread(target=lambda: answer.update(result=plan_on_workers(hub, job)))
     asking.start()
@@ -179,7 +188,7 @@ def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     workers[doomed].kill()
     asking.join(300)
     result = answer["result"]
-    rejected_early = sum(n for r, n in result.rejected_by_reason.items() if "hand hits" in r)
+    rejected_early = left_out_before_physics(result)
     assert result.complete
     assert result.candidates_simulated + rejected_early == result.candidates_generated == 180
     simulated = [(g.pose.position, g.approach_distance) for g in result.grasps]
@@ -199,7 +208,7 @@ def test_sixteen_plans_asked_at_once_of_one_planner_all_complete_and_are_right(
     with ThreadPoolExecutor(len(jobs)) as pool:
         results = list(pool.map(lambda job: plan_on_workers(hub, job), jobs))
     for job, result in zip(jobs, results, strict=True):
-        rejected_early = sum(n for r, n in result.rejected_by_reason.items() if "hand hits" in r)
+        rejected_early = left_out_before_physics(result)
         assert result.job_id == job.job_id and result.complete
         assert result.candidates_simulated + rejected_early == result.candidates_generated
     assert sum(r.candidates_simulated for r in results) >= 16

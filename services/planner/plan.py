@@ -89,13 +89,15 @@ def candidates_to_simulate(
     mesh: trimesh.Trimesh, params: PlannerParams, gripper: str
 ) -> ToSimulate:
     """Generate and reject, in rounds of `params.samples` surface points until
-    `params.min_candidates` survive (at most `SAMPLING_ROUNDS`), and order the survivors
-    best first by `Rejector.closing_scores`, so that chunks are simulated, and a `first_k`
-    answer drawn, in that order. An unknown gripper fails first, before any candidate is
-    made."""
+    `params.min_candidates` survive (at most `SAMPLING_ROUNDS`); keep the best
+    `params.variants_per_point` of each point's surviving variants by
+    `Rejector.closing_scores`, and order all survivors best first by that score, so that
+    chunks are simulated, and a `first_k` answer drawn, in that order. An unknown gripper
+    fails first, before any candidate is made."""
     rejector = Rejector(mesh, hand_points(gripper))
     poses: list[np.ndarray] = []
     distances: list[float] = []
+    scores: list[float] = []
     rejected: Counter = Counter()
     generated = 0
     for round_index in range(SAMPLING_ROUNDS):
@@ -104,18 +106,37 @@ def candidates_to_simulate(
             generate(mesh, params.samples, params.approach_distances, params.rotations, seed)
         )
         reasons = rejector.reasons(candidates.poses)
-        keep = [i for i, reason in enumerate(reasons) if reason is None]
-        poses.extend(candidates.poses[i] for i in keep)
-        distances.extend(float(candidates.distances[i]) for i in keep)
         rejected.update(r for r in reasons if r is not None)
         generated += len(reasons)
+        kept = np.flatnonzero([reason is None for reason in reasons])
+        if not len(kept):
+            continue
+        closing = rejector.closing_scores(candidates.poses[kept], mesh.center_mass)
+        best = best_per_point(candidates.points[kept], closing, params.variants_per_point)
+        rejected[ANOTHER_VARIANT] += len(kept) - len(best)
+        poses.extend(candidates.poses[kept[best]])
+        distances.extend(candidates.distances[kept[best]].tolist())
+        scores.extend(closing[best].tolist())
         if len(poses) >= params.min_candidates:
             break
-    if poses:
-        scores = rejector.closing_scores(np.array(poses), mesh.center_mass)
-        order = np.argsort(-scores, kind="stable")
-        poses, distances = [poses[i] for i in order], [distances[i] for i in order]
-    return ToSimulate(poses, distances, rejected, generated)
+    rejected = +rejected
+    order = np.argsort(-np.array(scores), kind="stable")
+    return ToSimulate([poses[i] for i in order], [distances[i] for i in order], rejected, generated)
+
+
+ANOTHER_VARIANT = "another approach to the same surface point scores higher"
+
+
+def best_per_point(points: np.ndarray, scores: np.ndarray, keep: int | None) -> np.ndarray:
+    """Indices of the `keep` best-scoring candidates of each surface point (all with None),
+    in their input order."""
+    if keep is None or not len(points):
+        return np.arange(len(points))
+    _, point = np.unique(points, axis=0, return_inverse=True)
+    by_score = np.lexsort((-scores, point.reshape(-1)))
+    first = np.searchsorted(point.reshape(-1)[by_score], point.reshape(-1)[by_score], "left")
+    rank = np.arange(len(by_score)) - first
+    return np.sort(by_score[rank < keep])
 
 
 def prepare(job: PlanJob) -> PreparedJob:

@@ -4,9 +4,10 @@ One world per worker: the table, the object (the mesh to plan on, at rest) and t
 built once; every candidate starts from the same saved state. A candidate: start 0.10 m out
 along the normal, move in to the palm pose, close, lift 0.10 m and hold, all as the robot
 bridge executes a grasp (`shapegrasp.sim.execution`: its speeds and its test of a held
-object), then turn +90° and −90° about the approach axis. With Δh_r the change of the
-object's height relative to the hand's on the lift, Δl the object's displacement in the
-hand's frame during the turns and Δh its height change in the hand's frame during the turns:
+object), then turn +90° and −90° about the approach axis; a trial ends as soon as the hand
+loses the object on the lift. With Δh_r the change of the object's height relative to the
+hand's on the lift, Δl the object's displacement in the hand's frame during the turns and Δh
+its height change in the hand's frame during the turns:
 
     q = 1 / (|Δh_r| + ||Δl|| + |Δh|) + F + S + T
 
@@ -114,10 +115,10 @@ class PlannerWorld:
         after_close = self._object()
         moved = np.linalg.norm(after_close[:3, 3] - before_close[:3, 3])
         hand_before = hand.palm_pose()
-        lift_and_hold(hand, LIFT)
+        lifted = lift_and_hold(hand, LIFT, until=lambda: not hand.touches(target))
         hand_after, object_after = hand.palm_pose(), self._object()
         dh_r = (object_after[2, 3] - after_close[2, 3]) - (hand_after[2, 3] - hand_before[2, 3])
-        if not held(hand, self.world):
+        if not lifted or not held(hand, self.world):
             return Scored(0.0, None, "dropped on the lift")
         in_hand = np.linalg.inv(hand_after) @ object_after
         for angle in (TURN, -TURN):

@@ -7,6 +7,8 @@ object's lowest point is more than `OFF_TABLE` above the table.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from shapegrasp.sim.gripper import SimGripper
 from shapegrasp.sim.world import SimWorld
 
@@ -20,12 +22,15 @@ OFF_TABLE = 0.005
 """The object counts as lifted when its lowest point is this far above the table, m."""
 
 
-def lift_and_hold(hand: SimGripper, height: float) -> None:
-    """Raise the palm `height` metres straight up, then hold still for HOLD_TIME."""
+def lift_and_hold(hand: SimGripper, height: float, until: Callable[[], bool] | None = None) -> bool:
+    """Raise the palm `height` metres straight up, then hold still for HOLD_TIME; False,
+    and no hold, when `until` (checked every step of the lift) stopped it early."""
     target = hand.palm_pose()
     target[2, 3] += height
-    hand.move(target, LIFT_SPEED)
+    if not hand.move(target, LIFT_SPEED, until=until):
+        return False
     hand.step(int(HOLD_TIME / hand.time_step))
+    return True
 
 
 def held(hand: SimGripper, world: SimWorld) -> bool:

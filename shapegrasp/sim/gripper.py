@@ -30,8 +30,9 @@ PARK = np.array([0.0, 0.0, 5.0])
 """Where an idle gripper waits, far above the table (one metre apart per body)."""
 WRIST_FORCE = 200.0
 """Force limit of the constraint that carries the hand, N."""
-STALL_VELOCITY = 0.05
-"""Fingers slower than this (rad/s or m/s) for STALL_STEPS steps have stopped closing."""
+STALL_TRAVEL = 0.003
+"""Fingers that moved less than this (rad or m) over the last STALL_STEPS steps have stopped
+closing (their speed alone jitters against a contact)."""
 STALL_STEPS = 12
 LINKAGE_FORCE = 100.0
 """Force limit with which mimic joints follow their leaders: a stiff linkage, N or N·m."""
@@ -252,12 +253,12 @@ class SimGripper:
         """Drive the fingers closed until they stall on something or `close_time` passes."""
         self._targets = np.array([f.closed for f in self.spec.fingers])
         self._control()
-        still = 0
+        positions = [self.finger_positions()]
         for _ in range(int(self.spec.close_time / self.time_step)):
             self.step()
-            speeds = [abs(s[1]) for s in self.client.getJointStates(self.body, self.fingers)]
-            still = still + 1 if max(speeds) < STALL_VELOCITY else 0
-            if still >= STALL_STEPS:
+            positions.append(self.finger_positions())
+            recent = np.array(positions[-1 - STALL_STEPS :])
+            if len(recent) > STALL_STEPS and np.ptp(recent, axis=0).max() < STALL_TRAVEL:
                 return
 
     def open(self, seconds: float = 0.3) -> None:
