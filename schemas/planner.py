@@ -29,6 +29,14 @@ class PlannerParams(Message):
         description="simulate this many of a surface point's (approach distance, rotation) "
         "variants that survive rejection, best closing score first; None simulates them all",
     )
+    min_spacing: float = Field(
+        0.02,
+        ge=0.0,
+        le=0.1,
+        description="m: a candidate whose palm lies this close to a better-scoring one's, "
+        "approaching within 30° of it, is left out (0 keeps every one); about a finger pad's "
+        "width, so the grasps simulated differ",
+    )
     side_preference: bool = Field(False, description="add the T term")
     object_mass: float = Field(0.2, gt=0.0, le=50.0, description="kg")
     object_friction: float = Field(1.0, gt=0.0, le=10.0)
@@ -42,6 +50,13 @@ class PlanJob(Message):
     params: PlannerParams = Field(default_factory=PlannerParams)
     chunk_size: int = Field(4, ge=1, le=1024, description="candidates per lease")
     first_k: int | None = Field(None, ge=1, description="answer once k good grasps are known")
+    early_share: float = Field(
+        0.1,
+        ge=0.0,
+        le=1.0,
+        description="a `first_k` answer also waits until this share of the candidates, best "
+        "first, is simulated, so that its best is likely among the best of the full set",
+    )
 
 
 class PreparedJob(Message):

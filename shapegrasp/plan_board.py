@@ -96,17 +96,19 @@ class JobBoard:
             found = [g for result in self.results.values() for g in result.grasps]
         return sorted(found, key=lambda g: -g.quality)
 
-    def first_good(self, k: int) -> list[GraspCandidate] | None:
+    def first_good(self, k: int, share: float = 0.0) -> list[GraspCandidate] | None:
         """The candidates of the shortest run of chunks 0, 1, … m, all done, that holds `k`
-        good grasps (quality > 0), best first; None while there is no such run. Whichever
-        worker finished first, the same job gives the same answer."""
+        good grasps (quality > 0) and at least `share` of the job's candidates, best first;
+        None while there is no such run. Whichever worker finished first, the same job gives
+        the same answer."""
+        enough = share * len(self.poses)
         with self._lock:
             prefix: list[GraspCandidate] = []
             for chunk in range(len(self.chunks)):
                 if chunk not in self.results:
                     return None
                 prefix.extend(self.results[chunk].grasps)
-                if sum(g.quality > 0 for g in prefix) >= k:
+                if sum(g.quality > 0 for g in prefix) >= k and len(prefix) >= enough:
                     return sorted(prefix, key=lambda g: -g.quality)
         return None
 

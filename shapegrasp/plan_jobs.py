@@ -120,7 +120,7 @@ def _hold(node: Node, board: JobBoard, job: PlanJob) -> list[GraspCandidate] | N
     deadline = time.monotonic() + JOB_TIMEOUT_S
     seen_worker = time.monotonic()
     while not board.done:
-        if job.first_k and (early := board.first_good(job.first_k)) is not None:
+        if job.first_k and (early := board.first_good(job.first_k, job.early_share)) is not None:
             return early
         if time.monotonic() > deadline:
             raise Timeout(f"planner job {job.job_id} did not finish in {JOB_TIMEOUT_S:g} s")
@@ -132,7 +132,7 @@ def _hold(node: Node, board: JobBoard, job: PlanJob) -> list[GraspCandidate] | N
         for chunk in board.requeue(alive):
             log.warning("chunk requeued", extra={"job": job.job_id, "chunk": chunk})
         time.sleep(POLL_S)
-    return board.first_good(job.first_k) if job.first_k else None
+    return board.first_good(job.first_k, job.early_share) if job.first_k else None
 
 
 def _recorded(board: JobBoard, result: ChunkResult) -> Empty:

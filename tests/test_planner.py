@@ -30,7 +30,12 @@ from shapegrasp.schemas import (
     SceneRequest,
     TriangleMesh,
 )
-from shapegrasp.services.planner.plan import ANOTHER_VARIANT, candidates_to_simulate, plan_locally
+from shapegrasp.services.planner.plan import (
+    ANOTHER_VARIANT,
+    CLOSE_TO_BETTER,
+    candidates_to_simulate,
+    plan_locally,
+)
 from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file, quality
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.sim.gripper_spec import resolve_gripper
@@ -50,7 +55,7 @@ def left_out_before_physics(plan: PlanResult) -> int:
     return sum(
         n
         for reason, n in plan.rejected_by_reason.items()
-        if "hand hits" in reason or reason == ANOTHER_VARIANT
+        if "hand hits" in reason or reason in (ANOTHER_VARIANT, CLOSE_TO_BETTER)
     )
 
 
@@ -127,7 +132,7 @@ def test_a_candidate_scores_the_same_whatever_its_worker_simulated_before_it(tmp
 def test_an_early_answer_is_the_same_whichever_chunks_finished_first():
     qualities = [0.0, 5.0, 0.0, 7.0, 9.0, 3.0, 8.0, 6.0]  # one candidate per chunk
 
-    def answer(order: list[int]) -> list[float] | None:
+    def answer(order: list[int], k: int = 2, share: float = 0.0) -> list[float] | None:
         board = JobBoard("j", [np.eye(4)] * len(qualities), [0.1] * len(qualities), 1, 60.0)
         early = None
         for chunk in order:
@@ -135,13 +140,16 @@ def test_an_early_answer_is_the_same_whichever_chunks_finished_first():
             board.finish(
                 ChunkResult(job_id="j", chunk_id=chunk, worker="w", grasps=[grasp], simulate_s=0.0)
             )
-            early = early or board.first_good(2)
+            early = early or board.first_good(k, share)
         return early and [g.quality for g in early]
 
     in_order = answer(list(range(8)))
     assert in_order == [7.0, 5.0, 0.0, 0.0]  # chunks 0-3: the shortest prefix with 2 good
     assert answer([4, 6, 7, 3, 1, 0, 2, 5]) == in_order  # 9 and 8 came first, yet are not in it
     assert answer([7, 6, 5, 4, 3, 2, 1, 0]) == in_order
+    # one good grasp is in chunk 1, but half the job must be simulated before answering
+    assert answer(list(range(8)), k=1, share=0.5) == [7.0, 5.0, 0.0, 0.0]
+    assert answer([7, 6, 5, 4, 3, 2, 1, 0], k=1, share=0.5) == [7.0, 5.0, 0.0, 0.0]
 
 
 def test_meshes_that_cannot_be_closed_are_refused():
@@ -153,15 +161,18 @@ def test_meshes_that_cannot_be_closed_are_refused():
 
 
 def bar_job(
-    job_id: str, samples: int, seed: int, chunk_size: int, variants: int | None = 1
+    job_id: str, samples: int, seed: int, chunk_size: int, every_candidate: bool = False
 ) -> PlanJob:
+    """A plan job on a 5 × 6 × 10 cm box; `every_candidate` simulates each variant of each
+    surface point (no thinning), for a long job."""
+    thinning = {"variants_per_point": None, "min_spacing": 0.0} if every_candidate else {}
     box = trimesh.creation.box((0.05, 0.06, 0.10))
     box.apply_translation([0, 0, 0.05])
     return PlanJob(
         job_id=job_id,
         mesh=TriangleMesh(vertices=box.vertices, faces=box.faces),
         gripper="robotiq_2f85",
-        params=PlannerParams(samples=samples, seed=seed, variants_per_point=variants),
+        params=PlannerParams(samples=samples, seed=seed, **thinning),
         chunk_size=chunk_size,
     )
 
@@ -176,7 +187,7 @@ def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     common = ("--connect", endpoint, "--data-dir", str(tmp_path))
     workers = {"first": spawn("worker", "planner", *common, log_name="first")}
     assert hub.reachable(keys.PLANNER_PREPARE, 60.0)
-    job = bar_job("kill-test", samples=60, seed=2, chunk_size=3, variants=None)  # a long job
+    job = bar_job("kill-test", samples=100, seed=2, chunk_size=3, every_candidate=True)
     answer: dict[str, PlanResult] = {}
     asking = threading.Thread(target=lambda: answer.update(result=plan_on_workers(hub, job)))
     asking.start()
@@ -190,7 +201,7 @@ def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     result = answer["result"]
     rejected_early = left_out_before_physics(result)
     assert result.complete
-    assert result.candidates_simulated + rejected_early == result.candidates_generated == 180
+    assert result.candidates_simulated + rejected_early == result.candidates_generated == 300
     simulated = [(g.pose.position, g.approach_distance) for g in result.grasps]
     assert len(set(simulated)) == len(simulated)  # each candidate exactly once
     survivor = "second" if doomed == "first" else "first"

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from scipy.spatial import cKDTree
 
 from shapegrasp.meshes import closed_mesh
 from shapegrasp.plan_jobs import plan_result
@@ -91,9 +92,10 @@ def candidates_to_simulate(
     """Generate and reject, in rounds of `params.samples` surface points until
     `params.min_candidates` survive (at most `SAMPLING_ROUNDS`); keep the best
     `params.variants_per_point` of each point's surviving variants by
-    `Rejector.closing_scores`, and order all survivors best first by that score, so that
-    chunks are simulated, and a `first_k` answer drawn, in that order. An unknown gripper
-    fails first, before any candidate is made."""
+    `Rejector.closing_scores`, order all survivors best first by that score (so that chunks
+    are simulated, and a `first_k` answer drawn, in that order) and leave out those close to
+    a better one (`spread_out`, never below the floor). An unknown gripper fails first,
+    before any candidate is made."""
     rejector = Rejector(mesh, hand_points(gripper))
     poses: list[np.ndarray] = []
     distances: list[float] = []
@@ -119,12 +121,36 @@ def candidates_to_simulate(
         scores.extend(closing[best].tolist())
         if len(poses) >= params.min_candidates:
             break
-    rejected = +rejected
     order = np.argsort(-np.array(scores), kind="stable")
-    return ToSimulate([poses[i] for i in order], [distances[i] for i in order], rejected, generated)
+    spaced = spread_out(np.array(poses)[order], params.min_spacing, params.min_candidates)
+    spaced = order[spaced] if poses else order
+    rejected[CLOSE_TO_BETTER] += len(order) - len(spaced)
+    return ToSimulate(
+        [poses[i] for i in spaced], [distances[i] for i in spaced], +rejected, generated
+    )
 
 
 ANOTHER_VARIANT = "another approach to the same surface point scores higher"
+CLOSE_TO_BETTER = "a better-scoring candidate's palm is within min_spacing, approaching alike"
+SAME_APPROACH = np.cos(np.radians(30.0))
+"""approach axes closer than 30° count as alike"""
+
+
+def spread_out(poses: np.ndarray, spacing: float, floor: int = 0) -> np.ndarray:
+    """Indices of the palm poses (best first) kept by greedy non-maximum suppression: each
+    is kept unless a kept one lies within `spacing` and approaches within 30° of it; when
+    fewer than `floor` are kept, the best of the others make up the number."""
+    if spacing <= 0.0 or len(poses) <= floor:
+        return np.arange(len(poses))
+    positions, axes = poses[:, :3, 3], poses[:, :3, 2]
+    tree = cKDTree(positions)
+    kept = np.zeros(len(poses), dtype=bool)
+    for i in range(len(poses)):
+        near = np.array(tree.query_ball_point(positions[i], spacing), dtype=int)
+        near = near[kept[near]]
+        kept[i] = not np.any(axes[near] @ axes[i] > SAME_APPROACH)
+    kept[np.flatnonzero(~kept)[: max(floor - int(kept.sum()), 0)]] = True
+    return np.flatnonzero(kept)
 
 
 def best_per_point(points: np.ndarray, scores: np.ndarray, keep: int | None) -> np.ndarray:

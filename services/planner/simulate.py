@@ -45,6 +45,9 @@ STILL_THRESHOLD = 0.01
 """F: the object moved less than this while the hand closed, m."""
 OUT_OF_REACH = (0.0, 0.0, -10.0)
 """Below the table, far from everything: where the object goes to drop its contact caches."""
+FREE_CLEARANCE = 0.01
+"""The simulated approach starts where the open hand comes this close to anything, m."""
+FREE_ADVANCES = 8
 SUM_FLOOR = 1e-3
 """The denominator of q is at least this (q ≤ 1000 + 3), m."""
 
@@ -96,6 +99,25 @@ class PlannerWorld:
         client.performCollisionDetection()
         client.restoreState(self.rest)
 
+    def _free_approach(self, palm: np.ndarray) -> float:
+        """How far from `palm` (back along its approach) the simulated approach starts: the
+        hand first moves in without stepping, by conservative advancement, for as long as
+        it keeps `FREE_CLEARANCE` from the object and the table. A move through free space
+        changes nothing in the world, so the trial is the one that starts at the start pose,
+        for fewer steps."""
+        hand, backoff = self.hand, START_BACKOFF
+        for _ in range(FREE_ADVANCES):
+            gap = min(
+                hand.clearance(self.world.object, START_BACKOFF),
+                hand.clearance(self.world.table, START_BACKOFF),
+            )
+            advance = min(gap - FREE_CLEARANCE, backoff)
+            if advance <= 0.0:
+                break
+            backoff -= advance
+            hand.teleport(backed_off(palm, backoff))
+        return backoff
+
     def _object(self) -> np.ndarray:
         return self.world.ground_truth_pose().matrix()
 
@@ -107,6 +129,7 @@ class PlannerWorld:
         hand.teleport(backed_off(palm, START_BACKOFF))
         if hand.collides(target) or hand.collides(self.world.table):
             return Scored(0.0, None, "hand collides at the start pose")
+        hand.teleport(backed_off(palm, self._free_approach(palm)))
         hand.move(palm, APPROACH_SPEED)
         before_close = self._object()
         hand.close()

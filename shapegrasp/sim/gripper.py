@@ -257,9 +257,10 @@ class SimGripper:
         for _ in range(int(self.spec.close_time / self.time_step)):
             self.step()
             positions.append(self.finger_positions())
-            recent = np.array(positions[-1 - STALL_STEPS :])
-            if len(recent) > STALL_STEPS and np.ptp(recent, axis=0).max() < STALL_TRAVEL:
-                return
+            if len(positions) > STALL_STEPS:
+                travel = np.subtract(positions[-1], positions[-1 - STALL_STEPS])
+                if np.abs(travel).max() < STALL_TRAVEL:
+                    return
 
     def open(self, seconds: float = 0.3) -> None:
         self._targets = np.array([f.open for f in self.spec.fingers])
@@ -274,6 +275,12 @@ class SimGripper:
     def collides(self, body: int, margin: float = 0.0) -> bool:
         """Whether any part of the hand is within `margin` of `body`, without stepping."""
         return len(self.client.getClosestPoints(self.body, body, margin)) > 0
+
+    def clearance(self, body: int, horizon: float) -> float:
+        """The hand's distance to `body`, m (`horizon` when farther than that), without
+        stepping."""
+        found = self.client.getClosestPoints(self.body, body, horizon)
+        return min((c[8] for c in found), default=horizon)
 
     def contact_links(self, body: int) -> list[str]:
         names = {index: name for name, index in self.links.items()}
