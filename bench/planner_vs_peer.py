@@ -35,6 +35,7 @@ import subprocess
 import tempfile
 import time
 import uuid
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -220,6 +221,31 @@ def report(rows: list[dict], gripper: str) -> None:
             f"{o['full']['total_s'] / p['total_s']:.2f} | "
             f"{'yes' if r['ours_holds'] else 'no'} | {'yes' if r['peer_holds'] else 'no'}"
         )
+    print(f"\nPer object, the median over its {len({r['yaw'] for r in rows})} yaws:\n")
+    header = (
+        "object | points | ours simulated | peer simulated | ours good top-1 s | ours full s | "
+        "peer s | good/peer | full/peer | top-1 held ours / peer"
+    )
+    print(header)
+    print(" | ".join("---" for _ in header.split(" | ")))
+    for name in dict.fromkeys(r["object"] for r in rows):
+        mine = [r for r in rows if r["object"] == name]
+
+        def median(value) -> float:
+            return statistics.median(value(r) for r in mine)  # noqa: B023
+
+        print(
+            f"{name} | {mine[0]['points']} | "
+            f"{median(lambda r: r['ours']['full']['simulated']):.0f} | "
+            f"{median(lambda r: r['peer']['simulated']):.0f} | "
+            f"{median(lambda r: r['good_top1']['s']):.2f} | "
+            f"{median(lambda r: r['ours']['full']['total_s']):.1f} | "
+            f"{median(lambda r: r['peer']['total_s']):.1f} | "
+            f"{median(lambda r: r['good_top1']['s'] / r['peer']['total_s']):.3f} | "
+            f"{median(lambda r: r['ours']['full']['total_s'] / r['peer']['total_s']):.2f} | "
+            f"{sum(r['ours_holds'] for r in mine)}/{len(mine)} / "
+            f"{sum(r['peer_holds'] for r in mine)}/{len(mine)}"
+        )
     good = [r["good_top1"]["s"] for r in rows]
     full = [r["ours"]["full"]["total_s"] for r in rows]
     peer_s = [r["peer"]["total_s"] for r in rows]
@@ -236,6 +262,8 @@ def report(rows: list[dict], gripper: str) -> None:
     mine = sum(r["ours_holds"] for r in rows)
     theirs = sum(r["peer_holds"] for r in rows)
     print(f"Top-1 held in the bridge: ours {mine}/{len(rows)}, peer {theirs}/{len(rows)}.")
+    early = Counter(r["good_top1"]["mode"] for r in rows)
+    print(f"The first answer with a top-1 among our 10 best: {dict(early)}.")
 
 
 def main() -> None:
@@ -253,28 +281,40 @@ def main() -> None:
         else []
     )
     done = {(r["object"], round(r["yaw"], 3)) for r in rows}
-    robot = SimulatedRobot()
+    yaws = [round(0.3 + 2.0 * np.pi * k / args.yaws, 3) for k in range(args.yaws)]
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch)
-        cluster = Cluster.on_free_ports(folder, services=("planner",) * WORKERS, api=False)
-        with running(cluster) as (node, _):
-            deadline = time.monotonic() + 60
-            while len(node.members("planner", 1.0)) < WORKERS and time.monotonic() < deadline:
-                time.sleep(0.2)
-            for name, path in objects(folder).items():
-                if args.only and name not in args.only:
-                    continue
-                for k in range(args.yaws):
-                    yaw = round(0.3 + 2.0 * np.pi * k / args.yaws, 3)
-                    if (name, yaw) in done:
-                        continue
-                    row = placement(node, robot, args.peer_python, args.gripper, name, path, yaw)
-                    with args.out.open("a") as out:
-                        out.write(json.dumps(row) + "\n")
-                    rows.append(row)
-                    print(json.dumps(row), flush=True)
-    robot.close()
+        todo = [
+            (name, path, yaw)
+            for name, path in objects(folder).items()
+            if not args.only or name in args.only
+            for yaw in yaws
+            if (name, yaw) not in done
+        ]
+        if todo:
+            rows += run_placements(todo, folder, args)
     report(rows, args.gripper)
+
+
+def run_placements(
+    todo: list[tuple[str, Path, float]], folder: Path, args: argparse.Namespace
+) -> list[dict]:
+    """Each placement on one cluster of WORKERS planners, appended to `args.out` when done."""
+    rows = []
+    robot = SimulatedRobot()
+    cluster = Cluster.on_free_ports(folder, services=("planner",) * WORKERS, api=False)
+    with running(cluster) as (node, _):
+        deadline = time.monotonic() + 60
+        while len(node.members("planner", 1.0)) < WORKERS and time.monotonic() < deadline:
+            time.sleep(0.2)
+        for name, path, yaw in todo:
+            row = placement(node, robot, args.peer_python, args.gripper, name, path, yaw)
+            with args.out.open("a") as out:
+                out.write(json.dumps(row) + "\n")
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    robot.close()
+    return rows
 
 
 if __name__ == "__main__":

@@ -95,6 +95,9 @@ class JobOpen(Message):
     job_id: str
     created: float = Field(description="Unix time the job was opened: workers take the oldest")
     remaining: int = Field(ge=0, description="chunks not yet finished")
+    preparing: bool = Field(
+        False, description="its candidates are still being made: a worker may build its world"
+    )
 
 
 class LeaseRequest(Message):

@@ -73,33 +73,38 @@ def plan_on_workers(
     node: Node, job: PlanJob, prepared: PreparedJob | None = None, lease_s: float = LEASE_S
 ) -> PlanResult:
     """Prepare `job` on a planner instance (unless `prepared` is given), hold its board until
-    every chunk is simulated (or `job.first_k` good grasps are known) and answer it."""
-    started = time.perf_counter()
-    prepared = prepared or node.call(keys.PLANNER_PREPARE, job)
-    board = JobBoard(
-        job.job_id,
-        [pose.matrix() for pose in prepared.poses],
-        prepared.approach_distances,
-        job.chunk_size,
-        lease_s,
-    )
-    opened = time.time()
+    every chunk is simulated (or `job.first_k` good grasps are known) and answer it. The job
+    is announced first, so workers build its world while its candidates are made."""
+    started, opened = time.perf_counter(), time.time()
+    boards: list[JobBoard] = []
+
+    def announced(_: Empty) -> JobOpen:
+        remaining = boards[0].remaining if boards else 0
+        return JobOpen(job_id=job.job_id, created=opened, remaining=remaining, preparing=not boards)
+
     served = [
-        node.serve(
-            keys.PLANNER_JOB_OPEN,
-            lambda _: JobOpen(job_id=job.job_id, created=opened, remaining=board.remaining),
-            job_id=job.job_id,
-        ),
+        node.serve(keys.PLANNER_JOB_OPEN, announced, job_id=job.job_id),
         node.serve(keys.PLANNER_JOB_SPEC, lambda _: job, job_id=job.job_id),
-        node.serve(
-            keys.PLANNER_JOB_LEASE,
-            lambda request: Lease(chunk=board.lease(request.worker)),
-            job_id=job.job_id,
-        ),
-        node.serve(keys.PLANNER_JOB_RESULT, lambda r: _recorded(board, r), job_id=job.job_id),
     ]
-    simulating = time.perf_counter()
     try:
+        prepared = prepared or node.call(keys.PLANNER_PREPARE, job)
+        board = JobBoard(
+            job.job_id,
+            [pose.matrix() for pose in prepared.poses],
+            prepared.approach_distances,
+            job.chunk_size,
+            lease_s,
+        )
+        served += [
+            node.serve(
+                keys.PLANNER_JOB_LEASE,
+                lambda request: Lease(chunk=board.lease(request.worker)),
+                job_id=job.job_id,
+            ),
+            node.serve(keys.PLANNER_JOB_RESULT, lambda r: _recorded(board, r), job_id=job.job_id),
+        ]
+        boards.append(board)
+        simulating = time.perf_counter()
         early = _hold(node, board, job)
     finally:
         for entity in served:

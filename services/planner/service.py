@@ -4,7 +4,8 @@ An instance answers `keys.PLANNER_PREPARE` (generate and reject a job's candidat
 second); the requester then holds the job (`shapegrasp.plan_jobs`), so no planner process
 is one a job depends on. Every instance runs a worker loop: find the oldest open job of any
 requester, fetch it once, build its world, lease a chunk, simulate it, send the result,
-repeat. Chunks of a worker whose liveliness token disappears, or whose lease expires, are
+repeat; a job still being prepared is fetched and its world built meanwhile. Chunks of a
+worker whose liveliness token disappears, or whose lease expires, are
 leased again by the requester.
 """
 
@@ -93,15 +94,19 @@ class PlannerService(Service):
         while not self._stopping.is_set():
             try:
                 jobs = node.call_all(keys.PLANNER_JOB_OPEN, Empty())
-                jobs = [j for j in jobs if j.remaining > 0]
+                jobs = [j for j in jobs if j.remaining > 0 or j.preparing]
                 if not jobs:
                     self._stopping.wait(poll_s)
                     continue
-                job_id = min(jobs, key=lambda j: j.created).job_id
+                oldest = min(jobs, key=lambda j: j.created)
+                job_id = oldest.job_id
                 if self._world is None or self._world[0] != job_id:
                     job = node.call(keys.PLANNER_JOB_SPEC, Empty(), job_id=job_id)
                     self._job = job
                     self._world_for(job)
+                if oldest.preparing:  # its world is ready; its chunks are not yet
+                    self._stopping.wait(poll_s / 4)
+                    continue
                 lease = node.call(keys.PLANNER_JOB_LEASE, LeaseRequest(worker=me), job_id=job_id)
                 if lease.chunk is None:
                     self._stopping.wait(poll_s)
