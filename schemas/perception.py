@@ -54,6 +54,12 @@ class TrackRequest(Message):
         "sees within `exclude_radius_m` of them is not the object",
     )
     exclude_radius_m: float = Field(0.01, gt=0.0, le=0.1)
+    shape: bool = Field(
+        False,
+        description="`canonical` samples a completed shape's whole surface, not a view: the "
+        "frame's object cloud is registered onto it, and fitness is the share of that cloud "
+        "the shape explains (a shape covers more than any one view sees)",
+    )
 
 
 class TrackResult(Message):

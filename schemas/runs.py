@@ -207,6 +207,11 @@ class IterationRecord(Message):
         description="how this attempt's plan differs from the default one, and why",
     )
     track_fitness: float | None = Field(None, ge=0.0, le=1.0, description="ICP fitness of T_r")
+    relocated: bool = Field(
+        False,
+        description="the first view no longer registered, but the new view fits O_{r-1}: "
+        "T_r is that fit, and the run keeps its frame and evidence",
+    )
     resegmented: bool = Field(False, description="tracking failed: seen and segmented anew")
     grasp_shift_m: float | None = Field(
         None,

@@ -27,7 +27,7 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.services.completion.household import HOUSEHOLD
 from shapegrasp.services.perception.segment import SegmentConfig, segment
-from shapegrasp.services.perception.tracking import seen_through, track
+from shapegrasp.services.perception.tracking import seen_through, track, track_shape
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.services.robot_bridge.picture import top_grasp
 from shapegrasp.sim.world import SimWorld
@@ -130,6 +130,25 @@ def test_tipped_object_is_tracked_correctly_or_flagged_never_wrong_and_good(name
     assert correct or not result.ok, (position_error, angle_error, result)
     if not result.ok:
         assert result.reason.startswith(("poor fit", "poorly constrained"))
+    world.close()
+
+
+@pytest.mark.parametrize("name", ["box", "mug", "blob"])
+def test_a_tipped_object_is_found_again_from_its_whole_shape_never_wrong_and_good(name, tmp_path):
+    """After a tip and a turn the first view and the new one barely overlap; the whole shape
+    (here the true one, standing in for O_{r-1}) still explains the new view. Right means
+    the shape so placed lies on the object (a box turned half round is the same box); a pose
+    that is not right is flagged (the mug's handle hides, and its body fits any turn)."""
+    world = world_with(name, tmp_path)
+    shape, _ = trimesh.sample.sample_surface_even(world.ground_truth_mesh(), 4000, seed=0)
+    move(world, (0.02, 0.0), 40.0, tip_deg=90.0)
+    frame = world.capture()
+    result = track_shape(shape, segment(frame).points, frame)
+    placed = shape @ result.transform[:3, :3].T + result.transform[:3, 3]
+    off = float(np.mean(surface_distance(world, placed)))
+    assert off < 0.003 or not result.ok, (off, result)
+    assert result.ok or name == "mug", result.reason
+    assert not result.ok or seen_through(placed, frame) < 0.1
     world.close()
 
 

@@ -162,10 +162,13 @@ class Services:
         frame: RGBDFrame,
         initial: Pose | None = None,
         exclude: PointCloud | None = None,
+        shape: bool = False,
     ) -> TrackResult:
         """T_r from `frame`: ICP from `initial` when given; what lies near `exclude` (the
-        closed hand) is not the object."""
-        request = TrackRequest(canonical=canonical, frame=frame, initial=initial, exclude=exclude)
+        closed hand) is not the object; `shape`: `canonical` samples a completed shape."""
+        request = TrackRequest(
+            canonical=canonical, frame=frame, initial=initial, exclude=exclude, shape=shape
+        )
         return self._call(keys.PERCEPTION_TRACK, request)
 
     def to_canonical(self, clouds: list[PointCloud], pose: Pose) -> list[PointCloud]:

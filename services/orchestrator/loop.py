@@ -9,8 +9,9 @@ once held.
 
 A grasp's evidence is left out, and the iteration says what and why, when the pose that
 places it is doubtful (`evidence.grasp_doubts`). When tracking flags its pose as poor (the
-object fell or rolled), the run sees the object anew: a new canonical frame, and what was
-gathered in the old one is dropped. `RunLoop` holds the sequence only: the run's states and
+object fell or rolled), the new view is registered onto O_{r-1} itself (`steps.relocate`);
+only when that fails too does the run see the object anew: a new canonical frame, and what
+was gathered in the old one is dropped. `RunLoop` holds the sequence only: the run's states and
 checks are `RunControl`'s, its files the `Artifacts`', its events and stage times the
 `Journal`'s, its metrics the `Evaluator`'s.
 """
@@ -51,6 +52,7 @@ from shapegrasp.services.orchestrator.steps import (
     PLANNED_KEPT,
     PRE_GRASP_DISTANCE,
     plan_and_choose,
+    relocate,
     track_closed,
     wrist_view,
 )
@@ -94,6 +96,8 @@ class RunLoop:
             with run.stage(Stage.track, r):
                 tracked = self.services.track(gathered.visual, frame)
             record.track_fitness = tracked.fitness
+            if not tracked.ok and (found := relocate(run, r, gathered, frame, tracked)):
+                tracked, record.relocated = found, True
             if tracked.ok:
                 pose = tracked.pose
             else:

@@ -1,10 +1,12 @@
 """The steps of an attempt that take more than one call: choosing a grasp, the wrist view,
-tracking under the closed hand."""
+tracking under the closed hand, finding the object again from its shape."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
+
+import trimesh
 
 from shapegrasp.errors import InvalidRequest, ShapeGraspError
 from shapegrasp.schemas import (
@@ -16,6 +18,7 @@ from shapegrasp.schemas import (
     PlannerParams,
     PointCloud,
     Pose,
+    RGBDFrame,
     RunCheckpoint,
     Stage,
     TrackResult,
@@ -27,6 +30,12 @@ if TYPE_CHECKING:
     from shapegrasp.services.orchestrator.control import RunControl
 
 PLANNED_KEPT = 20
+SHAPE_SAMPLES = 4000
+"""surface points of O_{r-1} that a lost object's new view is registered onto"""
+SHAPE_SEEN_THROUGH = 0.10
+"""at most this share of O_{r-1}'s points, placed by the pose found from it, may lie where the
+camera sees farther: a whole surface has more points at its silhouette than a view (5 % for
+a tipped shape at its true pose), a wrong pose puts many where the table shows"""
 PRE_GRASP_DISTANCE = 0.10
 WIDER = 3
 """after an attempt that taught nothing, the next one samples this many times the surface
@@ -128,3 +137,26 @@ def track_closed(
         return run.services.track(gathered.visual, frame, initial=pose, exclude=hand)
     except InvalidRequest as error:  # e.g. the hand hides the object
         return error.message
+
+
+def relocate(
+    run: RunControl, r: int, gathered: RunCheckpoint, frame: RGBDFrame, lost: TrackResult
+) -> TrackResult | None:
+    """T_r from the shape when the first view no longer registers (the object was pushed or
+    turned so far that the two views barely overlap): the new view registered onto
+    O_{r-1}'s whole surface. None when that fits poorly too, or the camera sees through the
+    shape so placed; the run then sees the object anew."""
+    if not len(gathered.mesh.faces):
+        return None
+    shape = trimesh.Trimesh(gathered.mesh.vertices, gathered.mesh.faces)
+    points, _ = trimesh.sample.sample_surface_even(shape, SHAPE_SAMPLES, seed=run.request.seed)
+    with run.stage(Stage.track, r):
+        found = run.services.track(PointCloud(points=points), frame, shape=True)
+    if not found.ok or found.seen_through > SHAPE_SEEN_THROUGH:
+        return None
+    run.info(
+        f"tracking the first view failed ({lost.reason}); O_{r - 1} explains the new view "
+        f"(fitness {found.fitness:.2f}, seen through {found.seen_through:.1%}): its pose is T_{r}",
+        iteration=r,
+    )
+    return found

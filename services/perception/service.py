@@ -24,7 +24,7 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.schemas.geometry import transformed
 from shapegrasp.services.perception.segment import SegmentConfig, segment
-from shapegrasp.services.perception.tracking import seen_through, track
+from shapegrasp.services.perception.tracking import seen_through, track, track_shape
 from shapegrasp.services.perception.transforms import transform_cloud
 
 
@@ -58,7 +58,12 @@ class PerceptionService(Service):
         found = segment(request.frame, config)
         segmented = time.perf_counter()
         initial = None if request.initial is None else request.initial.matrix()
-        result = track(request.canonical.points, found.points, start=initial)
+        if request.shape:
+            result = track_shape(
+                request.canonical.points, found.points, request.frame, start=initial
+            )
+        else:
+            result = track(request.canonical.points, found.points, start=initial)
         placed = transformed(request.canonical.points, result.transform)
         through = seen_through(placed, request.frame)
         done = time.perf_counter()

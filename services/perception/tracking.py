@@ -3,7 +3,8 @@
 `track` returns T with p_now = T · p_canonical. It tries ICP from the centroid-aligned
 start (point-to-point within 2 cm, then point-to-plane within 5 mm); when that fits poorly
 (the object fell or rolled) it initialises from FPFH features matched by RANSAC and refines
-with ICP again. From a given start (a pose known a moment ago) it runs ICP alone. A pose
+with ICP again. From a given start (a pose known a moment ago) it runs ICP alone.
+`track_shape` does the same against a completed shape instead of the first view. A pose
 whose fitness or RMSE is poor, or that the overlap leaves weakly constrained in a way that
 matters (a thin edge seen after the object tipped; not a round fruit's free turn), is
 returned flagged (`ok = False`) with the reason, never as good. `seen_through` checks a pose
@@ -18,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import open3d as o3d
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from shapegrasp.schemas import RGBDFrame
 from shapegrasp.schemas.geometry import transformed
@@ -39,6 +41,11 @@ class TrackConfig:
     lever_arm: float = 0.05
     ransac_iterations: int = 100_000
     seed: int = 0
+
+
+SHAPE_FIT = TrackConfig(min_fitness=0.9)
+"""`track_shape`'s default: a whole shape must explain nearly all of the view (a view may see
+only part of another view, but all of it lies on the shape)"""
 
 
 @dataclass
@@ -113,6 +120,59 @@ def track(
     return _register(source, target, start, config, False)
 
 
+def track_shape(
+    shape: np.ndarray,
+    current: np.ndarray,
+    frame: RGBDFrame | None = None,
+    config: TrackConfig | None = None,
+    start: np.ndarray | None = None,
+) -> Track:
+    """The rigid transform from a completed shape (its surface samples, canonical) to the
+    object seen now. The view is registered onto the shape and the result inverted, so
+    fitness is the share of the view that the shape explains: a shape's far side, which no
+    view sees, does not count against it. Without `start`, ICP runs from the 24 turns of the
+    cube's rotation group about the view's centre and from a global feature match: a lost
+    object may lie any way up. Of the fits that explain the view (`SHAPE_FIT`: nearly all of
+    it), the one that `frame` sees through least
+    counts (a mug turned half round explains a view of its body as well, but puts its handle
+    where the camera sees past it); without a frame, the best fit."""
+    config = config or SHAPE_FIT
+    source, target = _cloud(current, config.voxel), _cloud(shape, config.voxel)
+    if start is not None:
+        found = _register(source, target, np.linalg.inv(start), config, False)
+        found.transform = np.linalg.inv(found.transform)
+        return found
+    aligned = _centroids_aligned(source, target)
+    centre = np.asarray(source.points).mean(axis=0)
+    starts = [aligned @ _turned_about(centre, turn) for turn in CUBE_TURNS]
+    fits = [(_refine(source, target, s, config), "icp from a turn") for s in starts]
+    global_start = _global_start(source, target, config)
+    fits.append((_refine(source, target, global_start, config), "fpfh_ransac+icp"))
+
+    def preference(fit: tuple[reg.RegistrationResult, str]) -> tuple:
+        result = fit[0]
+        if frame is None or not _good(result, config):
+            return (_good(result, config), 0.0, result.fitness)
+        placed = transformed(shape, np.linalg.inv(result.transformation))
+        return (True, -seen_through(placed, frame), result.fitness)
+
+    result, method = max(fits, key=preference)
+    found = _judged(source, target, result, method, config)
+    found.transform = np.linalg.inv(found.transform)
+    return found
+
+
+CUBE_TURNS = Rotation.create_group("O").as_matrix()
+"""the 24 rotations of the cube: starts a lost object is tracked from, any way up"""
+
+
+def _turned_about(centre: np.ndarray, turn: np.ndarray) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, :3] = turn
+    out[:3, 3] = centre - turn @ centre
+    return out
+
+
 def _centroids_aligned(
     source: o3d.geometry.PointCloud, target: o3d.geometry.PointCloud
 ) -> np.ndarray:
@@ -135,6 +195,16 @@ def _register(
         fallback = _refine(source, target, _global_start(source, target, config), config)
         if fallback.fitness > result.fitness:
             result, method = fallback, "fpfh_ransac+icp"
+    return _judged(source, target, result, method, config)
+
+
+def _judged(
+    source: o3d.geometry.PointCloud,
+    target: o3d.geometry.PointCloud,
+    result: reg.RegistrationResult,
+    method: str,
+    config: TrackConfig,
+) -> Track:
     transform = np.asarray(result.transformation)
     reason = ""
     if not _good(result, config):
