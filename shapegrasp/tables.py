@@ -127,6 +127,40 @@ def grasp_table(results: list[Result]) -> str:
     return "\n".join(rows)
 
 
+def fusion_table(results: list[Result]) -> str:
+    """Per run, the Chamfer distance of O_0 and of its final shape (the completion the run
+    ended on, what a subscriber last received), and how the run kept its frame: iterations
+    whose object was found again from its shape (relocated), seen anew (resegmented), or
+    whose evidence was left out as doubtful."""
+    rows = [
+        "| object | seed | O_0 CD mm | final CD mm | change | relocated | seen anew | "
+        "evidence left out |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    before, after = [], []
+    for r in _runs(results):
+        status = r.status
+        shaped = [it for it in status.iterations if it.metrics is not None]
+        if status.initial is None or status.initial.metrics is None:
+            continue
+        first = status.initial.metrics.chamfer_mm
+        last = shaped[-1].metrics.chamfer_mm if shaped else first
+        before.append(first)
+        after.append(last)
+        rows.append(
+            f"| {r.object} | {r.seed} | {first:.2f} | {last:.2f} | {last - first:+.2f} | "
+            f"{sum(it.relocated for it in status.iterations)} | "
+            f"{sum(it.resegmented for it in status.iterations)} | "
+            f"{sum(it.left_out is not None for it in status.iterations)} |"
+        )
+    if before:
+        rows.append(
+            f"| **mean** | | **{np.mean(before):.2f}** | **{np.mean(after):.2f}** | "
+            f"**{np.mean(after) - np.mean(before):+.2f}** | | | |"
+        )
+    return "\n".join(rows)
+
+
 def plot_metrics(results: list[Result], path: Path) -> Path:
     """Box plots of every metric per variant (the paper's summary figure)."""
     names = variant_names(results)
@@ -210,6 +244,8 @@ def write_summary(results: list[Result], out: Path, command: str) -> list[Path]:
                 shape_table(results),
                 "## Grasp success per object",
                 grasp_table(results),
+                "## From O_0 to the final shape, per run (Chamfer distance)",
+                fusion_table(results),
                 f"## Wilcoxon signed-rank tests on Chamfer distance ({len(pairs)} pairs; p-values, "
                 "two-sided, paired by run)",
                 wilcoxon_table(results),

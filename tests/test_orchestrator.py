@@ -385,6 +385,8 @@ def test_bench_writes_its_tables_and_plots_and_resumes_without_rerunning(
     written = write_summary(results, config.out, "shapegrasp bench --objects box.obj")
     summary = (config.out / "summary.md").read_text()
     assert "| visuo_haptic |" in summary and "| box | 1 |" in summary
+    o_0 = run.initial.metrics.chamfer_mm
+    assert f"| box | 0 | {o_0:.2f} |" in summary  # O_0 to the final shape, per run
     for png in written[1:]:
         assert png.read_bytes().startswith(b"\x89PNG") and png.stat().st_size > 10_000
     runs_before = len(api.get("/runs").json())
