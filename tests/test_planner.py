@@ -33,8 +33,11 @@ from shapegrasp.schemas import (
 from shapegrasp.services.planner.plan import (
     ANOTHER_VARIANT,
     CLOSE_TO_BETTER,
+    SAME_APPROACH,
+    best_per_point,
     candidates_to_simulate,
     plan_locally,
+    spread_out,
 )
 from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file, quality
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
@@ -127,6 +130,27 @@ def test_a_candidate_scores_the_same_whatever_its_worker_simulated_before_it(tmp
     assert len(poses) >= 6
     assert sum(s.quality > 0 for s in forward) >= 3  # holding grasps, not only zeros
     assert forward == backward[::-1]  # quality, terms and reason alike
+
+
+def test_each_surface_point_keeps_its_best_variant_and_neighbours_keep_their_distance():
+    points = np.array([[0, 0, 0], [0, 0, 0], [1, 0, 0], [0, 0, 0], [1, 0, 0]], dtype=float)
+    scores = np.array([0.2, 0.9, 0.1, 0.5, 0.3])
+    assert best_per_point(points, scores, 1).tolist() == [1, 4]  # in input order
+    assert best_per_point(points, scores, 2).tolist() == [1, 2, 3, 4]
+    assert best_per_point(points, scores, None).tolist() == [0, 1, 2, 3, 4]
+
+    mesh = trimesh.creation.box((0.05, 0.06, 0.10))
+    mesh.apply_translation([0, 0, 0.05])
+    kept = candidates_to_simulate(mesh, PlannerParams(samples=60, seed=3), "robotiq_2f85")
+    poses = np.array(kept.poses)
+    gaps = np.linalg.norm(poses[:, None, :3, 3] - poses[None, :, :3, 3], axis=2)
+    alike = np.einsum("ik,jk->ij", poses[:, :3, 2], poses[:, :3, 2]) > SAME_APPROACH
+    np.fill_diagonal(alike, False)
+    assert len(poses) > 10 and gaps[alike].min() >= PlannerParams().min_spacing
+    assert kept.rejected[CLOSE_TO_BETTER] > 0 and kept.rejected[ANOTHER_VARIANT] > 0
+    # never below the floor: the best of those left out make up the number
+    assert len(spread_out(poses, 0.5, floor=len(poses) - 1)) == len(poses) - 1
+    assert len(spread_out(poses, 0.5)) < len(poses) - 1
 
 
 def test_an_early_answer_is_the_same_whichever_chunks_finished_first():
