@@ -34,6 +34,7 @@ from .planner import (
     PreparedJob,
 )
 from .robot import (
+    ArmName,
     CameraName,
     CaptureRequest,
     GraspCheck,
@@ -81,6 +82,7 @@ __all__ = [
     "BUILTIN_GRIPPERS",
     "DEFAULT_SOURCES",
     "MESSAGES",
+    "ArmName",
     "CameraIntrinsics",
     "CameraName",
     "CameraView",

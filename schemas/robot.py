@@ -24,6 +24,13 @@ class DepthModel(StrEnum):
     active_stereo = "active_stereo"
 
 
+class ArmName(StrEnum):
+    kuka_iiwa = "kuka_iiwa"
+    """pybullet_data's KUKA LBR iiwa, on the table across from the camera"""
+    none = "none"
+    """the hand flies free: feasible means the workspace box and the hand's own collisions"""
+
+
 class SceneRequest(Message):
     """Put one object upright on the table of the simulated world (replaces any other)."""
 
@@ -34,6 +41,11 @@ class SceneRequest(Message):
     mass: float = Field(0.2, gt=0.0, le=50.0, description="kg")
     friction: float = Field(1.0, gt=0.0, le=10.0)
     gripper: GripperRef = "robotiq_2f85"
+    arm: ArmName = Field(
+        ArmName.none,
+        description="the arm that carries the hand: its IK, collisions and straight path "
+        "decide which grasps are feasible, and it executes them",
+    )
     workspace: WorkspaceBox = Field(
         default_factory=WorkspaceBox, description="where the palm may go (safety limit)"
     )

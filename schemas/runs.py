@@ -11,7 +11,7 @@ from .camera import CameraView
 from .completion import Latent
 from .geometry import PointCloud, Pose, TriangleMesh
 from .grasp import GraspCandidate, GripperRef
-from .robot import SceneRequest
+from .robot import ArmName, SceneRequest
 from .sensing import FreeSpace, TactileReading
 
 
@@ -86,6 +86,7 @@ class RunRequest(Message):
         min_length=1, max_length=4096, description="mesh (OBJ/STL/PLY) or URDF path"
     )
     gripper: GripperRef = "robotiq_2f85"
+    arm: ArmName = Field(ArmName.none, description="the simulated arm that carries the hand")
     max_iters: int = Field(5, ge=1, le=20, description="R, the most grasp attempts")
     sources: list[Source] = Field(
         default_factory=lambda: list(DEFAULT_SOURCES),
@@ -154,6 +155,7 @@ class RunRequest(Message):
             position=self.object_position,
             yaw=self.object_yaw,
             gripper=self.gripper,
+            arm=self.arm,
             seed=self.seed,
             failing_lifts=self.failing_lifts,
         )

@@ -18,7 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from shapegrasp.client import follow
-from shapegrasp.schemas import RunRequest, RunStatus, Source
+from shapegrasp.schemas import ArmName, RunRequest, RunStatus, Source
 
 BENCH_SOURCES = [Source.visual, Source.camera_free_space, Source.gripper_free_space, Source.tactile]
 """what each run gathers and feeds its own re-completions (the variants pick from it)"""
@@ -32,6 +32,7 @@ class BenchConfig:
     max_iters: int
     out: Path
     planner_samples: int = 60
+    arm: ArmName = ArmName.none
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,7 @@ def planned_runs(config: BenchConfig) -> list[Planned]:
             base = {
                 "object": str(path.resolve()),
                 "gripper": config.gripper,
+                "arm": config.arm,
                 "seed": seed,
                 "object_yaw": yaw,
                 "planner_samples": config.planner_samples,

@@ -11,8 +11,10 @@ from pathlib import Path
 from shapegrasp import __version__
 from shapegrasp.errors import ShapeGraspError
 from shapegrasp.runtime import SERVICES
-from shapegrasp.schemas import DEFAULT_SOURCES
+from shapegrasp.schemas import DEFAULT_SOURCES, ArmName
 from shapegrasp.transport import DEFAULT_ENDPOINT, NetworkConfig
+
+ARMS = [arm.value for arm in ArmName]
 
 
 def _network_options(parser: argparse.ArgumentParser, modes: bool = True) -> None:
@@ -98,6 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     run = commands.add_parser("run", help="one grasp-and-complete run, as POST /runs does")
     run.add_argument("--object", required=True, help="mesh (OBJ/STL/PLY) or URDF")
     run.add_argument("--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec")
+    run.add_argument("--arm", default="none", choices=ARMS, help="the arm under the hand")
     run.add_argument("--max-iters", type=int, default=5, help="R, the most grasp attempts")
     run.add_argument(
         "--sources",
@@ -116,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="the paper's tables, in simulation, on mesh files")
     bench.add_argument("--objects", nargs="+", type=Path, required=True, help="OBJ/STL/PLY/URDF")
     bench.add_argument("--gripper", default="robotiq_2f85")
+    bench.add_argument("--arm", default="none", choices=ARMS, help="the arm under the hand")
     bench.add_argument("--runs", type=int, default=2, help="runs per object (seeds 0..N-1)")
     bench.add_argument("--max-iters", type=int, default=3, help="R, attempts per run")
     bench.add_argument("--samples", type=int, default=60, help="planner surface samples")
@@ -362,6 +366,7 @@ def _run(args: argparse.Namespace) -> int:
         request = RunRequest(
             object=str(Path(args.object).expanduser().resolve()),
             gripper=args.gripper,
+            arm=args.arm,
             max_iters=args.max_iters,
             sources=args.sources,
             seed=args.seed,
@@ -404,7 +409,7 @@ def _bench(args: argparse.Namespace) -> int:
         if problem := object_file_problem(path.expanduser().resolve()):
             raise InvalidRequest(problem)
     config = BenchConfig(
-        args.objects, args.gripper, args.runs, args.max_iters, args.out, args.samples
+        args.objects, args.gripper, args.runs, args.max_iters, args.out, args.samples, args.arm
     )
     started = time.perf_counter()
     if args.api:

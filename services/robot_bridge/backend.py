@@ -16,6 +16,7 @@ import numpy as np
 
 from shapegrasp.errors import Conflict, Infeasible
 from shapegrasp.schemas import (
+    ArmName,
     CameraName,
     CaptureRequest,
     Empty,
@@ -39,6 +40,7 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.schemas.geometry import backed_off
 from shapegrasp.schemas.robot import DepthModel
+from shapegrasp.sim.arm import Arm
 from shapegrasp.sim.depth_model import D435
 from shapegrasp.sim.execution import APPROACH_SPEED, held, lift_and_hold
 from shapegrasp.sim.gripper import SimGripper
@@ -76,11 +78,13 @@ def _elapsed(start: float, **stages: float) -> Timing:
 
 
 class SimulatedRobot:
-    """The built-in backend: a free-floating hand over a table in a PyBullet world."""
+    """The built-in backend: a hand over a table in a PyBullet world, carried by a KUKA iiwa
+    (`SceneRequest.arm`) or flying free."""
 
     def __init__(self, seed: int = 0) -> None:
         self.world = SimWorld(seed=seed)
         self.gripper: SimGripper | None = None
+        self.arm: Arm | None = None
         self.workspace = WorkspaceBox()
         self._grasp: GraspRequest | None = None
         self._tactile = TactileReading()
@@ -111,6 +115,11 @@ class SimulatedRobot:
             request.scale,
         )
         self.gripper = SimGripper(self.world.client, resolved, self.world.TIME_STEP)
+        self.arm = None
+        if request.arm is ArmName.kuka_iiwa:
+            self.arm = Arm(self.world.client, self.world.table)
+            self.arm.mount(self.gripper.body)
+            self.gripper.carrier = self.arm.carry
         self.gripper.park()
         self.workspace = request.workspace
         self._failing_lifts = request.failing_lifts
@@ -215,7 +224,14 @@ class SimulatedRobot:
                 return "the hand at pre-grasp would hit the table"
             if self.gripper.collides(self.world.object):
                 return "the hand at pre-grasp would hit the object"
+        if self.arm is None:
             return None
+        root = self.gripper.root_in_palm
+        return self.arm.refusal(
+            backed_off(palm, request.pre_grasp_distance) @ root,
+            palm @ root,
+            {"table": self.world.table, "object": self.world.object},
+        )
 
     def _forget_grasp(self) -> None:
         self._grasp = None

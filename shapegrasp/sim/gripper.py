@@ -119,6 +119,9 @@ class SimGripper:
             for pad in self.spec.tactile
         ]
         self._targets = np.array([f.open for f in self.spec.fingers])
+        self.carrier: Callable[[np.ndarray], object] | None = None
+        """called with the hand's root pose (4×4, world) wherever the hand is placed or
+        stepped along a motion: an arm that carries the hand follows it there"""
         self.park()
 
     # -- placing -------------------------------------------------------------------------
@@ -145,17 +148,21 @@ class SimGripper:
             self.client.resetJointState(self.body, joint, position, 0.0)
         self._hold(com)
         self._control()
+        if self.carrier is not None:
+            self.carrier(palm @ self.root_in_palm)
 
     @contextlib.contextmanager
     def trial(self) -> Iterator[None]:
-        """Try poses inside the block; on exit the whole world is as it was, hand included."""
+        """Try poses inside the block; on exit the whole world is as it was, hand included.
+        A carrier does not follow the poses tried."""
         state, targets = self.client.saveState(), self._targets.copy()
+        carrier, self.carrier = self.carrier, None
         try:
             yield
         finally:
             self.client.restoreState(state)
             self.client.removeState(state)
-            self._targets = targets
+            self._targets, self.carrier = targets, carrier
             self._hold(link_frames(self.client, self.body, [BASE])[BASE] @ self.com_in_root)
             self._control()
 
@@ -240,10 +247,12 @@ class SimGripper:
         )
         coms = self._com_target(targets)
         orientations = Rotation.from_matrix(coms[:, :3, :3]).as_quat()
-        for com, orientation in zip(coms, orientations, strict=True):
+        for target, com, orientation in zip(targets, coms, orientations, strict=True):
             self.client.changeConstraint(
                 self.wrist, com[:3, 3].tolist(), orientation.tolist(), maxForce=WRIST_FORCE
             )
+            if self.carrier is not None:
+                self.carrier(target @ self.root_in_palm)
             self.step()
             if until is not None and until():
                 return False

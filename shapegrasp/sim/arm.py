@@ -1,0 +1,243 @@
+"""A 7-DoF arm under the hand: pybullet_data's KUKA LBR iiwa, standing on the table across
+from the camera, as in a real table cell.
+
+It answers what a real robot's motion planner answers about a grasp (`Arm.refusal`): an IK
+solution within the joint limits at the pre-grasp pose and at the grasp pose, neither with
+the arm touching the table or the object, and a straight Cartesian path between the two with
+an IK solution all along it and no joint jumping. The hand stays its own body
+(`SimGripper`, carried by its wrist constraint); the arm carries it by following it: each
+time the hand is placed or stepped along a motion, the arm's joints are set to the IK
+solution for the hand's root at the flange, from where they were (`Arm.carry`), so the
+arm's links are in the world as the hand moves.
+
+    arm = Arm(world.client, world.table)
+    reason = arm.refusal(pre_grasp_root, grasp_root, {"table": world.table})
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet
+import pybullet_data
+from pybullet_utils.bullet_client import BulletClient
+from scipy.spatial.transform import Rotation
+
+from shapegrasp.sim.body import matrix
+
+URDF = f"{pybullet_data.getDataPath()}/kuka_iiwa/model.urdf"
+BASE = (0.55, 0.0, 0.0)
+"""the arm's base on the table, m: across the table from the camera (which looks along +x)"""
+BASE_YAW = np.pi
+"""the base faces the object at the table's centre"""
+READY = (0.0, -0.6, 0.0, -1.2, 0.0, 1.2, 0.0)
+"""the joints, rad, of the pose the arm waits in: leaning back, every link beyond x = 0.42 m,
+outside the workspace box and behind the object in the camera's view"""
+HOLDING_TORQUE = 300.0
+"""N·m with which each joint holds its position (the URDF's effort limit)"""
+REACH_POSITION = 0.002
+"""the flange reaches a pose when FK of the IK solution is this close to it, m"""
+REACH_ANGLE = np.radians(1.0)
+PATH_STEPS = 10
+"""a straight path is checked at this many poses after its start"""
+MAX_JOINT_STEP = 0.3
+"""rad: a joint that moves more than this between path poses has jumped (another IK branch)"""
+IK_ROUNDS = 12
+"""refinements of PyBullet's damped least squares from the last solution"""
+IK_SEEDS = (
+    (0.0, 0.5, 0.0, -1.6, 0.0, 1.0, 0.0),
+    (0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0),
+    (0.0, 0.3, 0.0, -2.0, 0.0, -0.6, 0.0),
+    (1.2, 0.8, 0.0, -1.4, 0.0, 0.8, 0.0),
+    (-1.2, 0.8, 0.0, -1.4, 0.0, 0.8, 0.0),
+)
+"""where IK starts, in turn, until one reaches (damped least squares finds the solution near
+its start)"""
+
+
+@dataclass(frozen=True)
+class Reach:
+    joints: np.ndarray
+    position_error: float
+    angle_error: float
+
+    @property
+    def reached(self) -> bool:
+        return self.position_error <= REACH_POSITION and self.angle_error <= REACH_ANGLE
+
+
+class Arm:
+    """The iiwa in one world: IK, collision and path checks, and following the hand."""
+
+    def __init__(self, client: BulletClient, table: int) -> None:
+        self.client, self.table = client, table
+        orientation = Rotation.from_euler("z", BASE_YAW).as_quat().tolist()
+        self.body = client.loadURDF(URDF, BASE, orientation, useFixedBase=True)
+        self.joints = list(range(client.getNumJoints(self.body)))
+        infos = [client.getJointInfo(self.body, j) for j in self.joints]
+        self.lower = np.array([info[8] for info in infos])
+        self.upper = np.array([info[9] for info in infos])
+        self.flange = self.joints[-1]
+        self.link_names = {info[0]: info[12].decode() for info in infos}
+        self.lowest_clearance = np.inf
+        """the smallest distance of any moving link to the table while carrying, m"""
+        self.ready()
+
+    def mount(self, hand: int) -> None:
+        """Carry `hand` (a body): the two never collide, as a hand bolted to the flange."""
+        for arm_link in [-1, *self.joints]:
+            for hand_link in range(-1, self.client.getNumJoints(hand)):
+                self.client.setCollisionFilterPair(self.body, hand, arm_link, hand_link, 0)
+
+    def ready(self) -> None:
+        """Back to the waiting pose."""
+        self.place(np.array(READY))
+
+    def place(self, joints: np.ndarray) -> None:
+        """Put the joints at `joints` and hold them there against gravity and contacts."""
+        for joint, value in zip(self.joints, joints, strict=True):
+            self.client.resetJointState(self.body, joint, float(value), 0.0)
+        self.client.setJointMotorControlArray(
+            self.body,
+            self.joints,
+            pybullet.POSITION_CONTROL,
+            targetPositions=[float(v) for v in joints],
+            forces=[HOLDING_TORQUE] * len(self.joints),
+        )
+
+    def configuration(self) -> np.ndarray:
+        return np.array([s[0] for s in self.client.getJointStates(self.body, self.joints)])
+
+    def flange_pose(self) -> np.ndarray:
+        state = self.client.getLinkState(self.body, self.flange, computeForwardKinematics=True)
+        return matrix(state[4], state[5])
+
+    # -- kinematics --------------------------------------------------------------------------
+
+    def solve(self, flange: np.ndarray, start: np.ndarray) -> Reach:
+        """IK for the flange at `flange` (4×4, world) from the joints `start`, within the
+        limits; the arm is left at the solution."""
+        position, orientation = flange[:3, 3].tolist(), Rotation.from_matrix(flange[:3, :3])
+        quaternion = orientation.as_quat().tolist()
+        joints = start
+        for _ in range(IK_ROUNDS):
+            self.place(joints)
+            solved = self.client.calculateInverseKinematics(
+                self.body,
+                self.flange,
+                position,
+                quaternion,
+                lowerLimits=self.lower.tolist(),
+                upperLimits=self.upper.tolist(),
+                jointRanges=(self.upper - self.lower).tolist(),
+                restPoses=joints.tolist(),
+                maxNumIterations=100,
+                residualThreshold=1e-6,
+            )
+            joints = np.clip(solved, self.lower, self.upper)
+            self.place(joints)
+            reach = self._error(joints, flange)
+            if reach.reached:
+                break
+        return reach
+
+    def reach(self, flange: np.ndarray) -> Reach:
+        """The best IK solution for `flange` over the seeds, the first that reaches."""
+        best: Reach | None = None
+        for seed in IK_SEEDS:
+            found = self.solve(flange, np.array(seed))
+            if found.reached:
+                return found
+            if best is None or found.position_error < best.position_error:
+                best = found
+        return best
+
+    def _error(self, joints: np.ndarray, flange: np.ndarray) -> Reach:
+        at = self.flange_pose()
+        turn = Rotation.from_matrix(at[:3, :3] @ flange[:3, :3].T).magnitude()
+        return Reach(joints, float(np.linalg.norm(at[:3, 3] - flange[:3, 3])), float(turn))
+
+    # -- checks ------------------------------------------------------------------------------
+
+    def touching(self, bodies: dict[str, int]) -> list[str]:
+        """What the arm, as it stands, touches: 'NAME (LINK)' for each body; the base's
+        own footing on the table does not count."""
+        found = []
+        for name, body in bodies.items():
+            for contact in self.client.getClosestPoints(self.body, body, 0.0):
+                link = contact[3]
+                if link < 0 and body == self.table:
+                    continue
+                found.append(f"{name} ({self.link_names.get(link, 'base')})")
+        return sorted(set(found))
+
+    def refusal(
+        self, pre_grasp: np.ndarray, grasp: np.ndarray, bodies: dict[str, int]
+    ) -> str | None:
+        """Why the arm cannot carry the hand's root from `pre_grasp` to `grasp` (4×4 flange
+        poses, world) in a straight line, or None. The arm ends where it was."""
+        was = self.configuration()
+        try:
+            return self._refusal(pre_grasp, grasp, bodies)
+        finally:
+            self.place(was)
+
+    def _refusal(
+        self, pre_grasp: np.ndarray, grasp: np.ndarray, bodies: dict[str, int]
+    ) -> str | None:
+        start = None
+        for name, pose in (("pre-grasp", pre_grasp), ("grasp", grasp)):
+            found = self.reach(pose)
+            if not found.reached:
+                return (
+                    f"the arm cannot reach the {name} pose: IK ends "
+                    f"{found.position_error * 1e3:.0f} mm and "
+                    f"{np.degrees(found.angle_error):.0f}° from it within the joint limits"
+                )
+            if touched := self.touching(bodies):
+                return f"the arm at the {name} pose would touch {', '.join(touched)}"
+            start = found.joints if start is None else start
+        joints = start
+        for step in range(1, PATH_STEPS + 1):
+            share = step / PATH_STEPS
+            pose = _between(pre_grasp, grasp, share)
+            found = self.solve(pose, joints)
+            if not found.reached:
+                return f"no straight path from pre-grasp to grasp: IK fails at {share:.0%} of it"
+            if (jump := float(np.abs(found.joints - joints).max())) > MAX_JOINT_STEP:
+                return (
+                    f"no straight path from pre-grasp to grasp: a joint jumps {jump:.2f} rad "
+                    f"at {share:.0%} of it"
+                )
+            if touched := self.touching(bodies):
+                return f"the arm on the path to the grasp would touch {', '.join(touched)}"
+            joints = found.joints
+        return None
+
+    # -- carrying the hand -------------------------------------------------------------------
+
+    def carry(self, flange: np.ndarray) -> bool:
+        """Set the joints for the flange at `flange`: from where they are (a step along a
+        motion), else from the seeds (the hand placed anew); False, and the arm back in its
+        waiting pose, where it cannot reach (the hand parked far away)."""
+        found = self.solve(flange, self.configuration())
+        if not found.reached:
+            found = self.reach(flange)
+        if not found.reached:
+            self.ready()
+            return False
+        near = self.client.getClosestPoints(self.body, self.table, 0.05)
+        moving = [c[8] for c in near if c[3] >= 0]
+        self.lowest_clearance = min(self.lowest_clearance, *moving, np.inf)
+        return True
+
+
+def _between(start: np.ndarray, end: np.ndarray, share: float) -> np.ndarray:
+    """The pose `share` of the way along the straight line from `start` to `end` (the
+    orientation turned as far, by slerp)."""
+    turn = Rotation.from_matrix(end[:3, :3] @ start[:3, :3].T)
+    out = np.eye(4)
+    out[:3, :3] = Rotation.from_rotvec(share * turn.as_rotvec()).as_matrix() @ start[:3, :3]
+    out[:3, 3] = start[:3, 3] + share * (end[:3, 3] - start[:3, 3])
+    return out

@@ -1,0 +1,72 @@
+"""The KUKA iiwa under the hand: what it refuses, and that it carries grasps it accepts."""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from shapegrasp.schemas import ArmName, GraspRequest, LiftRequest, Pose, SceneRequest
+from shapegrasp.services.robot_bridge.backend import SimulatedRobot
+from shapegrasp.services.robot_bridge.picture import top_grasp
+
+DOWN = tuple(Rotation.from_euler("x", 180, degrees=True).as_quat())
+
+
+def box_scene(tmp_path, gripper: str = "robotiq_2f85") -> SceneRequest:
+    path = tmp_path / "box.obj"
+    trimesh.creation.box((0.05, 0.06, 0.10)).export(path)
+    return SceneRequest(object=str(path), gripper=gripper, arm=ArmName.kuka_iiwa)
+
+
+def test_a_grasp_beyond_the_arms_reach_is_refused_with_its_reason(tmp_path):
+    robot = SimulatedRobot()
+    try:
+        robot.scene(box_scene(tmp_path))
+        far_corner = GraspRequest(pose=Pose(position=(-0.33, 0.33, 0.25), orientation=DOWN))
+        check = robot.check_grasp(far_corner)
+        assert not check.feasible
+        assert check.reason.startswith("the arm cannot reach the pre-grasp pose"), check.reason
+        robot.scene(box_scene(tmp_path).model_copy(update={"arm": ArmName.none}))
+        assert robot.check_grasp(far_corner).feasible  # the free hand would go there
+    finally:
+        robot.close()
+
+
+def test_a_top_grasp_on_a_box_is_reached_by_the_arm_and_holds(tmp_path):
+    robot = SimulatedRobot()
+    try:
+        robot.scene(box_scene(tmp_path))
+        grasp = top_grasp(float(robot.world.object_mesh.extents[2]))
+        assert robot.check_grasp(grasp).feasible
+        robot.execute_grasp(grasp)
+        assert robot.lift(LiftRequest()).held
+        root = robot.gripper.palm_pose() @ robot.gripper.root_in_palm
+        carried = np.linalg.norm(robot.arm.flange_pose()[:3, 3] - root[:3, 3])
+        assert carried < 0.01  # the flange is at the hand: the arm carried it up
+    finally:
+        robot.close()
+
+
+def side_grasp(height: float) -> GraspRequest:
+    """From −y towards +y across the box, fingers closing along x."""
+    turn = Rotation.from_euler("x", -90, degrees=True) * Rotation.from_euler("z", 90, degrees=True)
+    return GraspRequest(pose=Pose(position=(0.0, -0.11, height), orientation=tuple(turn.as_quat())))
+
+
+def test_the_arm_never_passes_through_the_table(tmp_path):
+    """A side grasp whose wrist would be on the table is refused, naming it; the arm carries
+    the grasps it accepts without ever reaching into the table."""
+    robot = SimulatedRobot()
+    try:
+        robot.scene(box_scene(tmp_path))
+        low = robot.check_grasp(side_grasp(0.07))
+        assert not low.feasible and "would touch table" in low.reason, low.reason
+        for grasp in (top_grasp(0.10), side_grasp(0.09)):
+            robot.scene(box_scene(tmp_path))
+            assert robot.check_grasp(grasp).feasible
+            robot.execute_grasp(grasp)
+            assert robot.lift(LiftRequest()).held
+            assert robot.arm.lowest_clearance >= 0.0, robot.arm.lowest_clearance
+    finally:
+        robot.close()
