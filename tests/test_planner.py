@@ -148,9 +148,10 @@ def test_each_surface_point_keeps_its_best_variant_and_neighbours_keep_their_dis
     np.fill_diagonal(alike, False)
     assert len(poses) > 10 and gaps[alike].min() >= PlannerParams().min_spacing
     assert kept.rejected[CLOSE_TO_BETTER] > 0 and kept.rejected[ANOTHER_VARIANT] > 0
+    assert len(spread_out(poses, 0.5)) < len(poses) // 2
     # never below the floor: the best of those left out make up the number
-    assert len(spread_out(poses, 0.5, floor=len(poses) - 1)) == len(poses) - 1
-    assert len(spread_out(poses, 0.5)) < len(poses) - 1
+    floor = PlannerParams(samples=60, seed=3, min_candidates=len(poses) + 20)
+    assert len(candidates_to_simulate(mesh, floor, "robotiq_2f85").poses) >= len(poses) + 20
 
 
 def test_an_early_answer_is_the_same_whichever_chunks_finished_first():
@@ -211,7 +212,7 @@ def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     common = ("--connect", endpoint, "--data-dir", str(tmp_path))
     workers = {"first": spawn("worker", "planner", *common, log_name="first")}
     assert hub.reachable(keys.PLANNER_PREPARE, 60.0)
-    job = bar_job("kill-test", samples=100, seed=2, chunk_size=3, every_candidate=True)
+    job = bar_job("kill-test", samples=60, seed=2, chunk_size=3, every_candidate=True)
     answer: dict[str, PlanResult] = {}
     asking = threading.Thread(target=lambda: answer.update(result=plan_on_workers(hub, job)))
     asking.start()
@@ -225,7 +226,7 @@ def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     result = answer["result"]
     rejected_early = left_out_before_physics(result)
     assert result.complete
-    assert result.candidates_simulated + rejected_early == result.candidates_generated == 300
+    assert result.candidates_simulated + rejected_early == result.candidates_generated == 180
     simulated = [(g.pose.position, g.approach_distance) for g in result.grasps]
     assert len(set(simulated)) == len(simulated)  # each candidate exactly once
     survivor = "second" if doomed == "first" else "first"

@@ -94,12 +94,10 @@ def candidates_to_simulate(
     `params.variants_per_point` of each point's surviving variants by
     `Rejector.closing_scores`, order all survivors best first by that score (so that chunks
     are simulated, and a `first_k` answer drawn, in that order) and leave out those close to
-    a better one (`spread_out`, never below the floor). An unknown gripper fails first,
+    a better one (`thinned`, never below the floor). An unknown gripper fails first,
     before any candidate is made."""
     rejector = Rejector(mesh, hand_points(gripper))
-    poses: list[np.ndarray] = []
-    distances: list[float] = []
-    scores: list[float] = []
+    poses, distances, points, scores = [], [], [], []
     rejected: Counter = Counter()
     generated = 0
     for round_index in range(SAMPLING_ROUNDS):
@@ -111,23 +109,39 @@ def candidates_to_simulate(
         rejected.update(r for r in reasons if r is not None)
         generated += len(reasons)
         kept = np.flatnonzero([reason is None for reason in reasons])
-        if not len(kept):
-            continue
-        closing = rejector.closing_scores(candidates.poses[kept], mesh.center_mass)
-        best = best_per_point(candidates.points[kept], closing, params.variants_per_point)
-        rejected[ANOTHER_VARIANT] += len(kept) - len(best)
-        poses.extend(candidates.poses[kept[best]])
-        distances.extend(candidates.distances[kept[best]].tolist())
-        scores.extend(closing[best].tolist())
+        if len(kept):
+            poses.extend(candidates.poses[kept])
+            distances.extend(candidates.distances[kept].tolist())
+            points.extend(candidates.points[kept])
+            scores.extend(rejector.closing_scores(candidates.poses[kept], mesh.center_mass))
         if len(poses) >= params.min_candidates:
             break
-    order = np.argsort(-np.array(scores), kind="stable")
-    spaced = spread_out(np.array(poses)[order], params.min_spacing, params.min_candidates)
-    spaced = order[spaced] if poses else order
-    rejected[CLOSE_TO_BETTER] += len(order) - len(spaced)
+    if not poses:
+        return ToSimulate([], [], +rejected, generated)
+    chosen = thinned(np.array(poses), np.array(points), np.array(scores), params)
+    left_out = np.setdiff1d(np.arange(len(poses)), chosen)
+    variants = set(best_per_point(np.array(points), np.array(scores), params.variants_per_point))
+    rejected[ANOTHER_VARIANT] += sum(i not in variants for i in left_out)
+    rejected[CLOSE_TO_BETTER] += sum(i in variants for i in left_out)
     return ToSimulate(
-        [poses[i] for i in spaced], [distances[i] for i in spaced], +rejected, generated
+        [poses[i] for i in chosen], [distances[i] for i in chosen], +rejected, generated
     )
+
+
+def thinned(
+    poses: np.ndarray, points: np.ndarray, scores: np.ndarray, params: PlannerParams
+) -> np.ndarray:
+    """The candidates to simulate, best score first: the best `variants_per_point` of each
+    surface point, less those close to a better one (`spread_out`); when that leaves fewer
+    than `min_candidates`, the best of the others make up the number."""
+    order = np.argsort(-scores, kind="stable")
+    variants = best_per_point(points, scores, params.variants_per_point)
+    best = order[np.isin(order, variants)]
+    chosen = best[spread_out(poses[best], params.min_spacing)]
+    if len(chosen) < params.min_candidates:
+        others = order[~np.isin(order, chosen)][: params.min_candidates - len(chosen)]
+        chosen = order[np.isin(order, np.concatenate([chosen, others]))]
+    return chosen
 
 
 ANOTHER_VARIANT = "another approach to the same surface point scores higher"
@@ -136,11 +150,10 @@ SAME_APPROACH = np.cos(np.radians(30.0))
 """approach axes closer than 30° count as alike"""
 
 
-def spread_out(poses: np.ndarray, spacing: float, floor: int = 0) -> np.ndarray:
+def spread_out(poses: np.ndarray, spacing: float) -> np.ndarray:
     """Indices of the palm poses (best first) kept by greedy non-maximum suppression: each
-    is kept unless a kept one lies within `spacing` and approaches within 30° of it; when
-    fewer than `floor` are kept, the best of the others make up the number."""
-    if spacing <= 0.0 or len(poses) <= floor:
+    is kept unless a kept one lies within `spacing` and approaches within 30° of it."""
+    if spacing <= 0.0:
         return np.arange(len(poses))
     positions, axes = poses[:, :3, 3], poses[:, :3, 2]
     tree = cKDTree(positions)
@@ -149,7 +162,6 @@ def spread_out(poses: np.ndarray, spacing: float, floor: int = 0) -> np.ndarray:
         near = np.array(tree.query_ball_point(positions[i], spacing), dtype=int)
         near = near[kept[near]]
         kept[i] = not np.any(axes[near] @ axes[i] > SAME_APPROACH)
-    kept[np.flatnonzero(~kept)[: max(floor - int(kept.sum()), 0)]] = True
     return np.flatnonzero(kept)
 
 
