@@ -118,24 +118,24 @@ def candidates_to_simulate(
             break
     if not poses:
         return ToSimulate([], [], +rejected, generated)
-    chosen = thinned(np.array(poses), np.array(points), np.array(scores), params)
+    variants = best_per_point(np.array(points), np.array(scores), params.variants_per_point)
+    chosen = thinned(np.array(poses), np.array(scores), variants, params)
     left_out = np.setdiff1d(np.arange(len(poses)), chosen)
-    variants = set(best_per_point(np.array(points), np.array(scores), params.variants_per_point))
-    rejected[ANOTHER_VARIANT] += sum(i not in variants for i in left_out)
-    rejected[CLOSE_TO_BETTER] += sum(i in variants for i in left_out)
+    alike = np.isin(left_out, variants)
+    rejected[ANOTHER_VARIANT] += int(np.count_nonzero(~alike))
+    rejected[CLOSE_TO_BETTER] += int(np.count_nonzero(alike))
     return ToSimulate(
         [poses[i] for i in chosen], [distances[i] for i in chosen], +rejected, generated
     )
 
 
 def thinned(
-    poses: np.ndarray, points: np.ndarray, scores: np.ndarray, params: PlannerParams
+    poses: np.ndarray, scores: np.ndarray, variants: np.ndarray, params: PlannerParams
 ) -> np.ndarray:
-    """The candidates to simulate, best score first: the best `variants_per_point` of each
-    surface point, less those close to a better one (`spread_out`); when that leaves fewer
+    """The candidates to simulate, best score first: of `variants` (each surface point's best,
+    `best_per_point`), those not close to a better one (`spread_out`); when that leaves fewer
     than `min_candidates`, the best of the others make up the number."""
     order = np.argsort(-scores, kind="stable")
-    variants = best_per_point(points, scores, params.variants_per_point)
     best = order[np.isin(order, variants)]
     chosen = best[spread_out(poses[best], params.min_spacing)]
     if len(chosen) < params.min_candidates:

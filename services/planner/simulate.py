@@ -100,11 +100,11 @@ class PlannerWorld:
         client.restoreState(self.rest)
 
     def _free_approach(self, palm: np.ndarray) -> float:
-        """How far from `palm` (back along its approach) the simulated approach starts: the
-        hand first moves in without stepping, by conservative advancement, for as long as
-        it keeps `FREE_CLEARANCE` from the object and the table. A move through free space
-        changes nothing in the world, so the trial is the one that starts at the start pose,
-        for fewer steps."""
+        """Put the hand, from the start pose, where the simulated approach to `palm` starts,
+        and return how far back along the approach that is. The hand moves in without
+        stepping, by conservative advancement, for as long as it keeps `FREE_CLEARANCE` from
+        the object and the table: a move through free space changes nothing in the world, so
+        the trial is the one that starts at the start pose, for fewer steps."""
         hand, backoff = self.hand, START_BACKOFF
         for _ in range(FREE_ADVANCES):
             gap = min(
@@ -129,7 +129,7 @@ class PlannerWorld:
         hand.teleport(backed_off(palm, START_BACKOFF))
         if hand.collides(target) or hand.collides(self.world.table):
             return Scored(0.0, None, "hand collides at the start pose")
-        hand.teleport(backed_off(palm, self._free_approach(palm)))
+        self._free_approach(palm)
         hand.move(palm, APPROACH_SPEED)
         before_close = self._object()
         hand.close()

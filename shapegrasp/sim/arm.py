@@ -22,7 +22,7 @@ import numpy as np
 import pybullet
 import pybullet_data
 from pybullet_utils.bullet_client import BulletClient
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
 
 from shapegrasp.sim.body import matrix
 
@@ -121,8 +121,8 @@ class Arm:
         position, orientation = flange[:3, 3].tolist(), Rotation.from_matrix(flange[:3, :3])
         quaternion = orientation.as_quat().tolist()
         joints = start
+        self.place(joints)
         for _ in range(IK_ROUNDS):
-            self.place(joints)
             solved = self.client.calculateInverseKinematics(
                 self.body,
                 self.flange,
@@ -236,8 +236,8 @@ class Arm:
 def _between(start: np.ndarray, end: np.ndarray, share: float) -> np.ndarray:
     """The pose `share` of the way along the straight line from `start` to `end` (the
     orientation turned as far, by slerp)."""
-    turn = Rotation.from_matrix(end[:3, :3] @ start[:3, :3].T)
+    turn = Slerp([0.0, 1.0], Rotation.from_matrix([start[:3, :3], end[:3, :3]]))
     out = np.eye(4)
-    out[:3, :3] = Rotation.from_rotvec(share * turn.as_rotvec()).as_matrix() @ start[:3, :3]
+    out[:3, :3] = turn(share).as_matrix()
     out[:3, 3] = start[:3, 3] + share * (end[:3, 3] - start[:3, 3])
     return out
