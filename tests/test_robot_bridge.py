@@ -86,7 +86,7 @@ def test_a_good_top_grasp_on_a_box_holds_after_lift_and_senses_it(robot, tmp_pat
     else:
         assert len(pads) >= 2  # at least two of the three fingers feel it
     points = np.concatenate([p.patch.points for p in tactile.patches])
-    assert np.median(np.abs(trimesh.proximity.signed_distance(truth, points))) < 0.004
+    assert np.median(np.abs(trimesh.proximity.signed_distance(truth, points))) < 0.001  # on it
 
     free = robot.free_space(Empty()).cloud.points
     assert len(free) == 2000

@@ -167,7 +167,7 @@ class SimulatedRobot:
         self.gripper.close()
         closed = time.perf_counter()
         self._grasp = request
-        self._tactile = self.gripper.tactile(self.world.object)
+        self._tactile = self.gripper.tactile(self.world.object, self.world.ground_truth_mesh())
         self._free_space = self.gripper.free_space()
         return GraspOutcome(
             contact=self.gripper.touches(self.world.object),

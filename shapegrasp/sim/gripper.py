@@ -298,8 +298,9 @@ class SimGripper:
     def finger_positions(self) -> list[float]:
         return [s[0] for s in self.client.getJointStates(self.body, self.fingers)]
 
-    def tactile(self, target: int) -> TactileReading:
-        return tactile.read(self.client, self.body, target, self.pads)
+    def tactile(self, target: int, surface: trimesh.Trimesh | None = None) -> TactileReading:
+        """What the pads feel of `target`; on `surface`, its true mesh in the world, if given."""
+        return tactile.read(self.client, self.body, target, self.pads, surface)
 
     def free_space(self, count: int | None = None, seed: int = 0) -> np.ndarray:
         """Points on the surfaces of every link as the hand stands now, in the world frame."""

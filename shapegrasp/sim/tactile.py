@@ -4,6 +4,11 @@ An element (a PapillArray pillar, a Barrett taxel) is active when the object tou
 at the element — a short ray through the element hits the object — and its share of the
 pad's contact normal force exceeds the pad's threshold. Each active element adds a square
 patch of points where its ray met the object, with normals pointing from the object to the pad.
+
+Where the object's true mesh is given, an element reports where its normal meets that mesh:
+PyBullet touches the object's convex decomposition grown by its 1 mm collision margin, which
+lies 1–5 mm outside the mesh the camera renders (median per household test object, by rays),
+and a sensor should feel the object the camera sees, not the simulator's stand-in for it.
 """
 
 from __future__ import annotations
@@ -11,9 +16,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import trimesh
 from pybullet_utils.bullet_client import BulletClient
 
 from shapegrasp.errors import InvalidRequest
+from shapegrasp.raycast import first_hits, occupied, raycasting_scene
 from shapegrasp.schemas import PointCloud, TactilePad, TactilePatch, TactileReading
 from shapegrasp.schemas.geometry import transformed
 from shapegrasp.sim.body import link_frames
@@ -27,6 +34,9 @@ SEAM_TOLERANCE = 0.003
 parts; its element is placed on the median surface instead, m."""
 PATCH_POINTS = 5
 """Points along each side of a patch."""
+SURFACE_REACH = 0.012
+"""How far past the collision surface an element looks for the true mesh, m: beyond the
+largest gap between the two measured on the household objects."""
 
 
 @dataclass(frozen=True)
@@ -96,8 +106,16 @@ def _patch(centre, normal, along, size) -> np.ndarray:
     return centre + u.reshape(-1, 1) * along + v.reshape(-1, 1) * across
 
 
-def read(client: BulletClient, gripper: int, target: int, pads: list[Pad]) -> TactileReading:
-    """The active elements of every pad touching `target`, as patches in the world frame."""
+def read(
+    client: BulletClient,
+    gripper: int,
+    target: int,
+    pads: list[Pad],
+    surface: trimesh.Trimesh | None = None,
+) -> TactileReading:
+    """The active elements of every pad touching `target`, as patches in the world frame;
+    placed on `surface` (the target's true mesh in the world frame now) where given."""
+    scene = raycasting_scene(surface) if surface is not None else None
     frames = link_frames(client, gripper, sorted({pad.link for pad in pads}))
     patches: list[TactilePatch] = []
     for pad in pads:
@@ -117,8 +135,14 @@ def read(client: BulletClient, gripper: int, target: int, pads: list[Pad]) -> Ta
         if not touching or force / len(touching) < pad.threshold:
             continue
         share = force / len(touching)
-        for i in touching:
-            points = _patch(np.array(rays[i][3]), normals[i], alongs[i], pad.sizes[i])
+        hits = np.array([rays[i][3] for i in touching])
+        if scene is not None:
+            starts = centres[touching] - normals[touching] * TOUCH_GAP
+            reach, _ = first_hits(scene, starts, normals[touching])
+            found = (reach <= SURFACE_REACH) & ~occupied(scene, starts)  # not from inside it
+            hits[found] = starts[found] + reach[found, None] * normals[touching][found]
+        for i, hit in zip(touching, hits, strict=True):
+            points = _patch(hit, normals[i], alongs[i], pad.sizes[i])
             cloud = PointCloud(points=points, normals=np.repeat(-normals[i][None], len(points), 0))
             patches.append(TactilePatch(sensor=f"{pad.name}/{i}", force=share, patch=cloud))
     return TactileReading(patches=patches)
