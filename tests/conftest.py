@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -10,19 +11,30 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import httpx
 import pytest
 import trimesh
 
-from shapegrasp.supervisor import free_port
+from shapegrasp.runtime import SERVICES
+from shapegrasp.schemas import RunStatus
+from shapegrasp.supervisor import Cluster, free_port, running, wait_for_services
 from shapegrasp.transport import NetworkConfig, Node
 
-__all__ = ["free_port", "wait_until"]
+__all__ = ["SMALL", "event_messages", "finished", "free_port", "start_run", "wait_until"]
 
 
 @pytest.fixture(autouse=True, scope="session")
 def private_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
     """Tests (and the processes they start) cache convex decompositions in a fresh folder."""
     os.environ["SHAPEGRASP_CACHE"] = str(tmp_path_factory.mktemp("cache"))
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Modules with slow tests first: two workers take whole modules in this order (`make
+    test`: loadfile, no reordering), so the long ones start at once and the quick ones fill
+    in at the end."""
+    slow = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow)
 
 
 def wait_until(predicate: Callable[[], object], timeout: float, what: str) -> object:
@@ -89,3 +101,44 @@ def box(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("objects") / "box.obj"
     trimesh.creation.box((0.05, 0.06, 0.10)).export(path)
     return path
+
+
+SMALL = {"max_iters": 3, "planner_samples": 30, "planner_first_k": 4}
+"""small settings: a box is held within a few seconds of planning"""
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
+    """Every service as a real process on one Zenoh network, one cluster per test module."""
+    folder = tmp_path_factory.mktemp("cluster")
+    cluster = Cluster.on_free_ports(folder / "runs", log_dir=folder / "logs")
+    with running(cluster) as (node, _):
+        wait_for_services(node, set(SERVICES), 120)
+        yield cluster
+
+
+@pytest.fixture(scope="module")
+def api(cluster: Cluster) -> Iterator[httpx.Client]:
+    with httpx.Client(base_url=f"http://127.0.0.1:{cluster.api_port}", timeout=30) as client:
+        wait_until(lambda: client.get("/health").status_code == 200, 30, "API")
+        yield client
+
+
+def start_run(api: httpx.Client, body: dict) -> str:
+    response = api.post("/runs", json=body)
+    assert response.status_code == 202, response.text
+    return response.json()["run_id"]
+
+
+def finished(api: httpx.Client, run_id: str, timeout: float = 300) -> RunStatus:
+    def terminal() -> RunStatus | None:
+        status = RunStatus.model_validate(api.get(f"/runs/{run_id}").json())
+        return status if status.state.terminal else None
+
+    return wait_until(terminal, timeout, f"run {run_id} to end")
+
+
+def event_messages(api: httpx.Client, run_id: str) -> list[dict]:
+    """The events of a finished run, as the API streams them."""
+    with api.stream("GET", f"/runs/{run_id}/events") as stream:
+        return [json.loads(line[6:]) for line in stream.iter_lines() if line.startswith("data: ")]

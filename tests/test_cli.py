@@ -1,6 +1,8 @@
-"""The command line's table of subcommands."""
+"""The command line: its table of subcommands, and what it says of a bad argument."""
 
 import argparse
+import subprocess
+import sys
 
 from shapegrasp.cli import COMMANDS, build_parser
 
@@ -9,3 +11,24 @@ def test_every_subcommand_of_the_parser_runs_through_the_table():
     parser = build_parser()
     [subcommands] = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
     assert set(subcommands.choices) == set(COMMANDS)
+
+
+def test_cli_run_with_a_missing_object_says_so_without_a_traceback(tmp_path):
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "shapegrasp",
+            "run",
+            "--object",
+            str(tmp_path / "nope.obj"),
+            "--data-dir",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2
+    assert "does not exist" in result.stderr
+    assert "Traceback" not in result.stderr

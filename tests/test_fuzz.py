@@ -22,8 +22,7 @@ from shapegrasp.schemas import Empty, ErrorCode, ErrorReply, Message
 from shapegrasp.supervisor import Cluster, running, wait_for_services
 from shapegrasp.transport import Node
 
-from .conftest import wait_until
-from .test_orchestrator import SMALL, finished, start_run
+from .conftest import SMALL, finished, start_run, wait_until
 
 pytestmark = pytest.mark.slow  # every test here runs real service processes
 

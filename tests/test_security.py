@@ -18,8 +18,7 @@ from shapegrasp.services.robot_bridge.picture import top_grasp
 from shapegrasp.supervisor import Cluster, running, wait_for_services
 from shapegrasp.transport import NetworkConfig, Node
 
-from .conftest import wait_until
-from .test_orchestrator import SMALL, finished, start_run
+from .conftest import SMALL, finished, start_run, wait_until
 
 pytestmark = pytest.mark.slow  # every test here runs real service processes
 

@@ -1,0 +1,193 @@
+"""Algorithm 2 end to end: every service a real process on one Zenoh network, runs via REST."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from shapegrasp.camera_file import read_camera
+from shapegrasp.metrics import chamfer, surface_points
+from shapegrasp.schemas import RunCheckpoint
+
+from .conftest import SMALL, event_messages, finished, start_run, wait_until
+
+pytestmark = pytest.mark.slow  # every test here runs real service processes
+
+
+def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box):
+    run_id = start_run(api, {"object": str(box), "object_yaw": 0.3, **SMALL})
+    status = finished(api, run_id)
+    assert status.state == "succeeded", status.error
+    assert status.success
+    [attempt] = status.iterations
+    assert attempt.grasp_success and attempt.contact
+    assert attempt.grasp.quality > 0 and attempt.planned[0].quality >= attempt.grasp.quality
+    assert attempt.free_space_points > 0 and attempt.tactile_points > 0
+    placed = attempt.grasp_shift_m is not None  # by the pose tracked with the hand closed
+    assert placed != (attempt.left_out is not None), (attempt.grasp_shift_m, attempt.left_out)
+    assert attempt.metrics.chamfer_mm < 30 and status.initial.metrics.jaccard > 0.3
+    folder = Path(attempt.mesh).parent
+    checkpoint = RunCheckpoint.model_validate_json((folder / "checkpoint.json").read_text())
+    assert checkpoint.camera is not None
+    saved = read_camera(folder / "camera_00.json")  # beside camera_cloud_00.ply
+    assert saved.intrinsics == checkpoint.camera.intrinsics
+    assert np.allclose(saved.pose.matrix(), checkpoint.camera.pose.matrix(), atol=1e-9)
+    assert {"plan_s", "grasp_s", "lift_s", "complete_s"} <= set(attempt.timing.model_dump())
+    for path in (status.initial.mesh, attempt.mesh):
+        assert trimesh.load(path).is_watertight
+    obj = api.get(f"/runs/{run_id}/iterations/1/mesh")
+    assert obj.status_code == 200 and "\nf " in obj.text
+    stages = [e["stage"] for e in event_messages(api, run_id) if e["kind"] == "stage_started"]
+    assert stages[:4] == ["scene", "capture", "segment", "complete"]
+    assert [s for s in stages[stages.index("plan") :] if s != "metrics"] == [
+        "plan",
+        "check",
+        "grasp",
+        "sense",
+        "retrack",
+        "lift",
+        "complete",
+    ]
+
+
+KEEP_EVIDENCE = {
+    "min_fitness": 0.0,
+    "min_fitness_closed": 0.0,
+    "max_rmse_m": 0.1,
+    "max_seen_through": 1.0,
+}
+"""evidence limits that trust every pose: a grasp's evidence is always used"""
+
+
+def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_again(api, box):
+    # at a yaw the camera sees two sides: a box seen face-on leaves tracking nothing to pin its
+    # slide along the front edge by, and a run rightly sees it anew
+    body = {
+        "object": str(box),
+        "object_yaw": 0.9,
+        "failing_lifts": 1,
+        "seed": 1,
+        "evidence": KEEP_EVIDENCE,
+        **SMALL,
+    }
+    status = finished(api, start_run(api, body))
+    assert status.state == "succeeded", status.error
+    first, second = status.iterations[:2]
+    assert first.grasp_success is False and first.contact and first.tactile_points > 0
+    assert first.left_out is None and second.left_out is None, (first.left_out, second.left_out)
+    assert second.track_fitness is not None and second.track_fitness > 0.6
+    assert second.grasp is not None and second.contact is not None
+    assert not second.resegmented
+    assert second.input_points == first.input_points + second.tactile_points
+    checkpoint = RunCheckpoint.model_validate_json(
+        (Path(first.mesh).parent / "checkpoint.json").read_text()
+    )
+    assert len(checkpoint.gripper_free_space) >= 2  # one per attempt, both in the last O_r
+    assert Path(first.mesh).read_bytes() != Path(second.mesh).read_bytes()
+
+
+def test_an_attempt_after_one_with_no_feasible_grasp_plans_differently_and_says_why(api, tmp_path):
+    can = tmp_path / "wide_can.obj"  # 12 cm across: wider than the 2F-85 opens (85 mm)
+    trimesh.creation.cylinder(radius=0.06, height=0.12, sections=48).export(can)
+    body = {
+        "object": str(can),
+        "max_iters": 3,
+        "planner_samples": 6,
+        "planner_min_candidates": 0,
+        "planner_first_k": 2,
+    }
+    status = finished(api, start_run(api, body))
+    assert status.state == "succeeded" and status.success is False, status.error
+    first, second, third = status.iterations
+    assert first.grasp is None and first.note.startswith("no feasible grasp")
+    assert first.plan_change is None
+    assert second.grasp is None
+    assert second.plan_change.startswith("1 attempt(s) taught nothing (attempt 1: no feasible")
+    assert "the latest completion with 18 surface samples" in second.plan_change
+    assert "convex hull of the view with 18 surface samples" in third.plan_change
+    messages = [e["message"] for e in event_messages(api, status.run_id)]
+    assert any(m.startswith("attempt 2 plans differently: ") for m in messages)
+
+
+def test_the_same_request_twice_gives_the_same_shape_and_the_same_grasps(api, box):
+    body = {"object": str(box), "object_yaw": 0.7, "failing_lifts": 1, "seed": 3, **SMALL}
+    first, again = (finished(api, start_run(api, body)) for _ in range(2))
+    assert first.state == again.state == "succeeded", (first.error, again.error)
+    o_0 = [trimesh.load(s.initial.mesh, force="mesh") for s in (first, again)]
+    assert chamfer(surface_points(o_0[0]), surface_points(o_0[1])) < 1e-4  # 0.1 mm
+    grasps = [[it.grasp.pose for it in s.iterations if it.grasp] for s in (first, again)]
+    assert len(grasps[0]) >= 2 and len(grasps[0]) == len(grasps[1])
+    for a, b in zip(*grasps, strict=True):
+        assert np.allclose(a.matrix(), b.matrix(), atol=1e-9)
+
+
+def test_evidence_placed_by_a_doubtful_pose_is_left_out_and_the_run_says_why(api, box):
+    body = {
+        **SMALL,
+        "object": str(box),
+        "failing_lifts": 1,
+        "max_iters": 1,
+        "seed": 1,
+        "evidence": {"max_rmse_m": 1e-6},
+    }
+    status = finished(api, start_run(api, body))
+    assert status.state == "succeeded", status.error
+    [attempt] = status.iterations
+    assert attempt.grasp_success is False and attempt.contact
+    assert attempt.left_out.sources == ["gripper_free_space", "tactile"]
+    assert attempt.left_out.reasons[0].startswith("the pose with the hand closed fits poorly")
+    checkpoint = RunCheckpoint.model_validate_json(
+        (Path(attempt.mesh).parent / "checkpoint.json").read_text()
+    )
+    assert checkpoint.gripper_free_space == [] and checkpoint.tactile.patches == []
+    assert attempt.input_points == len(checkpoint.visual.points), "O_1: the camera's view alone"
+    [event] = [e for e in event_messages(api, status.run_id) if e["kind"] == "evidence_left_out"]
+    assert event["iteration"] == 1 and "gripper_free_space, tactile left out" in event["message"]
+
+
+SUBSCRIBER = """
+import sys, time
+from shapegrasp import keys
+from shapegrasp.transport import NetworkConfig, Node
+out = open(sys.argv[2], "w", buffering=1)
+with Node(NetworkConfig(connect=[sys.argv[1]])) as node:
+    node.subscribe(keys.RUN_SHAPE, lambda u, _key: out.write(
+        f"{u.run_id} {u.iteration} {u.restart} {len(u.mesh.vertices)} {','.join(u.sources)}\\n"))
+    out.write("ready\\n")
+    time.sleep(600)
+"""
+
+
+def test_a_subscriber_in_another_process_receives_every_shape_update(cluster, api, box, tmp_path):
+    received = tmp_path / "shapes.txt"
+    listener = subprocess.Popen(
+        [sys.executable, "-c", SUBSCRIBER, cluster.zenoh_endpoint, str(received)]
+    )
+    try:
+        wait_until(lambda: received.is_file() and "ready" in received.read_text(), 30, "ready")
+        body = {"object": str(box), "failing_lifts": 1, "seed": 2, **SMALL}
+        status = finished(api, start_run(api, body))
+        completed = [status.initial, *(it for it in status.iterations if it.mesh)]
+        restarts = sum(it.resegmented for it in status.iterations)
+        wait_until(
+            lambda: len(received.read_text().splitlines()) > len(completed) + restarts, 10, "shapes"
+        )
+    finally:
+        listener.send_signal(signal.SIGTERM)
+        listener.wait(10)
+    lines = [line.split() for line in received.read_text().splitlines()[1:]]
+    assert {run for run, *_ in lines} == {status.run_id}
+    assert sum(restart == "True" for _, _, restart, _, _ in lines) == restarts
+    updates = [
+        (int(r), int(n), sources) for _, r, restart, n, sources in lines if restart == "False"
+    ]
+    assert [r for r, _, _ in updates] == [0, *(it.iteration for it in status.iterations if it.mesh)]
+    meshes = [status.initial.mesh, *(it.mesh for it in status.iterations if it.mesh)]
+    assert [n for _, n, _ in updates] == [len(trimesh.load(m).vertices) for m in meshes]
+    assert updates[0][2] == "visual,camera_free_space" and "tactile" in updates[1][2]
