@@ -9,11 +9,15 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from shapegrasp.schemas import ChunkResult, GraspCandidate, PlanChunk, Pose
+
+Usable = Callable[[GraspCandidate], bool]
+"""whether the robot can execute a planned grasp (its arm reaches it, nothing collides)"""
 
 
 @dataclass
@@ -96,20 +100,27 @@ class JobBoard:
             found = [g for result in self.results.values() for g in result.grasps]
         return sorted(found, key=lambda g: -g.quality)
 
-    def first_good(self, k: int, share: float = 0.0) -> list[GraspCandidate] | None:
+    def first_good(
+        self, k: int, share: float = 0.0, usable: Usable | None = None
+    ) -> list[GraspCandidate] | None:
         """The candidates of the shortest run of chunks 0, 1, … m, all done, that holds `k`
-        good grasps (quality > 0) and at least `share` of the job's candidates, best first;
-        None while there is no such run. Whichever worker finished first, the same job gives
-        the same answer."""
+        good grasps (quality > 0, and `usable` where given: the robot can execute them) and at
+        least `share` of the job's candidates, best first; None while there is no such run.
+        Whichever worker finished first, the same job gives the same answer."""
         enough = share * len(self.poses)
         with self._lock:
-            prefix: list[GraspCandidate] = []
+            done = []
             for chunk in range(len(self.chunks)):
                 if chunk not in self.results:
-                    return None
-                prefix.extend(self.results[chunk].grasps)
-                if sum(g.quality > 0 for g in prefix) >= k and len(prefix) >= enough:
-                    return sorted(prefix, key=lambda g: -g.quality)
+                    break
+                done.append(self.results[chunk].grasps)
+        prefix: list[GraspCandidate] = []
+        good = 0
+        for grasps in done:  # `usable` may ask the robot: never under the lock
+            prefix.extend(grasps)
+            good += sum(g.quality > 0 and (usable is None or usable(g)) for g in grasps)
+            if good >= k and len(prefix) >= enough:
+                return sorted(prefix, key=lambda g: -g.quality)
         return None
 
     def chunks_by_worker(self) -> dict[str, list[int]]:

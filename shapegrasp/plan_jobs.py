@@ -22,7 +22,7 @@ from collections import Counter
 
 from shapegrasp import keys
 from shapegrasp.errors import Timeout, Unreachable
-from shapegrasp.plan_board import JobBoard
+from shapegrasp.plan_board import JobBoard, Usable
 from shapegrasp.schemas import (
     ChunkResult,
     Empty,
@@ -70,11 +70,16 @@ def plan_result(
 
 
 def plan_on_workers(
-    node: Node, job: PlanJob, prepared: PreparedJob | None = None, lease_s: float = LEASE_S
+    node: Node,
+    job: PlanJob,
+    prepared: PreparedJob | None = None,
+    lease_s: float = LEASE_S,
+    usable: Usable | None = None,
 ) -> PlanResult:
     """Prepare `job` on a planner instance (unless `prepared` is given), hold its board until
-    every chunk is simulated (or `job.first_k` good grasps are known) and answer it. The job
-    is announced first, so workers build its world while its candidates are made."""
+    every chunk is simulated (or `job.first_k` good grasps are known, of those `usable`
+    accepts where given) and answer it. The job is announced first, so workers build its
+    world while its candidates are made."""
     started, opened = time.perf_counter(), time.time()
     boards: list[JobBoard] = []
 
@@ -105,7 +110,7 @@ def plan_on_workers(
         ]
         boards.append(board)
         simulating = time.perf_counter()
-        early = _hold(node, board, job)
+        early = _hold(node, board, job, usable)
     finally:
         for entity in served:
             node.withdraw(entity)
@@ -119,13 +124,16 @@ def plan_on_workers(
     return plan_result(prepared, grasps, board.chunks_by_worker(), timing, early is None)
 
 
-def _hold(node: Node, board: JobBoard, job: PlanJob) -> list[GraspCandidate] | None:
+def _hold(
+    node: Node, board: JobBoard, job: PlanJob, usable: Usable | None
+) -> list[GraspCandidate] | None:
     """Wait for the job: None once every chunk is done, or the early answer of `first_k`
     (`JobBoard.first_good`, the same whatever the workers' timing)."""
     deadline = time.monotonic() + JOB_TIMEOUT_S
     seen_worker = time.monotonic()
     while not board.done:
-        if job.first_k and (early := board.first_good(job.first_k, job.early_share)) is not None:
+        early = board.first_good(job.first_k, job.early_share, usable) if job.first_k else None
+        if early is not None:
             return early
         if time.monotonic() > deadline:
             raise Timeout(f"planner job {job.job_id} did not finish in {JOB_TIMEOUT_S:g} s")
@@ -137,7 +145,7 @@ def _hold(node: Node, board: JobBoard, job: PlanJob) -> list[GraspCandidate] | N
         for chunk in board.requeue(alive):
             log.warning("chunk requeued", extra={"job": job.job_id, "chunk": chunk})
         time.sleep(POLL_S)
-    return board.first_good(job.first_k, job.early_share) if job.first_k else None
+    return board.first_good(job.first_k, job.early_share, usable) if job.first_k else None
 
 
 def _recorded(board: JobBoard, result: ChunkResult) -> Empty:

@@ -157,7 +157,7 @@ def test_each_surface_point_keeps_its_best_variant_and_neighbours_keep_their_dis
 def test_an_early_answer_is_the_same_whichever_chunks_finished_first():
     qualities = [0.0, 5.0, 0.0, 7.0, 9.0, 3.0, 8.0, 6.0]  # one candidate per chunk
 
-    def answer(order: list[int], k: int = 2, share: float = 0.0) -> list[float] | None:
+    def answer(order: list[int], k: int = 2, share: float = 0.0, usable=None) -> list[float] | None:
         board = JobBoard("j", [np.eye(4)] * len(qualities), [0.1] * len(qualities), 1, 60.0)
         early = None
         for chunk in order:
@@ -165,7 +165,7 @@ def test_an_early_answer_is_the_same_whichever_chunks_finished_first():
             board.finish(
                 ChunkResult(job_id="j", chunk_id=chunk, worker="w", grasps=[grasp], simulate_s=0.0)
             )
-            early = early or board.first_good(k, share)
+            early = early or board.first_good(k, share, usable)
         return early and [g.quality for g in early]
 
     in_order = answer(list(range(8)))
@@ -175,6 +175,11 @@ def test_an_early_answer_is_the_same_whichever_chunks_finished_first():
     # one good grasp is in chunk 1, but half the job must be simulated before answering
     assert answer(list(range(8)), k=1, share=0.5) == [7.0, 5.0, 0.0, 0.0]
     assert answer([7, 6, 5, 4, 3, 2, 1, 0], k=1, share=0.5) == [7.0, 5.0, 0.0, 0.0]
+    # the robot refuses 5 and 7 (out of its arm's reach): the answer waits for two it can use
+    reachable = {9.0, 3.0, 6.0, 8.0}
+    for order in (list(range(8)), [7, 6, 5, 4, 3, 2, 1, 0]):
+        early = answer(order, usable=lambda g: g.quality in reachable)
+        assert early == [9.0, 7.0, 5.0, 3.0, 0.0, 0.0]  # chunks 0-5: 9 and 3 are usable
 
 
 def test_meshes_that_cannot_be_closed_are_refused():

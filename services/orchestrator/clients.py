@@ -13,6 +13,7 @@ from typing import TypeVar
 from shapegrasp import keys
 from shapegrasp.errors import Unreachable
 from shapegrasp.keys import Operation
+from shapegrasp.plan_board import Usable
 from shapegrasp.plan_jobs import plan_on_workers
 from shapegrasp.schemas import (
     CameraName,
@@ -185,7 +186,9 @@ class Services:
     def complete(self, request: CompletionRequest) -> CompletionResult:
         return self._call(keys.COMPLETION_COMPLETE, request)
 
-    def plan(self, job: PlanJob) -> PlanResult:
+    def plan(self, job: PlanJob, usable: Usable | None = None) -> PlanResult:
         """Prepared by a planner instance, then held by this process while the planner pool
-        simulates it: the loss of any planner process does not lose the job."""
-        return plan_on_workers(self.node, job, self._call(keys.PLANNER_PREPARE, job))
+        simulates it: the loss of any planner process does not lose the job. An early answer
+        (`first_k`) counts only the grasps `usable` accepts, where given."""
+        prepared = self._call(keys.PLANNER_PREPARE, job)
+        return plan_on_workers(self.node, job, prepared, usable=usable)

@@ -3,6 +3,8 @@ tracking under the closed hand, finding the object again from its shape."""
 
 from __future__ import annotations
 
+import re
+from collections import Counter
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -80,8 +82,11 @@ def planning(run: RunControl, gathered: RunCheckpoint) -> Planning:
 def plan_and_choose(
     run: RunControl, r: int, gathered: RunCheckpoint, pose: Pose, record: IterationRecord
 ) -> GraspCandidate | None:
-    """Plan on the mesh at its current pose; the best grasp the robot finds feasible."""
+    """Plan on the mesh at its current pose; the best grasp the robot finds feasible. An
+    early answer waits for `first_k` grasps that are good and feasible, so a robot that
+    refuses the first good ones (out of its arm's reach) lets the plan go on."""
     q = run.request
+    checks = RobotChecks(run)
     with run.stage(Stage.plan, r):
         plan = planning(run, gathered)
         if plan.change:
@@ -98,19 +103,44 @@ def plan_and_choose(
             ),
             first_k=plan.first_k,
         )
-        planned = run.services.plan(job)
+        planned = run.services.plan(job, checks.feasible)
     record.planned = planned.grasps[:PLANNED_KEPT]
     good = [g for g in planned.grasps if g.quality > 0]
     with run.stage(Stage.check, r):
         for grasp in good:
-            if run.services.check_grasp(GraspRequest(pose=grasp.pose)).feasible:
+            if checks.feasible(grasp):
                 return grasp
+    refused = "; ".join(f"{n} × {kind}" for kind, n in checks.refusals().most_common())
     record.note = planned.reason or (
         f"no feasible grasp: {len(good)} of {planned.candidates_simulated} simulated "
-        "candidates held the object, the robot refused each"
+        "candidates held the object" + (f", the robot refused each: {refused}" if refused else "")
     )
     run.info(record.note, iteration=r)
     return None
+
+
+class RobotChecks:
+    """The robot's feasibility check of planned grasps, each asked once."""
+
+    def __init__(self, run: RunControl) -> None:
+        self.run = run
+        self.reasons: dict[tuple, str | None] = {}
+
+    def feasible(self, grasp: GraspCandidate) -> bool:
+        key = (*grasp.pose.position, *grasp.pose.orientation)
+        if key not in self.reasons:
+            check = self.run.services.check_grasp(GraspRequest(pose=grasp.pose))
+            self.reasons[key] = None if check.feasible else (check.reason or "no reason given")
+        return self.reasons[key] is None
+
+    def refusals(self) -> Counter[str]:
+        """How many grasps were refused, by kind of refusal."""
+        return Counter(refusal_kind(why) for why in self.reasons.values() if why is not None)
+
+
+def refusal_kind(reason: str) -> str:
+    """A robot's refusal without its figures, so that like refusals count together."""
+    return re.sub(r" \[[^\]]*\]", "", reason.split(":")[0])
 
 
 def wrist_view(run: RunControl, r: int, grasp: GraspCandidate, pose: Pose) -> list[PointCloud]:
