@@ -3,8 +3,9 @@
 Shape quality is taken at each run's last iteration, per variant; a value per object is the
 mean over its runs, and the table gives mean ± standard deviation across objects. Variants
 are compared pairwise with Wilcoxon signed-rank tests on the per-run values (paired by run).
-Grasp success per object: GSR@1 (the first attempt held), GSR (held within R attempts),
-attempts, planning time, and GSR@1 of the planner on the true mesh (its upper bound).
+Grasp success per object and over all: GSR@1 (the first attempt held), GSR (held within R
+attempts), attempts, planning time, and GSR@1 of the planner on the true mesh (its upper
+bound); and what became of every attempt.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from matplotlib import colormaps
 from matplotlib.figure import Figure
 from scipy.stats import wilcoxon
 
-from shapegrasp.schemas import RunStatus, ShapeMetrics
+from shapegrasp.schemas import IterationRecord, RunStatus, ShapeMetrics
 
 METRICS = {"chamfer_mm": "CD mm", "hausdorff_mm": "HD mm", "jaccard": "JS", "f1": "F1"}
 
@@ -111,20 +112,60 @@ def grasp_table(results: list[Result]) -> str:
         "| object | runs | GSR@1 | GSR | attempts | planning s | GSR@1 planner on true mesh |",
         "|---|---|---|---|---|---|---|",
     ]
-    for obj in dict.fromkeys(r.object for r in results):
-        runs = [r.status for r in _runs(results) if r.object == obj]
-        bounds = [r.status for r in results if r.bound and r.object == obj]
+    objects = [*dict.fromkeys(r.object for r in results)]
+    for obj in [*objects, None]:
+        runs = [r.status for r in _runs(results) if obj in (None, r.object)]
+        bounds = [r.status for r in results if r.bound and obj in (None, r.object)]
         first = [bool(s.iterations and s.iterations[0].grasp_success) for s in runs]
         within = [bool(s.success) for s in runs]
         attempts = [sum(it.grasp is not None for it in s.iterations) for s in runs]
         plan = [it.timing.model_dump().get("plan_s", 0.0) for s in runs for it in s.iterations]
         bound = [bool(s.iterations and s.iterations[0].grasp_success) for s in bounds]
-        rows.append(
-            f"| {obj} | {len(runs)} | {np.mean(first):.2f} | {np.mean(within):.2f} | "
-            f"{np.mean(attempts):.1f} | {_mean_std(plan, 1)} | "
-            f"{np.mean(bound) if bound else float('nan'):.2f} |"
-        )
+        cells = [
+            f"{np.mean(first):.2f}",
+            f"{np.mean(within):.2f}",
+            f"{np.mean(attempts):.1f}",
+            _mean_std(plan, 1),
+            f"{np.mean(bound) if bound else float('nan'):.2f}",
+        ]
+        if obj is None:
+            cells = [f"**{c}**" for c in cells]
+        rows.append(f"| {obj or '**all**'} | {len(runs)} | " + " | ".join(cells) + " |")
     return "\n".join(rows)
+
+
+OUTCOMES = ("held", "no feasible grasp", "no contact", "dropped on the lift")
+"""what became of an attempt; the robot's lift has no turns, so nothing drops on one"""
+
+
+def outcome(iteration: IterationRecord) -> str:
+    if iteration.grasp is None:
+        return "no feasible grasp"
+    if not iteration.contact:
+        return "no contact"
+    return "held" if iteration.grasp_success else "dropped on the lift"
+
+
+def outcome_table(results: list[Result]) -> str:
+    """Every attempt by what became of it, on the completed shape and on the true mesh; and
+    the robot's refusals (from the iterations' notes) where no grasp was feasible."""
+    rows = [
+        "| planned on | attempts | " + " | ".join(OUTCOMES) + " |",
+        "|---|---|" + "---|" * len(OUTCOMES),
+    ]
+    for bound in (False, True):
+        attempts = [outcome(it) for r in results if r.bound == bound for it in r.status.iterations]
+        counts = [str(attempts.count(o)) for o in OUTCOMES]
+        name = "the true mesh" if bound else "the completed shape"
+        rows.append(f"| {name} | {len(attempts)} | " + " | ".join(counts) + " |")
+    notes = [
+        f"- {r.object} seed {r.seed}{' (true mesh)' if r.bound else ''}, attempt "
+        f"{it.iteration}: {it.note}"
+        for r in results
+        for it in r.status.iterations
+        if it.grasp is None and it.note
+    ]
+    return "\n".join(rows + (["", *notes] if notes else []))
 
 
 def fusion_table(results: list[Result]) -> str:
@@ -244,6 +285,8 @@ def write_summary(results: list[Result], out: Path, command: str) -> list[Path]:
                 shape_table(results),
                 "## Grasp success per object",
                 grasp_table(results),
+                "## What became of every attempt",
+                outcome_table(results),
                 "## From O_0 to the final shape, per run (Chamfer distance)",
                 fusion_table(results),
                 f"## Wilcoxon signed-rank tests on Chamfer distance ({len(pairs)} pairs; p-values, "
