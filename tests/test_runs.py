@@ -127,7 +127,7 @@ def test_the_same_request_twice_gives_the_same_shape_and_the_same_grasps(api, bo
         assert np.allclose(a.matrix(), b.matrix(), atol=1e-9)
 
 
-def test_evidence_placed_by_a_doubtful_pose_is_left_out_and_the_run_says_why(api, box):
+def test_evidence_placed_by_a_doubtful_pose_is_left_out_and_the_shape_stays_as_it_was(api, box):
     body = {
         **SMALL,
         "object": str(box),
@@ -147,8 +147,13 @@ def test_evidence_placed_by_a_doubtful_pose_is_left_out_and_the_run_says_why(api
     )
     assert checkpoint.gripper_free_space == [] and checkpoint.tactile.patches == []
     assert attempt.input_points == len(checkpoint.visual.points), "O_1: the camera's view alone"
-    [event] = [e for e in event_messages(api, status.run_id) if e["kind"] == "evidence_left_out"]
+    events = event_messages(api, status.run_id)
+    [event] = [e for e in events if e["kind"] == "evidence_left_out"]
     assert event["iteration"] == 1 and "gripper_free_space, tactile left out" in event["message"]
+    # nothing new to complete from: the shape stays what it was, to the vertex
+    assert any("added nothing to complete from: O_1 is O_0" in e["message"] for e in events)
+    assert Path(attempt.mesh).read_bytes() == Path(status.initial.mesh).read_bytes()
+    assert attempt.metrics == status.initial.metrics
 
 
 SUBSCRIBER = """

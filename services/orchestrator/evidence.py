@@ -13,9 +13,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import trimesh
 
 from shapegrasp.schemas import (
     CompletionRequest,
+    CompletionResult,
     EvidenceLimits,
     FreeSpace,
     LeftOut,
@@ -25,6 +27,7 @@ from shapegrasp.schemas import (
     Source,
     TactilePatch,
     TactileReading,
+    Timing,
     TrackResult,
     TriangleMesh,
 )
@@ -138,6 +141,35 @@ def with_grasp(
             "tactile": TactileReading(patches=[*gathered.tactile.patches, *patches]),
             "wrist": [*gathered.wrist, *wrist],
         }
+    )
+
+
+def new_evidence(
+    before: RunCheckpoint, after: RunCheckpoint, sources: list[Source]
+) -> list[Source]:
+    """The sources a completion from `sources` uses that `after` holds more of than `before`."""
+    count = {
+        Source.gripper_free_space: lambda c: len(c.gripper_free_space),
+        Source.tactile: lambda c: len(c.tactile.patches),
+        Source.wrist: lambda c: len(c.wrist),
+    }
+    return [s for s, n in count.items() if s in sources and n(after) > n(before)]
+
+
+def kept_shape(gathered: RunCheckpoint, seed: int, points: int = 3000) -> CompletionResult:
+    """The last completion again, as a completion's result, for a grasp that added nothing
+    to complete from: a shape changes only when its evidence does (the same evidence completed
+    again from its own latent moved the strawberry's shape by 0.34 mm in the bench)."""
+    mesh = trimesh.Trimesh(gathered.mesh.vertices, gathered.mesh.faces, process=False)
+    cloud, faces = trimesh.sample.sample_surface(mesh, points, seed=seed)
+    return CompletionResult(
+        mesh=gathered.mesh,
+        cloud=PointCloud(frame=CANONICAL, points=cloud, normals=mesh.face_normals[faces]),
+        latent=gathered.latent,
+        offset=gathered.offset,
+        method="igr",
+        watertight=True,
+        timing=Timing(total_s=0.0),
     )
 
 

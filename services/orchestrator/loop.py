@@ -25,6 +25,7 @@ import numpy as np
 from shapegrasp.schemas import (
     CompletionRecord,
     CompletionRequest,
+    CompletionResult,
     EventKind,
     GraspRequest,
     IterationRecord,
@@ -45,7 +46,9 @@ from shapegrasp.services.orchestrator.evidence import (
     grasp_doubts,
     in_canonical,
     input_points,
+    kept_shape,
     merged,
+    new_evidence,
     with_grasp,
 )
 from shapegrasp.services.orchestrator.steps import (
@@ -155,14 +158,19 @@ class RunLoop:
         run.artifacts.write_gripper_free_space(r, placed[0])
         nothing = f"attempt {r}: the hand closed without touching the object"
         fruitless = [] if outcome.contact else [*gathered.fruitless, nothing]
+        before = gathered
         gathered = with_grasp(gathered, placed[0], patches, wrist, left_out).model_copy(
             update={"fruitless": fruitless}
         )
         planned = [in_canonical(g.pose, pose) for g in record.planned if g.quality > 0]
         request = completion_request(gathered, self.sources, run.request.seed)
         executed = in_canonical(grasp.pose, pose)
+        kept = None
+        if not new_evidence(before, gathered, self.sources):
+            kept = kept_shape(gathered, run.request.seed)
+            run.info(f"attempt {r} added nothing to complete from: O_{r} is O_{r - 1}", iteration=r)
         gathered, record.metrics = self._complete(
-            gathered, self.sources, request, r, view_tag(r), planned, executed
+            gathered, self.sources, request, r, view_tag(r), planned, executed, kept
         )
         record.mesh = str(run.artifacts.mesh(view_tag(r)))
         record.variants = self._variants(gathered, r)
@@ -205,11 +213,12 @@ class RunLoop:
         tag: str,
         grasps: list[Pose] | None = None,
         executed: Pose | None = None,
+        kept: CompletionResult | None = None,
     ) -> tuple[RunCheckpoint, ShapeMetrics | None]:
-        """Complete O_r, keep its files, measure it (simulation), and publish it with what it
-        was completed from and the grasps (canonical frame)."""
+        """Complete O_r (or take `kept` as it), keep its files, measure it (simulation), and
+        publish it with what it was completed from and the grasps (canonical frame)."""
         with self.run.stage(Stage.complete, r):
-            result = self.services.complete(request)
+            result = kept or self.services.complete(request)
         for warning in result.warnings:
             self.run.info(f"completion: {warning}", iteration=r)
         mesh = result.mesh.model_copy(update={"frame": CANONICAL})
