@@ -151,7 +151,9 @@ def test_evidence_placed_by_a_doubtful_pose_is_left_out_and_the_shape_stays_as_i
     [event] = [e for e in events if e["kind"] == "evidence_left_out"]
     assert event["iteration"] == 1 and "gripper_free_space, tactile left out" in event["message"]
     # nothing new to complete from: the shape stays what it was, to the vertex
-    assert any("added nothing to complete from: O_1 is O_0" in e["message"] for e in events)
+    assert any(
+        "added nothing to complete from: O_1 is the last shape" in e["message"] for e in events
+    )
     assert Path(attempt.mesh).read_bytes() == Path(status.initial.mesh).read_bytes()
     assert attempt.metrics == status.initial.metrics
 

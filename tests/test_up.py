@@ -9,7 +9,7 @@ import pytest
 
 from shapegrasp.runtime import SERVICES
 
-from .conftest import free_port, wait_until
+from .conftest import SMALL, free_port, wait_until
 
 pytestmark = pytest.mark.slow  # every test here runs real service processes
 
@@ -37,7 +37,7 @@ def test_a_run_posted_as_soon_as_the_api_answers_succeeds_and_ctrl_c_stops_every
             return False
 
     wait_until(answers, 30, "the API to answer")
-    body = {"object": str(box), "max_iters": 3, "planner_samples": 30, "planner_first_k": 4}
+    body = {"object": str(box), **SMALL}
     run_id = httpx.post(f"{api}/runs", json=body).json()["run_id"]
 
     def run_state() -> str | None:

@@ -168,7 +168,9 @@ class RunLoop:
         kept = None
         if not new_evidence(before, gathered, self.sources):
             kept = kept_shape(gathered, run.request.seed)
-            run.info(f"attempt {r} added nothing to complete from: O_{r} is O_{r - 1}", iteration=r)
+            run.info(
+                f"attempt {r} added nothing to complete from: O_{r} is the last shape", iteration=r
+            )
         gathered, record.metrics = self._complete(
             gathered, self.sources, request, r, view_tag(r), planned, executed, kept
         )
