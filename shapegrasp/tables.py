@@ -112,26 +112,30 @@ def grasp_table(results: list[Result]) -> str:
         "| object | runs | GSR@1 | GSR | attempts | planning s | GSR@1 planner on true mesh |",
         "|---|---|---|---|---|---|---|",
     ]
-    objects = [*dict.fromkeys(r.object for r in results)]
-    for obj in [*objects, None]:
-        runs = [r.status for r in _runs(results) if obj in (None, r.object)]
-        bounds = [r.status for r in results if r.bound and obj in (None, r.object)]
-        first = [bool(s.iterations and s.iterations[0].grasp_success) for s in runs]
-        within = [bool(s.success) for s in runs]
-        attempts = [sum(it.grasp is not None for it in s.iterations) for s in runs]
-        plan = [it.timing.model_dump().get("plan_s", 0.0) for s in runs for it in s.iterations]
-        bound = [bool(s.iterations and s.iterations[0].grasp_success) for s in bounds]
-        cells = [
-            f"{np.mean(first):.2f}",
-            f"{np.mean(within):.2f}",
-            f"{np.mean(attempts):.1f}",
-            _mean_std(plan, 1),
-            f"{np.mean(bound) if bound else float('nan'):.2f}",
-        ]
-        if obj is None:
-            cells = [f"**{c}**" for c in cells]
-        rows.append(f"| {obj or '**all**'} | {len(runs)} | " + " | ".join(cells) + " |")
+    for obj in dict.fromkeys(r.object for r in results):
+        rows.append(_grasp_row(obj, [r for r in results if r.object == obj]))
+    rows.append(_grasp_row("**all**", results, bold=True))
     return "\n".join(rows)
+
+
+def _grasp_row(name: str, results: list[Result], bold: bool = False) -> str:
+    runs = [r.status for r in _runs(results)]
+    bounds = [r.status for r in results if r.bound]
+    first = [bool(s.iterations and s.iterations[0].grasp_success) for s in runs]
+    within = [bool(s.success) for s in runs]
+    attempts = [sum(it.grasp is not None for it in s.iterations) for s in runs]
+    plan = [it.timing.model_dump().get("plan_s", 0.0) for s in runs for it in s.iterations]
+    bound = [bool(s.iterations and s.iterations[0].grasp_success) for s in bounds]
+    cells = [
+        f"{np.mean(first):.2f}",
+        f"{np.mean(within):.2f}",
+        f"{np.mean(attempts):.1f}",
+        _mean_std(plan, 1),
+        f"{np.mean(bound) if bound else float('nan'):.2f}",
+    ]
+    if bold:
+        cells = [f"**{c}**" for c in cells]
+    return f"| {name} | {len(runs)} | " + " | ".join(cells) + " |"
 
 
 OUTCOMES = ("held", "no feasible grasp", "no contact", "dropped on the lift")
