@@ -25,7 +25,7 @@ from shapegrasp.schemas import EventKind, RunRequest
 from shapegrasp.supervisor import Cluster, running, wait_for_services
 
 OBJECTS = {"bottle": DEMO_OBJECT, "mug": DEMO_OBJECT.with_name("mug.obj")}
-BEFORE_GRASP = ("scene", "capture", "segment", "complete", "metrics", "plan", "check")
+BEFORE_GRASP = ("scene", "capture", "segment", "complete", "metrics", "plan", "check", "verify")
 
 
 def time_to_first_grasp(api: str, request: RunRequest) -> dict[str, float | None]:

@@ -34,6 +34,7 @@ class Stage(StrEnum):
     track = "track"
     plan = "plan"
     check = "check"
+    verify = "verify"
     wrist = "wrist"
     grasp = "grasp"
     sense = "sense"

@@ -107,6 +107,21 @@ class RunRequest(Message):
     planner_first_k: int | None = Field(
         5, ge=1, description="plan until k good grasps are known (None: simulate every candidate)"
     )
+    planner_rotations: int = Field(
+        4,
+        ge=1,
+        le=16,
+        description="turns about each approach axis that the planner scores by how the fingers "
+        "would close; it simulates the best of each surface point (a top grasp of a long, flat "
+        "object closes across it, not along it)",
+    )
+    planner_robust_trials: int = Field(
+        6,
+        ge=0,
+        le=32,
+        description="trials from perturbed palm poses (3 mm, 3°) of each of the best feasible "
+        "grasps; the run executes the one that holds in the most (0: the best-ranked)",
+    )
     variants: bool = Field(
         False, description="also complete once per ablation variant at every iteration (bench)"
     )
@@ -201,6 +216,12 @@ class IterationRecord(Message):
     grasp_success: bool | None = None
     grasp: GraspCandidate | None = None
     planned: list[GraspCandidate] = Field(default_factory=list, max_length=20)
+    robustness: list[float] = Field(
+        default_factory=list,
+        max_length=32,
+        description="of the best feasible grasps, best-ranked first, the share of perturbed "
+        "trials that held; `grasp` is the first with the highest",
+    )
     contact: bool | None = Field(None, description="the closed hand touched the object")
     note: str | None = Field(None, max_length=1024, description="why no grasp was tried, etc.")
     plan_change: str | None = Field(

@@ -103,7 +103,13 @@ def box(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-SMALL = {"max_iters": 3, "planner_samples": 30, "planner_min_candidates": 30, "planner_first_k": 4}
+SMALL = {
+    "max_iters": 3,
+    "planner_samples": 30,
+    "planner_min_candidates": 30,
+    "planner_first_k": 4,
+    "planner_robust_trials": 2,
+}
 """small settings: a box is held within a few seconds of planning (the floor of candidates
 has its own tests in test_planner.py)"""
 

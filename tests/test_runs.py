@@ -13,6 +13,7 @@ import trimesh
 
 from shapegrasp.camera_file import read_camera
 from shapegrasp.metrics import chamfer, surface_points
+from shapegrasp.plan_robustness import most_robust
 from shapegrasp.schemas import RunCheckpoint
 
 from .conftest import SMALL, event_messages, finished, start_run, wait_until
@@ -28,6 +29,12 @@ def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box)
     [attempt] = status.iterations
     assert attempt.grasp_success and attempt.contact
     assert attempt.grasp.quality > 0 and attempt.planned[0].quality >= attempt.grasp.quality
+    # of the best feasible grasps (the arm-less robot refuses none of a box's best), the one
+    # that held in the most trials from perturbed palm poses is executed
+    shares = attempt.robustness
+    assert 2 <= len(shares) <= 5 and all(0.0 <= s <= 1.0 for s in shares)
+    good = [g for g in attempt.planned if g.quality > 0]
+    assert attempt.grasp == good[most_robust(shares)]
     assert attempt.free_space_points > 0 and attempt.tactile_points > 0
     placed = attempt.grasp_shift_m is not None  # by the pose tracked with the hand closed
     assert placed != (attempt.left_out is not None), (attempt.grasp_shift_m, attempt.left_out)
@@ -48,6 +55,7 @@ def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box)
     assert [s for s in stages[stages.index("plan") :] if s != "metrics"] == [
         "plan",
         "check",
+        "verify",
         "grasp",
         "sense",
         "retrack",

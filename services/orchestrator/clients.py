@@ -15,6 +15,7 @@ from shapegrasp.errors import Unreachable
 from shapegrasp.keys import Operation
 from shapegrasp.plan_board import Usable
 from shapegrasp.plan_jobs import plan_on_workers
+from shapegrasp.plan_robustness import held_share, perturbed
 from shapegrasp.schemas import (
     CameraName,
     CaptureRequest,
@@ -22,6 +23,7 @@ from shapegrasp.schemas import (
     CompletionResult,
     Empty,
     FreeSpace,
+    GraspCandidate,
     GraspCheck,
     GraspOutcome,
     GraspRequest,
@@ -33,6 +35,7 @@ from shapegrasp.schemas import (
     PlanResult,
     PointCloud,
     Pose,
+    PreparedJob,
     RGBDFrame,
     SceneReady,
     SceneRequest,
@@ -192,3 +195,33 @@ class Services:
         (`first_k`) counts only the grasps `usable` accepts, where given."""
         prepared = self._call(keys.PLANNER_PREPARE, job)
         return plan_on_workers(self.node, job, prepared, usable=usable)
+
+    def robustness(self, job: PlanJob, grasps: list[GraspCandidate], trials: int) -> list[float]:
+        """Of each grasp of `job`'s plan, the share of `trials` that hold from perturbed palm
+        poses (`shapegrasp.plan_robustness`), simulated on the planner pool as a job of its own
+        whose candidates are those poses."""
+        palms = [
+            perturbed(g.pose.matrix(), trials, job.params.seed * 7919 + i)
+            for i, g in enumerate(grasps)
+        ]
+        poses = [Pose.from_matrix(p) for group in palms for p in group]
+        distances = [g.approach_distance for g in grasps for _ in range(trials)]
+        robust = job.model_copy(update={"job_id": f"{job.job_id}-robust", "first_k": None})
+        prepared = PreparedJob(
+            job_id=robust.job_id,
+            poses=poses,
+            approach_distances=distances,
+            candidates_generated=len(poses),
+        )
+        planned = plan_on_workers(self.node, robust, prepared).grasps
+        quality = {_position(g.pose): g.quality for g in planned}
+        return [
+            held_share([quality[_position(p)] for p in poses[i * trials : (i + 1) * trials]])
+            for i in range(len(grasps))
+        ]
+
+
+def _position(pose: Pose) -> tuple[float, ...]:
+    """What matches a simulated trial to the pose it was asked for: its position to the µm
+    (a worker hands back the orientation recomputed from the pose's matrix)."""
+    return tuple(round(v, 6) for v in pose.position)

@@ -6,11 +6,13 @@ from __future__ import annotations
 import re
 from collections import Counter
 from dataclasses import dataclass
+from itertools import islice
 from typing import TYPE_CHECKING
 
 import trimesh
 
 from shapegrasp.errors import InvalidRequest, ShapeGraspError
+from shapegrasp.plan_robustness import most_robust
 from shapegrasp.schemas import (
     CompletionRequest,
     GraspCandidate,
@@ -32,6 +34,8 @@ if TYPE_CHECKING:
     from shapegrasp.services.orchestrator.control import RunControl
 
 PLANNED_KEPT = 20
+ROBUST_GRASPS = 5
+"""the best feasible grasps whose robustness decides which one is executed"""
 SHAPE_SAMPLES = 4000
 """surface points of O_{r-1} that a lost object's new view is registered onto"""
 SHAPE_SEEN_THROUGH = 0.10
@@ -99,6 +103,7 @@ def plan_and_choose(
             params=PlannerParams(
                 samples=plan.samples,
                 min_candidates=q.planner_min_candidates,
+                rotations=q.planner_rotations,
                 seed=q.seed * 1000 + r,
             ),
             first_k=plan.first_k,
@@ -107,9 +112,9 @@ def plan_and_choose(
     record.planned = planned.grasps[:PLANNED_KEPT]
     good = [g for g in planned.grasps if g.quality > 0]
     with run.stage(Stage.check, r):
-        for grasp in good:
-            if checks.feasible(grasp):
-                return grasp
+        feasible = list(islice(filter(checks.feasible, good), ROBUST_GRASPS))
+    if feasible:
+        return most_robust_of(run, r, job, feasible, record)
     refused = "; ".join(f"{n} × {kind}" for kind, n in checks.refusals().most_common())
     record.note = planned.reason or (
         f"no feasible grasp: {len(good)} of {planned.candidates_simulated} simulated "
@@ -117,6 +122,27 @@ def plan_and_choose(
     )
     run.info(record.note, iteration=r)
     return None
+
+
+def most_robust_of(
+    run: RunControl, r: int, job: PlanJob, feasible: list[GraspCandidate], record: IterationRecord
+) -> GraspCandidate:
+    """Of the best feasible grasps (best-ranked first), the one that holds in the most trials
+    from perturbed palm poses: one trial of chaotic contact physics may hold by luck."""
+    trials = run.request.planner_robust_trials
+    if trials == 0 or len(feasible) == 1:
+        return feasible[0]
+    with run.stage(Stage.verify, r):
+        record.robustness = shares = run.services.robustness(job, feasible, trials)
+    chosen = most_robust(shares)
+    if chosen:
+        run.info(
+            f"attempt {r} executes the feasible grasp ranked {chosen + 1}: it held in "
+            f"{shares[chosen]:.0%} of {trials} perturbed trials, the best-ranked one in "
+            f"{shares[0]:.0%}",
+            iteration=r,
+        )
+    return feasible[chosen]
 
 
 class RobotChecks:
