@@ -38,6 +38,12 @@ class PlannerParams(Message):
         "width, so the grasps simulated differ",
     )
     side_preference: bool = Field(False, description="add the T term")
+    turns: bool = Field(
+        True,
+        description="end each trial with the two turns that score Δl and Δh; without them a "
+        "candidate that holds after the lift scores by its lift alone (enough to ask whether "
+        "it holds, as robustness trials do)",
+    )
     object_mass: float = Field(0.2, gt=0.0, le=50.0, description="kg")
     object_friction: float = Field(1.0, gt=0.0, le=10.0)
     seed: int = Field(0, ge=0)

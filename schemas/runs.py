@@ -220,7 +220,8 @@ class IterationRecord(Message):
         default_factory=list,
         max_length=32,
         description="of the best feasible grasps, best-ranked first, the share of perturbed "
-        "trials that held; `grasp` is the first with the highest",
+        "trials that held, up to the first that held in all; `grasp` is the first with the "
+        "highest",
     )
     contact: bool | None = Field(None, description="the closed hand touched the object")
     note: str | None = Field(None, max_length=1024, description="why no grasp was tried, etc.")

@@ -32,7 +32,8 @@ def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box)
     # of the best feasible grasps (the arm-less robot refuses none of a box's best), the one
     # that held in the most trials from perturbed palm poses is executed
     shares = attempt.robustness
-    assert 2 <= len(shares) <= 5 and all(0.0 <= s <= 1.0 for s in shares)
+    assert 1 <= len(shares) <= 5 and all(0.0 <= s <= 1.0 for s in shares)
+    assert all(s < 1.0 for s in shares[:-1])  # tried until one held in every trial
     good = [g for g in attempt.planned if g.quality > 0]
     assert attempt.grasp == good[most_robust(shares)]
     assert attempt.free_space_points > 0 and attempt.tactile_points > 0

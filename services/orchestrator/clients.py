@@ -196,29 +196,29 @@ class Services:
         prepared = self._call(keys.PLANNER_PREPARE, job)
         return plan_on_workers(self.node, job, prepared, usable=usable)
 
-    def robustness(self, job: PlanJob, grasps: list[GraspCandidate], trials: int) -> list[float]:
-        """Of each grasp of `job`'s plan, the share of `trials` that hold from perturbed palm
-        poses (`shapegrasp.plan_robustness`), simulated on the planner pool as a job of its own
-        whose candidates are those poses."""
-        palms = [
-            perturbed(g.pose.matrix(), trials, job.params.seed * 7919 + i)
-            for i, g in enumerate(grasps)
-        ]
-        poses = [Pose.from_matrix(p) for group in palms for p in group]
-        distances = [g.approach_distance for g in grasps for _ in range(trials)]
-        robust = job.model_copy(update={"job_id": f"{job.job_id}-robust", "first_k": None})
+    def robustness(self, job: PlanJob, grasp: GraspCandidate, trials: int, index: int) -> float:
+        """The share of `trials` from perturbed palm poses (`shapegrasp.plan_robustness`) in
+        which `grasp`, the `index`-th of `job`'s plan that is checked, holds: simulated on the
+        planner pool as a job of its own whose candidates are those poses, one per chunk."""
+        palms = perturbed(grasp.pose.matrix(), trials, job.params.seed * 7919 + index)
+        poses = [Pose.from_matrix(p) for p in palms]
+        robust = job.model_copy(
+            update={
+                "job_id": f"{job.job_id}-robust-{index}",
+                "first_k": None,
+                "chunk_size": 1,
+                "params": job.params.model_copy(update={"turns": False}),
+            }
+        )
         prepared = PreparedJob(
             job_id=robust.job_id,
             poses=poses,
-            approach_distances=distances,
-            candidates_generated=len(poses),
+            approach_distances=[grasp.approach_distance] * trials,
+            candidates_generated=trials,
         )
         planned = plan_on_workers(self.node, robust, prepared).grasps
         quality = {_position(g.pose): g.quality for g in planned}
-        return [
-            held_share([quality[_position(p)] for p in poses[i * trials : (i + 1) * trials]])
-            for i in range(len(grasps))
-        ]
+        return held_share([quality[_position(p)] for p in poses])
 
 
 def _position(pose: Pose) -> tuple[float, ...]:

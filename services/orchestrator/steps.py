@@ -127,13 +127,18 @@ def plan_and_choose(
 def most_robust_of(
     run: RunControl, r: int, job: PlanJob, feasible: list[GraspCandidate], record: IterationRecord
 ) -> GraspCandidate:
-    """Of the best feasible grasps (best-ranked first), the one that holds in the most trials
-    from perturbed palm poses: one trial of chaotic contact physics may hold by luck."""
+    """Of the best feasible grasps (best-ranked first), the first that holds in the most trials
+    from perturbed palm poses: one trial of chaotic contact physics may hold by luck. They
+    are tried in rank order until one holds in every trial, which no later one can beat."""
     trials = run.request.planner_robust_trials
     if trials == 0 or len(feasible) == 1:
         return feasible[0]
     with run.stage(Stage.verify, r):
-        record.robustness = shares = run.services.robustness(job, feasible, trials)
+        for index, grasp in enumerate(feasible):
+            record.robustness.append(run.services.robustness(job, grasp, trials, index))
+            if record.robustness[-1] == 1.0:
+                break
+    shares = record.robustness
     chosen = most_robust(shares)
     if chosen:
         run.info(

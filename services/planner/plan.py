@@ -40,11 +40,12 @@ def score_chunk(
     distances: list[float],
     side_preference: bool,
     worker: str,
+    turns: bool = True,
 ) -> list[GraspCandidate]:
     """Simulate each palm pose (mesh frame) in `world`; candidates keep the input order."""
     out = []
     for pose, distance in zip(poses, distances, strict=True):
-        scored = world.score(pose, side_preference)
+        scored = world.score(pose, side_preference, turns)
         out.append(
             GraspCandidate(
                 pose=Pose.from_matrix(pose),
@@ -202,7 +203,12 @@ def plan_locally(
             to_simulate = candidates_to_simulate(mesh, params, gripper)
             generated = time.perf_counter()
             simulated = score_chunk(
-                world, to_simulate.poses, to_simulate.distances, params.side_preference, worker
+                world,
+                to_simulate.poses,
+                to_simulate.distances,
+                params.side_preference,
+                worker,
+                params.turns,
             )
         finally:
             world.close()

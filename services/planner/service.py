@@ -34,6 +34,7 @@ from shapegrasp.schemas import (
 from shapegrasp.services.planner.plan import prepare, score_chunk
 from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file
 from shapegrasp.settings import ServiceSettings
+from shapegrasp.sim.collision import mesh_digest
 from shapegrasp.sim.gripper_spec import resolve_gripper
 
 log = logging.getLogger(__name__)
@@ -54,7 +55,7 @@ class PlannerService(Service):
         self._scratch = tempfile.TemporaryDirectory(prefix="planner-")
         self._stopping = threading.Event()
         self._worker = threading.Thread(target=self._work, name="planner-worker", daemon=True)
-        self._world: tuple[str, PlannerWorld] | None = None
+        self._world: tuple[tuple[str, str, float, float], PlannerWorld] | None = None
         self._job: PlanJob | None = None
 
     def operations(self) -> dict[keys.Operation, Handler]:
@@ -72,7 +73,11 @@ class PlannerService(Service):
         self._scratch.cleanup()
 
     def _world_for(self, job: PlanJob) -> PlannerWorld:
-        if self._world is not None and self._world[0] == job.job_id:
+        """The world of `job`: the last one when the job plans on the same mesh with the same
+        hand (a run's next attempt, the robustness trials of its plan), since every candidate
+        starts from the world's saved state; otherwise a new one."""
+        key = world_key(job)
+        if self._world is not None and self._world[0] == key:
             return self._world[1]
         if self._world is not None:
             self._world[1].close()
@@ -83,7 +88,7 @@ class PlannerService(Service):
             job.params.object_mass,
             job.params.object_friction,
         )
-        self._world = (job.job_id, world)
+        self._world = (key, world)
         return world
 
     # -- working ---------------------------------------------------------------------------
@@ -100,10 +105,9 @@ class PlannerService(Service):
                     continue
                 oldest = min(jobs, key=lambda j: j.created)
                 job_id = oldest.job_id
-                if self._world is None or self._world[0] != job_id:
-                    job = node.call(keys.PLANNER_JOB_SPEC, Empty(), job_id=job_id)
-                    self._job = job
-                    self._world_for(job)
+                if self._job is None or self._job.job_id != job_id:
+                    self._job = node.call(keys.PLANNER_JOB_SPEC, Empty(), job_id=job_id)
+                world = self._world_for(self._job)
                 if oldest.preparing:  # its world is ready; its chunks are not yet
                     self._stopping.wait(poll_s / 4)
                     continue
@@ -113,11 +117,12 @@ class PlannerService(Service):
                     continue
                 began = time.perf_counter()
                 grasps = score_chunk(
-                    self._world[1],
+                    world,
                     [p.matrix() for p in lease.chunk.poses],
                     lease.chunk.approach_distances,
                     self._job.params.side_preference,
                     me,
+                    self._job.params.turns,
                 )
                 result = ChunkResult(
                     job_id=job_id,
@@ -130,3 +135,9 @@ class PlannerService(Service):
             except ShapeGraspError as error:  # a job that ended meanwhile, a lost requester
                 log.info("worker loop", extra={"error": error.message})
                 self._stopping.wait(poll_s)
+
+
+def world_key(job: PlanJob) -> tuple[str, str, float, float]:
+    """What a planner world is built from: the mesh, the hand, the object's mass and friction."""
+    mesh = trimesh.Trimesh(job.mesh.vertices, job.mesh.faces, process=False)
+    return (mesh_digest(mesh), job.gripper, job.params.object_mass, job.params.object_friction)

@@ -121,8 +121,9 @@ class PlannerWorld:
     def _object(self) -> np.ndarray:
         return self.world.ground_truth_pose().matrix()
 
-    def score(self, palm: np.ndarray, side_preference: bool) -> Scored:
-        """Simulate one candidate palm pose (in the mesh's frame) and score it."""
+    def score(self, palm: np.ndarray, side_preference: bool, turns: bool = True) -> Scored:
+        """Simulate one candidate palm pose (in the mesh's frame) and score it; without
+        `turns`, only whether it holds after the lift (Δl = Δh = 0, S = 1)."""
         hand, target = self.hand, self.world.object
         self._restore()
         palm = self.object_frame @ palm
@@ -144,10 +145,11 @@ class PlannerWorld:
         if not lifted or not held(hand, self.world):
             return Scored(0.0, None, "dropped on the lift")
         in_hand = np.linalg.inv(hand_after) @ object_after
-        for angle in (TURN, -TURN):
+        for angle in (TURN, -TURN) if turns else ():
             turned = hand.palm_pose() @ _about_z(angle)
             hand.move(turned, turn_speed=TURN_SPEED)
-        hand.step(24)
+        if turns:
+            hand.step(24)
         after_turns = np.linalg.inv(hand.palm_pose()) @ self._object()
         shift = after_turns[:3, 3] - in_hand[:3, 3]
         up = hand.palm_pose()[:3, :3].T @ np.array([0.0, 0.0, 1.0])
