@@ -24,9 +24,14 @@ __all__ = ["SMALL", "event_messages", "finished", "free_port", "start_run", "wai
 
 
 @pytest.fixture(autouse=True, scope="session")
-def private_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
-    """Tests (and the processes they start) cache convex decompositions in a fresh folder."""
-    os.environ["SHAPEGRASP_CACHE"] = str(tmp_path_factory.mktemp("cache"))
+def private_cache(tmp_path_factory: pytest.TempPathFactory, worker_id: str) -> None:
+    """Tests (and the processes they start) cache convex decompositions in a folder fresh for
+    this test run and shared by its xdist workers, so each mesh is decomposed once (a cache
+    entry is written whole or not at all)."""
+    run_root = tmp_path_factory.getbasetemp()
+    if worker_id != "master":
+        run_root = run_root.parent  # pytest-N/, above every worker's popen-gwK/
+    os.environ["SHAPEGRASP_CACHE"] = str(run_root / "cache")
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
