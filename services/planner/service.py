@@ -57,6 +57,8 @@ class PlannerService(Service):
         self._worker = threading.Thread(target=self._work, name="planner-worker", daemon=True)
         self._world: tuple[tuple[str, str, float, float], PlannerWorld] | None = None
         self._job: PlanJob | None = None
+        self._job_world: tuple[str, str, float, float] | None = None
+        """`world_key` of `_job`, worked out once when the job is fetched"""
 
     def operations(self) -> dict[keys.Operation, Handler]:
         return {keys.PLANNER_PREPARE: prepare}
@@ -72,11 +74,10 @@ class PlannerService(Service):
             self._world[1].close()
         self._scratch.cleanup()
 
-    def _world_for(self, job: PlanJob) -> PlannerWorld:
+    def _world_for(self, job: PlanJob, key: tuple[str, str, float, float]) -> PlannerWorld:
         """The world of `job`: the last one when the job plans on the same mesh with the same
         hand (a run's next attempt, the robustness trials of its plan), since every candidate
         starts from the world's saved state; otherwise a new one."""
-        key = world_key(job)
         if self._world is not None and self._world[0] == key:
             return self._world[1]
         if self._world is not None:
@@ -107,7 +108,8 @@ class PlannerService(Service):
                 job_id = oldest.job_id
                 if self._job is None or self._job.job_id != job_id:
                     self._job = node.call(keys.PLANNER_JOB_SPEC, Empty(), job_id=job_id)
-                world = self._world_for(self._job)
+                    self._job_world = world_key(self._job)
+                world = self._world_for(self._job, self._job_world)
                 if oldest.preparing:  # its world is ready; its chunks are not yet
                     self._stopping.wait(poll_s / 4)
                     continue

@@ -145,10 +145,10 @@ class PlannerWorld:
         if not lifted or not held(hand, self.world):
             return Scored(0.0, None, "dropped on the lift")
         in_hand = np.linalg.inv(hand_after) @ object_after
-        for angle in (TURN, -TURN) if turns else ():
-            turned = hand.palm_pose() @ _about_z(angle)
-            hand.move(turned, turn_speed=TURN_SPEED)
         if turns:
+            for angle in (TURN, -TURN):
+                turned = hand.palm_pose() @ _about_z(angle)
+                hand.move(turned, turn_speed=TURN_SPEED)
             hand.step(24)
         after_turns = np.linalg.inv(hand.palm_pose()) @ self._object()
         shift = after_turns[:3, 3] - in_hand[:3, 3]
