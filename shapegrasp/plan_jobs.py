@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 import time
 from collections import Counter
+from collections.abc import Callable
 
 from shapegrasp import keys
 from shapegrasp.errors import Timeout, Unreachable
@@ -75,11 +76,13 @@ def plan_on_workers(
     prepared: PreparedJob | None = None,
     lease_s: float = LEASE_S,
     usable: Usable | None = None,
+    check: Callable[[], None] = lambda: None,
 ) -> PlanResult:
     """Prepare `job` on a planner instance (unless `prepared` is given), hold its board until
     every chunk is simulated (or `job.first_k` good grasps are known, of those `usable`
     accepts where given) and answer it. The job is announced first, so workers build its
-    world while its candidates are made."""
+    world while its candidates are made. `check`, called at every poll of the board, may
+    raise to give the job up (the requester's run is cancelled or its process stops)."""
     started, opened = time.perf_counter(), time.time()
     boards: list[JobBoard] = []
 
@@ -110,7 +113,7 @@ def plan_on_workers(
         ]
         boards.append(board)
         simulating = time.perf_counter()
-        early = _hold(node, board, job, usable)
+        early = _hold(node, board, job, usable, check)
     finally:
         for entity in served:
             node.withdraw(entity)
@@ -125,13 +128,14 @@ def plan_on_workers(
 
 
 def _hold(
-    node: Node, board: JobBoard, job: PlanJob, usable: Usable | None
+    node: Node, board: JobBoard, job: PlanJob, usable: Usable | None, check: Callable[[], None]
 ) -> list[GraspCandidate] | None:
     """Wait for the job: None once every chunk is done, or the early answer of `first_k`
     (`JobBoard.first_good`, the same whatever the workers' timing)."""
     deadline = time.monotonic() + JOB_TIMEOUT_S
     seen_worker = time.monotonic()
     while not board.done:
+        check()
         early = board.first_good(job.first_k, job.early_share, usable) if job.first_k else None
         if early is not None:
             return early

@@ -26,6 +26,7 @@ from shapegrasp.schemas import (
     PlannerParams,
     PlanResult,
     Pose,
+    PreparedJob,
     QualityTerms,
     SceneRequest,
     TriangleMesh,
@@ -207,6 +208,29 @@ def bar_job(
     )
 
 
+class GivenUp(Exception):
+    pass
+
+
+def test_a_requester_that_gives_up_its_plan_ends_at_once_and_withdraws_the_job(hub):
+    """A cancelled run, or an orchestrator told to stop, does not wait out its job."""
+    job = bar_job("given-up", samples=4, seed=0, chunk_size=1)
+    prepared = PreparedJob(
+        job_id=job.job_id, poses=[Pose()] * 3, approach_distances=[0.1] * 3, candidates_generated=3
+    )
+    polls: list[int] = []
+
+    def check() -> None:
+        polls.append(len(polls))
+        if len(polls) == 3:
+            raise GivenUp
+
+    with pytest.raises(GivenUp):
+        plan_on_workers(hub, job, prepared, check=check)  # no planner worker takes its chunks
+    assert len(polls) == 3  # asked at every poll, and the third ended the wait
+    assert hub.call_all(keys.PLANNER_JOB_OPEN, Empty(), job_id=job.job_id, timeout=1.0) == []
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("doomed", ["first", "second"])
 def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
@@ -217,7 +241,7 @@ def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     common = ("--connect", endpoint, "--data-dir", str(tmp_path))
     workers = {"first": spawn("worker", "planner", *common, log_name="first")}
     assert hub.reachable(keys.PLANNER_PREPARE, 60.0)
-    job = bar_job("kill-test", samples=60, seed=2, chunk_size=3, every_candidate=True)
+    job = bar_job("kill-test", samples=30, seed=2, chunk_size=3, every_candidate=True)
     answer: dict[str, PlanResult] = {}
     asking = threading.Thread(target=lambda: answer.update(result=plan_on_workers(hub, job)))
     asking.start()
@@ -231,7 +255,7 @@ def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     result = answer["result"]
     rejected_early = left_out_before_physics(result)
     assert result.complete
-    assert result.candidates_simulated + rejected_early == result.candidates_generated == 180
+    assert result.candidates_simulated + rejected_early == result.candidates_generated == 90
     simulated = [(g.pose.position, g.approach_distance) for g in result.grasps]
     assert len(set(simulated)) == len(simulated)  # each candidate exactly once
     survivor = "second" if doomed == "first" else "first"

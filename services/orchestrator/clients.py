@@ -194,7 +194,7 @@ class Services:
         simulates it: the loss of any planner process does not lose the job. An early answer
         (`first_k`) counts only the grasps `usable` accepts, where given."""
         prepared = self._call(keys.PLANNER_PREPARE, job)
-        return plan_on_workers(self.node, job, prepared, usable=usable)
+        return plan_on_workers(self.node, job, prepared, usable=usable, check=self.check)
 
     def robustness(self, job: PlanJob, grasp: GraspCandidate, trials: int, index: int) -> float:
         """The share of `trials` from perturbed palm poses (`shapegrasp.plan_robustness`) in
@@ -216,7 +216,7 @@ class Services:
             approach_distances=[grasp.approach_distance] * trials,
             candidates_generated=trials,
         )
-        planned = plan_on_workers(self.node, robust, prepared).grasps
+        planned = plan_on_workers(self.node, robust, prepared, check=self.check).grasps
         quality = {_position(g.pose): g.quality for g in planned}
         return held_share([quality[_position(p)] for p in poses])
 
