@@ -20,11 +20,13 @@ $(STAMP): pyproject.toml constraints.txt
 	@touch $(STAMP)
 
 # Two pytest workers; a test module stays on one worker (loadfile), so its tests share the
-# cluster its module fixture starts.
+# cluster its module fixture starts. Each process computes on one thread: with two workers'
+# clusters on two cores, more threads per process only spin against each other (the suite
+# takes about a fifth more CPU with torch's and Open3D's default threads).
 test: setup browser
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder --durations=15
+	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder --durations=15
 
 lint: setup
 	$(BIN)/ruff check .

@@ -17,6 +17,7 @@ from shapegrasp.errors import InvalidRequest
 from shapegrasp.metrics import shape_metrics
 from shapegrasp.raycast import occupied, raycasting_scene
 from shapegrasp.schemas import (
+    CameraView,
     CaptureRequest,
     CompletionRequest,
     CompletionResult,
@@ -84,8 +85,12 @@ def observe(path: Path, with_grasp: bool = False):
 ASSETS = Path(__file__).resolve().parents[1] / "shapegrasp" / "assets" / "objects"
 
 
-def seen_once(path: Path, yaw: float = 0.7):
-    """(cloud, camera view, true mesh) of one table-camera view with perfect depth."""
+Seen = tuple[PointCloud, CameraView, trimesh.Trimesh]
+"""one table-camera view: the segmented cloud, the camera, the true mesh"""
+
+
+def seen_once(path: Path, yaw: float = 0.7) -> Seen:
+    """One table-camera view of `path` with perfect depth."""
     robot = SimulatedRobot()
     try:
         robot.scene(SceneRequest(object=str(path), yaw=yaw))
@@ -97,10 +102,9 @@ def seen_once(path: Path, yaw: float = 0.7):
         robot.close()
 
 
-def chamfer_against_hull(path: Path, completer: Completer) -> tuple[float, float, CompletionResult]:
-    """(our Chamfer with the camera, the hull's Chamfer, our result), mm, on one view."""
-    cloud, camera, truth = seen_once(path)
-    ours = complete(CompletionRequest(cloud=cloud, camera=camera), completer)
+def chamfer_against_hull(seen: Seen, ours: CompletionResult, completer) -> tuple[float, float]:
+    """(our Chamfer with the camera, the hull's Chamfer), mm, on one view."""
+    cloud, _, truth = seen
     hull = complete(CompletionRequest(cloud=cloud, method="convex_hull"), completer)
     assert ours.warnings == [], "the hull fallback or a diverged latent stood in"
     assert ours.watertight
@@ -108,7 +112,19 @@ def chamfer_against_hull(path: Path, completer: Completer) -> tuple[float, float
         shape_metrics(trimesh.Trimesh(r.mesh.vertices, r.mesh.faces), truth).chamfer_mm
         for r in (ours, hull)
     ]
-    return scores[0], scores[1], ours
+    return scores[0], scores[1]
+
+
+def completed(seen: Seen, completer) -> CompletionResult:
+    cloud, camera, _ = seen
+    return complete(CompletionRequest(cloud=cloud, camera=camera), completer)
+
+
+@pytest.fixture(scope="module")
+def bottle(completer) -> tuple[Seen, CompletionResult]:
+    """The bundled bottle seen once, and its completion with the camera (several tests)."""
+    seen = seen_once(ASSETS / "bottle.obj")
+    return seen, completed(seen, completer)
 
 
 @pytest.mark.parametrize(
@@ -119,20 +135,18 @@ def chamfer_against_hull(path: Path, completer: Completer) -> tuple[float, float
 def test_a_box_or_can_seen_with_its_top_stays_within_1_5_times_the_hull(completer, tmp_path, solid):
     path = tmp_path / "solid.obj"
     solid.export(path)
-    ours, hull, _ = chamfer_against_hull(path, completer)
+    seen = seen_once(path)
+    ours, hull = chamfer_against_hull(seen, completed(seen, completer), completer)
     assert ours <= 1.5 * hull, f"{ours:.1f} mm against the hull's {hull:.1f} mm"
 
 
-def test_a_bottle_comes_out_closer_than_the_hull(completer):
-    ours, hull, _ = chamfer_against_hull(ASSETS / "bottle.obj", completer)
+def test_a_bottle_comes_out_closer_than_the_hull(completer, bottle):
+    ours, hull = chamfer_against_hull(*bottle, completer)
     assert ours < hull, f"{ours:.1f} mm against the hull's {hull:.1f} mm"
 
 
-def test_the_completion_passes_through_the_view_and_stays_out_of_seen_empty_space(
-    completer,
-):
-    cloud, camera, _ = seen_once(ASSETS / "bottle.obj")
-    result = complete(CompletionRequest(cloud=cloud, camera=camera), completer)
+def test_the_completion_passes_through_the_view_and_stays_out_of_seen_empty_space(bottle):
+    (cloud, camera, _), result = bottle
     mesh = trimesh.Trimesh(result.mesh.vertices, result.mesh.faces)
     scene = raycasting_scene(mesh)
     distance = scene.compute_distance(o3d.core.Tensor(cloud.points.astype(np.float32))).numpy()
@@ -170,12 +184,13 @@ def test_procedural_shapes_are_closed_solids_standing_on_the_table():
 def test_every_completion_of_held_out_objects_is_a_watertight_mesh(completer, tmp_path):
     for index, path in enumerate(held_out_objects(tmp_path)):
         cloud, camera, tactile, gripper, _ = observe(path, with_grasp=True)
+        evidence = (
+            {"camera": camera, "tactile": tactile, "free_space": [gripper] if gripper else []}
+            if index % 2
+            else {}  # the view alone, without its camera (the bottle's tests have it)
+        )
         requests = [
-            # the view alone, with or without its camera, on every other object
-            CompletionRequest(cloud=cloud, camera=camera if index % 2 else None),
-            CompletionRequest(
-                cloud=cloud, camera=camera, tactile=tactile, free_space=[gripper] if gripper else []
-            ),
+            CompletionRequest(cloud=cloud, **evidence),
             CompletionRequest(cloud=cloud, method="convex_hull"),
             CompletionRequest(cloud=cloud, camera=camera, method="mirror"),
         ]
@@ -188,9 +203,8 @@ def test_every_completion_of_held_out_objects_is_a_watertight_mesh(completer, tm
             assert len(result.cloud.points) == 3000
 
 
-def test_the_latent_warm_starts_from_a_previous_completion(completer, tmp_path):
-    cloud, camera, *_ = observe(held_out_objects(tmp_path)[0])
-    first = complete(CompletionRequest(cloud=cloud, camera=camera), completer)
+def test_the_latent_warm_starts_from_a_previous_completion(completer, bottle):
+    (cloud, camera, _), first = bottle
     again = complete(
         CompletionRequest(
             cloud=cloud, camera=camera, latent_init=first.latent, offset_init=first.offset

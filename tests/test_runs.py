@@ -1,20 +1,29 @@
-"""Algorithm 2 end to end: every service a real process on one Zenoh network, runs via REST."""
+"""Algorithm 2 end to end: every service a real process on one Zenoh network, runs via REST,
+and what runs leave for people: the bench's tables and plots, the viewer's page and recording."""
 
 from __future__ import annotations
 
+import shutil
 import signal
 import subprocess
 import sys
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
+from PIL import Image
 
+from shapegrasp import keys
+from shapegrasp.bench import BenchConfig, run_bench
 from shapegrasp.camera_file import read_camera
 from shapegrasp.metrics import chamfer, surface_points
 from shapegrasp.plan_robustness import most_robust
-from shapegrasp.schemas import RunCheckpoint
+from shapegrasp.schemas import Empty, RunCheckpoint, RunStatus
+from shapegrasp.tables import Result, write_summary
+from shapegrasp.transport import NetworkConfig, Node
 
 from .conftest import SMALL, event_messages, finished, start_run, wait_until
 
@@ -74,10 +83,13 @@ KEEP_EVIDENCE = {
 """evidence limits that trust every pose: a grasp's evidence is always used"""
 
 
-def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_again(api, box):
+@pytest.fixture(scope="module")
+def failed_lift(box: Path) -> dict:
+    """A box run whose first lift loses the grip: the request (a fixture, as its run is
+    checked by one test and repeated by another)."""
     # at a yaw the camera sees two sides: a box seen face-on leaves tracking nothing to pin its
     # slide along the front edge by, and a run rightly sees it anew
-    body = {
+    return {
         "object": str(box),
         "object_yaw": 0.9,
         "failing_lifts": 1,
@@ -85,7 +97,52 @@ def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_agai
         "evidence": KEEP_EVIDENCE,
         **SMALL,
     }
-    status = finished(api, start_run(api, body))
+
+
+SUBSCRIBER = """
+import sys, time
+from shapegrasp import keys
+from shapegrasp.transport import NetworkConfig, Node
+out = open(sys.argv[2], "w", buffering=1)
+with Node(NetworkConfig(connect=[sys.argv[1]])) as node:
+    node.subscribe(keys.RUN_SHAPE, lambda u, _key: out.write(
+        f"{u.run_id} {u.iteration} {u.restart} {len(u.mesh.vertices)} {','.join(u.sources)}\\n"))
+    out.write("ready\\n")
+    time.sleep(600)
+"""
+
+
+@dataclass(frozen=True)
+class Watched:
+    """A finished run and the shape updates that a subscriber in another process received
+    while it ran: `run_id iteration restart vertices sources` per line."""
+
+    status: RunStatus
+    updates: list[list[str]]
+
+
+@pytest.fixture(scope="module")
+def failed_lift_run(cluster, api, failed_lift: dict, tmp_path_factory) -> Watched:
+    received = tmp_path_factory.mktemp("subscriber") / "shapes.txt"
+    listener = subprocess.Popen(
+        [sys.executable, "-c", SUBSCRIBER, cluster.zenoh_endpoint, str(received)]
+    )
+    try:
+        wait_until(lambda: received.is_file() and "ready" in received.read_text(), 30, "ready")
+        status = finished(api, start_run(api, failed_lift))
+        completed = [status.initial, *(it for it in status.iterations if it.mesh)]
+        restarts = sum(it.resegmented for it in status.iterations)
+        wait_until(
+            lambda: len(received.read_text().splitlines()) > len(completed) + restarts, 10, "shapes"
+        )
+    finally:
+        listener.send_signal(signal.SIGTERM)
+        listener.wait(10)
+    return Watched(status, [line.split() for line in received.read_text().splitlines()[1:]])
+
+
+def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_again(failed_lift_run):
+    status = failed_lift_run.status
     assert status.state == "succeeded", status.error
     first, second = status.iterations[:2]
     assert first.grasp_success is False and first.contact and first.tactile_points > 0
@@ -124,9 +181,10 @@ def test_an_attempt_after_one_with_no_feasible_grasp_plans_differently_and_says_
     assert any(m.startswith("attempt 2 plans differently: ") for m in messages)
 
 
-def test_the_same_request_twice_gives_the_same_shape_and_the_same_grasps(api, box):
-    body = {"object": str(box), "object_yaw": 0.7, "failing_lifts": 1, "seed": 3, **SMALL}
-    first, again = (finished(api, start_run(api, body)) for _ in range(2))
+def test_the_same_request_twice_gives_the_same_shape_and_the_same_grasps(
+    api, failed_lift, failed_lift_run
+):
+    first, again = failed_lift_run.status, finished(api, start_run(api, failed_lift))
     assert first.state == again.state == "succeeded", (first.error, again.error)
     o_0 = [trimesh.load(s.initial.mesh, force="mesh") for s in (first, again)]
     assert chamfer(surface_points(o_0[0]), surface_points(o_0[1])) < 1e-4  # 0.1 mm
@@ -167,37 +225,9 @@ def test_evidence_placed_by_a_doubtful_pose_is_left_out_and_the_shape_stays_as_i
     assert attempt.metrics == status.initial.metrics
 
 
-SUBSCRIBER = """
-import sys, time
-from shapegrasp import keys
-from shapegrasp.transport import NetworkConfig, Node
-out = open(sys.argv[2], "w", buffering=1)
-with Node(NetworkConfig(connect=[sys.argv[1]])) as node:
-    node.subscribe(keys.RUN_SHAPE, lambda u, _key: out.write(
-        f"{u.run_id} {u.iteration} {u.restart} {len(u.mesh.vertices)} {','.join(u.sources)}\\n"))
-    out.write("ready\\n")
-    time.sleep(600)
-"""
-
-
-def test_a_subscriber_in_another_process_receives_every_shape_update(cluster, api, box, tmp_path):
-    received = tmp_path / "shapes.txt"
-    listener = subprocess.Popen(
-        [sys.executable, "-c", SUBSCRIBER, cluster.zenoh_endpoint, str(received)]
-    )
-    try:
-        wait_until(lambda: received.is_file() and "ready" in received.read_text(), 30, "ready")
-        body = {"object": str(box), "failing_lifts": 1, "seed": 2, **SMALL}
-        status = finished(api, start_run(api, body))
-        completed = [status.initial, *(it for it in status.iterations if it.mesh)]
-        restarts = sum(it.resegmented for it in status.iterations)
-        wait_until(
-            lambda: len(received.read_text().splitlines()) > len(completed) + restarts, 10, "shapes"
-        )
-    finally:
-        listener.send_signal(signal.SIGTERM)
-        listener.wait(10)
-    lines = [line.split() for line in received.read_text().splitlines()[1:]]
+def test_a_subscriber_in_another_process_receives_every_shape_update(failed_lift_run):
+    status, lines = failed_lift_run.status, failed_lift_run.updates
+    restarts = sum(it.resegmented for it in status.iterations)
     assert {run for run, *_ in lines} == {status.run_id}
     assert sum(restart == "True" for _, _, restart, _, _ in lines) == restarts
     updates = [
@@ -207,3 +237,79 @@ def test_a_subscriber_in_another_process_receives_every_shape_update(cluster, ap
     meshes = [status.initial.mesh, *(it.mesh for it in status.iterations if it.mesh)]
     assert [n for _, n, _ in updates] == [len(trimesh.load(m).vertices) for m in meshes]
     assert updates[0][2] == "visual,camera_free_space" and "tactile" in updates[1][2]
+
+
+def test_bench_writes_its_tables_and_plots_and_resumes_without_rerunning(
+    cluster, api, box, tmp_path
+):
+    config = BenchConfig(
+        [box], "robotiq_2f85", runs=1, max_iters=1, out=tmp_path / "bench", planner_samples=30
+    )
+    base = f"http://127.0.0.1:{cluster.api_port}"
+    done = run_bench(config, base)
+    [(_, run), (_, bound)] = done
+    assert run.state == "succeeded" and bound.state == "succeeded", (run.error, bound.error)
+    variants = run.iterations[0].variants if run.iterations[0].mesh else run.initial.variants
+    assert {"visual_only", "tactile", "visuo_haptic", "convex_hull", "mirror"} <= set(variants)
+    assert bound.request.plan_on_ground_truth and len(bound.iterations) == 1
+    results = [Result("box", 0, False, run), Result("box", 0, True, bound)]
+    written = write_summary(results, config.out, "shapegrasp bench --objects box.obj")
+    summary = (config.out / "summary.md").read_text()
+    assert (
+        "| visuo_haptic |" in summary and "| box | 1 |" in summary and "| **all** | 1 |" in summary
+    )
+    held = sum(bool(it.grasp_success) for it in run.iterations)  # every attempt by its outcome
+    assert f"| the completed shape | {len(run.iterations)} | {held} |" in summary, summary
+    o_0 = run.initial.metrics.chamfer_mm
+    assert f"| box | 0 | {o_0:.2f} |" in summary  # O_0 to the final shape, per run
+    for png in written[1:]:
+        assert png.read_bytes().startswith(b"\x89PNG") and png.stat().st_size > 10_000
+    runs_before = len(api.get("/runs").json())
+    again = run_bench(config, base)
+    assert [s.run_id for _, s in again] == [s.run_id for _, s in done]
+    assert len(api.get("/runs").json()) == runs_before
+
+
+def test_the_viewer_page_draws_the_last_run_and_its_snapshot_and_recording_are_kept(
+    cluster, api, failed_lift_run, tmp_path
+):
+    assert shutil.which("chromium") and shutil.which("chromedriver"), "`make browser` first"
+    from selenium import webdriver
+    from selenium.webdriver.common.by import By
+
+    status = failed_lift_run.status
+    url = api.get(f"/runs/{status.run_id}").json()["viewer"]
+    assert url == f"http://127.0.0.1:{cluster.viewer_port}"
+    with Node(NetworkConfig(connect=[cluster.zenoh_endpoint])) as node:
+        assert node.reachable(keys.VIEWER_STATE, 10.0)  # a new session learns the routes first
+        state = node.call(keys.VIEWER_STATE, Empty(), 10.0)
+    last = status.iterations[-1].iteration
+    assert f"/runs/{status.run_id}/iteration_{last}/mesh" in state.nodes
+    assert f"/runs/{status.run_id}/iteration_{last}/executed" in state.nodes
+
+    options = webdriver.ChromeOptions()
+    for argument in (
+        "--headless=new",
+        "--no-sandbox",
+        "--window-size=1200,800",
+        "--enable-unsafe-swiftshader",
+        "--use-angle=swiftshader",
+    ):
+        options.add_argument(argument)
+    service = webdriver.ChromeService(executable_path=shutil.which("chromedriver"))
+    driver = webdriver.Chrome(options=options, service=service)
+    try:
+        driver.get(url)
+        wait_until(lambda: driver.find_elements(By.TAG_NAME, "canvas"), 60, "the 3D canvas")
+        time.sleep(5)  # the scene arrives over the viewer's websocket, then renders
+        screenshot = tmp_path / "viewer.png"
+        driver.save_screenshot(str(screenshot))
+    finally:
+        driver.quit()
+    pixels = np.asarray(Image.open(screenshot).convert("RGB"), dtype=float)
+    height, width, _ = pixels.shape
+    centre = pixels[height // 4 : 3 * height // 4, width // 4 : 3 * width // 4]  # the 3D view
+    assert centre.std() > 10 and len(np.unique(centre.reshape(-1, 3), axis=0)) > 100
+    folder = cluster.data_dir / status.run_id
+    wait_until(lambda: (folder / "recording.viser").is_file(), 20, "the recording")
+    assert (folder / "snapshot.png").read_bytes().startswith(b"\x89PNG")
