@@ -7,6 +7,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from shapegrasp.schemas import ArmName, GraspRequest, LiftRequest, Pose, SceneRequest
+from shapegrasp.schemas.geometry import backed_off
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.services.robot_bridge.picture import top_grasp
 
@@ -48,10 +49,13 @@ def test_a_top_grasp_on_a_box_is_reached_by_the_arm_and_holds(tmp_path):
         robot.close()
 
 
-def side_grasp(height: float) -> GraspRequest:
-    """From −y towards +y across the box, fingers closing along x."""
+def side_grasp(height: float, from_plus_y: bool = False) -> GraspRequest:
+    """From −y towards +y across the box (or the other way), fingers closing along x."""
     turn = Rotation.from_euler("x", -90, degrees=True) * Rotation.from_euler("z", 90, degrees=True)
-    return GraspRequest(pose=Pose(position=(0.0, -0.11, height), orientation=tuple(turn.as_quat())))
+    if from_plus_y:
+        turn = Rotation.from_euler("z", 180, degrees=True) * turn
+    y = 0.11 if from_plus_y else -0.11
+    return GraspRequest(pose=Pose(position=(0.0, y, height), orientation=tuple(turn.as_quat())))
 
 
 def test_the_arm_never_passes_through_the_table(tmp_path):
@@ -68,5 +72,27 @@ def test_the_arm_never_passes_through_the_table(tmp_path):
             robot.execute_grasp(grasp)
             assert robot.lift(LiftRequest()).held
             assert robot.arm.lowest_clearance >= 0.0, robot.arm.lowest_clearance
+    finally:
+        robot.close()
+
+
+def test_a_grasp_whose_first_ik_solution_is_on_the_table_is_reached_another_way_and_so_executed(
+    tmp_path,
+):
+    """From +y at 8 cm, the first IK start puts the arm's wrist on the table; another start
+    reaches the grasp clear of it. The check accepts it, and the grasp is carried out in the
+    configuration the check found, never through the table."""
+    robot = SimulatedRobot()
+    try:
+        robot.scene(box_scene(tmp_path))
+        grasp = side_grasp(0.08, from_plus_y=True)
+        pre_grasp = backed_off(grasp.pose.matrix(), grasp.pre_grasp_distance)
+        robot.arm.solve(pre_grasp @ robot.gripper.root_in_palm, robot.arm.seeds[0])
+        assert robot.arm.touching({"table": robot.world.table})
+        check = robot.check_grasp(grasp)
+        assert check.feasible, check.reason
+        robot.execute_grasp(grasp)
+        assert robot.lift(LiftRequest()).held
+        assert robot.arm.lowest_clearance >= 0.0, robot.arm.lowest_clearance
     finally:
         robot.close()

@@ -161,6 +161,8 @@ class SimulatedRobot:
             raise Infeasible(f"grasp refused: {reason}")
         self._forget_grasp()
         palm = request.pose.matrix()
+        if self.arm is not None:  # in the configuration the check found, not another IK branch
+            self.arm.place(self.arm.approach)
         self.gripper.teleport(backed_off(palm, request.pre_grasp_distance))
         self.gripper.move(palm, APPROACH_SPEED)
         moved = time.perf_counter()

@@ -52,8 +52,10 @@ IK_SEEDS = (
     (1.2, 0.8, 0.0, -1.4, 0.0, 0.8, 0.0),
     (-1.2, 0.8, 0.0, -1.4, 0.0, 0.8, 0.0),
 )
-"""where IK starts, in turn, until one reaches (damped least squares finds the solution near
-its start)"""
+"""where IK starts first, in turn (damped least squares finds the solution near its start)"""
+EXTRA_SEEDS = 12
+"""more starts, drawn within the joint limits (fixed): a 7-DoF arm reaches most poses in many
+ways, and the first way found may put the elbow or the wrist on the table"""
 
 
 @dataclass(frozen=True)
@@ -80,6 +82,10 @@ class Arm:
         self.upper = np.array([info[9] for info in infos])
         self.flange = self.joints[-1]
         self.link_names = {info[0]: info[12].decode() for info in infos}
+        drawn = np.random.default_rng(0).uniform(self.lower, self.upper, (EXTRA_SEEDS, 7))
+        self.seeds = [np.array(seed) for seed in IK_SEEDS] + list(drawn)
+        self.approach: np.ndarray | None = None
+        """the joints at pre-grasp of the last path `refusal` accepted: where execution starts"""
         self.lowest_clearance = np.inf
         """the smallest distance of any moving link to the table while carrying, m"""
         self.ready()
@@ -142,16 +148,23 @@ class Arm:
                 break
         return reach
 
-    def reach(self, flange: np.ndarray) -> Reach:
-        """The best IK solution for `flange` over the seeds, the first that reaches."""
+    def reach(self, flange: np.ndarray, avoid: dict[str, int] | None = None) -> Reach:
+        """An IK solution for `flange` over the seeds: the first that reaches and touches none
+        of the bodies in `avoid`, else the first that reaches, else the closest. The arm is
+        left at it."""
         best: Reach | None = None
-        for seed in IK_SEEDS:
-            found = self.solve(flange, np.array(seed))
-            if found.reached:
+        touching: Reach | None = None
+        for seed in self.seeds:
+            found = self.solve(flange, seed)
+            if found.reached and not (avoid and self.touching(avoid)):
                 return found
-            if best is None or found.position_error < best.position_error:
+            if found.reached:
+                touching = touching or found
+            elif best is None or found.position_error < best.position_error:
                 best = found
-        return best
+        found = touching or best
+        self.place(found.joints)
+        return found
 
     def _error(self, joints: np.ndarray, flange: np.ndarray) -> Reach:
         at = self.flange_pose()
@@ -177,7 +190,7 @@ class Arm:
     ) -> str | None:
         """Why the arm cannot carry the hand's root from `pre_grasp` to `grasp` (4×4 flange
         poses, world) in a straight line, or None. The arm ends where it was."""
-        was = self.configuration()
+        was, self.approach = self.configuration(), None
         try:
             return self._refusal(pre_grasp, grasp, bodies)
         finally:
@@ -188,7 +201,7 @@ class Arm:
     ) -> str | None:
         start = None
         for name, pose in (("pre-grasp", pre_grasp), ("grasp", grasp)):
-            found = self.reach(pose)
+            found = self.reach(pose, bodies)
             if not found.reached:
                 return (
                     f"the arm cannot reach the {name} pose: IK ends "
@@ -213,6 +226,7 @@ class Arm:
             if touched := self.touching(bodies):
                 return f"the arm on the path to the grasp would touch {', '.join(touched)}"
             joints = found.joints
+        self.approach = start
         return None
 
     # -- carrying the hand -------------------------------------------------------------------
@@ -223,7 +237,7 @@ class Arm:
         waiting pose, where it cannot reach (the hand parked far away)."""
         found = self.solve(flange, self.configuration())
         if not found.reached:
-            found = self.reach(flange)
+            found = self.reach(flange, {"table": self.table})
         if not found.reached:
             self.ready()
             return False
