@@ -209,7 +209,7 @@ def bar_job(
 
 
 class GivenUp(Exception):
-    pass
+    """What the test's check raises to give its plan up."""
 
 
 def test_a_requester_that_gives_up_its_plan_ends_at_once_and_withdraws_the_job(hub):

@@ -85,8 +85,8 @@ KEEP_EVIDENCE = {
 
 @pytest.fixture(scope="module")
 def failed_lift(box: Path) -> dict:
-    """A box run whose first lift loses the grip: the request (a fixture, as its run is
-    checked by one test and repeated by another)."""
+    """The request of a box run whose first lift loses the grip (`failed_lift_run` runs it;
+    the reproducibility test runs it again)."""
     # at a yaw the camera sees two sides: a box seen face-on leaves tracking nothing to pin its
     # slide along the front edge by, and a run rightly sees it anew
     return {
@@ -123,6 +123,7 @@ class Watched:
 
 @pytest.fixture(scope="module")
 def failed_lift_run(cluster, api, failed_lift: dict, tmp_path_factory) -> Watched:
+    """The failed-lift run, watched: four tests check it."""
     received = tmp_path_factory.mktemp("subscriber") / "shapes.txt"
     listener = subprocess.Popen(
         [sys.executable, "-c", SUBSCRIBER, cluster.zenoh_endpoint, str(received)]
