@@ -58,7 +58,6 @@ def main() -> None:
     )
     rng = np.random.default_rng(0)
     rhos, hits, shuffled = [], {1: 0, 5: 0}, {1: [], 5: []}
-    rejector_points = hand_points(args.gripper)
     for name, raw in meshes.items():
         mesh = closed_mesh(raw)
         params = PlannerParams(samples=args.samples, seed=1)
@@ -66,15 +65,19 @@ def main() -> None:
         if not kept.poses:
             print(f"{name:<20}{0:>5}  every candidate rejected")
             continue
-        scores = Rejector(mesh, rejector_points).closing_scores(
-            np.array(kept.poses), mesh.center_mass
-        )
+        scores = np.zeros(len(kept.poses))
+        for preshape in set(kept.preshapes):  # each pose scored with its own fingers
+            mine = np.array(kept.preshapes) == preshape
+            rejector = Rejector(mesh, hand_points(args.gripper, preshape))
+            scores[mine] = rejector.closing_scores(np.array(kept.poses)[mine], mesh.center_mass)
         with tempfile.TemporaryDirectory() as scratch:
             world = PlannerWorld(
                 mesh_file(mesh, Path(scratch)), resolve_gripper(args.gripper), 0.2, 1.0
             )
             try:
-                grasps = score_chunk(world, kept.poses, kept.distances, False, "bench")
+                grasps = score_chunk(
+                    world, kept.poses, kept.distances, kept.preshapes, False, "bench"
+                )
             finally:
                 world.close()
         q = [g.quality for g in grasps]

@@ -18,7 +18,7 @@ from pathlib import Path
 import trimesh
 from planner_vs_peer import objects, world_mesh
 
-from shapegrasp.schemas import GraspRequest, LiftRequest, PlannerParams, Pose, SceneRequest
+from shapegrasp.schemas import GraspRequest, LiftRequest, PlannerParams, SceneRequest
 from shapegrasp.services.planner.plan import plan_locally
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 
@@ -43,7 +43,7 @@ def main() -> None:
                     if tried == args.top:
                         break
                     robot.scene(scene)
-                    request = GraspRequest(pose=Pose.model_validate(grasp.pose))
+                    request = GraspRequest(pose=grasp.pose, preshape=grasp.preshape)
                     if not robot.check_grasp(request).feasible:
                         continue
                     robot.execute_grasp(request)

@@ -117,7 +117,7 @@ def ours(node: Node, mesh: trimesh.Trimesh, gripper: str, points: int) -> dict[s
     return out
 
 
-def peer(python: str, mesh: Path, gripper: str, out: Path) -> tuple[dict, list[Pose]]:
+def peer(python: str, mesh: Path, gripper: str, out: Path) -> tuple[dict, list[GraspRequest]]:
     command = [python, str(PEER), str(mesh), PEER_GRIPPER[gripper], "--procs", str(WORKERS)]
     subprocess.run(
         [*command, "--json", str(out), "--top", "50"],
@@ -126,21 +126,20 @@ def peer(python: str, mesh: Path, gripper: str, out: Path) -> tuple[dict, list[P
         text=True,
     )
     result = json.loads(out.read_text())
-    poses = []
+    grasps = []
     for grasp in result["best"]:
         if grasp["quality"] <= 0:
             continue
         start = Pose(position=grasp["position"], orientation=grasp["quaternion_xyzw"]).matrix()
         start[:3, 3] += APPROACH * start[:3, 2]
-        poses.append(Pose.from_matrix(start))
-    return result, poses
+        grasps.append(GraspRequest(pose=Pose.from_matrix(start)))
+    return result, grasps
 
 
-def top1_holds(robot: SimulatedRobot, scene: SceneRequest, poses: list[Pose]) -> bool:
+def top1_holds(robot: SimulatedRobot, scene: SceneRequest, grasps: list[GraspRequest]) -> bool:
     """Execute the best grasp the bridge finds feasible; whether the lift holds the object."""
-    for pose in poses:
+    for request in grasps:
         robot.scene(scene)
-        request = GraspRequest(pose=pose)
         if robot.check_grasp(request).feasible:
             robot.execute_grasp(request)
             return robot.lift(LiftRequest()).held
@@ -168,9 +167,11 @@ def placement(
     with tempfile.TemporaryDirectory() as scratch:
         mesh_path = Path(scratch) / "object.obj"
         mesh.export(mesh_path)
-        theirs, their_poses = peer(python, mesh_path, gripper, Path(scratch) / "peer.json")
+        theirs, their_grasps = peer(python, mesh_path, gripper, Path(scratch) / "peer.json")
     full = answers["full"]
-    my_poses = [g.pose for g in full.grasps if g.quality > 0]
+    my_grasps = [
+        GraspRequest(pose=g.pose, preshape=g.preshape) for g in full.grasps if g.quality > 0
+    ]
     good_mode, good_s = good_top1_at(answers)
     return {
         "object": name,
@@ -194,8 +195,8 @@ def placement(
             "generated": theirs["candidates"],
             "simulated": theirs["simulated_to_end"],
         },
-        "ours_holds": top1_holds(robot, scene, my_poses),
-        "peer_holds": top1_holds(robot, scene, their_poses),
+        "ours_holds": top1_holds(robot, scene, my_grasps),
+        "peer_holds": top1_holds(robot, scene, their_grasps),
     }
 
 

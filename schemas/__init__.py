@@ -11,7 +11,7 @@ from .errors import ErrorCode, ErrorReply
 from .events import EventKind, RunEvent, Stage
 from .geometry import PointCloud, Pose, TriangleMesh
 from .grasp import BUILTIN_GRIPPERS, GraspCandidate, QualityTerms
-from .gripper import FingerJoint, GripperSpec, TactilePad
+from .gripper import OPEN, FingerJoint, GripperSpec, Preshape, TactilePad
 from .membership import Health, ServiceInfo, Worker, Workers
 from .perception import (
     SegmentRequest,
@@ -82,6 +82,7 @@ __all__ = [
     "BUILTIN_GRIPPERS",
     "DEFAULT_SOURCES",
     "MESSAGES",
+    "OPEN",
     "ArmName",
     "CameraIntrinsics",
     "CameraName",
@@ -121,6 +122,7 @@ __all__ = [
     "PointCloud",
     "Pose",
     "PreparedJob",
+    "Preshape",
     "QualityTerms",
     "RGBDFrame",
     "RunAccepted",

@@ -8,6 +8,7 @@ from pydantic import AfterValidator, Field
 
 from .base import Message
 from .geometry import Pose
+from .gripper import OPEN
 
 BUILTIN_GRIPPERS = ("robotiq_2f85", "barrett")
 SPEC_SUFFIXES = (".json",)
@@ -42,6 +43,9 @@ class GraspCandidate(Message):
 
     pose: Pose
     approach_distance: float = Field(ge=0.0, le=1.0, description="palm-to-surface distance d, m")
+    preshape: str = Field(
+        OPEN, min_length=1, max_length=64, description="the fingers' pre-shape (GripperSpec)"
+    )
     quality: float = Field(0.0, ge=0.0)
     terms: QualityTerms | None = None
     rejected: str | None = Field(None, max_length=256, description="why it scored 0, if it did")

@@ -75,6 +75,26 @@ class TactilePad(Message):
         return self
 
 
+OPEN = "open"
+"""The pre-shape every gripper has: each finger at its `open` position."""
+
+
+class Preshape(Message):
+    """Finger positions a grasp starts from other than `open`, and the approach distances
+    that suit them: a Barrett Hand curled into a claw reaches 7 cm further along the approach
+    and pinches a flat object at the table, which its fingers spread flat cannot."""
+
+    name: str = Field(min_length=1, max_length=64, pattern=r"^[a-z][a-z0-9_]*$")
+    open: list[float] = Field(
+        min_length=1, max_length=32, description="each finger's position, in `fingers` order"
+    )
+    approach_distances: list[float] = Field(
+        min_length=1,
+        max_length=16,
+        description="palm-to-surface distances the planner tries with this pre-shape, m",
+    )
+
+
 class GripperSpec(Message):
     """Everything the simulator and the planner need to know about one gripper."""
 
@@ -89,7 +109,37 @@ class GripperSpec(Message):
         default_factory=dict, description="other joints held at a position (e.g. Barrett spread)"
     )
     tactile: list[TactilePad] = Field(default_factory=list, max_length=64)
+    preshapes: list[Preshape] = Field(
+        default_factory=list,
+        max_length=8,
+        description="pre-shapes the planner tries beside `open` (the fingers' open positions)",
+    )
     close_time: float = Field(0.6, gt=0.0, le=10.0, description="longest closing motion, s")
     free_space_points: int = Field(2000, ge=0, le=100_000)
 
     _unit_approach = field_validator("approach_axis")(_unit)
+
+    @model_validator(mode="after")
+    def _preshapes_fit(self) -> Self:
+        names = [p.name for p in self.preshapes]
+        if OPEN in names or len(set(names)) < len(names):
+            raise ValueError(f"pre-shape names must be unique and not {OPEN!r}: {names}")
+        for preshape in self.preshapes:
+            if len(preshape.open) != len(self.fingers):
+                raise ValueError(
+                    f"pre-shape {preshape.name!r} gives {len(preshape.open)} finger positions "
+                    f"for {len(self.fingers)} fingers"
+                )
+        return self
+
+    def opened(self, preshape: str = OPEN) -> list[float]:
+        """Each finger's position in `preshape`; KeyError naming the ones there are."""
+        if preshape == OPEN:
+            return [finger.open for finger in self.fingers]
+        for known in self.preshapes:
+            if known.name == preshape:
+                return known.open
+        raise KeyError(
+            f"gripper {self.name!r} has no pre-shape {preshape!r}: it has "
+            f"{[OPEN, *(p.name for p in self.preshapes)]}"
+        )

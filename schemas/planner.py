@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
-from pydantic import Field
+from typing import Self
+
+from pydantic import Field, model_validator
 
 from .base import Message, Timing
 from .geometry import Pose, TriangleMesh
 from .grasp import GraspCandidate, GripperRef
+from .gripper import OPEN
 
 
 class PlannerParams(Message):
@@ -19,7 +22,10 @@ class PlannerParams(Message):
         "survive rejection (small and flat objects lose most to the table)",
     )
     approach_distances: list[float] = Field(
-        default_factory=lambda: [0.10, 0.11, 0.12], min_length=1, max_length=16
+        default_factory=lambda: [0.10, 0.11, 0.12],
+        min_length=1,
+        max_length=16,
+        description="m, with the fingers `open`; each other pre-shape brings its own",
     )
     rotations: int = Field(1, ge=1, le=16, description="rotations about the approach axis")
     variants_per_point: int | None = Field(
@@ -72,9 +78,28 @@ class PreparedJob(Message):
     job_id: str
     poses: list[Pose] = Field(max_length=400_000, description="palm poses, world frame")
     approach_distances: list[float] = Field(max_length=400_000)
+    preshapes: list[str] = Field(
+        default_factory=list,
+        max_length=400_000,
+        description="each pose's pre-shape (GripperSpec); empty: every one `open`",
+    )
     rejected_by_reason: dict[str, int] = Field(default_factory=dict)
     candidates_generated: int = Field(ge=0)
     generate_s: float = Field(0.0, ge=0.0)
+
+    @model_validator(mode="after")
+    def _parallel(self) -> Self:
+        if len(self.approach_distances) != len(self.poses):
+            raise ValueError(
+                f"{len(self.poses)} poses but {len(self.approach_distances)} distances"
+            )
+        if self.preshapes and len(self.preshapes) != len(self.poses):
+            raise ValueError(f"{len(self.poses)} poses but {len(self.preshapes)} pre-shapes")
+        return self
+
+    def preshape(self, index: int) -> str:
+        """The pre-shape of pose `index`."""
+        return self.preshapes[index] if self.preshapes else OPEN
 
 
 class PlanChunk(Message):
@@ -84,6 +109,7 @@ class PlanChunk(Message):
     chunk_id: int = Field(ge=0)
     poses: list[Pose] = Field(max_length=1024)
     approach_distances: list[float] = Field(max_length=1024)
+    preshapes: list[str] = Field(max_length=1024, description="each pose's pre-shape")
     lease_s: float = Field(gt=0.0)
 
 

@@ -14,6 +14,7 @@ from pydantic import Field, model_validator
 from .base import Message, Timing
 from .geometry import Pose, TriangleMesh
 from .grasp import GripperRef
+from .gripper import OPEN
 from .perception import WorkspaceBox
 
 
@@ -90,6 +91,9 @@ class GraspRequest(Message):
 
     pose: Pose
     pre_grasp_distance: float = Field(0.10, ge=0.0, le=0.5, description="m back along −approach")
+    preshape: str = Field(
+        OPEN, min_length=1, max_length=64, description="the fingers' pre-shape (GripperSpec)"
+    )
 
 
 class GraspCheck(Message):

@@ -571,7 +571,7 @@ def _plan(args: argparse.Namespace) -> int:
     for grasp in result.grasps[:5]:
         print(
             f"  q {grasp.quality:8.2f}  position {[round(v, 3) for v in grasp.pose.position]}"
-            f"  d {grasp.approach_distance:.2f}  by {grasp.worker}"
+            f"  d {grasp.approach_distance:.2f}  {grasp.preshape}  by {grasp.worker}"
         )
     if result.reason:
         print(f"no grasps: {result.reason}")

@@ -31,6 +31,7 @@ class JobBoard:
     job_id: str
     poses: list[np.ndarray]
     distances: list[float]
+    preshapes: list[str]
     chunk_size: int
     lease_s: float
     queued: list[int] = field(init=False)
@@ -66,6 +67,7 @@ class JobBoard:
             chunk_id=chunk,
             poses=[Pose.from_matrix(self.poses[i]) for i in span],
             approach_distances=[self.distances[i] for i in span],
+            preshapes=[self.preshapes[i] for i in span],
             lease_s=self.lease_s,
         )
 

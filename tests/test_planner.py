@@ -74,7 +74,8 @@ def test_the_top_planned_grasp_holds_the_object_in_the_robots_world(tmp_path, gr
     )
     mesh.apply_translation([0, 0, 0.05])
     plan = plan_locally(mesh, gripper, PlannerParams(samples=20, seed=1))
-    assert plan.candidates_generated == 20 * 3
+    shapes = 1 + len(resolve_gripper(gripper).spec.preshapes)  # `open` and the others
+    assert plan.candidates_generated == 20 * 3 * shapes
     assert (
         plan.candidates_simulated + left_out_before_physics(plan) == plan.candidates_generated
     )  # every candidate is accounted for
@@ -85,7 +86,7 @@ def test_the_top_planned_grasp_holds_the_object_in_the_robots_world(tmp_path, gr
     robot = SimulatedRobot()
     try:
         robot.scene(SceneRequest(object=str(path), gripper=gripper))
-        robot.execute_grasp(GraspRequest(pose=best.pose))
+        robot.execute_grasp(GraspRequest(pose=best.pose, preshape=best.preshape))
         assert robot.lift(LiftRequest()).held
         robot.release(Empty())
     finally:
@@ -109,6 +110,28 @@ def test_a_low_lying_box_gets_enough_top_grasps_that_stop_over_the_table_and_hol
         robot.scene(SceneRequest(object=str(path), gripper="robotiq_2f85"))
         assert robot.check_grasp(GraspRequest(pose=best.pose)).feasible
         robot.execute_grasp(GraspRequest(pose=best.pose))
+        assert robot.lift(LiftRequest()).held
+    finally:
+        robot.close()
+
+
+def test_the_barretts_claw_holds_a_flat_bar_its_spread_fingers_cannot(tmp_path):
+    bar = trimesh.creation.box((0.16, 0.05, 0.022))  # a remote control, lying
+    bar.apply_translation([0, 0, 0.011])
+    params = PlannerParams(samples=20, seed=1, min_candidates=30, rotations=4)
+    plan = plan_locally(bar, "barrett", params)
+    held = [g for g in plan.grasps if g.quality > 0]
+    assert {g.preshape for g in plan.grasps} == {"open", "claw"}  # both were simulated
+    assert held and {g.preshape for g in held} == {"claw"}
+    best = plan.grasps[0]
+    path = tmp_path / "bar.obj"
+    bar.export(path)
+    robot = SimulatedRobot()
+    try:
+        robot.scene(SceneRequest(object=str(path), gripper="barrett"))
+        grasp = GraspRequest(pose=best.pose, preshape=best.preshape)
+        assert robot.check_grasp(grasp).feasible
+        assert robot.execute_grasp(grasp).contact
         assert robot.lift(LiftRequest()).held
     finally:
         robot.close()
@@ -159,7 +182,14 @@ def test_an_early_answer_is_the_same_whichever_chunks_finished_first():
     qualities = [0.0, 5.0, 0.0, 7.0, 9.0, 3.0, 8.0, 6.0]  # one candidate per chunk
 
     def answer(order: list[int], k: int = 2, share: float = 0.0, usable=None) -> list[float] | None:
-        board = JobBoard("j", [np.eye(4)] * len(qualities), [0.1] * len(qualities), 1, 60.0)
+        board = JobBoard(
+            "j",
+            [np.eye(4)] * len(qualities),
+            [0.1] * len(qualities),
+            ["open"] * len(qualities),
+            1,
+            60.0,
+        )
         early = None
         for chunk in order:
             grasp = GraspCandidate(pose=Pose(), approach_distance=0.1, quality=qualities[chunk])

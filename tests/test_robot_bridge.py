@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -28,6 +29,7 @@ from shapegrasp.schemas import (
 from shapegrasp.services.perception.deproject import deproject
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.sim.collision import cache_dir
+from shapegrasp.sim.gripper_spec import ASSETS, resolve_gripper
 
 DATA = Path(pybullet_data.getDataPath())
 DOWN = tuple(Rotation.from_euler("x", 180, degrees=True).as_quat())
@@ -177,7 +179,24 @@ def test_bad_scenes_and_poses_get_typed_errors(robot, tmp_path):
     robot.scene(SceneRequest(object=box(tmp_path, (0.05, 0.05, 0.05))))
     with pytest.raises(Conflict, match="no grasp in progress"):
         robot.lift(LiftRequest())
+    fist = top_grasp(0.05).model_copy(update={"preshape": "fist"})
+    with pytest.raises(InvalidRequest, match=r"no pre-shape 'fist': it has \['open'\]"):
+        robot.check_grasp(fist)
     assert robot.capture(CaptureRequest()).depth.shape == (480, 640)
+    assert robot.check_grasp(top_grasp(0.05)).feasible  # the next good request works
+
+
+def test_a_gripper_spec_whose_preshape_does_not_fit_its_fingers_is_refused(tmp_path):
+    spec = json.loads((ASSETS / "barrett" / "gripper.json").read_text())
+    spec["urdf"] = str(ASSETS / "barrett" / spec["urdf"])
+    for preshapes, words in (
+        ([{"name": "claw", "open": [1.2, 1.2], "approach_distances": [0.16]}], "2 finger"),
+        ([{"name": "open", "open": [1.2] * 3, "approach_distances": [0.16]}], "not 'open'"),
+    ):
+        path = tmp_path / "hand.json"
+        path.write_text(json.dumps(spec | {"preshapes": preshapes}))
+        with pytest.raises(InvalidRequest, match=words):
+            resolve_gripper(str(path))
 
 
 def test_the_service_runs_a_grasp_over_zenoh(hub, endpoint, spawn, tmp_path):

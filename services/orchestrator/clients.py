@@ -214,6 +214,7 @@ class Services:
             job_id=robust.job_id,
             poses=poses,
             approach_distances=[grasp.approach_distance] * trials,
+            preshapes=[grasp.preshape] * trials,
             candidates_generated=trials,
         )
         planned = plan_on_workers(self.node, robust, prepared, check=self.check).grasps

@@ -119,7 +119,9 @@ class RunLoop:
         wrist = wrist_view(run, r, grasp, pose) if Source.wrist in self.sources else []
         with run.stage(Stage.grasp, r):
             run.grasping = True
-            request = GraspRequest(pose=grasp.pose, pre_grasp_distance=PRE_GRASP_DISTANCE)
+            request = GraspRequest(
+                pose=grasp.pose, pre_grasp_distance=PRE_GRASP_DISTANCE, preshape=grasp.preshape
+            )
             outcome = self.services.execute_grasp(request)
         record.grasp, record.contact = grasp, outcome.contact
         with run.stage(Stage.sense, r):

@@ -158,9 +158,10 @@ class RobotChecks:
         self.reasons: dict[tuple, str | None] = {}
 
     def feasible(self, grasp: GraspCandidate) -> bool:
-        key = (*grasp.pose.position, *grasp.pose.orientation)
+        key = (*grasp.pose.position, *grasp.pose.orientation, grasp.preshape)
         if key not in self.reasons:
-            check = self.run.services.check_grasp(GraspRequest(pose=grasp.pose))
+            request = GraspRequest(pose=grasp.pose, preshape=grasp.preshape)
+            check = self.run.services.check_grasp(request)
             self.reasons[key] = None if check.feasible else (check.reason or "no reason given")
         return self.reasons[key] is None
 

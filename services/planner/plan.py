@@ -20,6 +20,7 @@ from scipy.spatial import cKDTree
 from shapegrasp.meshes import closed_mesh
 from shapegrasp.plan_jobs import plan_result
 from shapegrasp.schemas import (
+    OPEN,
     GraspCandidate,
     PlanJob,
     PlannerParams,
@@ -38,18 +39,21 @@ def score_chunk(
     world: PlannerWorld,
     poses: list[np.ndarray],
     distances: list[float],
+    preshapes: list[str],
     side_preference: bool,
     worker: str,
     turns: bool = True,
 ) -> list[GraspCandidate]:
-    """Simulate each palm pose (mesh frame) in `world`; candidates keep the input order."""
+    """Simulate each palm pose (mesh frame) with its pre-shape in `world`; candidates keep
+    the input order."""
     out = []
-    for pose, distance in zip(poses, distances, strict=True):
-        scored = world.score(pose, side_preference, turns)
+    for pose, distance, preshape in zip(poses, distances, preshapes, strict=True):
+        scored = world.score(pose, side_preference, turns, preshape)
         out.append(
             GraspCandidate(
                 pose=Pose.from_matrix(pose),
                 approach_distance=distance,
+                preshape=preshape,
                 quality=scored.quality,
                 terms=scored.terms,
                 rejected=scored.rejected,
@@ -72,6 +76,8 @@ class ToSimulate:
     """palm poses in the mesh frame"""
     distances: list[float]
     """each pose's approach distance, m"""
+    preshapes: list[str]
+    """each pose's pre-shape"""
     rejected: Counter
     """candidates left out before simulation, by reason"""
     generated: int
@@ -81,6 +87,7 @@ class ToSimulate:
             job_id=job_id,
             poses=[Pose.from_matrix(pose) for pose in self.poses],
             approach_distances=self.distances,
+            preshapes=self.preshapes,
             rejected_by_reason=dict(self.rejected),
             candidates_generated=self.generated,
             generate_s=generate_s,
@@ -90,21 +97,49 @@ class ToSimulate:
 def candidates_to_simulate(
     mesh: trimesh.Trimesh, params: PlannerParams, gripper: str
 ) -> ToSimulate:
-    """Generate and reject, in rounds of `params.samples` surface points until
-    `params.min_candidates` survive (at most `SAMPLING_ROUNDS`); keep the best
-    `params.variants_per_point` of each point's surviving variants by
+    """The candidates of each of the gripper's pre-shapes (`open` with
+    `params.approach_distances`, then each of `GripperSpec.preshapes` with its own),
+    interleaved so that the best of each come first. An unknown gripper fails first, before
+    any candidate is made."""
+    spec = resolve_gripper(gripper).spec
+    shapes = [(OPEN, params.approach_distances)]
+    shapes += [(p.name, p.approach_distances) for p in spec.preshapes]
+    parts = [_one_preshape(mesh, params, gripper, *shape) for shape in shapes]
+    order = [(rank, n) for n, part in enumerate(parts) for rank in range(len(part.poses))]
+    order.sort()
+    rejected: Counter = Counter()
+    for part in parts:
+        rejected.update(part.rejected)
+    return ToSimulate(
+        [parts[n].poses[rank] for rank, n in order],
+        [parts[n].distances[rank] for rank, n in order],
+        [parts[n].preshapes[rank] for rank, n in order],
+        rejected,
+        sum(part.generated for part in parts),
+    )
+
+
+def _one_preshape(
+    mesh: trimesh.Trimesh,
+    params: PlannerParams,
+    gripper: str,
+    preshape: str,
+    distances: list[float],
+) -> ToSimulate:
+    """Generate and reject with the fingers in `preshape`, in rounds of `params.samples`
+    surface points until `params.min_candidates` survive (at most `SAMPLING_ROUNDS`); keep the
+    best `params.variants_per_point` of each point's surviving variants by
     `Rejector.closing_scores`, order all survivors best first by that score (so that chunks
     are simulated, and a `first_k` answer drawn, in that order) and leave out those close to
-    a better one (`thinned`, never below the floor). An unknown gripper fails first,
-    before any candidate is made."""
-    rejector = Rejector(mesh, hand_points(gripper))
-    poses, distances, points, scores = [], [], [], []
+    a better one (`thinned`, never below the floor)."""
+    rejector = Rejector(mesh, hand_points(gripper, preshape))
+    poses, kept_distances, points, scores = [], [], [], []
     rejected: Counter = Counter()
     generated = 0
     for round_index in range(SAMPLING_ROUNDS):
         seed = params.seed + round_index * ROUND_SEED_STRIDE
         candidates = rejector.stopped_over_the_table(
-            generate(mesh, params.samples, params.approach_distances, params.rotations, seed)
+            generate(mesh, params.samples, distances, params.rotations, seed)
         )
         reasons = rejector.reasons(candidates.poses)
         rejected.update(r for r in reasons if r is not None)
@@ -112,13 +147,13 @@ def candidates_to_simulate(
         kept = np.flatnonzero([reason is None for reason in reasons])
         if len(kept):
             poses.extend(candidates.poses[kept])
-            distances.extend(candidates.distances[kept].tolist())
+            kept_distances.extend(candidates.distances[kept].tolist())
             points.extend(candidates.points[kept])
             scores.extend(rejector.closing_scores(candidates.poses[kept], mesh.center_mass))
         if len(poses) >= params.min_candidates:
             break
     if not poses:
-        return ToSimulate([], [], +rejected, generated)
+        return ToSimulate([], [], [], +rejected, generated)
     variants = best_per_point(np.array(points), np.array(scores), params.variants_per_point)
     chosen = thinned(np.array(poses), np.array(scores), variants, params)
     left_out = np.setdiff1d(np.arange(len(poses)), chosen)
@@ -126,7 +161,11 @@ def candidates_to_simulate(
     rejected[ANOTHER_VARIANT] += int(np.count_nonzero(~alike))
     rejected[CLOSE_TO_BETTER] += int(np.count_nonzero(alike))
     return ToSimulate(
-        [poses[i] for i in chosen], [distances[i] for i in chosen], +rejected, generated
+        [poses[i] for i in chosen],
+        [kept_distances[i] for i in chosen],
+        [preshape] * len(chosen),
+        +rejected,
+        generated,
     )
 
 
@@ -206,6 +245,7 @@ def plan_locally(
                 world,
                 to_simulate.poses,
                 to_simulate.distances,
+                to_simulate.preshapes,
                 params.side_preference,
                 worker,
                 params.turns,

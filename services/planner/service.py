@@ -122,6 +122,7 @@ class PlannerService(Service):
                     world,
                     [p.matrix() for p in lease.chunk.poses],
                     lease.chunk.approach_distances,
+                    lease.chunk.preshapes,
                     self._job.params.side_preference,
                     me,
                     self._job.params.turns,

@@ -26,7 +26,7 @@ import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from shapegrasp.schemas import QualityTerms
+from shapegrasp.schemas import OPEN, QualityTerms
 from shapegrasp.schemas.geometry import backed_off
 from shapegrasp.sim.collision import mesh_digest
 from shapegrasp.sim.execution import APPROACH_SPEED, held, lift_and_hold
@@ -121,10 +121,14 @@ class PlannerWorld:
     def _object(self) -> np.ndarray:
         return self.world.ground_truth_pose().matrix()
 
-    def score(self, palm: np.ndarray, side_preference: bool, turns: bool = True) -> Scored:
-        """Simulate one candidate palm pose (in the mesh's frame) and score it; without
-        `turns`, only whether it holds after the lift (Δl = Δh = 0, S = 1)."""
+    def score(
+        self, palm: np.ndarray, side_preference: bool, turns: bool = True, preshape: str = OPEN
+    ) -> Scored:
+        """Simulate one candidate palm pose (in the mesh's frame), the fingers opened to
+        `preshape`, and score it; without `turns`, only whether it holds after the lift
+        (Δl = Δh = 0, S = 1)."""
         hand, target = self.hand, self.world.object
+        hand.use_preshape(preshape)
         self._restore()
         palm = self.object_frame @ palm
         hand.teleport(backed_off(palm, START_BACKOFF))
@@ -165,12 +169,14 @@ class PlannerWorld:
 
 
 @functools.cache
-def hand_points(gripper: str, count: int = 600) -> np.ndarray:
-    """The open hand's surface points in its palm frame, for geometric rejection: once per
-    gripper and process, since they do not depend on the object (read-only)."""
+def hand_points(gripper: str, preshape: str = OPEN, count: int = 600) -> np.ndarray:
+    """The open hand's surface points in its palm frame, the fingers in `preshape`, for
+    geometric rejection: once per gripper, pre-shape and process, since they do not depend on
+    the object (read-only)."""
     world = SimWorld()
     try:
         hand = SimGripper(world.client, resolve_gripper(gripper), world.TIME_STEP)
+        hand.use_preshape(preshape)
         hand.teleport(np.eye(4))
         points = hand.free_space(count)
     finally:

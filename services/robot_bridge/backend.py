@@ -217,10 +217,11 @@ class SimulatedRobot:
             return f"palm position {np.round(position, 3).tolist()} is outside the workspace"
         if position[2] < 0.0:
             return "palm position is below the table"
+        self.gripper.use_preshape(request.preshape)
         with self.gripper.trial():
             self.gripper.teleport(palm)
             if self.gripper.collides(self.world.table):
-                return "the open hand at the grasp pose would hit the table"
+                return f"the hand, {request.preshape}, at the grasp pose would hit the table"
             self.gripper.teleport(backed_off(palm, request.pre_grasp_distance))
             if self.gripper.collides(self.world.table):
                 return "the hand at pre-grasp would hit the table"

@@ -118,7 +118,9 @@ class SimGripper:
             )
             for pad in self.spec.tactile
         ]
-        self._targets = np.array([f.open for f in self.spec.fingers])
+        self.opening = np.array(self.spec.opened())
+        """the fingers' positions when open: the pre-shape of the grasp at hand"""
+        self._targets = self.opening.copy()
         self.carrier: Callable[[np.ndarray], object] | None = None
         """called with the hand's root pose (4×4, world) wherever the hand is placed or
         stepped along a motion: an arm that carries the hand follows it there"""
@@ -132,15 +134,21 @@ class SimGripper:
     def _com_target(self, palm: np.ndarray) -> np.ndarray:
         return palm @ self.root_in_palm @ self.com_in_root
 
+    def use_preshape(self, preshape: str) -> None:
+        """Open the fingers to `preshape` (`GripperSpec.preshapes`, or `open`) from now on."""
+        try:
+            self.opening = np.array(self.spec.opened(preshape))
+        except KeyError as error:
+            raise InvalidRequest(error.args[0]) from None
+
     def teleport(self, palm: np.ndarray, closure: float = 0.0) -> None:
         """Put the hand at `palm` at rest, fingers at `closure` (0 open, 1 closed)."""
         com = self._com_target(palm)
         orientation = Rotation.from_matrix(com[:3, :3]).as_quat()
         self.client.resetBasePositionAndOrientation(self.body, com[:3, 3], orientation)
         self.client.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0])
-        opened = np.array([f.open for f in self.spec.fingers])
         closed = np.array([f.closed for f in self.spec.fingers])
-        self._targets = opened + closure * (closed - opened)
+        self._targets = self.opening + closure * (closed - self.opening)
         positions = dict(zip(self.fingers, self._targets, strict=True)) | self.fixed
         for mimic in self.mimics:
             positions[mimic.joint] = mimic.multiplier * positions[mimic.leader] + mimic.offset
@@ -272,7 +280,7 @@ class SimGripper:
                     return
 
     def open(self, seconds: float = 0.3) -> None:
-        self._targets = np.array([f.open for f in self.spec.fingers])
+        self._targets = self.opening.copy()
         self._control()
         self.step(int(seconds / self.time_step))
 
