@@ -14,7 +14,7 @@ import argparse
 import time
 from collections import Counter
 
-from shapegrasp.schemas import PlannerParams
+from shapegrasp.schemas import OPEN, PlannerParams
 from shapegrasp.services.completion import household
 from shapegrasp.services.planner.plan import plan_locally
 from shapegrasp.sim.gripper_spec import resolve_gripper
@@ -25,7 +25,7 @@ def main() -> None:
     parser.add_argument("--gripper", default="barrett")
     parser.add_argument("--objects", nargs="*", default=household.names("test"))
     args = parser.parse_args()
-    shapes = ["open", *(p.name for p in resolve_gripper(args.gripper).spec.preshapes)]
+    shapes = [OPEN, *(p.name for p in resolve_gripper(args.gripper).spec.preshapes)]
     params = PlannerParams(samples=60, min_candidates=100, rotations=4)
     print(
         f"{'object':<22}" + "".join(f"{s + ' held':>14}" for s in shapes) + f"{'best':>8}{'s':>6}"

@@ -9,7 +9,6 @@ from pydantic import Field, model_validator
 from .base import Message, Timing
 from .geometry import Pose, TriangleMesh
 from .grasp import GraspCandidate, GripperRef
-from .gripper import OPEN
 
 
 class PlannerParams(Message):
@@ -78,11 +77,7 @@ class PreparedJob(Message):
     job_id: str
     poses: list[Pose] = Field(max_length=400_000, description="palm poses, world frame")
     approach_distances: list[float] = Field(max_length=400_000)
-    preshapes: list[str] = Field(
-        default_factory=list,
-        max_length=400_000,
-        description="each pose's pre-shape (GripperSpec); empty: every one `open`",
-    )
+    preshapes: list[str] = Field(max_length=400_000, description="each pose's pre-shape")
     rejected_by_reason: dict[str, int] = Field(default_factory=dict)
     candidates_generated: int = Field(ge=0)
     generate_s: float = Field(0.0, ge=0.0)
@@ -93,13 +88,9 @@ class PreparedJob(Message):
             raise ValueError(
                 f"{len(self.poses)} poses but {len(self.approach_distances)} distances"
             )
-        if self.preshapes and len(self.preshapes) != len(self.poses):
+        if len(self.preshapes) != len(self.poses):
             raise ValueError(f"{len(self.poses)} poses but {len(self.preshapes)} pre-shapes")
         return self
-
-    def preshape(self, index: int) -> str:
-        """The pre-shape of pose `index`."""
-        return self.preshapes[index] if self.preshapes else OPEN
 
 
 class PlanChunk(Message):

@@ -100,7 +100,7 @@ def plan_on_workers(
             job.job_id,
             [pose.matrix() for pose in prepared.poses],
             prepared.approach_distances,
-            [prepared.preshape(i) for i in range(len(prepared.poses))],
+            prepared.preshapes,
             job.chunk_size,
             lease_s,
         )

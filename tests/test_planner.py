@@ -246,7 +246,11 @@ def test_a_requester_that_gives_up_its_plan_ends_at_once_and_withdraws_the_job(h
     """A cancelled run, or an orchestrator told to stop, does not wait out its job."""
     job = bar_job("given-up", samples=4, seed=0, chunk_size=1)
     prepared = PreparedJob(
-        job_id=job.job_id, poses=[Pose()] * 3, approach_distances=[0.1] * 3, candidates_generated=3
+        job_id=job.job_id,
+        poses=[Pose()] * 3,
+        approach_distances=[0.1] * 3,
+        preshapes=["open"] * 3,
+        candidates_generated=3,
     )
     polls: list[int] = []
 
