@@ -230,6 +230,12 @@ class IterationRecord(Message):
         max_length=1024,
         description="how this attempt's plan differs from the default one, and why",
     )
+    replanned: str | None = Field(
+        None,
+        max_length=1024,
+        description="what the attempt's first plan found when it found no feasible grasp: the "
+        "attempt planned once more, as `plan_change` says",
+    )
     track_fitness: float | None = Field(None, ge=0.0, le=1.0, description="ICP fitness of T_r")
     relocated: bool = Field(
         False,
@@ -328,6 +334,6 @@ class RunCheckpoint(Message):
     ground_truth: TriangleMesh | None = Field(None, description="simulation only, canonical")
     fruitless: list[str] = Field(
         default_factory=list,
-        description="why each of the latest attempts taught nothing (no feasible grasp, or no "
-        "contact), in a row: the next attempt plans differently",
+        description="why each of the latest tries taught nothing (a plan without a feasible "
+        "grasp, or a grasp without contact), in a row: the next plan differs",
     )

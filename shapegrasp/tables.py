@@ -151,23 +151,30 @@ def outcome(iteration: IterationRecord) -> str:
 
 
 def outcome_table(results: list[Result]) -> str:
-    """Every attempt by what became of it, on the completed shape and on the true mesh; and
-    the robot's refusals (from the iterations' notes) where no grasp was feasible."""
+    """Every attempt by what became of it, on the completed shape and on the true mesh, and
+    how many planned twice (their first plan had no feasible grasp); and the robot's
+    refusals (from the iterations' notes) where a plan had no feasible grasp."""
     rows = [
-        "| planned on | attempts | " + " | ".join(OUTCOMES) + " |",
-        "|---|---|" + "---|" * len(OUTCOMES),
+        "| planned on | attempts | " + " | ".join(OUTCOMES) + " | planned twice |",
+        "|---|---|" + "---|" * (len(OUTCOMES) + 1),
     ]
     for bound in (False, True):
-        attempts = [outcome(it) for r in results if r.bound == bound for it in r.status.iterations]
+        iterations = [it for r in results if r.bound == bound for it in r.status.iterations]
+        attempts = [outcome(it) for it in iterations]
         counts = [str(attempts.count(o)) for o in OUTCOMES]
+        twice = sum(it.replanned is not None for it in iterations)
         name = "the true mesh" if bound else "the completed shape"
-        rows.append(f"| {name} | {len(attempts)} | " + " | ".join(counts) + " |")
+        rows.append(f"| {name} | {len(attempts)} | " + " | ".join(counts) + f" | {twice} |")
     notes = [
         f"- {r.object} seed {r.seed}{' (true mesh)' if r.bound else ''}, attempt "
-        f"{it.iteration}: {it.note}"
+        f"{it.iteration}{which}: {note}"
         for r in results
         for it in r.status.iterations
-        if it.grasp is None and it.note
+        for which, note in (
+            (", first plan", it.replanned),
+            ("", it.note if it.grasp is None else None),
+        )
+        if note
     ]
     return "\n".join(rows + (["", *notes] if notes else []))
 

@@ -159,7 +159,9 @@ def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_agai
     assert Path(first.mesh).read_bytes() != Path(second.mesh).read_bytes()
 
 
-def test_an_attempt_after_one_with_no_feasible_grasp_plans_differently_and_says_why(api, tmp_path):
+def test_a_plan_without_a_feasible_grasp_is_followed_by_a_different_one_that_says_why(
+    api, tmp_path
+):
     can = tmp_path / "wide_can.obj"  # 12 cm across: wider than the 2F-85 opens (85 mm)
     trimesh.creation.cylinder(radius=0.06, height=0.12, sections=48).export(can)
     body = {
@@ -173,13 +175,16 @@ def test_an_attempt_after_one_with_no_feasible_grasp_plans_differently_and_says_
     assert status.state == "succeeded" and status.success is False, status.error
     first, second, third = status.iterations
     assert first.grasp is None and first.note.startswith("no feasible grasp")
-    assert first.plan_change is None
-    assert second.grasp is None
-    assert second.plan_change.startswith("1 attempt(s) taught nothing (attempt 1: no feasible")
-    assert "the latest completion with 18 surface samples" in second.plan_change
-    assert "convex hull of the view with 18 surface samples" in third.plan_change
+    assert first.replanned.startswith("no feasible grasp")  # the attempt planned once more
+    assert first.plan_change.startswith("1 try taught nothing (attempt 1: no feasible")
+    assert "the latest completion with 18 surface samples" in first.plan_change
+    assert second.grasp is None and second.replanned is None
+    assert second.plan_change.startswith("2 tries taught nothing (attempt 1: no feasible")
+    assert "convex hull of the view with 18 surface samples" in second.plan_change
+    assert third.plan_change.startswith("3 tries taught nothing (attempt 2: no feasible")
     messages = [e["message"] for e in event_messages(api, status.run_id)]
-    assert any(m.startswith("attempt 2 plans differently: ") for m in messages)
+    for r in (1, 2, 3):
+        assert any(m.startswith(f"attempt {r} plans differently: ") for m in messages)
 
 
 def test_the_same_request_twice_gives_the_same_shape_and_the_same_grasps(

@@ -109,9 +109,9 @@ class RunLoop:
                     found = self.services.segment(frame)
                 gathered, _ = self._first_view(r - 1, (frame, found))
                 record.resegmented, tracked = True, None
-        grasp = plan_and_choose(run, r, gathered, pose, record)
+        grasp, taught_nothing = plan_and_choose(run, r, gathered, pose, record)
+        fruitless = [*gathered.fruitless, *taught_nothing]
         if grasp is None:
-            fruitless = [*gathered.fruitless, f"attempt {r}: {record.note}"]
             gathered = gathered.model_copy(update={"iteration": r, "fruitless": fruitless})
             record.grasp_success = False
             run.finished(record, gathered)
@@ -159,7 +159,7 @@ class RunLoop:
             run.grasping = False
         run.artifacts.write_gripper_free_space(r, placed[0])
         nothing = f"attempt {r}: the hand closed without touching the object"
-        fruitless = [] if outcome.contact else [*gathered.fruitless, nothing]
+        fruitless = [] if outcome.contact else [*fruitless, nothing]
         before = gathered
         gathered = with_grasp(gathered, placed[0], patches, wrist, left_out).model_copy(
             update={"fruitless": fruitless}

@@ -44,8 +44,10 @@ camera sees farther: a whole surface has more points at its silhouette than a vi
 a tipped shape at its true pose), a wrong pose puts many where the table shows"""
 PRE_GRASP_DISTANCE = 0.10
 WIDER = 3
-"""after an attempt that taught nothing, the next one samples this many times the surface
-points and waits for this many times the good grasps"""
+"""after a try that taught nothing, the next plan samples this many times the surface points
+and waits for this many times the good grasps"""
+SECOND_PLAN_SEED = 500
+"""added to an attempt's planner seed for its second plan, which samples the surface anew"""
 
 
 @dataclass(frozen=True)
@@ -57,54 +59,77 @@ class Planning:
     samples: int
     first_k: int | None
     change: str | None = None
+    widens: bool = False
+    """a plan after this one, should it find nothing, would differ"""
 
 
-def planning(run: RunControl, gathered: RunCheckpoint) -> Planning:
-    """The plan of the next attempt. After attempts that taught nothing in a row (no feasible
-    grasp, or a grasp without contact) it widens: one such attempt, more samples and more good
-    grasps to check; two or more, that on the convex hull of what the camera saw, which passes
-    through the view where the completion may have bloated it."""
+def planning(run: RunControl, gathered: RunCheckpoint, fruitless: list[str]) -> Planning:
+    """The plan after `fruitless` tries in a row that taught nothing (a plan without a
+    feasible grasp, or a grasp without contact), a rung of a ladder: none, the default plan;
+    one, more samples and more good grasps to check; two or more, that on the convex hull of
+    what the camera saw, which passes through the view where the completion may have bloated
+    it (on the true mesh, the wider plan is the top)."""
     q = run.request
+    mesh, shape = gathered.mesh, "the latest completion"
+    top = 1 if q.plan_on_ground_truth else 2
     if q.plan_on_ground_truth:
         if gathered.ground_truth is None:
             raise InvalidRequest("plan_on_ground_truth needs a robot that knows the truth")
-        return Planning(gathered.ground_truth, q.planner_samples, q.planner_first_k)
-    if not gathered.fruitless:
-        return Planning(gathered.mesh, q.planner_samples, q.planner_first_k)
+        mesh, shape = gathered.ground_truth, "the true mesh"
+    if not fruitless:
+        return Planning(mesh, q.planner_samples, q.planner_first_k, widens=True)
     samples = q.planner_samples * WIDER
     first_k = None if q.planner_first_k is None else q.planner_first_k * WIDER
-    mesh, shape = gathered.mesh, "the latest completion"
-    if len(gathered.fruitless) >= 2:
+    if len(fruitless) >= 2 and not q.plan_on_ground_truth:
         hull = CompletionRequest(cloud=gathered.visual, method="convex_hull")
         mesh, shape = run.services.complete(hull).mesh, "the convex hull of the view"
-    why = f"{len(gathered.fruitless)} attempt(s) taught nothing ({gathered.fruitless[-1]})"
-    return Planning(
-        mesh, samples, first_k, f"{why}: planned on {shape} with {samples} surface samples"
-    )
+    tries = "1 try" if len(fruitless) == 1 else f"{len(fruitless)} tries"
+    why = f"{tries} taught nothing ({fruitless[-1]})"
+    change = f"{why}: planned on {shape} with {samples} surface samples"
+    return Planning(mesh, samples, first_k, change, widens=len(fruitless) < top)
 
 
 def plan_and_choose(
     run: RunControl, r: int, gathered: RunCheckpoint, pose: Pose, record: IterationRecord
+) -> tuple[GraspCandidate | None, list[str]]:
+    """The best grasp the robot finds feasible on the mesh at its current pose, and the tries
+    of this attempt that taught nothing. When the plan has none and the next rung of the
+    ladder plans differently, the attempt plans once more that way at once: nothing was
+    touched, so a lost attempt would only have led to the same second plan, a grasp later."""
+    tried: list[str] = []
+    while True:
+        plan = planning(run, gathered, [*gathered.fruitless, *tried])
+        grasp = plan_once(run, r, pose, plan, record)
+        if grasp is not None:
+            return grasp, tried
+        tried.append(f"attempt {r}: {record.note}")
+        if len(tried) == 2 or not plan.widens:
+            return None, tried
+        record.replanned = record.note
+
+
+def plan_once(
+    run: RunControl, r: int, pose: Pose, plan: Planning, record: IterationRecord
 ) -> GraspCandidate | None:
-    """Plan on the mesh at its current pose; the best grasp the robot finds feasible. An
-    early answer waits for `first_k` grasps that are good and feasible, so a robot that
-    refuses the first good ones (out of its arm's reach) lets the plan go on."""
+    """One plan and the robot's checks of its grasps; the best feasible grasp or None, with
+    why in the record's note. An early answer waits for `first_k` grasps that are good and
+    feasible, so a robot that refuses the first good ones (out of its arm's reach) lets the
+    plan go on."""
     q = run.request
     checks = RobotChecks(run)
     with run.stage(Stage.plan, r):
-        plan = planning(run, gathered)
         if plan.change:
             record.plan_change = plan.change
             run.info(f"attempt {r} plans differently: {plan.change}", iteration=r)
         job = PlanJob(
-            job_id=f"{run.run_id}-{r}",
+            job_id=f"{run.run_id}-{r}" + ("-again" if record.replanned else ""),
             mesh=moved(plan.mesh, pose),
             gripper=q.gripper,
             params=PlannerParams(
                 samples=plan.samples,
                 min_candidates=q.planner_min_candidates,
                 rotations=q.planner_rotations,
-                seed=q.seed * 1000 + r,
+                seed=q.seed * 1000 + r + (SECOND_PLAN_SEED if record.replanned else 0),
             ),
             first_k=plan.first_k,
         )
@@ -114,6 +139,7 @@ def plan_and_choose(
     with run.stage(Stage.check, r):
         feasible = list(islice(filter(checks.feasible, good), ROBUST_GRASPS))
     if feasible:
+        record.note = None
         return most_robust_of(run, r, job, feasible, record)
     refused = "; ".join(f"{n} × {kind}" for kind, n in checks.refusals().most_common())
     record.note = planned.reason or (
