@@ -265,7 +265,10 @@ def test_bench_writes_its_tables_and_plots_and_resumes_without_rerunning(
         "| visuo_haptic |" in summary and "| box | 1 |" in summary and "| **all** | 1 |" in summary
     )
     held = sum(bool(it.grasp_success) for it in run.iterations)  # every attempt by its outcome
-    assert f"| the completed shape | {len(run.iterations)} | {held} |" in summary, summary
+    twice = sum(it.replanned is not None for it in run.iterations)  # and those that replanned
+    row = f"| the completed shape | {len(run.iterations)} | {held} |"
+    [line] = [line for line in summary.splitlines() if line.startswith(row)]
+    assert line.endswith(f" | {twice} |"), line
     o_0 = run.initial.metrics.chamfer_mm
     assert f"| box | 0 | {o_0:.2f} |" in summary  # O_0 to the final shape, per run
     for png in written[1:]:
