@@ -241,6 +241,11 @@ def relocate(
     with run.stage(Stage.track, r):
         found = run.services.track(PointCloud(points=points), frame, shape=True)
     if not found.ok or found.seen_through > SHAPE_SEEN_THROUGH:
+        why = found.reason or (
+            f"the camera sees through {found.seen_through:.0%} of it so placed (at most "
+            f"{SHAPE_SEEN_THROUGH:.0%})"
+        )
+        run.info(f"O_{r - 1} does not explain the new view either: {why}", iteration=r)
         return None
     run.info(
         f"tracking the first view failed ({lost.reason}); O_{r - 1} explains the new view "
