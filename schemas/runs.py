@@ -228,7 +228,7 @@ class IterationRecord(Message):
     plan_change: str | None = Field(
         None,
         max_length=1024,
-        description="how this attempt's plan differs from the default one, and why",
+        description="how this attempt's (last) plan differs from the default one, and why",
     )
     replanned: str | None = Field(
         None,
@@ -335,5 +335,6 @@ class RunCheckpoint(Message):
     fruitless: list[str] = Field(
         default_factory=list,
         description="why each of the latest tries taught nothing (a plan without a feasible "
-        "grasp, or a grasp without contact), in a row: the next plan differs",
+        "grasp, or a grasp without contact), in a row: the next plan is a rung higher on the "
+        "ladder of plans",
     )

@@ -179,12 +179,31 @@ def test_a_plan_without_a_feasible_grasp_is_followed_by_a_different_one_that_say
     assert first.plan_change.startswith("1 try taught nothing (attempt 1: no feasible")
     assert "the latest completion with 18 surface samples" in first.plan_change
     assert second.grasp is None and second.replanned is None
-    assert second.plan_change.startswith("2 tries taught nothing (attempt 1: no feasible")
+    assert second.plan_change.startswith("2 tries taught nothing (attempt 1, second plan: no")
     assert "convex hull of the view with 18 surface samples" in second.plan_change
     assert third.plan_change.startswith("3 tries taught nothing (attempt 2: no feasible")
     messages = [e["message"] for e in event_messages(api, status.run_id)]
     for r in (1, 2, 3):
         assert any(m.startswith(f"attempt {r} plans differently: ") for m in messages)
+
+
+def test_a_plan_on_the_true_mesh_without_a_feasible_grasp_plans_once_more_wider(api, tmp_path):
+    can = tmp_path / "wide_can.obj"  # wider than the 2F-85 opens, so no plan holds it
+    trimesh.creation.cylinder(radius=0.06, height=0.12, sections=48).export(can)
+    body = {
+        "object": str(can),
+        "max_iters": 1,
+        "planner_samples": 6,
+        "planner_min_candidates": 0,
+        "planner_first_k": 2,
+        "plan_on_ground_truth": True,
+    }
+    status = finished(api, start_run(api, body))
+    assert status.state == "succeeded" and status.success is False, status.error
+    [only] = status.iterations
+    assert only.grasp is None and only.replanned.startswith("no feasible grasp")
+    assert only.plan_change.startswith("1 try taught nothing (attempt 1: no feasible")
+    assert only.plan_change.endswith("planned on the true mesh with 18 surface samples")
 
 
 def test_the_same_request_twice_gives_the_same_shape_and_the_same_grasps(

@@ -52,14 +52,14 @@ SECOND_PLAN_SEED = 500
 
 @dataclass(frozen=True)
 class Planning:
-    """What one attempt plans on, and how it differs from the default plan."""
+    """What one plan is made on, and how it differs from the default plan."""
 
     mesh: TriangleMesh
     """canonical frame"""
     samples: int
     first_k: int | None
-    change: str | None = None
-    widens: bool = False
+    change: str | None
+    widens: bool
     """a plan after this one, should it find nothing, would differ"""
 
 
@@ -77,7 +77,7 @@ def planning(run: RunControl, gathered: RunCheckpoint, fruitless: list[str]) -> 
             raise InvalidRequest("plan_on_ground_truth needs a robot that knows the truth")
         mesh, shape = gathered.ground_truth, "the true mesh"
     if not fruitless:
-        return Planning(mesh, q.planner_samples, q.planner_first_k, widens=True)
+        return Planning(mesh, q.planner_samples, q.planner_first_k, None, widens=True)
     samples = q.planner_samples * WIDER
     first_k = None if q.planner_first_k is None else q.planner_first_k * WIDER
     if len(fruitless) >= 2 and not q.plan_on_ground_truth:
@@ -95,41 +95,50 @@ def plan_and_choose(
     """The best grasp the robot finds feasible on the mesh at its current pose, and the tries
     of this attempt that taught nothing. When the plan has none and the next rung of the
     ladder plans differently, the attempt plans once more that way at once: nothing was
-    touched, so a lost attempt would only have led to the same second plan, a grasp later."""
+    touched, so a lost attempt would only have led to that plan an attempt later."""
     tried: list[str] = []
-    while True:
-        plan = planning(run, gathered, [*gathered.fruitless, *tried])
-        grasp = plan_once(run, r, pose, plan, record)
+    for second in (False, True):
+        fruitless = [*gathered.fruitless, *tried]
+        grasp, widens = plan_once(run, r, gathered, pose, fruitless, second, record)
         if grasp is not None:
             return grasp, tried
-        tried.append(f"attempt {r}: {record.note}")
-        if len(tried) == 2 or not plan.widens:
-            return None, tried
+        tried.append(f"attempt {r}{', second plan' if second else ''}: {record.note}")
+        if not widens:
+            break
         record.replanned = record.note
+    return None, tried
 
 
 def plan_once(
-    run: RunControl, r: int, pose: Pose, plan: Planning, record: IterationRecord
-) -> GraspCandidate | None:
-    """One plan and the robot's checks of its grasps; the best feasible grasp or None, with
-    why in the record's note. An early answer waits for `first_k` grasps that are good and
-    feasible, so a robot that refuses the first good ones (out of its arm's reach) lets the
-    plan go on."""
+    run: RunControl,
+    r: int,
+    gathered: RunCheckpoint,
+    pose: Pose,
+    fruitless: list[str],
+    second: bool,
+    record: IterationRecord,
+) -> tuple[GraspCandidate | None, bool]:
+    """One plan (the rung after `fruitless`; `second`: the attempt's second plan) and the
+    robot's checks of its grasps: the best feasible grasp or None, with why in the record's
+    note; and whether a plan after this one would differ. An early answer waits for
+    `first_k` grasps that are good and feasible, so a robot that refuses the first good ones
+    (out of its arm's reach) lets the plan go on."""
     q = run.request
     checks = RobotChecks(run)
     with run.stage(Stage.plan, r):
+        plan = planning(run, gathered, fruitless)
         if plan.change:
             record.plan_change = plan.change
             run.info(f"attempt {r} plans differently: {plan.change}", iteration=r)
         job = PlanJob(
-            job_id=f"{run.run_id}-{r}" + ("-again" if record.replanned else ""),
+            job_id=f"{run.run_id}-{r}" + ("-2" if second else ""),
             mesh=moved(plan.mesh, pose),
             gripper=q.gripper,
             params=PlannerParams(
                 samples=plan.samples,
                 min_candidates=q.planner_min_candidates,
                 rotations=q.planner_rotations,
-                seed=q.seed * 1000 + r + (SECOND_PLAN_SEED if record.replanned else 0),
+                seed=q.seed * 1000 + r + (SECOND_PLAN_SEED if second else 0),
             ),
             first_k=plan.first_k,
         )
@@ -140,14 +149,14 @@ def plan_once(
         feasible = list(islice(filter(checks.feasible, good), ROBUST_GRASPS))
     if feasible:
         record.note = None
-        return most_robust_of(run, r, job, feasible, record)
+        return most_robust_of(run, r, job, feasible, record), plan.widens
     refused = "; ".join(f"{n} × {kind}" for kind, n in checks.refusals().most_common())
     record.note = planned.reason or (
         f"no feasible grasp: {len(good)} of {planned.candidates_simulated} simulated "
         "candidates held the object" + (f", the robot refused each: {refused}" if refused else "")
     )
     run.info(record.note, iteration=r)
-    return None
+    return None, plan.widens
 
 
 def most_robust_of(
