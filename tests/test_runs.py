@@ -276,6 +276,10 @@ def test_bench_writes_its_tables_and_plots_and_resumes_without_rerunning(
     assert run.state == "succeeded" and bound.state == "succeeded", (run.error, bound.error)
     variants = run.iterations[0].variants if run.iterations[0].mesh else run.initial.variants
     assert {"visual_only", "tactile", "visuo_haptic", "convex_hull", "mirror"} <= set(variants)
+    assert run.iterations[0].contact  # the grasp added evidence to all variants but these:
+    said = "variants visual_only, camera_free_space, convex_hull, mirror: their evidence is"
+    assert any(e["message"].startswith(said) for e in event_messages(api, run.run_id))
+    assert variants["visual_only"] == run.initial.variants["visual_only"]
     assert bound.request.plan_on_ground_truth and len(bound.iterations) == 1
     results = [Result("box", 0, False, run), Result("box", 0, True, bound)]
     written = write_summary(results, config.out, "shapegrasp bench --objects box.obj")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+
 import trimesh
 
 from shapegrasp.errors import InvalidRequest, Unreachable
@@ -26,6 +28,10 @@ class Evaluator:
     def __init__(self, services: Services, request: RunRequest) -> None:
         self.services = services
         self.request = request
+        self._measured: dict[str, ShapeMetrics | None] = {}
+        """each variant completion's metrics by its request and truth: completions repeat,
+        so a variant whose evidence is unchanged since an earlier iteration (visual only, and
+        with the camera's free space, while the run keeps its frame) is not completed again"""
 
     def truth(self) -> TriangleMesh | None:
         try:
@@ -46,30 +52,35 @@ class Evaluator:
     def wants_variants(self, gathered: RunCheckpoint) -> bool:
         return self.request.variants and gathered.ground_truth is not None
 
-    def variants(self, gathered: RunCheckpoint) -> dict[str, ShapeMetrics]:
-        """One completion per ablation variant, from scratch, each measured."""
+    def variants(self, gathered: RunCheckpoint) -> tuple[dict[str, ShapeMetrics], list[str]]:
+        """One completion per ablation variant, from scratch, each measured; and the variants
+        whose completion an earlier call made already."""
         have, truth = available(gathered), _solid(gathered.ground_truth)
         wrist = Source.wrist in self.request.sources
-        measured: dict[tuple, ShapeMetrics | None] = {}
+        truth_json = gathered.ground_truth.model_dump_json().encode()
         out: dict[str, ShapeMetrics] = {}
+        earlier: list[str] = []
+        made: set[str] = set()
         for name, variant in VARIANTS.items():
             if Source.wrist in variant.sources and not wrist:
                 continue
             sources = sorted(set(variant.sources) & have)
-            key = (variant.method, tuple(sources))
-            if key not in measured:
-                request = completion_request(
-                    gathered, sources, self.request.seed, False, variant.method
-                )
+            request = completion_request(
+                gathered, sources, self.request.seed, False, variant.method
+            )
+            key = hashlib.sha256(request.model_dump_json().encode() + truth_json).hexdigest()
+            if key not in self._measured:
+                made.add(key)
                 try:
-                    measured[key] = shape_metrics(
-                        _solid(self.services.complete(request).mesh), truth
-                    )
+                    mesh = _solid(self.services.complete(request).mesh)
+                    self._measured[key] = shape_metrics(mesh, truth)
                 except InvalidRequest:
-                    measured[key] = None
-            if measured[key] is not None:
-                out[name] = measured[key]
-        return out
+                    self._measured[key] = None
+            elif key not in made:
+                earlier.append(name)
+            if self._measured[key] is not None:
+                out[name] = self._measured[key]
+        return out, earlier
 
 
 def _solid(mesh: TriangleMesh) -> trimesh.Trimesh:

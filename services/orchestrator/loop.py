@@ -259,7 +259,14 @@ class RunLoop:
         if not self.run.evaluator.wants_variants(gathered):
             return {}
         with self.run.stage(Stage.variants, r):
-            return self.run.evaluator.variants(gathered)
+            measured, earlier = self.run.evaluator.variants(gathered)
+        if earlier:
+            self.run.info(
+                f"variants {', '.join(earlier)}: their evidence is unchanged, so their earlier "
+                "completions stand",
+                iteration=r,
+            )
+        return measured
 
     def _initial_sources(self) -> list[Source]:
         return [s for s in (Source.visual, Source.camera_free_space) if s in self.sources]
