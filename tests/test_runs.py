@@ -206,6 +206,24 @@ def test_a_plan_on_the_true_mesh_without_a_feasible_grasp_plans_once_more_wider(
     assert only.plan_change.endswith("planned on the true mesh with 18 surface samples")
 
 
+def test_an_attempt_whose_second_plan_has_a_feasible_grasp_executes_it(api, box):
+    body = {  # one surface point, one candidate: at seed 0 (as at 16 of 25 seeds) none holds
+        "object": str(box),
+        "max_iters": 1,
+        "planner_samples": 1,
+        "planner_min_candidates": 0,
+        "planner_first_k": 1,
+        "planner_robust_trials": 0,
+        "plan_on_ground_truth": True,
+    }
+    status = finished(api, start_run(api, body))
+    assert status.state == "succeeded", status.error
+    [only] = status.iterations
+    assert only.replanned == "no feasible grasp: 0 of 1 simulated candidates held the object"
+    assert only.plan_change.endswith("planned on the true mesh with 3 surface samples")
+    assert only.grasp is not None and only.note is None and only.grasp_success
+
+
 def test_the_same_request_twice_gives_the_same_shape_and_the_same_grasps(
     api, failed_lift, failed_lift_run
 ):
