@@ -159,18 +159,21 @@ def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_agai
     assert Path(first.mesh).read_bytes() != Path(second.mesh).read_bytes()
 
 
+@pytest.fixture(scope="module")
+def wide_can(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A can 12 cm across: wider than the 2F-85 opens (85 mm), so no plan holds it."""
+    path = tmp_path_factory.mktemp("objects") / "wide_can.obj"
+    trimesh.creation.cylinder(radius=0.06, height=0.12, sections=48).export(path)
+    return path
+
+
+FEW_SAMPLES = {"planner_samples": 6, "planner_min_candidates": 0, "planner_first_k": 2}
+
+
 def test_a_plan_without_a_feasible_grasp_is_followed_by_a_different_one_that_says_why(
-    api, tmp_path
+    api, wide_can
 ):
-    can = tmp_path / "wide_can.obj"  # 12 cm across: wider than the 2F-85 opens (85 mm)
-    trimesh.creation.cylinder(radius=0.06, height=0.12, sections=48).export(can)
-    body = {
-        "object": str(can),
-        "max_iters": 3,
-        "planner_samples": 6,
-        "planner_min_candidates": 0,
-        "planner_first_k": 2,
-    }
+    body = {"object": str(wide_can), "max_iters": 3, **FEW_SAMPLES}
     status = finished(api, start_run(api, body))
     assert status.state == "succeeded" and status.success is False, status.error
     first, second, third = status.iterations
@@ -187,17 +190,8 @@ def test_a_plan_without_a_feasible_grasp_is_followed_by_a_different_one_that_say
         assert any(m.startswith(f"attempt {r} plans differently: ") for m in messages)
 
 
-def test_a_plan_on_the_true_mesh_without_a_feasible_grasp_plans_once_more_wider(api, tmp_path):
-    can = tmp_path / "wide_can.obj"  # wider than the 2F-85 opens, so no plan holds it
-    trimesh.creation.cylinder(radius=0.06, height=0.12, sections=48).export(can)
-    body = {
-        "object": str(can),
-        "max_iters": 1,
-        "planner_samples": 6,
-        "planner_min_candidates": 0,
-        "planner_first_k": 2,
-        "plan_on_ground_truth": True,
-    }
+def test_a_plan_on_the_true_mesh_without_a_feasible_grasp_plans_once_more_wider(api, wide_can):
+    body = {"object": str(wide_can), "max_iters": 1, **FEW_SAMPLES, "plan_on_ground_truth": True}
     status = finished(api, start_run(api, body))
     assert status.state == "succeeded" and status.success is False, status.error
     [only] = status.iterations
