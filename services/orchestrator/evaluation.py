@@ -60,7 +60,7 @@ class Evaluator:
         truth_json = gathered.ground_truth.model_dump_json().encode()
         out: dict[str, ShapeMetrics] = {}
         earlier: list[str] = []
-        made: set[str] = set()
+        known = set(self._measured)
         for name, variant in VARIANTS.items():
             if Source.wrist in variant.sources and not wrist:
                 continue
@@ -69,15 +69,14 @@ class Evaluator:
                 gathered, sources, self.request.seed, False, variant.method
             )
             key = hashlib.sha256(request.model_dump_json().encode() + truth_json).hexdigest()
-            if key not in self._measured:
-                made.add(key)
+            if key in known:
+                earlier.append(name)
+            elif key not in self._measured:
                 try:
                     mesh = _solid(self.services.complete(request).mesh)
                     self._measured[key] = shape_metrics(mesh, truth)
                 except InvalidRequest:
                     self._measured[key] = None
-            elif key not in made:
-                earlier.append(name)
             if self._measured[key] is not None:
                 out[name] = self._measured[key]
         return out, earlier
