@@ -121,6 +121,9 @@ class JobOpen(Message):
     preparing: bool = Field(
         False, description="its candidates are still being made: a worker may build its world"
     )
+    leased: dict[str, int] = Field(
+        default_factory=dict, description="chunks each worker (instance id) holds a lease on now"
+    )
 
 
 class LeaseRequest(Message):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -53,6 +54,11 @@ class JobBoard:
     @property
     def done(self) -> bool:
         return self.remaining == 0
+
+    def holders(self) -> dict[str, int]:
+        """How many chunks each worker holds a lease on now."""
+        with self._lock:
+            return dict(Counter(lease.worker for lease in self.leased.values()))
 
     def lease(self, worker: str, now: float | None = None) -> PlanChunk | None:
         """The next queued chunk, leased to `worker` until now + lease_s; None if none."""

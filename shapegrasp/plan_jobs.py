@@ -87,8 +87,12 @@ def plan_on_workers(
     boards: list[JobBoard] = []
 
     def announced(_: Empty) -> JobOpen:
-        remaining = boards[0].remaining if boards else 0
-        return JobOpen(job_id=job.job_id, created=opened, remaining=remaining, preparing=not boards)
+        if not boards:
+            return JobOpen(job_id=job.job_id, created=opened, remaining=0, preparing=True)
+        board = boards[0]
+        return JobOpen(
+            job_id=job.job_id, created=opened, remaining=board.remaining, leased=board.holders()
+        )
 
     served = [
         node.serve(keys.PLANNER_JOB_OPEN, announced, job_id=job.job_id),

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import threading
-import time
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -275,15 +274,19 @@ def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     common = ("--connect", endpoint, "--data-dir", str(tmp_path))
     workers = {"first": spawn("worker", "planner", *common, log_name="first")}
     assert hub.reachable(keys.PLANNER_PREPARE, 60.0)
+    [(_, first)] = hub.members("planner", 1.0)
     job = bar_job("kill-test", samples=30, seed=2, chunk_size=3, every_candidate=True)
     answer: dict[str, PlanResult] = {}
     asking = threading.Thread(target=lambda: answer.update(result=plan_on_workers(hub, job)))
     asking.start()
-    opened = lambda: hub.call_all(keys.PLANNER_JOB_OPEN, Empty(), job_id=job.job_id)  # noqa: E731
-    wait_until(opened, 60.0, "the job to open")
+    announced = lambda: hub.call_all(keys.PLANNER_JOB_OPEN, Empty(), job_id=job.job_id)  # noqa: E731
+    wait_until(announced, 60.0, "the job to open")
     workers["second"] = spawn("worker", "planner", *common, log_name="second")
     wait_until(lambda: len(hub.members("planner", 1.0)) == 2, 60.0, "the second worker")
-    time.sleep(3.0)  # both have leased chunks by now
+    [second] = {instance for _, instance in hub.members("planner", 1.0)} - {first}
+    instance = {"first": first, "second": second}[doomed]
+    holds = lambda: any(j.leased.get(instance) for j in announced())  # noqa: E731
+    wait_until(holds, 120.0, f"the {doomed} worker to hold a chunk")
     workers[doomed].kill()
     asking.join(300)
     result = answer["result"]
