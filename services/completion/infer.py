@@ -34,6 +34,7 @@ import numpy as np
 import torch
 import trimesh
 from scipy.spatial import cKDTree
+from torch.optim.adam import adam
 
 from shapegrasp.services.completion.baselines import convex_hull, hull_distance
 from shapegrasp.services.completion.camera_space import CameraSpace
@@ -243,12 +244,7 @@ class Completer:
             if latent_init is None
             else self._tensor(latent_init)
         ).requires_grad_(True)
-        optimiser = torch.optim.Adam(
-            [
-                {"params": [latent], "lr": c.lr},
-                {"params": [offset], "lr": c.offset_lr},
-            ]
-        )
+        optimiser = FunctionalAdam([(latent, c.lr), (offset, c.offset_lr)])
         scale = self.model.config.scale
 
         def batch(points: torch.Tensor, size: int) -> torch.Tensor:
@@ -290,10 +286,33 @@ class Completer:
                 break
             if loss.item() < best[0]:
                 best = (loss.item(), latent.detach().clone(), offset.detach().clone())
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
+            optimiser.step(loss)
         return best[1], best[2], warnings
+
+
+class FunctionalAdam:
+    """torch's Adam (default betas and eps) on a few tensors, each with its learning rate,
+    through its functional form: `torch.optim.Adam` imports torch._dynamo when it is made
+    (2 s of CPU on 2 cores), longer than a whole fit, in every process that completes."""
+
+    def __init__(self, groups: list[tuple[torch.Tensor, float]]) -> None:
+        self.groups = groups
+        self.moments = [(torch.zeros_like(p), torch.zeros_like(p)) for p, _ in groups]
+        self.steps = [torch.tensor(0.0) for _ in groups]
+
+    def step(self, loss: torch.Tensor) -> None:
+        """One step down the gradient of `loss`."""
+        gradients = torch.autograd.grad(loss, [p for p, _ in self.groups])
+        with torch.no_grad():
+            for (p, lr), g, (m, v), step in zip(
+                self.groups, gradients, self.moments, self.steps, strict=True
+            ):
+                adam(
+                    [p], [g], [m], [v], [], [step],
+                    foreach=False, capturable=False, differentiable=False, fused=None,
+                    grad_scale=None, found_inf=None, has_complex=False, amsgrad=False,
+                    beta1=0.9, beta2=0.999, lr=lr, weight_decay=0.0, eps=1e-8, maximize=False,
+                )  # fmt: skip
 
 
 @dataclass
