@@ -3,9 +3,10 @@ the API's first answer, and the moment `GET /health` says ready.
 
     .venv/bin/python bench/startup.py [--repeats 3]
 
-The first start is cold for this process tree (files not in the page cache yet when the
-machine is fresh); the repeats are warm. Prints one row per start and the median of the
-warm ones.
+Every start is a new `shapegrasp up` process, as a user starts it, so each pays for its fork
+server's imports (`shapegrasp.forked`). The first start is cold for this process tree (files
+not in the page cache yet when the machine is fresh); the repeats are warm. Prints one row per
+start, the median of the warm ones, and the CPU seconds the whole process tree used.
 """
 
 from __future__ import annotations
@@ -13,35 +14,49 @@ from __future__ import annotations
 import argparse
 import contextlib
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import httpx
+import psutil
 
 from shapegrasp.runtime import SERVICES
 from shapegrasp.schemas import Health
-from shapegrasp.supervisor import Cluster, running
+from shapegrasp.supervisor import free_port
+from shapegrasp.transport import NetworkConfig, Node
 
 
 def one_start(folder: Path) -> dict[str, float]:
-    """Seconds from the first child's start to each milestone."""
-    cluster = Cluster.on_free_ports(folder / "runs", log_dir=folder / "logs")
+    """Seconds from `shapegrasp up`'s start to each milestone, and `cpu_s`: the CPU time of
+    the supervisor and its children until ready."""
+    port, endpoint = free_port(), f"tcp/127.0.0.1:{free_port()}"
+    command = [sys.executable, "-m", "shapegrasp", "up", "--port", str(port), "--zenoh", endpoint]
+    command += ["--data-dir", str(folder / "runs")]
     seen: dict[str, float] = {}
     began = time.monotonic()
-    with running(cluster) as (node, _):
-        base = f"http://127.0.0.1:{cluster.api_port}"
-        while "ready" not in seen and time.monotonic() - began < 120:
-            with contextlib.suppress(httpx.HTTPError):  # the API is not listening yet
-                health = Health.model_validate_json(
-                    httpx.get(f"{base}/health", timeout=1.0).content
-                )
-                seen.setdefault("api", time.monotonic() - began)
-                if health.ready:
-                    seen["ready"] = time.monotonic() - began
-            for service, _ in node.members(timeout=0.2):
-                seen.setdefault(service, time.monotonic() - began)
-            time.sleep(0.05)
+    folder.mkdir(parents=True)
+    with open(folder / "up.log", "wb") as log:
+        up = subprocess.Popen(command, stdout=log, stderr=log)
+    try:
+        with Node(NetworkConfig(connect=[endpoint])) as node:
+            while "ready" not in seen and time.monotonic() - began < 120:
+                with contextlib.suppress(httpx.HTTPError):  # the API is not listening yet
+                    answer = httpx.get(f"http://127.0.0.1:{port}/health", timeout=1.0)
+                    health = Health.model_validate_json(answer.content)
+                    seen.setdefault("api", time.monotonic() - began)
+                    if health.ready:
+                        seen["ready"] = time.monotonic() - began
+                for service, _ in node.members(timeout=0.2):
+                    seen.setdefault(service, time.monotonic() - began)
+                time.sleep(0.05)
+            tree = [psutil.Process(up.pid), *psutil.Process(up.pid).children(recursive=True)]
+            seen["cpu_s"] = sum(p.cpu_times().user + p.cpu_times().system for p in tree)
+    finally:
+        up.terminate()
+        up.wait(30)
     return seen
 
 
@@ -49,7 +64,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="warm starts after the cold one")
     args = parser.parse_args()
-    columns = [*SERVICES, "api", "ready"]
+    columns = [*SERVICES, "api", "ready", "cpu_s"]
     print("| start | " + " | ".join(columns) + " |")
     print("|---" * (len(columns) + 1) + "|")
     rows = []

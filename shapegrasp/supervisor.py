@@ -6,31 +6,29 @@ a `shapegrasp router` child listens there instead and every process is its clien
 several hosts; secured, that router takes TLS, users and its access-control list from a
 `shapegrasp secure-setup` directory and each process joins with its own role's credentials.
 
-The supervisor starts the children and on SIGINT/SIGTERM stops them: SIGTERM first, SIGKILL
-after a grace period. Children also get SIGTERM from the kernel if the supervisor itself dies
-(PR_SET_PDEATHSIG).
+The supervisor starts the children, forked from a server that imported every service once
+(`shapegrasp.forked`), and on SIGINT/SIGTERM stops them: SIGTERM first, SIGKILL after a grace
+period. Children also get SIGTERM from the kernel if the supervisor itself dies.
 """
 
 from __future__ import annotations
 
-import ctypes
 import logging
 import signal
 import socket
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from shapegrasp import forked
 from shapegrasp.errors import Unreachable
 from shapegrasp.keys import RUN_SERVICES
 from shapegrasp.runtime import SERVICES, wait_for_stop_signal
 from shapegrasp.transport import NetworkConfig, Node
 
-PR_SET_PDEATHSIG = 1
 STOP_GRACE_S = 10.0
 
 log = logging.getLogger(__name__)
@@ -41,10 +39,6 @@ def free_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         return probe.getsockname()[1]
-
-
-def _die_with_parent() -> None:
-    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 @dataclass
@@ -65,7 +59,7 @@ class Cluster:
     """a `router` child listens on the endpoint and every process is its client"""
     secure_dir: Path | None = None
     """`shapegrasp secure-setup` output: TLS, credentials per role and the ACL (routed)"""
-    children: dict[str, subprocess.Popen] = field(default_factory=dict)
+    children: dict[str, forked.Child] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.routed = self.routed or self.secure_dir is not None
@@ -102,22 +96,21 @@ class Cluster:
         return NetworkConfig(mode="client", connect=[self.zenoh_endpoint], config_file=config)
 
     def commands(self) -> dict[str, list[str]]:
-        base = [sys.executable, "-m", "shapegrasp"]
+        """Each child's `shapegrasp` arguments, by child name."""
         out = {}
         if self.routed:
-            out["router"] = [*base, "router", "--listen", self.zenoh_endpoint]
+            out["router"] = ["router", "--listen", self.zenoh_endpoint]
             if self.secure_dir is not None:
                 out["router"] += ["--zenoh-config", str(self.secure_dir / "router.json5")]
         data = ["--data-dir", str(self.data_dir)]
         for i, name in enumerate(self.services):
             repeated = self.services.count(name) > 1
             key = f"{name}-{self.services[:i].count(name) + 1}" if repeated else name
-            out[key] = [*base, "worker", name, *self._joining(name), *data]
+            out[key] = ["worker", name, *self._joining(name), *data]
             if name == "viewer":
                 out[key] += ["--set", f"port={self.viewer_port}"]
         if self.api:
             out["api"] = [
-                *base,
                 "api",
                 "--host",
                 self.api_host,
@@ -137,21 +130,12 @@ class Cluster:
             if name == "router":
                 self.wait_for_router()
 
-    def restart(self, name: str) -> subprocess.Popen:
+    def restart(self, name: str) -> forked.Child:
         """Start child `name` (again, after it died or was killed)."""
         if name in self.children and self.children[name].poll() is None:
             raise ValueError(f"{name} is still running (pid {self.children[name].pid})")
-        output = None
-        if self.log_dir is not None:
-            output = open(self.log_dir / f"{name}.log", "ab")  # noqa: SIM115 (the child's)
-        child = subprocess.Popen(
-            self.commands()[name],
-            stdout=output,
-            stderr=subprocess.STDOUT if output else None,
-            preexec_fn=_die_with_parent,
-        )
-        if output is not None:
-            output.close()
+        log_file = None if self.log_dir is None else self.log_dir / f"{name}.log"
+        child = forked.start(name, self.commands()[name], log_file)
         self.children[name] = child
         log.info("started", extra={"child": name, "pid": child.pid})
         return child

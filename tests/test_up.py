@@ -56,7 +56,10 @@ def test_a_run_posted_as_soon_as_the_api_answers_succeeds_and_ctrl_c_stops_every
 
     wait_until(lambda: services() == set(SERVICES), 30, "every service in /workers")
     children = psutil.Process(up.pid).children(recursive=True)
-    assert len(children) == len(SERVICES) + 1  # and the API
+    named = [*SERVICES, "api"]  # each process named after its service (`ps -o comm`)
+    assert sorted(c.name() for c in children if c.name() in named) == sorted(named)
+    others = [c for c in children if c.name() not in named]  # they fork from a server
+    assert others and all("multiprocessing" in " ".join(c.cmdline()) for c in others)
 
     up.send_signal(signal.SIGINT)
     assert up.wait(20) == 0

@@ -1,0 +1,102 @@
+"""Children of `shapegrasp up` forked from one server that has imported every service once.
+
+Each service imports torch, Open3D, PyBullet, SciPy or FastAPI: 2–5 s of CPU apiece, paid
+seven times over on the same cores when every child starts its own interpreter. Instead the
+supervisor's children come from a multiprocessing fork server that imported all of them once
+(`PRELOADED`): a child is a copy-on-write fork that runs `shapegrasp ARGS` at once. The server
+is single-threaded and has opened no Zenoh session, so forking it is safe; it lives as long as
+the supervisor, so a restarted child forks from it too.
+
+`start` returns a `Child`, which answers as `subprocess.Popen` does (pid, poll, wait, kill,
+send_signal, returncode). A child sees the supervisor's environment at its start, writes its
+output to its log file when given one, is named after its service (`ps -o comm`, `top`), and
+gets SIGTERM when the fork server, and so the supervisor, dies.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+from shapegrasp.runtime import SERVICES
+
+PR_SET_PDEATHSIG = 1
+PR_SET_NAME = 15
+
+PRELOADED = [
+    "shapegrasp.cli",
+    "shapegrasp.router",
+    "shapegrasp.services.orchestrator.api",
+    *(target.split(":")[0] for target in SERVICES.values()),
+]
+"""every module a child of the supervisor runs, imported once in the fork server"""
+
+_context = multiprocessing.get_context("forkserver")
+_context.set_forkserver_preload(PRELOADED)
+
+
+class Child:
+    """A forked child, with the part of `subprocess.Popen`'s interface the supervisor uses."""
+
+    def __init__(self, name: str, process: multiprocessing.process.BaseProcess) -> None:
+        self.name = name
+        self._process = process
+
+    @property
+    def pid(self) -> int:
+        return self._process.pid
+
+    @property
+    def returncode(self) -> int | None:
+        """The exit code, −N for signal N; None while it runs."""
+        return self._process.exitcode
+
+    def poll(self) -> int | None:
+        return self._process.exitcode
+
+    def wait(self, timeout: float | None = None) -> int:
+        self._process.join(timeout)
+        if self._process.exitcode is None:
+            raise subprocess.TimeoutExpired(self.name, timeout or 0.0)
+        return self._process.exitcode
+
+    def send_signal(self, signum: int) -> None:
+        if self._process.exitcode is None:
+            os.kill(self._process.pid, signum)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+
+def start(name: str, args: list[str], log: Path | None = None) -> Child:
+    """`shapegrasp ARGS` as child `name`, its output appended to `log` (else this terminal)."""
+    process = _context.Process(
+        target=_child_main,
+        args=(name, args, None if log is None else str(log), dict(os.environ)),
+        name=name,
+        daemon=False,
+    )
+    process.start()
+    return Child(name, process)
+
+
+def _child_main(name: str, args: list[str], log: str | None, environment: dict[str, str]) -> None:
+    libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    libc.prctl(PR_SET_NAME, name.encode()[:15])
+    os.environ.clear()
+    os.environ.update(environment)
+    if log is not None:
+        output = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+        os.dup2(output, sys.stdout.fileno())
+        os.dup2(output, sys.stderr.fileno())
+        os.close(output)
+    from shapegrasp.cli import main
+
+    sys.argv = ["shapegrasp", *args]
+    sys.exit(main(args))
