@@ -6,7 +6,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -15,6 +14,7 @@ import httpx
 import pytest
 import trimesh
 
+from shapegrasp import forked
 from shapegrasp.runtime import SERVICES
 from shapegrasp.schemas import RunStatus
 from shapegrasp.supervisor import Cluster, free_port, running, wait_for_services
@@ -71,15 +71,14 @@ def node(hub: Node, endpoint: str) -> Iterator[Node]:
 
 
 @pytest.fixture
-def spawn(tmp_path: Path) -> Iterator[Callable[..., subprocess.Popen]]:
-    """Start `shapegrasp ARGS...` as a real process; every one is stopped at teardown."""
-    children: list[subprocess.Popen] = []
+def spawn(tmp_path: Path) -> Iterator[Callable[..., forked.Child]]:
+    """Start `shapegrasp ARGS...` as a real process, forked as `shapegrasp up` forks its
+    children (`shapegrasp.forked`); every one is stopped at teardown."""
+    children: list[forked.Child] = []
 
-    def start(*args: str, log_name: str = "child") -> subprocess.Popen:
-        log = open(tmp_path / f"{log_name}-{len(children)}.log", "wb")  # noqa: SIM115
-        child = subprocess.Popen(
-            [sys.executable, "-m", "shapegrasp", *args], stdout=log, stderr=subprocess.STDOUT
-        )
+    def start(*args: str, log_name: str = "child") -> forked.Child:
+        name = f"{log_name}-{len(children)}"
+        child = forked.start(name, list(args), tmp_path / f"{name}.log")
         children.append(child)
         return child
 
@@ -87,7 +86,7 @@ def spawn(tmp_path: Path) -> Iterator[Callable[..., subprocess.Popen]]:
     stop_all(children)
 
 
-def stop_all(children: list[subprocess.Popen], grace_s: float = 10.0) -> None:
+def stop_all(children: list[forked.Child] | list[subprocess.Popen], grace_s: float = 10.0) -> None:
     """SIGTERM every child still running, then SIGKILL whichever outlives `grace_s`."""
     for child in children:
         if child.poll() is None:
