@@ -8,9 +8,12 @@ is single-threaded and has opened no Zenoh session, so forking it is safe; it li
 the supervisor, so a restarted child forks from it too.
 
 `start` returns a `Child`, which answers as `subprocess.Popen` does (pid, poll, wait, kill,
-send_signal, returncode). A child sees the supervisor's environment at its start, writes its
-output to its log file when given one, is named after its service (`ps -o comm`, `top`), and
-gets SIGTERM when the fork server, and so the supervisor, dies.
+send_signal, returncode). A child sees the supervisor's environment and working directory at
+its start, as a subprocess would, writes its output to its log file when given one, is named
+after its service (`ps -o comm`, `top`), and gets SIGTERM when the fork server, and so the
+supervisor, dies. As in any multiprocessing program, a script that starts children this way
+(a `Cluster` in a benchmark) keeps its entry point under `if __name__ == "__main__":`, since
+each child imports it again.
 """
 
 from __future__ import annotations
@@ -77,7 +80,7 @@ def start(name: str, args: list[str], log: Path | None = None) -> Child:
     """`shapegrasp ARGS` as child `name`, its output appended to `log` (else this terminal)."""
     process = _context.Process(
         target=_child_main,
-        args=(name, args, None if log is None else str(log), dict(os.environ)),
+        args=(name, args, None if log is None else str(log), dict(os.environ), os.getcwd()),
         name=name,
         daemon=False,
     )
@@ -85,12 +88,15 @@ def start(name: str, args: list[str], log: Path | None = None) -> Child:
     return Child(name, process)
 
 
-def _child_main(name: str, args: list[str], log: str | None, environment: dict[str, str]) -> None:
+def _child_main(
+    name: str, args: list[str], log: str | None, environment: dict[str, str], cwd: str
+) -> None:
     libc = ctypes.CDLL("libc.so.6", use_errno=True)
     libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     libc.prctl(PR_SET_NAME, name.encode()[:15])
     os.environ.clear()
     os.environ.update(environment)
+    os.chdir(cwd)
     if log is not None:
         output = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
         os.dup2(output, sys.stdout.fileno())

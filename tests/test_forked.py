@@ -1,0 +1,41 @@
+"""Children forked from the preloaded server behave as the subprocesses they replace."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+
+import psutil
+import pytest
+
+from shapegrasp import forked
+
+from .conftest import free_port, wait_until
+
+
+def test_a_child_runs_the_cli_in_the_callers_directory_and_logs_there(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    child = forked.start("schemas", ["schemas", "export", "exported"], tmp_path / "schemas.log")
+    assert child.wait(60) == 0 and child.returncode == 0
+    assert (tmp_path / "exported" / "RunRequest.schema.json").is_file()  # relative to the caller
+    assert "exported" in (tmp_path / "schemas.log").read_text()
+    bad = forked.start("bad", ["worker", "no-such-service"], tmp_path / "bad.log")
+    assert bad.wait(60) == 2  # argparse's exit code, as the CLI's
+    assert "no-such-service" in (tmp_path / "bad.log").read_text()
+
+
+def test_a_child_is_named_after_its_service_and_dies_by_the_signal_it_is_sent(tmp_path):
+    args = ["router", "--listen", f"tcp/127.0.0.1:{free_port()}"]
+    child = forked.start("router", args, tmp_path / "router.log")
+    log = tmp_path / "router.log"
+    wait_until(lambda: log.is_file() and "listening on" in log.read_text(), 30, "listening")
+    assert psutil.Process(child.pid).name() == "router"
+    with pytest.raises(subprocess.TimeoutExpired):
+        child.wait(0.2)
+    assert child.poll() is None
+    child.send_signal(signal.SIGTERM)
+    assert child.wait(30) == 0  # the router stops cleanly on SIGTERM
+    child.kill()  # a dead child: nothing happens
+    again = forked.start("router", args, log)
+    again.kill()
+    assert again.wait(30) == -signal.SIGKILL
