@@ -4,20 +4,23 @@ Each service imports torch, Open3D, PyBullet, SciPy or FastAPI: 2–5 s of CPU a
 seven times over on the same cores when every child starts its own interpreter. Instead the
 supervisor's children come from a multiprocessing fork server that imported all of them once
 (`PRELOADED`): a child is a copy-on-write fork that runs `shapegrasp ARGS` at once. The server
-is single-threaded and has opened no Zenoh session, so forking it is safe; it lives as long as
-the supervisor, so a restarted child forks from it too.
+runs no Python threads and has opened no Zenoh session, so forking it is safe; it lives as
+long as the supervisor (`shapegrasp.forked_lifeline`), so a restarted child forks from it too.
 
 `start` returns a `Child`, which answers as `subprocess.Popen` does (pid, poll, wait, kill,
-send_signal, returncode). A child sees the supervisor's environment and working directory at
-its start, as a subprocess would, writes its output to its log file when given one, is named
-after its service (`ps -o comm`, `top`), and gets SIGTERM when the fork server, and so the
-supervisor, dies. As in any multiprocessing program, a script that starts children this way
-(a `Cluster` in a benchmark) keeps its entry point under `if __name__ == "__main__":`, since
-each child imports it again.
+send_signal, returncode). A child starts in the caller's working directory with the caller's
+environment (but for what the server's libraries read when it imported them, such as
+OMP_NUM_THREADS), writes its output to its log file when given one, is named after its
+service (`ps -o comm`, `top`), and gets SIGTERM when the fork server, and so the supervisor,
+dies. As in any multiprocessing program, a script that starts children this way (a `Cluster`
+in a benchmark) keeps its entry point under `if __name__ == "__main__":`, since each child
+imports it again.
 """
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import ctypes
 import multiprocessing
 import os
@@ -32,12 +35,14 @@ PR_SET_PDEATHSIG = 1
 PR_SET_NAME = 15
 
 PRELOADED = [
+    "shapegrasp.forked_lifeline",
     "shapegrasp.cli",
     "shapegrasp.router",
     "shapegrasp.services.orchestrator.api",
     *(target.split(":")[0] for target in SERVICES.values()),
 ]
-"""every module a child of the supervisor runs, imported once in the fork server"""
+"""every module a child of the supervisor runs, imported once in the fork server (which
+swallows an ImportError: `tests/test_forked.py` imports them all)"""
 
 _context = multiprocessing.get_context("forkserver")
 _context.set_forkserver_preload(PRELOADED)
@@ -70,7 +75,8 @@ class Child:
 
     def send_signal(self, signum: int) -> None:
         if self._process.exitcode is None:
-            os.kill(self._process.pid, signum)
+            with contextlib.suppress(ProcessLookupError):  # exited, its code not yet told
+                os.kill(self._process.pid, signum)
 
     def kill(self) -> None:
         self.send_signal(signal.SIGKILL)
@@ -80,27 +86,42 @@ def start(name: str, args: list[str], log: Path | None = None) -> Child:
     """`shapegrasp ARGS` as child `name`, its output appended to `log` (else this terminal)."""
     process = _context.Process(
         target=_child_main,
-        args=(name, args, None if log is None else str(log), dict(os.environ), os.getcwd()),
+        args=(name, args, None if log is None else str(log), dict(os.environ)),
         name=name,
         daemon=False,
     )
     process.start()
-    return Child(name, process)
+    child = Child(name, process)
+    _started.append(child)
+    return child
 
 
-def _child_main(
-    name: str, args: list[str], log: str | None, environment: dict[str, str], cwd: str
-) -> None:
+_started: list[Child] = []
+
+
+@atexit.register
+def _kill_the_left() -> None:
+    """Kill the children still running when this process exits: multiprocessing's own exit
+    hook (registered earlier, so run later) would otherwise wait for them for ever."""
+    for child in _started:
+        child.kill()
+
+
+def _child_main(name: str, args: list[str], log: str | None, environment: dict[str, str]) -> None:
     libc = ctypes.CDLL("libc.so.6", use_errno=True)
     libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     libc.prctl(PR_SET_NAME, name.encode()[:15])
+    if os.getppid() == 1:  # the server died before the line above
+        os._exit(1)
     os.environ.clear()
     os.environ.update(environment)
-    os.chdir(cwd)
     if log is not None:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
         output = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
-        os.dup2(output, sys.stdout.fileno())
-        os.dup2(output, sys.stderr.fileno())
+        os.dup2(output, 1)
+        os.dup2(output, 2)
         os.close(output)
     from shapegrasp.cli import main
 

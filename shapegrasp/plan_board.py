@@ -56,7 +56,8 @@ class JobBoard:
         return self.remaining == 0
 
     def holders(self) -> dict[str, int]:
-        """How many chunks each worker holds a lease on now."""
+        """How many chunks each worker holds a lease on (an expired lease counts until the
+        requester next requeues it)."""
         with self._lock:
             return dict(Counter(lease.worker for lease in self.leased.values()))
 

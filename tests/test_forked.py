@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import signal
 import subprocess
 
@@ -39,3 +40,10 @@ def test_a_child_is_named_after_its_service_and_dies_by_the_signal_it_is_sent(tm
     again = forked.start("router", args, log)
     again.kill()
     assert again.wait(30) == -signal.SIGKILL
+
+
+def test_every_preloaded_module_imports():
+    """The fork server swallows an ImportError of a preloaded module: a renamed one would only
+    make every start slow again, so this says which."""
+    for module in forked.PRELOADED:
+        importlib.import_module(module)

@@ -274,7 +274,7 @@ def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     common = ("--connect", endpoint, "--data-dir", str(tmp_path))
     workers = {"first": spawn("worker", "planner", *common, log_name="first")}
     assert hub.reachable(keys.PLANNER_PREPARE, 60.0)
-    [(_, first)] = hub.members("planner", 1.0)
+    [(_, first)] = wait_until(lambda: hub.members("planner", 1.0), 60.0, "the first worker")
     job = bar_job("kill-test", samples=30, seed=2, chunk_size=3, every_candidate=True)
     answer: dict[str, PlanResult] = {}
     asking = threading.Thread(target=lambda: answer.update(result=plan_on_workers(hub, job)))

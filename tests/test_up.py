@@ -69,3 +69,18 @@ def test_a_run_posted_as_soon_as_the_api_answers_succeeds_and_ctrl_c_stops_every
     assert any(line.startswith("shapegrasp up: ready in ") for line in printed)
     summary = printed[-1]
     assert summary == "shapegrasp up: stopped " + ", ".join(f"{s}=0" for s in [*SERVICES, "api"])
+
+
+def test_a_supervisor_killed_outright_leaves_no_process_behind(spawn, tmp_path):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    args = ("--port", str(free_port()), "--zenoh", endpoint, "--data-dir", str(tmp_path / "r"))
+    up = spawn("up", *args)
+
+    def started() -> list[psutil.Process]:
+        found = psutil.Process(up.pid).children(recursive=True)
+        return found if {*SERVICES, "api"} <= {c.name() for c in found} else []
+
+    children = wait_until(started, 60, "every service's process")
+    up.kill()  # no SIGTERM, no chance to stop its children
+    _, alive = psutil.wait_procs(children, timeout=20)
+    assert alive == [], [(c.pid, c.name()) for c in alive]

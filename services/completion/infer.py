@@ -309,7 +309,7 @@ class FunctionalAdam:
             ):
                 adam(
                     [p], [g], [m], [v], [], [step],
-                    foreach=False, capturable=False, differentiable=False, fused=None,
+                    foreach=None, capturable=False, differentiable=False, fused=None,
                     grad_scale=None, found_inf=None, has_complex=False, amsgrad=False,
                     beta1=0.9, beta2=0.999, lr=lr, weight_decay=0.0, eps=1e-8, maximize=False,
                 )  # fmt: skip

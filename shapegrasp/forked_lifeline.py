@@ -1,0 +1,11 @@
+"""Imported by the fork server alone, first of `shapegrasp.forked.PRELOADED`: the server gets
+SIGTERM when the process that started it dies. Every forked child holds the server's lifeline
+pipe open, so without this a supervisor killed outright (SIGKILL) would leave the server, and
+so every service, running; with it the server dies, and its children with it."""
+
+import ctypes
+import signal
+
+PR_SET_PDEATHSIG = 1
+
+ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
