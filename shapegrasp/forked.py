@@ -44,6 +44,7 @@ PRELOADED = [
 """every module a child of the supervisor runs, imported once in the fork server (which
 swallows an ImportError: `tests/test_forked.py` imports them all)"""
 
+_libc = ctypes.CDLL("libc.so.6", use_errno=True)
 _context = multiprocessing.get_context("forkserver")
 _context.set_forkserver_preload(PRELOADED)
 
@@ -65,7 +66,7 @@ class Child:
         return self._process.exitcode
 
     def poll(self) -> int | None:
-        return self._process.exitcode
+        return self.returncode
 
     def wait(self, timeout: float | None = None) -> int:
         self._process.join(timeout)
@@ -107,10 +108,14 @@ def _kill_the_left() -> None:
         child.kill()
 
 
+def die_with_parent() -> None:
+    """Ask the kernel for SIGTERM when this process's parent dies."""
+    _libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
 def _child_main(name: str, args: list[str], log: str | None, environment: dict[str, str]) -> None:
-    libc = ctypes.CDLL("libc.so.6", use_errno=True)
-    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    libc.prctl(PR_SET_NAME, name.encode()[:15])
+    die_with_parent()
+    _libc.prctl(PR_SET_NAME, name.encode()[:15])
     if os.getppid() == 1:  # the server died before the line above
         os._exit(1)
     os.environ.clear()

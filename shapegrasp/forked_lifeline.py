@@ -3,9 +3,6 @@ SIGTERM when the process that started it dies. Every forked child holds the serv
 pipe open, so without this a supervisor killed outright (SIGKILL) would leave the server, and
 so every service, running; with it the server dies, and its children with it."""
 
-import ctypes
-import signal
+from shapegrasp.forked import die_with_parent
 
-PR_SET_PDEATHSIG = 1
-
-ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+die_with_parent()
