@@ -12,8 +12,6 @@ from shapegrasp.plan_robustness import (
     most_robust,
     perturbed,
 )
-from shapegrasp.schemas import IterationRecord
-from shapegrasp.services.orchestrator.steps import held_in
 
 
 def test_perturbed_palms_scatter_by_millimetres_and_degrees_and_repeat_for_a_seed():
@@ -40,11 +38,3 @@ def test_the_most_robust_grasp_wins_and_the_better_ranked_of_equals():
     assert most_robust([0.5, 1.0, 0.83]) == 1
     assert most_robust([0.67, 0.33, 0.67]) == 0
     assert most_robust([0.0, 0.0]) == 0
-
-
-def test_a_run_names_the_hull_share_only_when_it_tried_the_grasps_on_the_hull():
-    on_both = IterationRecord(iteration=1, robustness=[0.5, 1.0], hull_robustness=[0.0, 1.0])
-    assert held_in(on_both, 1) == "100% (100% on the view's hull)"
-    assert held_in(on_both, 0) == "50% (0% on the view's hull)"
-    on_the_true_mesh = IterationRecord(iteration=1, robustness=[0.5, 1.0])
-    assert held_in(on_the_true_mesh, 1) == "100%"

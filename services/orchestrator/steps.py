@@ -208,21 +208,17 @@ def most_robust_of(
                 break
     chosen = most_robust(lowest)
     if chosen:
+
+        def held(i: int) -> str:
+            hull = f" ({record.hull_robustness[i]:.0%} on the view's hull)"
+            return f"{record.robustness[i]:.0%}" + (hull if record.hull_robustness else "")
+
         run.info(
             f"attempt {r} executes the feasible grasp ranked {chosen + 1}: it held in "
-            f"{held_in(record, chosen)} of {trials} perturbed trials, the best-ranked one in "
-            f"{held_in(record, 0)}",
+            f"{held(chosen)} of {trials} perturbed trials, the best-ranked one in {held(0)}",
             iteration=r,
         )
     return feasible[chosen]
-
-
-def held_in(record: IterationRecord, index: int) -> str:
-    """The shares of trials that held for the `index`-th grasp tried, as a run says them."""
-    said = f"{record.robustness[index]:.0%}"
-    if record.hull_robustness:  # the plan was on neither the hull nor the true mesh
-        said += f" ({record.hull_robustness[index]:.0%} on the view's hull)"
-    return said
 
 
 class RobotChecks:
