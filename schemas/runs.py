@@ -220,16 +220,8 @@ class IterationRecord(Message):
         default_factory=list,
         max_length=32,
         description="of the best feasible grasps, best-ranked first, the share of perturbed "
-        "trials that held on the planned shape, up to the first that held in all trials on "
-        "every shape; `grasp` is the first with the highest lower share of this and "
-        "`hull_robustness`",
-    )
-    hull_robustness: list[float] = Field(
-        default_factory=list,
-        max_length=32,
-        description="of the same grasps, the share of the same trials that held on the convex "
-        "hull of the view, the shape the evidence supports without the prior (empty when the "
-        "plan was on that hull or on the true mesh)",
+        "trials that held, up to the first that held in all; `grasp` is the first with the "
+        "highest",
     )
     contact: bool | None = Field(None, description="the closed hand touched the object")
     note: str | None = Field(None, max_length=1024, description="why no grasp was tried, etc.")

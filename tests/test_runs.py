@@ -39,15 +39,12 @@ def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box)
     assert attempt.grasp_success and attempt.contact
     assert attempt.grasp.quality > 0 and attempt.planned[0].quality >= attempt.grasp.quality
     # of the best feasible grasps (the arm-less robot refuses none of a box's best), the one
-    # that held in the most trials from perturbed palm poses, on the completion and on the
-    # view's hull alike, is executed
-    shares, on_hull = attempt.robustness, attempt.hull_robustness
-    assert 1 <= len(shares) <= 5 and len(on_hull) == len(shares)
-    assert all(0.0 <= s <= 1.0 for s in shares + on_hull)
-    lowest = [min(pair) for pair in zip(shares, on_hull, strict=True)]
-    assert all(s < 1.0 for s in lowest[:-1])  # tried until one held in every trial on both
+    # that held in the most trials from perturbed palm poses is executed
+    shares = attempt.robustness
+    assert 1 <= len(shares) <= 5 and all(0.0 <= s <= 1.0 for s in shares)
+    assert all(s < 1.0 for s in shares[:-1])  # tried until one held in every trial
     good = [g for g in attempt.planned if g.quality > 0]
-    assert attempt.grasp == good[most_robust(lowest)]
+    assert attempt.grasp == good[most_robust(shares)]
     assert attempt.free_space_points > 0 and attempt.tactile_points > 0
     placed = attempt.grasp_shift_m is not None  # by the pose tracked with the hand closed
     assert placed != (attempt.left_out is not None), (attempt.grasp_shift_m, attempt.left_out)

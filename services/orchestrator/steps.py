@@ -61,10 +61,6 @@ class Planning:
     change: str | None
     widens: bool
     """a plan after this one, should it find nothing, would differ"""
-    hull: TriangleMesh | None
-    """the convex hull of the view (canonical frame), on which the executed grasp must hold
-    as well: the shape the evidence supports without the prior. None when the plan is on it
-    or on the true mesh"""
 
 
 def planning(run: RunControl, gathered: RunCheckpoint, fruitless: list[str]) -> Planning:
@@ -74,34 +70,23 @@ def planning(run: RunControl, gathered: RunCheckpoint, fruitless: list[str]) -> 
     what the camera saw, which passes through the view where the completion may have bloated
     it (on the true mesh, the wider plan is the top)."""
     q = run.request
+    mesh, shape = gathered.mesh, "the latest completion"
+    top = 1 if q.plan_on_ground_truth else 2
     if q.plan_on_ground_truth:
         if gathered.ground_truth is None:
             raise InvalidRequest("plan_on_ground_truth needs a robot that knows the truth")
-        mesh, shape, hull = gathered.ground_truth, "the true mesh", None
-    else:
-        mesh, shape, hull = gathered.mesh, "the latest completion", view_hull(run, gathered)
-    top = 1 if q.plan_on_ground_truth else 2
+        mesh, shape = gathered.ground_truth, "the true mesh"
     if not fruitless:
-        return Planning(mesh, q.planner_samples, q.planner_first_k, None, True, hull)
+        return Planning(mesh, q.planner_samples, q.planner_first_k, None, widens=True)
     samples = q.planner_samples * WIDER
     first_k = None if q.planner_first_k is None else q.planner_first_k * WIDER
-    if len(fruitless) >= 2 and hull is not None:
-        mesh, shape, hull = hull, "the convex hull of the view", None
+    if len(fruitless) >= 2 and not q.plan_on_ground_truth:
+        hull = CompletionRequest(cloud=gathered.visual, method="convex_hull")
+        mesh, shape = run.services.complete(hull).mesh, "the convex hull of the view"
     tries = "1 try" if len(fruitless) == 1 else f"{len(fruitless)} tries"
     why = f"{tries} taught nothing ({fruitless[-1]})"
     change = f"{why}: planned on {shape} with {samples} surface samples"
-    return Planning(mesh, samples, first_k, change, len(fruitless) < top, hull)
-
-
-def view_hull(run: RunControl, gathered: RunCheckpoint) -> TriangleMesh | None:
-    """The convex hull of what the camera saw, down to the table (canonical frame), or None
-    when the view has no volume."""
-    request = CompletionRequest(cloud=gathered.visual, method="convex_hull")
-    try:
-        return run.services.complete(request).mesh
-    except InvalidRequest as error:
-        run.info(f"no hull of the view to check grasps on: {error.message}")
-        return None
+    return Planning(mesh, samples, first_k, change, widens=len(fruitless) < top)
 
 
 def plan_and_choose(
@@ -164,14 +149,7 @@ def plan_once(
         feasible = list(islice(filter(checks.feasible, good), ROBUST_GRASPS))
     if feasible:
         record.note = None
-        shapes = [job]
-        if plan.hull is not None:
-            shapes.append(
-                job.model_copy(
-                    update={"job_id": f"{job.job_id}-hull", "mesh": moved(plan.hull, pose)}
-                )
-            )
-        return most_robust_of(run, r, shapes, feasible, record), plan.widens
+        return most_robust_of(run, r, job, feasible, record), plan.widens
     refused = "; ".join(f"{n} × {kind}" for kind, n in checks.refusals().most_common())
     record.note = planned.reason or (
         f"no feasible grasp: {len(good)} of {planned.candidates_simulated} simulated "
@@ -182,40 +160,26 @@ def plan_once(
 
 
 def most_robust_of(
-    run: RunControl,
-    r: int,
-    shapes: list[PlanJob],
-    feasible: list[GraspCandidate],
-    record: IterationRecord,
+    run: RunControl, r: int, job: PlanJob, feasible: list[GraspCandidate], record: IterationRecord
 ) -> GraspCandidate:
-    """Of the best feasible grasps (best-ranked first), the first whose lowest share of trials
-    that hold from perturbed palm poses, over the shapes of `shapes` (the plan's job, then the
-    view's hull), is the highest: one trial of chaotic contact physics may hold by luck, and a
-    grasp that holds only on the completion may hold on what the prior imagined. They are
-    tried in rank order until one holds in every trial on every shape, which no later one can
-    beat."""
+    """Of the best feasible grasps (best-ranked first), the first that holds in the most trials
+    from perturbed palm poses: one trial of chaotic contact physics may hold by luck. They
+    are tried in rank order until one holds in every trial, which no later one can beat."""
     trials = run.request.planner_robust_trials
     if trials == 0 or len(feasible) == 1:
         return feasible[0]
-    lowest: list[float] = []
     with run.stage(Stage.verify, r):
         for index, grasp in enumerate(feasible):
-            shares = [run.services.robustness(job, grasp, trials, index) for job in shapes]
-            record.robustness.append(shares[0])
-            record.hull_robustness.extend(shares[1:])
-            lowest.append(min(shares))
-            if lowest[-1] == 1.0:
+            record.robustness.append(run.services.robustness(job, grasp, trials, index))
+            if record.robustness[-1] == 1.0:
                 break
-    chosen = most_robust(lowest)
+    shares = record.robustness
+    chosen = most_robust(shares)
     if chosen:
-
-        def held(i: int) -> str:
-            hull = f" ({record.hull_robustness[i]:.0%} on the view's hull)"
-            return f"{record.robustness[i]:.0%}" + (hull if record.hull_robustness else "")
-
         run.info(
             f"attempt {r} executes the feasible grasp ranked {chosen + 1}: it held in "
-            f"{held(chosen)} of {trials} perturbed trials, the best-ranked one in {held(0)}",
+            f"{shares[chosen]:.0%} of {trials} perturbed trials, the best-ranked one in "
+            f"{shares[0]:.0%}",
             iteration=r,
         )
     return feasible[chosen]

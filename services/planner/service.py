@@ -15,7 +15,6 @@ import logging
 import tempfile
 import threading
 import time
-from collections import OrderedDict
 from pathlib import Path
 from typing import cast
 
@@ -40,9 +39,6 @@ from shapegrasp.sim.gripper_spec import resolve_gripper
 
 log = logging.getLogger(__name__)
 
-WORLDS_KEPT = 2
-"""planner worlds a worker keeps built: a grasp's trials alternate between two shapes"""
-
 
 class PlannerSettings(ServiceSettings):
     poll_s: float = Field(
@@ -59,8 +55,7 @@ class PlannerService(Service):
         self._scratch = tempfile.TemporaryDirectory(prefix="planner-")
         self._stopping = threading.Event()
         self._worker = threading.Thread(target=self._work, name="planner-worker", daemon=True)
-        self._worlds: OrderedDict[tuple[str, str, float, float], PlannerWorld] = OrderedDict()
-        """the last `WORLDS_KEPT` worlds built, the latest used last"""
+        self._world: tuple[tuple[str, str, float, float], PlannerWorld] | None = None
         self._job: PlanJob | None = None
         self._job_world: tuple[str, str, float, float] | None = None
         """`world_key` of `_job`, worked out once when the job is fetched"""
@@ -75,20 +70,18 @@ class PlannerService(Service):
     def stop(self) -> None:
         self._stopping.set()
         self._worker.join(timeout=30)
-        for world in self._worlds.values():
-            world.close()
+        if self._world is not None:
+            self._world[1].close()
         self._scratch.cleanup()
 
     def _world_for(self, job: PlanJob, key: tuple[str, str, float, float]) -> PlannerWorld:
-        """The world of `job`: one kept from an earlier job on the same mesh with the same hand
-        (a run's next attempt, the robustness trials of its plan on the completion and on the
-        view's hull, in turn), since every candidate starts from the world's saved state;
-        otherwise a new one, which replaces the least recently used."""
-        if key in self._worlds:
-            self._worlds.move_to_end(key)
-            return self._worlds[key]
-        if len(self._worlds) == WORLDS_KEPT:
-            self._worlds.popitem(last=False)[1].close()
+        """The world of `job`: the last one when the job plans on the same mesh with the same
+        hand (a run's next attempt, the robustness trials of its plan), since every candidate
+        starts from the world's saved state; otherwise a new one."""
+        if self._world is not None and self._world[0] == key:
+            return self._world[1]
+        if self._world is not None:
+            self._world[1].close()
         mesh = closed_mesh(trimesh.Trimesh(job.mesh.vertices, job.mesh.faces))
         world = PlannerWorld(
             mesh_file(mesh, Path(self._scratch.name)),
@@ -96,7 +89,7 @@ class PlannerService(Service):
             job.params.object_mass,
             job.params.object_friction,
         )
-        self._worlds[key] = world
+        self._world = (key, world)
         return world
 
     # -- working ---------------------------------------------------------------------------
