@@ -11,9 +11,10 @@ executed a grasp from its first plan, the attempt's best feasible grasps (up to
 - executed in the robot's world from the run's scene (approach with the arm, close, lift).
 
 Printed per run the three rows, then the GSR@1 that each rule of choice would have had:
-the best-ranked grasp; the most robust on the completion (the runs' rule before 50640d4);
-the highest lower share of completion and hull (since 50640d4); the most robust on the hull;
-and the best that any rule could do (one of them holds).
+the best-ranked grasp; the most robust on the completion (the runs' rule,
+`services/orchestrator/steps.py`); the highest lower share of completion and hull (tried at
+50640d4 and reverted: it held no more); the most robust on the hull; and the best that any
+rule could do (one of the grasps holds).
 """
 
 from __future__ import annotations
@@ -50,14 +51,14 @@ TRIALS = 6
 
 
 def completion_first(completion: list[float], hull: list[float]) -> int:
-    """The runs' rule before 50640d4: in rank order until one holds in every trial on the
-    completion, the most robust there."""
+    """The runs' rule: in rank order until one holds in every trial on the completion, the
+    most robust there."""
     tried = next((i + 1 for i, s in enumerate(completion) if s == 1.0), len(completion))
     return most_robust(completion[:tried])
 
 
 def both_shapes(completion: list[float], hull: list[float]) -> int:
-    """The runs' rule since 50640d4 (its early stop picks the same grasp)."""
+    """The rule tried at 50640d4: a grasp holds on the completion and on the hull alike."""
     return most_robust([min(pair) for pair in zip(completion, hull, strict=True)])
 
 
