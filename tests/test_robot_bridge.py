@@ -28,7 +28,7 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.services.perception.deproject import deproject
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
-from shapegrasp.sim.collision import cache_dir
+from shapegrasp.sim.collision import cache_dir, convex_parts
 from shapegrasp.sim.gripper_spec import ASSETS, resolve_gripper
 
 DATA = Path(pybullet_data.getDataPath())
@@ -246,6 +246,22 @@ def test_objects_collide_as_their_shape_not_their_hull_and_decompose_once(robot,
     assert hit[0] == robot.world.object and hit[3][2] < 0.03  # into the cup, onto its bottom
     robot.scene(SceneRequest(object=str(mug), yaw=1.0))
     assert {p: p.stat().st_mtime_ns for p in parts} == stamp  # the cached parts were reused
+
+
+def test_a_turned_copy_of_a_mesh_collides_as_the_same_parts_turned():
+    # the planner's copy of an object is the mesh as it lies turned on the table; V-HACD
+    # along the world's axes gave it other parts, millimetres off, than the robot's object
+    mug = trimesh.load(DATA / "objects" / "mug.obj", force="mesh")
+    turn = np.eye(4)
+    turn[:3, :3] = Rotation.from_euler("xyz", [0.3, -0.2, 1.1]).as_matrix()
+    turn[:3, 3] = [0.05, -0.1, 0.02]
+    parts = trimesh.load(convex_parts(mug), force="mesh")
+    turned_parts = trimesh.load(convex_parts(mug.copy().apply_transform(turn)), force="mesh")
+    assert len(parts.vertices) == len(turned_parts.vertices) > 100
+    far, _ = trimesh.proximity.ProximityQuery(turned_parts).vertex(
+        trimesh.transform_points(parts.vertices, turn)
+    )
+    assert far.max() < 1e-5  # m: the same parts, but for the file's 0.1 µm digits
 
 
 def test_render_writes_a_picture_of_the_hand_at_the_grasp(tmp_path):
