@@ -153,8 +153,9 @@ def test_a_tipped_object_is_found_again_from_its_whole_shape_never_wrong_and_goo
 
 
 def test_with_the_closed_hand_in_view_the_object_is_tracked_from_its_last_pose(tmp_path):
-    """The hand closing on the bottle pushes it a few millimetres: seen past the hand's points,
-    ICP from the pose before the grasp finds the pose after it."""
+    """The hand closing on the bottle pushes and tilts it: seen past the hand's points, ICP
+    from the pose before the grasp finds the pose after it, but for a turn about the bottle's
+    own axis, which no view of a round bottle shows."""
     robot = SimulatedRobot()
     try:
         robot.scene(SceneRequest(object=str(BOTTLE)))
@@ -170,9 +171,16 @@ def test_with_the_closed_hand_in_view_the_object_is_tracked_from_its_last_pose(t
         result = track(canonical, seen.points, start=np.eye(4))
         assert result.ok, result.reason
         centre = robot.world.ground_truth_mesh().centroid
-        position_error, angle_error = pose_error(result.transform, truth, centre)
-        assert position_error < 0.002 and angle_error < 1.0, (position_error, angle_error)
-        assert np.linalg.norm(truth[:3, 3]) > 0.002, "the grasp moved the bottle"
+        position_error, _ = pose_error(result.transform, truth, centre)
+        assert position_error < 0.002, position_error
+        error = Rotation.from_matrix(result.transform[:3, :3] @ truth[:3, :3].T).as_rotvec()
+        axis = truth[:3, :3] @ [0.0, 0.0, 1.0]  # the bottle's axis, upright before the grasp
+        tilt_error = np.degrees(np.linalg.norm(error - (error @ axis) * axis))
+        assert tilt_error < 1.0, tilt_error
+        placed = canonical @ result.transform[:3, :3].T + result.transform[:3, 3]
+        assert np.mean(surface_distance(robot.world, placed) < 0.002) >= 0.95
+        moved = canonical @ truth[:3, :3].T + truth[:3, 3] - canonical
+        assert np.linalg.norm(moved, axis=1).max() > 0.002, "the grasp moved the bottle"
         frame = robot.capture(CaptureRequest())
         placed = canonical @ result.transform[:3, :3].T + result.transform[:3, 3]
         assert seen_through(placed, frame) < 0.03, "the hand hides, it does not see through"
