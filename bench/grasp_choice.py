@@ -28,7 +28,7 @@ from pathlib import Path
 import trimesh
 
 from shapegrasp.meshes import closed_mesh
-from shapegrasp.plan_robustness import held_share, most_robust, perturbed
+from shapegrasp.plan_robustness import held_share, most_robust, perturbed, trial_seed
 from shapegrasp.schemas import (
     CaptureRequest,
     GraspCandidate,
@@ -37,7 +37,6 @@ from shapegrasp.schemas import (
     PlannerParams,
     RunRequest,
     RunStatus,
-    TriangleMesh,
 )
 from shapegrasp.services.completion.baselines import convex_hull
 from shapegrasp.services.orchestrator.loop import LIFT_HEIGHT
@@ -46,8 +45,6 @@ from shapegrasp.services.planner.plan import score_chunk
 from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.sim.gripper_spec import resolve_gripper
-
-TRIALS = 6
 
 
 def completion_first(completion: list[float], hull: list[float]) -> int:
@@ -76,7 +73,8 @@ def trial_shares(
     mesh: trimesh.Trimesh, request: RunRequest, grasps: list[GraspCandidate], folder: Path
 ) -> list[float]:
     """Per grasp, the share of its perturbed trials that hold on `mesh` (world frame)."""
-    params, job_seed = PlannerParams(), request.seed * 1000 + 1  # attempt 1's first plan
+    params, plan_seed = PlannerParams(), request.seed * 1000 + 1  # attempt 1's first plan
+    trials = request.planner_robust_trials
     world = PlannerWorld(
         mesh_file(closed_mesh(mesh), folder),
         resolve_gripper(request.gripper),
@@ -86,12 +84,12 @@ def trial_shares(
     shares = []
     try:
         for index, grasp in enumerate(grasps):
-            palms = list(perturbed(grasp.pose.matrix(), TRIALS, job_seed * 7919 + index))
+            palms = list(perturbed(grasp.pose.matrix(), trials, trial_seed(plan_seed, index)))
             scored = score_chunk(
                 world,
                 palms,
-                [grasp.approach_distance] * TRIALS,
-                [grasp.preshape] * TRIALS,
+                [grasp.approach_distance] * trials,
+                [grasp.preshape] * trials,
                 params.side_preference,
                 "bench",
                 turns=False,
@@ -113,10 +111,6 @@ def robot_holds(robot: SimulatedRobot, request: RunRequest, grasp: GraspCandidat
     )
     robot.capture(CaptureRequest())  # as the run tracks the object under the closed hand
     return robot.lift(LiftRequest(height=LIFT_HEIGHT)).held
-
-
-def solid(mesh: TriangleMesh) -> trimesh.Trimesh:
-    return trimesh.Trimesh(mesh.vertices, mesh.faces)
 
 
 def main() -> None:

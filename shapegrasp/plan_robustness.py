@@ -33,6 +33,11 @@ def perturbed(palm: np.ndarray, trials: int, seed: int) -> np.ndarray:
     return out
 
 
+def trial_seed(plan_seed: int, index: int) -> int:
+    """The seed of the perturbed trials of the `index`-th grasp checked from a plan."""
+    return plan_seed * 7919 + index
+
+
 def held_share(qualities: list[float]) -> float:
     """The share of trials that held the object (q > 0: every trial that drops it scores 0)."""
     return float(np.mean(np.asarray(qualities) > 0.0)) if qualities else 0.0

@@ -15,7 +15,7 @@ from shapegrasp.errors import Unreachable
 from shapegrasp.keys import Operation
 from shapegrasp.plan_board import Usable
 from shapegrasp.plan_jobs import plan_on_workers
-from shapegrasp.plan_robustness import held_share, perturbed
+from shapegrasp.plan_robustness import held_share, perturbed, trial_seed
 from shapegrasp.schemas import (
     CameraName,
     CaptureRequest,
@@ -200,7 +200,7 @@ class Services:
         """The share of `trials` from perturbed palm poses (`shapegrasp.plan_robustness`) in
         which `grasp`, the `index`-th of `job`'s plan that is checked, holds: simulated on the
         planner pool as a job of its own whose candidates are those poses, one per chunk."""
-        palms = perturbed(grasp.pose.matrix(), trials, job.params.seed * 7919 + index)
+        palms = perturbed(grasp.pose.matrix(), trials, trial_seed(job.params.seed, index))
         poses = [Pose.from_matrix(p) for p in palms]
         robust = job.model_copy(
             update={
