@@ -46,7 +46,10 @@ class TrackRequest(Message):
     frame: RGBDFrame
     workspace: WorkspaceBox = Field(default_factory=WorkspaceBox)
     initial: Pose | None = Field(
-        None, description="start from this pose (the last one known), not from the centroids"
+        None,
+        description="start from this pose (the last one known), not from the centroids; the "
+        "object is segmented where `canonical` so placed lies (the arm above a closed hand is "
+        "in view as well)",
     )
     exclude: PointCloud | None = Field(
         None,

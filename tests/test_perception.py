@@ -17,6 +17,7 @@ from shapegrasp.errors import InvalidRequest
 from shapegrasp.schemas import (
     CaptureRequest,
     Empty,
+    GraspRequest,
     PointCloud,
     Pose,
     RGBDFrame,
@@ -185,6 +186,34 @@ def test_with_the_closed_hand_in_view_the_object_is_tracked_from_its_last_pose(t
         placed = canonical @ result.transform[:3, :3].T + result.transform[:3, 3]
         assert seen_through(placed, frame) < 0.03, "the hand hides, it does not see through"
         assert seen_through(np.add(placed, (0.0, 0.03, 0.0)), frame) > 0.1, "3 cm off: seen through"
+    finally:
+        robot.close()
+
+
+def test_with_the_arm_in_view_the_object_is_segmented_where_it_was_not_the_arm():
+    """The Barrett's claw closed on the green cup (a grasp of the bench's), carried by the
+    iiwa: the arm's links are the cluster nearest the workspace centre. Where the cup's first
+    view lies at its last pose, the cup is found."""
+    robot = SimulatedRobot()
+    try:
+        scene = SceneRequest(
+            object=str(HOUSEHOLD / "green_cup.ply"), yaw=0.4216, gripper="barrett", arm="kuka_iiwa"
+        )
+        robot.scene(scene)
+        canonical = segment(robot.capture(CaptureRequest())).points
+        claw = Pose(
+            position=(0.0076, -0.0007, 0.2075), orientation=(0.3824, 0.9234, -0.0092, -0.0311)
+        )
+        robot.execute_grasp(GraspRequest(pose=claw, pre_grasp_distance=0.1, preshape="claw"))
+        hand = robot.free_space(Empty()).cloud.points
+        frame = robot.capture(CaptureRequest())
+        on_cup = {}
+        for rule, expected in (("centre", None), ("expected", canonical)):
+            config = SegmentConfig(exclude=hand, exclude_radius=0.01, expected=expected)
+            seen = segment(frame, config).points
+            on_cup[rule] = np.mean(surface_distance(robot.world, seen) < 0.003)
+        assert on_cup["centre"] < 0.05, "the arm, not the cup, is nearest the workspace centre"
+        assert on_cup["expected"] > 0.95, on_cup
     finally:
         robot.close()
 

@@ -2,8 +2,10 @@
 
 Deproject the depth into the world, crop to the workspace, remove the table plane (RANSAC),
 leave out what lies near points of other bodies (the closed hand, when given), keep the
-cluster nearest the workspace centre among the sizeable ones (DBSCAN), downsample to a point
-count and estimate normals oriented towards the camera. An external mask
+object's clusters (DBSCAN): those where the object is expected, when that is given (the arm
+that carries a closed hand is in view too, and nearer the workspace centre than the object
+under it), else the one nearest the workspace centre among the sizeable ones; downsample to a
+point count and estimate normals oriented towards the camera. An external mask
 replaces plane removal and clustering, so that any segmenter (SAM2, GroundingDINO, ...)
 can be plugged in.
 """
@@ -43,6 +45,10 @@ class SegmentConfig:
     """N×3 world points of other bodies in view (the closed hand): not the object"""
     exclude_radius: float = 0.01
     """what lies within this of `exclude` is left out, m"""
+    expected: np.ndarray | None = None
+    """N×3 world points where the object is expected (its first view at the last known pose)"""
+    expected_radius: float = 0.02
+    """a cluster's points within this of `expected` overlap it, m"""
     seed: int = 0
     """of the table plane's RANSAC"""
 
@@ -80,9 +86,14 @@ def table_plane(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
     return plane if plane[2] >= 0 else -plane
 
 
-def nearest_cluster(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
-    """Boolean selection of `points` in the DBSCAN cluster nearest the workspace centre,
-    among the clusters of a substantial size."""
+def object_clusters(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
+    """Boolean selection of `points` in the object's DBSCAN clusters.
+
+    With `config.expected`: the clusters that overlap it with at least `min_cluster_share` of
+    the best overlap (a hand closed on the object may cut its view in two). Without it, or
+    where nothing overlaps (the object was knocked away): the cluster nearest the workspace
+    centre among the clusters of a substantial size.
+    """
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     coarse = np.asarray(cloud.voxel_down_sample(config.cluster_voxel).points)
     labels = np.asarray(
@@ -92,14 +103,26 @@ def nearest_cluster(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
     )
     if labels.max(initial=-1) < 0:
         raise InvalidRequest("no object left after table removal (no cluster found)", ["depth"])
-    workspace = config.workspace
-    centre = (np.array(workspace.minimum[:2]) + np.array(workspace.maximum[:2])) / 2
-    sizes = np.bincount(labels[labels >= 0])
-    substantial = np.flatnonzero(sizes >= config.min_cluster_share * sizes.max())
-    distances = [np.linalg.norm(coarse[labels == k, :2].mean(axis=0) - centre) for k in substantial]
-    chosen = int(substantial[np.argmin(distances)])
+    clusters = np.arange(labels.max() + 1)
+    chosen = None
+    if config.expected is not None and len(config.expected):
+        near, _ = cKDTree(config.expected).query(
+            coarse, distance_upper_bound=config.expected_radius
+        )
+        overlap = np.bincount(labels[np.isfinite(near) & (labels >= 0)], minlength=len(clusters))
+        if overlap.max() > 0:
+            chosen = clusters[overlap >= config.min_cluster_share * overlap.max()]
+    if chosen is None:
+        workspace = config.workspace
+        centre = (np.array(workspace.minimum[:2]) + np.array(workspace.maximum[:2])) / 2
+        sizes = np.bincount(labels[labels >= 0])
+        substantial = np.flatnonzero(sizes >= config.min_cluster_share * sizes.max())
+        distances = [
+            np.linalg.norm(coarse[labels == k, :2].mean(axis=0) - centre) for k in substantial
+        ]
+        chosen = substantial[[np.argmin(distances)]]
     _, nearest = cKDTree(coarse).query(points)
-    return labels[nearest] == chosen
+    return np.isin(labels[nearest], chosen)
 
 
 def segment(frame: RGBDFrame, config: SegmentConfig | None = None) -> Segmentation:
@@ -124,7 +147,7 @@ def segment(frame: RGBDFrame, config: SegmentConfig | None = None) -> Segmentati
             selected[selected] = ~np.isfinite(near)
         if not selected.any():
             raise InvalidRequest("no object left after table removal", ["depth"])
-        selected[selected] = nearest_cluster(world[selected], config)
+        selected[selected] = object_clusters(world[selected], config)
     points = world[selected]
     if len(points) < config.min_points:
         raise InvalidRequest(

@@ -52,12 +52,16 @@ class PerceptionService(Service):
     def track(self, request: TrackRequest) -> TrackResult:
         start = time.perf_counter()
         exclude = None if request.exclude is None else request.exclude.points
+        initial = None if request.initial is None else request.initial.matrix()
+        expected = None if initial is None else transformed(request.canonical.points, initial)
         config = SegmentConfig(
-            request.workspace, exclude=exclude, exclude_radius=request.exclude_radius_m
+            request.workspace,
+            exclude=exclude,
+            exclude_radius=request.exclude_radius_m,
+            expected=expected,
         )
         found = segment(request.frame, config)
         segmented = time.perf_counter()
-        initial = None if request.initial is None else request.initial.matrix()
         if request.shape:
             result = track_shape(
                 request.canonical.points, found.points, request.frame, start=initial
