@@ -183,7 +183,6 @@ def test_with_the_closed_hand_in_view_the_object_is_tracked_from_its_last_pose(t
         moved = canonical @ truth[:3, :3].T + truth[:3, 3] - canonical
         assert np.linalg.norm(moved, axis=1).max() > 0.002, "the grasp moved the bottle"
         frame = robot.capture(CaptureRequest())
-        placed = canonical @ result.transform[:3, :3].T + result.transform[:3, 3]
         assert seen_through(placed, frame) < 0.03, "the hand hides, it does not see through"
         assert seen_through(np.add(placed, (0.0, 0.03, 0.0)), frame) > 0.1, "3 cm off: seen through"
     finally:

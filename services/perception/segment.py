@@ -103,15 +103,14 @@ def object_clusters(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
     )
     if labels.max(initial=-1) < 0:
         raise InvalidRequest("no object left after table removal (no cluster found)", ["depth"])
-    clusters = np.arange(labels.max() + 1)
     chosen = None
     if config.expected is not None and len(config.expected):
         near, _ = cKDTree(config.expected).query(
             coarse, distance_upper_bound=config.expected_radius
         )
-        overlap = np.bincount(labels[np.isfinite(near) & (labels >= 0)], minlength=len(clusters))
-        if overlap.max() > 0:
-            chosen = clusters[overlap >= config.min_cluster_share * overlap.max()]
+        overlap = np.bincount(labels[np.isfinite(near) & (labels >= 0)])
+        if overlap.max(initial=0) > 0:
+            chosen = np.flatnonzero(overlap >= config.min_cluster_share * overlap.max())
     if chosen is None:
         workspace = config.workspace
         centre = (np.array(workspace.minimum[:2]) + np.array(workspace.maximum[:2])) / 2
