@@ -26,6 +26,7 @@ from shapegrasp.schemas import (
     Pose,
     SceneRequest,
 )
+from shapegrasp.services.completion.household import HOUSEHOLD
 from shapegrasp.services.perception.deproject import deproject
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.sim.collision import cache_dir, convex_parts
@@ -118,6 +119,29 @@ def test_a_side_grasp_across_a_can_holds_it_and_both_pads_feel_its_curve(robot, 
     sensors = {patch.sensor.split("/")[0] for patch in robot.tactile(Empty()).patches}
     assert sensors == {"left_contactile", "right_contactile"}
     assert robot.lift(LiftRequest()).held
+
+
+def test_pillars_that_touch_only_the_collision_hull_do_not_report_contact(robot):
+    """A grasp of the bench's: the 2F-85 on the potato-chip can (household test split). Where
+    the can curves away under a pad, PyBullet's convex hull of it still touches the pillars at
+    the pad's edge, 5–6 mm off the can the camera sees; a real pillar there feels nothing."""
+    robot.scene(
+        SceneRequest(
+            object=str(HOUSEHOLD / "potato_chip_2.ply"), yaw=2.7987, arm="kuka_iiwa", seed=1
+        )
+    )
+    pose = Pose(
+        position=(-0.04996, -0.13946, 0.1115), orientation=(-0.39895, 0.58381, 0.39895, 0.58381)
+    )
+    assert robot.execute_grasp(GraspRequest(pose=pose, pre_grasp_distance=0.1)).contact
+    patches = robot.tactile(Empty()).patches
+    assert {patch.sensor.split("/")[0] for patch in patches} == {
+        "left_contactile",
+        "right_contactile",
+    }
+    contacts = np.array([patch.patch.points.mean(axis=0) for patch in patches])
+    on_can = trimesh.proximity.signed_distance(robot.world.ground_truth_mesh(), contacts)
+    assert np.abs(on_can).max() < 0.001
 
 
 def test_closing_on_a_box_wider_than_the_hand_opens_is_not_held(robot, tmp_path):

@@ -8,7 +8,9 @@ patch of points where its ray met the object, with normals pointing from the obj
 Where the object's true mesh is given, an element reports where its normal meets that mesh:
 PyBullet touches the object's convex decomposition grown by its 1 mm collision margin, which
 lies 1–5 mm outside the mesh the camera renders (median per household test object, by rays),
-and a sensor should feel the object the camera sees, not the simulator's stand-in for it.
+and a sensor should feel the object the camera sees, not the simulator's stand-in for it. An
+element whose normal does not meet that mesh within `SURFACE_REACH` touches only the stand-in
+(at a pad's edge, where the object curves away under a hull that does not): it is not active.
 """
 
 from __future__ import annotations
@@ -131,16 +133,19 @@ def read(
         rays = client.rayTestBatch(  # from inside the pad outwards: the pad itself is not hit
             (centres - normals * TOUCH_GAP).tolist(), (centres + normals * TOUCH_GAP).tolist()
         )
-        touching = [i for i, ray in enumerate(rays) if ray[0] == target]
-        if not touching or force / len(touching) < pad.threshold:
-            continue
-        share = force / len(touching)
-        hits = np.array([rays[i][3] for i in touching])
-        if scene is not None:
+        touching = np.array([i for i, ray in enumerate(rays) if ray[0] == target], int)
+        hits = np.array([rays[i][3] for i in touching]).reshape(-1, 3)
+        if scene is not None and len(touching):
             starts = centres[touching] - normals[touching] * TOUCH_GAP
             reach, _ = first_hits(scene, starts, normals[touching])
-            found = (reach <= SURFACE_REACH) & ~occupied(scene, starts)  # not from inside it
+            inside = occupied(scene, starts)  # pressed into the true surface: felt where it is
+            found = (reach <= SURFACE_REACH) & ~inside
             hits[found] = starts[found] + reach[found, None] * normals[touching][found]
+            felt = found | inside  # the rest touch only PyBullet's stand-in, not the object
+            touching, hits = touching[felt], hits[felt]
+        if not len(touching) or force / len(touching) < pad.threshold:
+            continue
+        share = force / len(touching)
         for i, hit in zip(touching, hits, strict=True):
             points = _patch(hit, normals[i], alongs[i], pad.sizes[i])
             cloud = PointCloud(points=points, normals=np.repeat(-normals[i][None], len(points), 0))
