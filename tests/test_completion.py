@@ -24,6 +24,8 @@ from shapegrasp.schemas import (
     Empty,
     PointCloud,
     SceneRequest,
+    TactilePatch,
+    TactileReading,
 )
 from shapegrasp.services.completion import household
 from shapegrasp.services.completion.camera_space import CameraSpace
@@ -155,6 +157,56 @@ def test_the_completion_passes_through_the_view_and_stays_out_of_seen_empty_spac
     box = np.random.default_rng(0).uniform(mesh.bounds[0] - 0.03, mesh.bounds[1] + 0.03, (20000, 3))
     seen_empty = box[space.free(box) > 0.002]
     assert np.mean(occupied(scene, seen_empty)) < 0.01
+
+
+def test_where_the_hand_felt_the_object_bounds_the_shape_unless_the_camera_saw_it_empty(
+    completer, tmp_path
+):
+    path = tmp_path / "peach.obj"
+    peach = trimesh.creation.icosphere(subdivisions=3, radius=0.035)
+    peach.apply_translation([0.0, 0.0, 0.035])
+    peach.export(path)
+    cloud, camera, truth = seen_once(path)
+    eye = np.array(camera.pose.position)
+    away = np.array([-eye[0], -eye[1], 0.0]) / np.linalg.norm(eye[:2])
+    side = np.cross([0.0, 0.0, 1.0], away)
+    # six contacts on the far side no camera saw, on the true surface, normals outward
+    normals = np.array([np.cos(a) * away + np.sin(a) * side for a in (-0.6, 0.0, 0.6)] * 2)
+    normals[:3, 2], normals[3:, 2] = 0.3, -0.3
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    felt = [0.0, 0.0, 0.035] + 0.035 * normals
+    # and one placed wrong: 3 cm in front of the ball, where the camera saw the table
+    wrong = np.array([0.0, 0.0, 0.035]) - 0.065 * away
+    contacts = [*zip(felt, normals, strict=True), (wrong, -away)]
+    tactile = TactileReading(
+        patches=[
+            TactilePatch(sensor=f"pad/{i}", force=1.0, patch=PointCloud(points=[c], normals=[n]))
+            for i, (c, n) in enumerate(contacts)
+        ]
+    )
+    by_sight = complete(CompletionRequest(cloud=cloud, camera=camera), completer)
+    by_touch = complete(CompletionRequest(cloud=cloud, camera=camera, tactile=tactile), completer)
+
+    def depth_inside(result: CompletionResult, points: np.ndarray) -> np.ndarray:
+        mesh = trimesh.Trimesh(result.mesh.vertices, result.mesh.faces)
+        return trimesh.proximity.signed_distance(mesh, points)  # > 0 inside
+
+    # the shape reaches every contact (less its 1 mm tolerance and the grid's rounding of the
+    # hull's corners), which sight alone does not
+    assert depth_inside(by_touch, felt).min() > -0.0025
+    assert depth_inside(by_sight, felt).min() < -0.01
+    assert depth_inside(by_touch, wrong[None])[0] < -0.01  # the wrong one bounds nothing
+    assert by_touch.warnings == [
+        "1 of 7 tactile contacts lie where the camera saw empty space: they pull the surface "
+        "but do not bound it"
+    ]
+    for result in (by_sight, by_touch):
+        assert result.watertight
+    chamfers = [
+        shape_metrics(trimesh.Trimesh(r.mesh.vertices, r.mesh.faces), truth).chamfer_mm
+        for r in (by_sight, by_touch)
+    ]
+    assert chamfers[1] < chamfers[0]
 
 
 def test_the_household_split_is_a_rule_over_whole_families():

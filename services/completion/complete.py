@@ -9,7 +9,14 @@ import open3d as o3d
 import trimesh
 
 from shapegrasp.errors import InvalidRequest
-from shapegrasp.schemas import CompletionRequest, CompletionResult, PointCloud, Timing, TriangleMesh
+from shapegrasp.schemas import (
+    CompletionRequest,
+    CompletionResult,
+    PointCloud,
+    TactileReading,
+    Timing,
+    TriangleMesh,
+)
 from shapegrasp.services.completion.baselines import convex_hull, mirror
 from shapegrasp.services.completion.camera_space import CameraSpace
 from shapegrasp.services.completion.infer import Completer
@@ -19,6 +26,9 @@ MIN_POINTS = 50
 MAX_EXTENT = 0.6
 """No object on the table is larger than this, m: a wider cloud is not one object."""
 RESULT_POINTS = 3000
+CONTACT_TOLERANCE = 0.001
+"""A touched point joins the hull this far inside where its element felt the surface, m: the
+placement's error (the tracked pose, the pad's compliance) must not grow the hull."""
 
 
 def _normals(points: np.ndarray) -> np.ndarray:
@@ -67,6 +77,31 @@ def evidence(
     return points, normals, np.concatenate(free) if free else np.zeros((0, 3))
 
 
+def touched_support(
+    tactile: TactileReading | None, camera: CameraSpace | None
+) -> tuple[np.ndarray, int]:
+    """(the points touch adds to the hull, how many the camera contradicts): each active
+    element's contact point, `CONTACT_TOLERANCE` inside the surface it felt, unless the camera
+    saw that point empty (a contact placed wrong). Touch bounds the shape as sight does: the
+    object reaches at least as far as where the hand felt it, on the side no camera saw."""
+    if tactile is None or not tactile.patches:
+        return np.zeros((0, 3)), 0
+    centres = np.array([p.patch.points.mean(axis=0) for p in tactile.patches])
+    normals = np.array(
+        [
+            p.patch.normals.mean(axis=0) if p.patch.normals is not None else np.zeros(3)
+            for p in tactile.patches
+        ]
+    )
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    inward = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
+    inside = centres - CONTACT_TOLERANCE * inward
+    if camera is None:
+        return inside, 0
+    seen_empty = camera.free(inside) > 0
+    return inside[~seen_empty], int(seen_empty.sum())
+
+
 def complete(request: CompletionRequest, completer: Completer | None) -> CompletionResult:
     """The completed watertight mesh and a cloud sampled from it, in the request's frame."""
     started = time.perf_counter()
@@ -81,6 +116,7 @@ def complete(request: CompletionRequest, completer: Completer | None) -> Complet
             raise InvalidRequest("this completion service has no trained prior loaded")
         seen = points[: len(request.cloud.points)]
         camera = None if request.camera is None else CameraSpace(seen, request.camera)
+        touched, contradicted = touched_support(request.tactile, camera)
         result = completer.complete(
             points,
             normals,
@@ -89,9 +125,14 @@ def complete(request: CompletionRequest, completer: Completer | None) -> Complet
             request.latent_init,
             request.offset_init,
             request.seed,
-            seen,
+            np.concatenate([seen, touched]),
         )
         mesh, warnings = result.mesh, result.warnings
+        if contradicted:
+            warnings.append(
+                f"{contradicted} of {len(request.tactile.patches)} tactile contacts lie where "
+                "the camera saw empty space: they pull the surface but do not bound it"
+            )
         latent, offset = result.latent.astype(np.float32), tuple(float(v) for v in result.offset)
         stages = {k: v for k, v in result.timing.items() if k != "total_s"}
     cloud, faces = trimesh.sample.sample_surface(mesh, RESULT_POINTS, seed=request.seed)

@@ -177,8 +177,8 @@ class Completer:
         """A watertight mesh explaining the evidence (all in one frame, table at z = 0).
 
         `seen` (default: all `points`) are the points the shape's hull is made of: what the
-        cameras saw. Touched points (tactile patches, placed by a tracked pose and a little
-        outside the surface where the hand's pads pressed) only pull the prior's surface.
+        cameras saw, and where the hand felt the object (`complete.touched_support`: one point
+        per contact, not a pad's whole patch, which lies flat against a curved surface).
         """
         started = time.perf_counter()
         free_space = free_space.reshape(-1, 3)
