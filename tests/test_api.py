@@ -200,6 +200,33 @@ def test_restarting_the_api_process_keeps_every_stored_run(hub, endpoint, spawn,
     assert [r["request"]["seed"] for r in runs] == [0, 1, 2]
 
 
+STOPPED_WHILE_STARTING = """
+import os, signal, sys
+import uvicorn
+from shapegrasp.services.orchestrator import api
+
+real_config = uvicorn.Config
+
+def config_after_a_stop(*args, **kwargs):
+    os.kill(os.getpid(), signal.SIGTERM)  # lands before uvicorn takes over the signals
+    return real_config(*args, **kwargs)
+
+api.uvicorn.Config = config_after_a_stop
+sys.exit(api.serve(api.ApiSettings(data_dir=sys.argv[1]), "127.0.0.1", int(sys.argv[2])))
+"""
+
+
+def test_an_api_stopped_while_it_starts_exits_0_instead_of_serving_on(tmp_path):
+    """`shapegrasp up` killed outright stops its children as they start: none may swallow it."""
+    stopped = subprocess.run(
+        [sys.executable, "-c", STOPPED_WHILE_STARTING, str(tmp_path), str(free_port())],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert stopped.returncode == 0, stopped.stderr
+
+
 @pytest.fixture
 def guarded(hub, endpoint, tmp_path) -> Iterator[TestClient]:
     """An API with a token, a 2 kB body limit and room for one waiting run."""

@@ -346,14 +346,19 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
     return app
 
 
+def _exit_stopped(signum: int, _: object) -> None:
+    raise SystemExit(0)
+
+
 def serve(settings: ApiSettings, host: str, port: int) -> int:
     """Run the API with uvicorn until SIGINT/SIGTERM; a signalled stop exits 0. Beyond
     loopback it needs a token."""
     if problem := exposure_problem(host, settings.token):
         raise InvalidRequest(problem)
     for signum in (signal.SIGINT, signal.SIGTERM):
-        # uvicorn re-raises the stop signal once it has shut down; let that end quietly.
-        signal.signal(signum, lambda *_: None)
+        # A stop before uvicorn takes over its signals, or the one it re-raises once it has
+        # shut down, ends the process with 0; ignoring it would leave an API nobody stops.
+        signal.signal(signum, _exit_stopped)
     config = uvicorn.Config(
         create_app(settings), host=host, port=port, log_config=None, log_level="warning"
     )
