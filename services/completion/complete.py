@@ -125,7 +125,8 @@ def complete(request: CompletionRequest, completer: Completer | None) -> Complet
             request.latent_init,
             request.offset_init,
             request.seed,
-            np.concatenate([seen, touched]),
+            seen,
+            touched,
         )
         mesh, warnings = result.mesh, result.warnings
         if contradicted:

@@ -13,10 +13,11 @@ The mesh is then the zero level set of
 
     max(min(f, h), c, g, −z)
 
-h: the signed distance of the convex hull of the surface evidence and its table footprint (the
-least solid that explains what was touched and seen); c: the camera's free-space field
-(camera_space.py: outside the silhouette, or in front of the observed depth); g: the gripper's
-free space (within `free_radius` of a point the hand occupied); −z: nothing below the table.
+h: the signed distance of the solid the evidence supports (support.py: the hull of what was
+seen and its table footprint, and a local hull around each contact); c: the camera's free-space
+field (camera_space.py: outside the silhouette, or in front of the observed depth); g: the
+gripper's free space (within `free_radius` of a point the hand occupied, but for the points
+deeper than `hull_depth` inside the seen hull); −z: nothing below the table.
 So the surface passes through what was observed, never enters what is known to be free, and
 the prior decides only in the space the evidence leaves open.
 """
@@ -36,9 +37,9 @@ import trimesh
 from scipy.spatial import cKDTree
 from torch.optim.adam import adam
 
-from shapegrasp.services.completion.baselines import convex_hull, hull_distance
 from shapegrasp.services.completion.camera_space import CameraSpace
 from shapegrasp.services.completion.model import load
+from shapegrasp.services.completion.support import Support
 from shapegrasp.services.completion.surface import Grid, closed_surface, coarse_to_fine
 
 WEIGHTS = Path(__file__).resolve().parent / "weights" / "prior.pt"
@@ -92,7 +93,13 @@ class InferenceConfig:
     """Width of the sigmoid that counts a point as filled, m."""
     hull_samples: int = 2000
     hull_depth: float = 0.003
-    """Points this deep inside the hull of the evidence must be inside the prior's shape, m."""
+    """Points this deep inside the hull of the evidence must be inside the prior's shape, m; the
+    hand's free space bounds the shape only outside that depth of the seen hull. The hand is
+    sampled on its skin: where it reached into the hull-filled opening of a cup, carving its
+    skin out of the filled hull leaves hand-shaped slits, further from the cup than the hull."""
+    touch_reach: float = 0.05
+    """A contact's local hull takes in the evidence this near it, m (support.py): about a
+    hand's span, within which one convex part of the object closes around the contact."""
 
 
 @dataclass
@@ -173,28 +180,34 @@ class Completer:
         offset_init: np.ndarray | None = None,
         seed: int = 0,
         seen: np.ndarray | None = None,
+        touched: np.ndarray | None = None,
     ) -> Completion:
         """A watertight mesh explaining the evidence (all in one frame, table at z = 0).
 
-        `seen` (default: all `points`) are the points the shape's hull is made of: what the
-        cameras saw, and where the hand felt the object (`complete.touched_support`: one point
-        per contact, not a pad's whole patch, which lies flat against a curved surface).
+        `seen` (default: all `points`) are what the cameras saw, of which the shape's hull is
+        made; `touched`, where the hand felt the object (`complete.touched_support`: one point
+        per contact, not a pad's whole patch, which lies flat against a curved surface), each
+        of which bounds the shape with a local hull (support.py).
         """
         started = time.perf_counter()
         free_space = free_space.reshape(-1, 3)
-        hull = convex_hull(points if seen is None else seen)
-        bounds = Bounds(hull, camera, free_space, self.config)
+        support = Support(
+            points if seen is None else seen,
+            np.zeros((0, 3)) if touched is None else touched,
+            self.config.touch_reach,
+        )
+        bounds = Bounds(support, camera, free_space, self.config)
         samples = bounds.samples(np.random.default_rng(seed))
         prepared = time.perf_counter()
         with flushed_denormals():
             latent, offset, warnings = self._fit(
-                points, normals, samples, hull, latent_init, offset_init, seed
+                points, normals, samples, support.seen_hull, latent_init, offset_init, seed
             )
             fitted = time.perf_counter()
             mesh = bounds.mesh(lambda p: self._prior(latent, offset, p))
         if len(mesh.faces) == 0 or not mesh.is_watertight:
             warnings.append("the prior gave no closed surface here; the convex hull stands in")
-            mesh = hull
+            mesh = support.seen_hull
         done = time.perf_counter()
         return Completion(
             mesh=mesh,
@@ -330,21 +343,23 @@ class EvidenceSamples:
 
 
 class Bounds:
-    """What the evidence says about space: the hull it fills and the space it knows is free."""
+    """What the evidence says about space: the solid it supports and the space it knows is
+    free."""
 
     def __init__(
         self,
-        hull: trimesh.Trimesh,
+        support: Support,
         camera: CameraSpace | None,
         free_space: np.ndarray,
         config: InferenceConfig,
     ) -> None:
         self.config = config
-        self.hull, self.camera, self.free_space = hull, camera, free_space
-        self.to_hull = hull_distance(hull)
-        self._hand = cKDTree(free_space) if len(free_space) else None
-        self.low = hull.bounds[0] - config.margin
-        self.high = hull.bounds[1] + config.margin
+        self.support, self.camera = support, camera
+        self.free_space = free_space[support.seen_distance(free_space) > -config.hull_depth]
+        self.to_hull = support.distance
+        self._hand = cKDTree(self.free_space) if len(self.free_space) else None
+        self.low = support.low - config.margin
+        self.high = support.high + config.margin
         self.low[2] = -1.5 * config.pitch  # the table (−z = 0) lies inside the grid, between nodes
 
     def known_free(self, points: np.ndarray) -> np.ndarray:
@@ -362,7 +377,7 @@ class Bounds:
         seen_free = np.zeros((0, 3))
         if self.camera is not None:
             seen_free = box[self.camera.free(box) > 0][: c.camera_free_samples]
-        within = rng.uniform(self.hull.bounds[0], self.hull.bounds[1], (4 * c.hull_samples, 3))
+        within = rng.uniform(self.support.low, self.support.high, (4 * c.hull_samples, 3))
         box = rng.uniform(self.low, self.high, (4 * c.open_samples, 3))
         unseen = box[(self.to_hull(box) > 0) & (self.known_free(box) <= 0)]
         return EvidenceSamples(
