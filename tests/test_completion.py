@@ -28,6 +28,7 @@ from shapegrasp.schemas import (
     TactileReading,
 )
 from shapegrasp.services.completion import household
+from shapegrasp.services.completion.baselines import convex_hull
 from shapegrasp.services.completion.camera_space import CameraSpace
 from shapegrasp.services.completion.complete import complete
 from shapegrasp.services.completion.dataset import (
@@ -36,8 +37,9 @@ from shapegrasp.services.completion.dataset import (
     upright_mesh,
     urdf_mesh,
 )
-from shapegrasp.services.completion.infer import Completer
+from shapegrasp.services.completion.infer import Bounds, Completer, InferenceConfig
 from shapegrasp.services.completion.shapes import random_shape
+from shapegrasp.services.completion.support import Support
 from shapegrasp.services.completion.train import TrainConfig, train
 from shapegrasp.services.perception.segment import segment
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
@@ -207,6 +209,37 @@ def test_where_the_hand_felt_the_object_bounds_the_shape_unless_the_camera_saw_i
         for r in (by_sight, by_touch)
     ]
     assert chamfers[1] < chamfers[0]
+
+
+def shaft_seen(length: float = 0.2, width: float = 0.01, height: float = 0.01) -> np.ndarray:
+    """What a camera above the −y side sees of a bar lying along x: its top and near faces."""
+    x, s = np.meshgrid(np.linspace(0, length, 81), np.linspace(0, 1, 5))
+    top = np.column_stack([x.ravel(), (s.ravel() - 0.5) * width, np.full(x.size, height)])
+    near = np.column_stack([x.ravel(), np.full(x.size, -width / 2), s.ravel() * height])
+    return np.concatenate([top, near])
+
+
+def test_a_contact_bounds_the_shape_near_it_not_across_the_whole_object():
+    """A screwdriver's handle, felt 2 cm behind the seen shaft at one end: the shape reaches
+    the contact, but no wedge of solid spans from it to the shaft's far end."""
+    seen, contact = shaft_seen(), np.array([[0.02, 0.02, 0.01]])
+    support = Support(seen, contact, InferenceConfig().touch_reach)
+    behind_the_middle = np.array([[0.1, 0.008, 0.005]])
+    assert support.distance(contact)[0] <= 1e-9
+    assert support.distance(behind_the_middle)[0] > 0.002
+    global_hull = convex_hull(np.concatenate([seen, contact]))
+    assert global_hull.contains(behind_the_middle)[0]  # what a single hull would fill
+
+
+def test_the_hands_skin_carves_the_shape_only_outside_the_hull_of_what_was_seen():
+    """Hand points deep inside the seen hull (fingers that reached into a cup's filled-in
+    opening) would cut slits of the hand's skin; outside it they bound the shape."""
+    seen = shaft_seen(height=0.03)
+    support = Support(seen, np.zeros((0, 3)), InferenceConfig().touch_reach)
+    inside, outside = [0.1, 0.0, 0.015], [0.1, 0.012, 0.015]
+    bounds = Bounds(support, None, np.array([inside, outside]), InferenceConfig())
+    free = bounds.known_free(np.array([inside, outside]))
+    assert free[0] <= 0 < free[1]
 
 
 def test_the_household_split_is_a_rule_over_whole_families():
