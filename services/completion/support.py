@@ -2,37 +2,58 @@
 
 - The hull of what the camera saw, extruded down to the table (`baselines.convex_hull`): the
   least solid that explains the view, since the object rests on the table.
-- Around each place the hand felt the object, the hull of that contact and of the evidence
-  within `reach` of it. A contact shows the object reaches that far, and the object's surface
-  around it closes it in; but a global hull through contacts spans every concavity between
-  them and the view: a cup's handle, felt on its unseen side, would fill the gap between it
-  and the body, and a contact behind a screwdriver's shaft makes a wedge of the whole tool.
+- Around each place the hand felt the object (a group of nearby contacts), the hull of those
+  contacts and of the evidence within `reach` of them. A contact shows the object reaches
+  that far, and the object's surface around it closes it in; but a global hull through
+  contacts spans every concavity between them and the view: a cup's handle, felt on its
+  unseen side, would fill the gap between it and the body, and a contact behind a
+  screwdriver's shaft makes a wedge of the whole tool.
 
 `Support.distance` is a signed distance to the union of these convex pieces, from each
 piece's own (`baselines.hull_distance`): inside, at least that deep; outside, at most that far.
+A local piece counts only within `NEAR` of its box: beyond, it is farther than that.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import trimesh
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import QhullError, cKDTree
 
 from shapegrasp.services.completion.baselines import convex_hull, hull_distance
 
 MIN_VOLUME = 1e-9
 """A local hull smaller than this (m³, a 1 mm cube) is flat: it supports nothing."""
+NEAR = 0.01
+"""A local piece's distance is evaluated within this margin of its box only (m): farther, no
+zero crossing of the shape's surface can depend on it."""
+CONTACT_LINK = 0.01
+"""Contacts this near one another (a pad's elements, m) bound the shape with one local hull:
+a hull per element would cost a completion seconds in distance evaluations for the same
+solid."""
+
+
+def contact_groups(touched: np.ndarray, link: float = CONTACT_LINK) -> list[np.ndarray]:
+    """The touched points split into groups, each linked by steps of at most `link`."""
+    if not len(touched):
+        return []
+    pairs = cKDTree(touched).query_pairs(link, output_type="ndarray")
+    links = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), (len(touched),) * 2)
+    count, label = connected_components(links, directed=False)
+    return [touched[label == group] for group in range(count)]
 
 
 def touch_hulls(evidence: np.ndarray, touched: np.ndarray, reach: float) -> list[trimesh.Trimesh]:
-    """Per touched point, the convex hull of it and of the `evidence` points (seen or touched)
-    within `reach`; none where those points span no volume."""
-    if not len(touched):
-        return []
-    near = cKDTree(evidence).query_ball_point(touched, reach)
+    """Per group of touched points (`contact_groups`), the convex hull of it and of the
+    `evidence` points (seen or touched) within `reach` of one of them; none where those
+    points span no volume."""
+    tree = cKDTree(evidence)
     hulls = []
-    for point, rows in zip(touched, near, strict=True):
-        piece = np.concatenate([evidence[rows], point[None]])
+    for group in contact_groups(touched):
+        near = np.unique(np.concatenate([tree.query_ball_point(p, reach) for p in group]))
+        piece = np.concatenate([evidence[near.astype(int)], group])
         if len(piece) < 4:
             continue
         try:
@@ -53,14 +74,19 @@ class Support:
             self.seen_hull,
             *touch_hulls(np.concatenate([seen, touched]), touched, reach),
         ]
-        self._distances = [hull_distance(piece) for piece in self.pieces]
+        self.seen_distance = hull_distance(self.seen_hull)
+        """Signed distance to the hull of what the camera saw alone, m."""
+        self._local = [
+            (piece.bounds[0] - NEAR, piece.bounds[1] + NEAR, hull_distance(piece))
+            for piece in self.pieces[1:]
+        ]
         self.low = np.min([piece.bounds[0] for piece in self.pieces], axis=0)
         self.high = np.max([piece.bounds[1] for piece in self.pieces], axis=0)
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance to the supported solid (negative inside), m."""
-        return np.min([distance(points) for distance in self._distances], axis=0)
-
-    def seen_distance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance to the hull of what the camera saw alone, m."""
-        return self._distances[0](points)
+        distance = self.seen_distance(points)
+        for low, high, to_piece in self._local:
+            near = np.all((points >= low) & (points <= high), axis=1)
+            distance[near] = np.minimum(distance[near], to_piece(points[near]))
+        return distance
