@@ -98,8 +98,8 @@ class InferenceConfig:
     sampled on its skin: where it reached into the hull-filled opening of a cup, carving its
     skin out of the filled hull leaves hand-shaped slits, further from the cup than the hull."""
     touch_reach: float = 0.05
-    """A contact's local hull takes in the evidence this near it, m (support.py): about a
-    hand's span, within which one convex part of the object closes around the contact."""
+    """A group of contacts' local hull takes in the evidence this near them, m (support.py):
+    about a hand's span, within which one convex part of the object closes around them."""
 
 
 @dataclass
