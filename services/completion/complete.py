@@ -27,8 +27,8 @@ MAX_EXTENT = 0.6
 """No object on the table is larger than this, m: a wider cloud is not one object."""
 RESULT_POINTS = 3000
 CONTACT_TOLERANCE = 0.001
-"""A touched point joins the hull this far inside where its element felt the surface, m: the
-placement's error (the tracked pose, the pad's compliance) must not grow the hull."""
+"""A touched point bounds the shape from this far inside where its element felt the surface,
+m: the placement's error (the tracked pose, the pad's compliance) must not grow the shape."""
 
 
 def _normals(points: np.ndarray) -> np.ndarray:
@@ -80,7 +80,7 @@ def evidence(
 def touched_support(
     tactile: TactileReading | None, camera: CameraSpace | None
 ) -> tuple[np.ndarray, int]:
-    """(the points touch adds to the hull, how many the camera contradicts): each active
+    """(the points touch bounds the shape with, how many the camera contradicts): each active
     element's contact point, `CONTACT_TOLERANCE` inside the surface it felt, unless the camera
     saw that point empty (a contact placed wrong). Touch bounds the shape as sight does: the
     object reaches at least as far as where the hand felt it, on the side no camera saw."""
@@ -94,8 +94,8 @@ def touched_support(
         ]
     )
     length = np.linalg.norm(normals, axis=1, keepdims=True)
-    inward = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
-    inside = centres - CONTACT_TOLERANCE * inward
+    outward = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
+    inside = centres - CONTACT_TOLERANCE * outward
     if camera is None:
         return inside, 0
     seen_empty = camera.free(inside) > 0

@@ -52,8 +52,8 @@ def touch_hulls(evidence: np.ndarray, touched: np.ndarray, reach: float) -> list
     tree = cKDTree(evidence)
     hulls = []
     for group in contact_groups(touched):
-        near = np.unique(np.concatenate([tree.query_ball_point(p, reach) for p in group]))
-        piece = np.concatenate([evidence[near.astype(int)], group])
+        near = np.unique(np.concatenate(tree.query_ball_point(group, reach))).astype(int)
+        piece = evidence[near]  # the group's own points among them
         if len(piece) < 4:
             continue
         try:
@@ -70,18 +70,16 @@ class Support:
 
     def __init__(self, seen: np.ndarray, touched: np.ndarray, reach: float) -> None:
         self.seen_hull = convex_hull(seen)
-        self.pieces = [
-            self.seen_hull,
-            *touch_hulls(np.concatenate([seen, touched]), touched, reach),
-        ]
         self.seen_distance = hull_distance(self.seen_hull)
         """Signed distance to the hull of what the camera saw alone, m."""
+        local = touch_hulls(np.concatenate([seen, touched]), touched, reach)
         self._local = [
             (piece.bounds[0] - NEAR, piece.bounds[1] + NEAR, hull_distance(piece))
-            for piece in self.pieces[1:]
+            for piece in local
         ]
-        self.low = np.min([piece.bounds[0] for piece in self.pieces], axis=0)
-        self.high = np.max([piece.bounds[1] for piece in self.pieces], axis=0)
+        pieces = [self.seen_hull, *local]
+        self.low = np.min([piece.bounds[0] for piece in pieces], axis=0)
+        self.high = np.max([piece.bounds[1] for piece in pieces], axis=0)
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance to the supported solid (negative inside), m."""
