@@ -338,3 +338,8 @@ class RunCheckpoint(Message):
         "grasp, or a grasp without contact), in a row: the next plan is a rung higher on the "
         "ladder of plans",
     )
+    failed_grasps: list[Pose] = Field(
+        default_factory=list,
+        description="the palm poses of the grasps that did not hold, since the object was last "
+        "seen anew: later plans pass over grasps that repeat them",
+    )

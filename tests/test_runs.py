@@ -21,7 +21,8 @@ from shapegrasp.bench import BenchConfig, run_bench
 from shapegrasp.camera_file import read_camera
 from shapegrasp.metrics import chamfer, surface_points
 from shapegrasp.plan_robustness import most_robust
-from shapegrasp.schemas import Empty, RunCheckpoint, RunStatus
+from shapegrasp.schemas import Empty, Pose, RunCheckpoint, RunStatus
+from shapegrasp.services.orchestrator.steps import repeats
 from shapegrasp.tables import Result, write_summary
 from shapegrasp.transport import NetworkConfig, Node
 
@@ -157,6 +158,32 @@ def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_agai
     )
     assert len(checkpoint.gripper_free_space) >= 2  # one per attempt, both in the last O_r
     assert Path(first.mesh).read_bytes() != Path(second.mesh).read_bytes()
+
+
+def test_the_attempt_after_a_failed_grasp_passes_over_the_grasps_that_repeat_it(
+    api, failed_lift_run
+):
+    status = failed_lift_run.status
+    first, second = status.iterations[:2]
+    checkpoint = RunCheckpoint.model_validate_json(
+        (Path(second.mesh).parent / "checkpoint.json").read_text()
+    )
+    # attempt 1 fixed the canonical frame as the world, so its grasp is where it failed
+    [failed] = checkpoint.failed_grasps
+    assert np.allclose(failed.matrix(), first.grasp.pose.matrix(), atol=1e-6)
+    messages = [e["message"] for e in event_messages(api, status.run_id)]
+    assert any(m.startswith("attempt 2 passes over ") for m in messages), messages
+    # the box barely moved when the grip was lost, so the world frame shows it too
+    assert not repeats(second.grasp.pose, [failed])
+
+
+def test_a_palm_pose_repeats_a_failed_one_only_when_near_it_and_approaching_alike():
+    failed = Pose(position=(0.0, 0.0, 0.1))
+    assert repeats(Pose(position=(0.02, 0.0, 0.1)), [failed])
+    assert not repeats(Pose(position=(0.04, 0.0, 0.1)), [failed])
+    tilted = Pose(position=(0.0, 0.0, 0.1), orientation=(0.0, 0.3827, 0.0, 0.9239))  # 45° about y
+    assert not repeats(tilted, [failed])
+    assert not repeats(failed, [])
 
 
 @pytest.fixture(scope="module")

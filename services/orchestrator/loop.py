@@ -160,13 +160,14 @@ class RunLoop:
         run.artifacts.write_gripper_free_space(r, placed[0])
         nothing = f"attempt {r}: the hand closed without touching the object"
         fruitless = [] if outcome.contact else [*fruitless, nothing]
+        executed = in_canonical(grasp.pose, pose)
+        failed = gathered.failed_grasps + ([] if held else [executed])
         before = gathered
         gathered = with_grasp(gathered, placed[0], patches, wrist, left_out).model_copy(
-            update={"fruitless": fruitless}
+            update={"fruitless": fruitless, "failed_grasps": failed}
         )
         planned = [in_canonical(g.pose, pose) for g in record.planned if g.quality > 0]
         request = completion_request(gathered, self.sources, run.request.seed)
-        executed = in_canonical(grasp.pose, pose)
         kept = None
         if not new_evidence(before, gathered, self.sources):
             kept = kept_shape(gathered, run.request.seed)

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from itertools import islice
 from typing import TYPE_CHECKING
 
+import numpy as np
 import trimesh
 
 from shapegrasp.errors import InvalidRequest, ShapeGraspError
@@ -28,7 +29,7 @@ from shapegrasp.schemas import (
     TrackResult,
     TriangleMesh,
 )
-from shapegrasp.services.orchestrator.evidence import moved
+from shapegrasp.services.orchestrator.evidence import in_canonical, moved
 
 if TYPE_CHECKING:
     from shapegrasp.services.orchestrator.control import RunControl
@@ -48,6 +49,22 @@ WIDER = 3
 and waits for this many times the good grasps"""
 SECOND_PLAN_SEED = 500
 """added to an attempt's planner seed for its second plan, which samples the surface anew"""
+REPEAT_DISTANCE = 0.03
+"""a planned palm pose this close to that of a grasp that failed (m, canonical frame) ..."""
+REPEAT_ANGLE = np.radians(30.0)
+"""... with an approach axis this close to its approach repeats it: the next attempt passes
+over it (a slip of the object or a palm error of a few mm would fail it the same way)"""
+
+
+def repeats(grasp: Pose, failed: list[Pose]) -> bool:
+    """Whether the palm pose `grasp` repeats any of the `failed` ones (the same frame)."""
+    palm = grasp.matrix()
+    for other in failed:
+        before = other.matrix()
+        near = np.linalg.norm(palm[:3, 3] - before[:3, 3]) < REPEAT_DISTANCE
+        if near and palm[:3, 2] @ before[:3, 2] > np.cos(REPEAT_ANGLE):
+            return True
+    return False
 
 
 @dataclass(frozen=True)
@@ -125,6 +142,10 @@ def plan_once(
     (out of its arm's reach) lets the plan go on."""
     q = run.request
     checks = RobotChecks(run)
+
+    def fresh(grasp: GraspCandidate) -> bool:
+        return not repeats(in_canonical(grasp.pose, pose), gathered.failed_grasps)
+
     with run.stage(Stage.plan, r):
         plan = planning(run, gathered, fruitless)
         if plan.change:
@@ -142,18 +163,28 @@ def plan_once(
             ),
             first_k=plan.first_k,
         )
-        planned = run.services.plan(job, checks.feasible)
+        planned = run.services.plan(job, lambda g: fresh(g) and checks.feasible(g))
     record.planned = planned.grasps[:PLANNED_KEPT]
     good = [g for g in planned.grasps if g.quality > 0]
+    new = [g for g in good if fresh(g)]
+    repeated = len(good) - len(new)
+    if repeated:
+        run.info(
+            f"attempt {r} passes over {repeated} planned grasps that repeat a grasp that failed "
+            f"(within {REPEAT_DISTANCE * 100:.0f} cm and {np.degrees(REPEAT_ANGLE):.0f}°)",
+            iteration=r,
+        )
     with run.stage(Stage.check, r):
-        feasible = list(islice(filter(checks.feasible, good), ROBUST_GRASPS))
+        feasible = list(islice(filter(checks.feasible, new), ROBUST_GRASPS))
     if feasible:
         record.note = None
         return most_robust_of(run, r, job, feasible, record), plan.widens
     refused = "; ".join(f"{n} × {kind}" for kind, n in checks.refusals().most_common())
     record.note = planned.reason or (
         f"no feasible grasp: {len(good)} of {planned.candidates_simulated} simulated "
-        "candidates held the object" + (f", the robot refused each: {refused}" if refused else "")
+        "candidates held the object"
+        + (f", {repeated} repeating a grasp that failed" if repeated else "")
+        + (f", the robot refused each: {refused}" if refused else "")
     )
     run.info(record.note, iteration=r)
     return None, plan.widens
