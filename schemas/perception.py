@@ -57,6 +57,15 @@ class TrackRequest(Message):
         "sees within `exclude_radius_m` of them is not the object",
     )
     exclude_radius_m: float = Field(0.01, gt=0.0, le=0.1)
+    max_seen_through: float = Field(
+        0.04,
+        ge=0.0,
+        le=1.0,
+        description="with `initial`: when the pose ICP finds from there fits poorly or `frame` "
+        "sees through more than this share of the object so placed (`TrackResult.seen_through`), "
+        "ICP starts again from `initial` moved onto the view and turned about the vertical, and "
+        "the fit seen through least counts (a closing hand pushed the object beyond ICP's reach)",
+    )
     shape: bool = Field(
         False,
         description="`canonical` samples a completed shape's whole surface, not a view: the "

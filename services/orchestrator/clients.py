@@ -167,11 +167,18 @@ class Services:
         initial: Pose | None = None,
         exclude: PointCloud | None = None,
         shape: bool = False,
+        max_seen_through: float = 0.04,
     ) -> TrackResult:
-        """T_r from `frame`: ICP from `initial` when given; what lies near `exclude` (the
+        """T_r from `frame`: ICP from `initial` when given (and from around it when the frame
+        sees through more than `max_seen_through` of that pose); what lies near `exclude` (the
         closed hand) is not the object; `shape`: `canonical` samples a completed shape."""
         request = TrackRequest(
-            canonical=canonical, frame=frame, initial=initial, exclude=exclude, shape=shape
+            canonical=canonical,
+            frame=frame,
+            initial=initial,
+            exclude=exclude,
+            shape=shape,
+            max_seen_through=max_seen_through,
         )
         return self._call(keys.PERCEPTION_TRACK, request)
 

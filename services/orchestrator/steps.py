@@ -258,11 +258,15 @@ def wrist_view(run: RunControl, r: int, grasp: GraspCandidate, pose: Pose) -> li
 def track_closed(
     run: RunControl, gathered: RunCheckpoint, pose: Pose, hand: PointCloud
 ) -> TrackResult | str:
-    """The object tracked with the hand closed on it (ICP from T_r, what lies near the hand's
+    """The object tracked with the hand closed on it (ICP from T_r and, when the view
+    contradicts that, from around it: the hand pushed the object; what lies near the hand's
     points left out of the view), or why it could not be."""
     frame = run.services.capture()
+    limit = run.request.evidence.max_seen_through
     try:
-        return run.services.track(gathered.visual, frame, initial=pose, exclude=hand)
+        return run.services.track(
+            gathered.visual, frame, initial=pose, exclude=hand, max_seen_through=limit
+        )
     except InvalidRequest as error:  # e.g. the hand hides the object
         return error.message
 

@@ -24,7 +24,7 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.schemas.geometry import transformed
 from shapegrasp.services.perception.segment import SegmentConfig, segment
-from shapegrasp.services.perception.tracking import seen_through, track, track_shape
+from shapegrasp.services.perception.tracking import HELD, seen_through, track, track_shape
 from shapegrasp.services.perception.transforms import transform_cloud
 
 
@@ -67,7 +67,14 @@ class PerceptionService(Service):
                 request.canonical.points, found.points, request.frame, start=initial
             )
         else:
-            result = track(request.canonical.points, found.points, start=initial)
+            result = track(
+                request.canonical.points,
+                found.points,
+                HELD if exclude is not None else None,
+                start=initial,
+                frame=request.frame,
+                max_seen_through=request.max_seen_through,
+            )
         placed = transformed(request.canonical.points, result.transform)
         through = seen_through(placed, request.frame)
         done = time.perf_counter()

@@ -3,7 +3,9 @@
 `track` returns T with p_now = T · p_canonical. It tries ICP from the centroid-aligned
 start (point-to-point within 2 cm, then point-to-plane within 5 mm); when that fits poorly
 (the object fell or rolled) it initialises from FPFH features matched by RANSAC and refines
-with ICP again. From a given start (a pose known a moment ago) it runs ICP alone.
+with ICP again. From a given start (a pose known a moment ago) it runs ICP alone, unless the
+frame contradicts what it finds (a closing hand pushed the object beyond ICP's reach): then it
+also starts from that pose moved onto the view and turned about the vertical.
 `track_shape` does the same against a completed shape instead of the first view. A pose
 whose fitness or RMSE is poor, or that the overlap leaves weakly constrained in a way that
 matters (a thin edge seen after the object tipped; not a round fruit's free turn), is
@@ -42,6 +44,13 @@ class TrackConfig:
     ransac_iterations: int = 100_000
     seed: int = 0
 
+
+HELD = TrackConfig(min_fitness=0.3)
+"""`track`'s judge with the hand closed on the object: the hand hides part of it (right poses
+fit 0.45–1.0 in simulated grasps)"""
+
+PUSH_TURNS_DEG = (0.0, 20.0, -20.0, 45.0, -45.0)
+"""turns about the vertical that `track` starts from when a start alone is contradicted"""
 
 SHAPE_FIT = TrackConfig(min_fitness=0.9)
 """`track_shape`'s default: a whole shape must explain nearly all of the view (a view may see
@@ -106,18 +115,59 @@ def track(
     current: np.ndarray,
     config: TrackConfig | None = None,
     start: np.ndarray | None = None,
+    frame: RGBDFrame | None = None,
+    max_seen_through: float = 0.04,
 ) -> Track:
     """The rigid transform from the canonical cloud to the current one, judged.
 
     ICP starts from the centroids aligned, with the global search when that fits poorly; or,
-    given `start` (4×4, a pose known a moment ago), from there alone: a partial view (the
-    object half hidden) fits poorly even where it is, and a global match would flip it.
+    given `start` (4×4, a pose known a moment ago), from there: a partial view (the object
+    half hidden) fits poorly even where it is, and a global match would flip it. When that
+    pose fits poorly or `frame` sees through more than `max_seen_through` of the object so
+    placed, ICP also starts from `start` moved so that the centroids align and from both turned
+    about the vertical (`PUSH_TURNS_DEG`); of the fits, the one that `frame` sees through least
+    counts, if it fits and `frame` sees through less of it than of the first.
     """
     config = config or TrackConfig()
     source, target = _cloud(canonical, config.voxel), _cloud(current, config.voxel)
     if start is None:
         return _register(source, target, _centroids_aligned(source, target), config, True)
-    return _register(source, target, start, config, False)
+    found = _register(source, target, start, config, False)
+    if frame is None:
+        return found
+
+    def preference(fit: Track) -> tuple[bool, float, float]:
+        good = fit.fitness >= config.min_fitness and fit.rmse <= config.max_rmse
+        return (good, -seen_through(transformed(canonical, fit.transform), frame), fit.fitness)
+
+    first = preference(found)
+    if first[0] and -first[1] <= max_seen_through:
+        return found
+    starts = _pushed_starts(source, target, start)
+    fits = [_register(source, target, s, config, False) for s in starts]
+    for fit in fits:
+        fit.method = "icp from a pushed start"
+    best = max(fits, key=preference)
+    chosen = preference(best)
+    return best if chosen[0] and chosen > first else found
+
+
+def _pushed_starts(
+    source: o3d.geometry.PointCloud, target: o3d.geometry.PointCloud, start: np.ndarray
+) -> list[np.ndarray]:
+    """`start`, and `start` moved so that the canonical centroid (`source`'s, so placed) meets
+    the view's (`target`'s), each turned about the vertical through that centroid by
+    `PUSH_TURNS_DEG`; `start` itself left out, as tried already."""
+    placed = transformed(np.asarray(source.points).mean(axis=0, keepdims=True), start)[0]
+    shift = np.asarray(target.points).mean(axis=0) - placed
+    starts = []
+    for offset in (np.zeros(3), shift):
+        moved = start.copy()
+        moved[:3, 3] += offset
+        for degrees in PUSH_TURNS_DEG:
+            turn = Rotation.from_euler("z", degrees, degrees=True).as_matrix()
+            starts.append(_turned_about(placed + offset, turn) @ moved)
+    return starts[1:]
 
 
 def track_shape(
