@@ -153,6 +153,30 @@ def test_a_tipped_object_is_found_again_from_its_whole_shape_never_wrong_and_goo
     world.close()
 
 
+@pytest.mark.parametrize("name", ["mug", "blob"])
+def test_an_object_pushed_beyond_icps_reach_is_found_from_around_its_last_pose(name, tmp_path):
+    """5 cm and 30° from the last pose: ICP from there alone settles off the object, and
+    the frame sees through it; started again from that pose moved onto the view and turned
+    about the vertical, it finds the object."""
+    world = world_with(name, tmp_path)
+    canonical = segment(world.capture()).points
+    centre = world.ground_truth_mesh().centroid
+    truth = move(world, (0.05, 0.0), 30.0)
+    frame = world.capture()
+    seen = segment(frame).points
+    alone = track(canonical, seen, start=np.eye(4))
+    assert pose_error(alone.transform, truth, centre)[0] > 0.02
+    result = track(canonical, seen, start=np.eye(4), frame=frame)
+    assert result.ok, result.reason
+    assert result.method == "icp from a pushed start"
+    position_error, angle_error = pose_error(result.transform, truth, centre)
+    assert position_error < 0.002
+    assert angle_error < 3.0
+    placed = [canonical @ t.transform[:3, :3].T + t.transform[:3, 3] for t in (alone, result)]
+    assert seen_through(placed[0], frame) > 3 * seen_through(placed[1], frame)
+    world.close()
+
+
 def test_with_the_closed_hand_in_view_the_object_is_tracked_from_its_last_pose(tmp_path):
     """The hand closing on the bottle pushes and tilts it: seen past the hand's points, ICP
     from the pose before the grasp finds the pose after it, but for a turn about the bottle's
