@@ -128,10 +128,19 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
         yield cluster
 
 
+def answers(api: httpx.Client) -> bool:
+    """Whether the API answers `/health`; False while it is not listening yet (its process
+    may come up after the services it fronts)."""
+    try:
+        return api.get("/health").status_code == 200
+    except httpx.TransportError:
+        return False
+
+
 @pytest.fixture(scope="module")
 def api(cluster: Cluster) -> Iterator[httpx.Client]:
     with httpx.Client(base_url=f"http://127.0.0.1:{cluster.api_port}", timeout=30) as client:
-        wait_until(lambda: client.get("/health").status_code == 200, 30, "API")
+        wait_until(lambda: answers(client), 30, "API")
         yield client
 
 

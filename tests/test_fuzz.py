@@ -22,7 +22,7 @@ from shapegrasp.schemas import Empty, ErrorCode, ErrorReply, Message
 from shapegrasp.supervisor import Cluster, running, wait_for_services
 from shapegrasp.transport import Node
 
-from .conftest import SMALL, finished, start_run, wait_until
+from .conftest import SMALL, answers, finished, start_run, wait_until
 
 pytestmark = pytest.mark.slow  # every test here runs real service processes
 
@@ -86,7 +86,7 @@ def operations(cluster: tuple[Cluster, Node]) -> list[str]:
 @pytest.fixture(scope="module")
 def api(cluster: tuple[Cluster, Node]) -> Iterator[httpx.Client]:
     with httpx.Client(base_url=f"http://127.0.0.1:{cluster[0].api_port}", timeout=30) as client:
-        wait_until(lambda: client.get("/health").status_code == 200, 30, "API")
+        wait_until(lambda: answers(client), 30, "API")
         yield client
 
 

@@ -10,7 +10,7 @@ import pytest
 from shapegrasp.services.orchestrator.store import RunStore
 from shapegrasp.supervisor import Cluster
 
-from .conftest import SMALL, event_messages, finished, start_run, wait_until
+from .conftest import SMALL, answers, event_messages, finished, start_run, wait_until
 
 pytestmark = pytest.mark.slow  # every test here runs real service processes
 
@@ -103,14 +103,7 @@ def test_restarting_the_api_during_a_run_loses_nothing(cluster, api, box):
     cluster.children["api"].kill()
     cluster.children["api"].wait(10)
     cluster.restart("api")
-    wait_until(lambda: _answers(api), 30, "the restarted API")
+    wait_until(lambda: answers(api), 30, "the restarted API")
     status = finished(api, run_id, 300)
     assert status.state == "succeeded", status.error
     assert run_id in [r["run_id"] for r in api.get("/runs").json()]
-
-
-def _answers(api: httpx.Client) -> bool:
-    try:
-        return api.get("/health").status_code == 200
-    except httpx.TransportError:
-        return False

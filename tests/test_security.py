@@ -18,7 +18,7 @@ from shapegrasp.services.robot_bridge.picture import top_grasp
 from shapegrasp.supervisor import Cluster, running, wait_for_services
 from shapegrasp.transport import NetworkConfig, Node
 
-from .conftest import SMALL, finished, start_run, wait_until
+from .conftest import SMALL, answers, finished, start_run, wait_until
 
 pytestmark = pytest.mark.slow  # every test here runs real service processes
 
@@ -48,7 +48,7 @@ def joined(cluster: Cluster, config: Path) -> Node:
 
 def test_a_run_through_the_secured_router_holds_the_box(cluster: Cluster, box: Path) -> None:
     with httpx.Client(base_url=f"http://127.0.0.1:{cluster.api_port}", timeout=30) as api:
-        wait_until(lambda: api.get("/health").status_code == 200, 30, "API")
+        wait_until(lambda: answers(api), 30, "API")
         status = finished(api, start_run(api, {"object": str(box), **SMALL}), 180)
     assert status.state.value == "succeeded", status.error
     assert status.success

@@ -9,7 +9,7 @@ import pytest
 
 from shapegrasp.runtime import SERVICES
 
-from .conftest import SMALL, free_port, wait_until
+from .conftest import SMALL, answers, free_port, wait_until
 
 pytestmark = pytest.mark.slow  # every test here runs real service processes
 
@@ -29,14 +29,8 @@ def test_a_run_posted_as_soon_as_the_api_answers_succeeds_and_ctrl_c_stops_every
     )
 
     api = f"http://127.0.0.1:{port}"
-
-    def answers() -> bool:
-        try:
-            return httpx.get(f"{api}/health", timeout=2).is_success
-        except httpx.TransportError:
-            return False
-
-    wait_until(answers, 30, "the API to answer")
+    with httpx.Client(base_url=api, timeout=2) as client:
+        wait_until(lambda: answers(client), 30, "the API to answer")
     body = {"object": str(box), **SMALL}
     run_id = httpx.post(f"{api}/runs", json=body).json()["run_id"]
 
