@@ -137,11 +137,12 @@ def track(
         return found
 
     def preference(fit: Track) -> tuple[bool, float, float]:
-        good = fit.fitness >= config.min_fitness and fit.rmse <= config.max_rmse
-        return (good, -seen_through(transformed(canonical, fit.transform), frame), fit.fitness)
+        through = seen_through(transformed(canonical, fit.transform), frame)
+        return (_fits(fit.fitness, fit.rmse, config), -through, fit.fitness)
 
     first = preference(found)
-    if first[0] and -first[1] <= max_seen_through:
+    fits_well, through = first[0], -first[1]
+    if fits_well and through <= max_seen_through:
         return found
     starts = _pushed_starts(source, target, start)
     fits = [_register(source, target, s, config, False) for s in starts]
@@ -315,7 +316,12 @@ def _information(
 
 
 def _good(result: reg.RegistrationResult, config: TrackConfig) -> bool:
-    return result.fitness >= config.min_fitness and result.inlier_rmse <= config.max_rmse
+    return _fits(result.fitness, result.inlier_rmse, config)
+
+
+def _fits(fitness: float, rmse: float, config: TrackConfig) -> bool:
+    """Whether a fit's fitness and inlier RMSE pass `config`'s judge."""
+    return fitness >= config.min_fitness and rmse <= config.max_rmse
 
 
 def seen_through(
