@@ -62,9 +62,10 @@ class TrackRequest(Message):
         ge=0.0,
         le=1.0,
         description="with `initial`: when the pose ICP finds from there fits poorly or `frame` "
-        "sees through more than this share of the object so placed (`TrackResult.seen_through`), "
-        "ICP starts again from `initial` moved onto the view and turned about the vertical, and "
-        "the fit seen through least counts (a closing hand pushed the object beyond ICP's reach)",
+        "sees through more than this share of the object so placed (pixel by pixel, without "
+        "`TrackResult.seen_through`'s 2 mm tolerance: a sensitive trigger), ICP starts again "
+        "from `initial` moved onto the view and turned about the vertical, and the fit seen "
+        "through least counts (a closing hand pushed the object beyond ICP's reach)",
     )
     shape: bool = Field(
         False,
@@ -84,8 +85,8 @@ class TrackResult(Message):
         ge=0.0,
         le=1.0,
         description="share of the canonical points, moved by `pose`, behind which the frame's "
-        "depth is more than 1 cm farther (where the object cannot be): ~0 for the right pose "
-        "however much of the object is hidden",
+        "depth is more than 1 cm farther (where the object cannot be) at every pixel within "
+        "2 mm: ~0 for the right pose however much of the object is hidden",
     )
     method: str
     ok: bool

@@ -74,8 +74,8 @@ class EvidenceLimits(Message):
         ge=0.0,
         le=1.0,
         description="share of the object's points, placed by either pose, that the camera sees "
-        "through (`TrackResult.seen_through`); in simulated grasps, ≤ 0.03 for poses within "
-        "2 mm of the truth, ≥ 0.12 for poses 9–75 mm off, some of those at a fitness of 0.76",
+        "through (`TrackResult.seen_through`); in 40 replayed Barrett grasps, 0 for every "
+        "closed-hand pose within 5 mm of the truth, 0.09–0.97 for most poses 17–270 mm off",
     )
 
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import open3d as o3d
+from scipy.ndimage import minimum_filter
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
@@ -30,6 +31,8 @@ reg = o3d.pipelines.registration
 
 SEE_THROUGH_MARGIN = 0.01
 """how much farther than a placed point the camera must measure to see through it, m"""
+SEE_THROUGH_TOLERANCE = 0.002
+"""how far across the view a placed point may be off before the camera can see through it, m"""
 
 
 @dataclass(frozen=True)
@@ -124,9 +127,10 @@ def track(
     given `start` (4×4, a pose known a moment ago), from there: a partial view (the object
     half hidden) fits poorly even where it is, and a global match would flip it. When that
     pose fits poorly or `frame` sees through more than `max_seen_through` of the object so
-    placed, ICP also starts from `start` moved so that the centroids align and from both turned
-    about the vertical (`PUSH_TURNS_DEG`); of the fits, the one that `frame` sees through least
-    counts, if it fits and `frame` sees through less of it than of the first.
+    placed (pixel by pixel: `seen_through` with no tolerance, which a pose a few pixels off
+    already trips), ICP also starts from `start` moved so that the centroids align and from
+    both turned about the vertical (`PUSH_TURNS_DEG`); of the fits, the one that `frame` sees
+    through least counts, if it fits and `frame` sees through less of it than of the first.
     """
     config = config or TrackConfig()
     source, target = _cloud(canonical, config.voxel), _cloud(current, config.voxel)
@@ -137,7 +141,7 @@ def track(
         return found
 
     def preference(fit: Track) -> tuple[bool, float, float]:
-        through = seen_through(transformed(canonical, fit.transform), frame)
+        through = seen_through(transformed(canonical, fit.transform), frame, tolerance=0.0)
         return (_fits(fit.fitness, fit.rmse, config), -through, fit.fitness)
 
     first = preference(found)
@@ -205,7 +209,7 @@ def track_shape(
         if frame is None or not _good(result, config):
             return (_good(result, config), 0.0, result.fitness)
         placed = transformed(shape, np.linalg.inv(result.transformation))
-        return (True, -seen_through(placed, frame), result.fitness)
+        return (True, -seen_through(placed, frame, tolerance=0.0), result.fitness)
 
     result, method = max(fits, key=preference)
     found = _judged(source, target, result, method, config)
@@ -328,22 +332,36 @@ def seen_through(
     points: np.ndarray,
     frame: RGBDFrame,
     margin: float = SEE_THROUGH_MARGIN,
+    tolerance: float = SEE_THROUGH_TOLERANCE,
 ) -> float:
     """The share of `points` (world, N×3) behind which `frame` measures a depth more than
     `margin` farther, among those it measures at all: ~0 for the object at its true pose, even
-    half hidden (what hides it is nearer), large for a wrong one."""
+    half hidden (what hides it is nearer), large for a wrong one.
+
+    A point counts as seen through only if every pixel within `tolerance` of it (at the points'
+    median depth) measures farther: a pose off by less than that, or a silhouette a pixel
+    wide, moves points along the object's edge onto the table behind it, which says nothing
+    about the pose.
+    """
     world_to_camera = np.linalg.inv(frame.camera_pose.matrix())
     camera = transformed(points, world_to_camera)
     k, depth = frame.intrinsics, camera[:, 2]
     ahead = depth > 1e-6
+    if not ahead.any():
+        return 0.0
     u = np.full(len(points), -1)
     v = np.full(len(points), -1)
     u[ahead] = np.round(k.fx * camera[ahead, 0] / depth[ahead] + k.cx).astype(int)
     v[ahead] = np.round(k.fy * camera[ahead, 1] / depth[ahead] + k.cy).astype(int)
     inside = ahead & (u >= 0) & (u < k.width) & (v >= 0) & (v < k.height)
-    measured = np.full(len(points), np.nan)
-    measured[inside] = frame.depth[v[inside], u[inside]]
-    known = np.isfinite(measured) & (measured > 0)  # no return (a dropout) says nothing
+    returned = np.isfinite(frame.depth) & (frame.depth > 0)  # no return (a dropout) says nothing
+    nearest = np.where(returned, frame.depth, np.inf)
+    radius = int(np.ceil(k.fx * tolerance / np.median(depth[ahead])))
+    if radius > 0:
+        nearest = minimum_filter(nearest, size=2 * radius + 1, mode="nearest")
+    measured = np.full(len(points), np.inf)
+    measured[inside] = nearest[v[inside], u[inside]]
+    known = np.isfinite(measured)
     if not known.any():
         return 0.0
     return float(np.mean(measured[known] > depth[known] + margin))
