@@ -153,6 +153,23 @@ def test_a_tipped_object_is_found_again_from_its_whole_shape_never_wrong_and_goo
     world.close()
 
 
+@pytest.mark.parametrize("name", ["box", "mug", "blob"])
+def test_a_view_sees_through_a_pose_centimetres_off_but_not_one_a_pixel_off(name, tmp_path):
+    """Moved 1.5 mm across the view, the first view's points along the silhouette land on the
+    table behind: pixel by pixel the camera sees through some of them, within the 2 mm
+    tolerance it sees through none. Moved 3 cm, it sees through many either way."""
+    world = world_with(name, tmp_path)
+    frame = world.capture()
+    points = segment(frame).points
+    across = np.cross(frame.camera_pose.matrix()[:3, 2], (0.0, 0.0, 1.0))
+    across /= np.linalg.norm(across)
+    assert seen_through(points, frame) == 0.0
+    assert seen_through(points + 0.0015 * across, frame, tolerance=0.0) > 0.0
+    assert seen_through(points + 0.0015 * across, frame) == 0.0
+    assert seen_through(points + 0.03 * across, frame) > 0.1
+    world.close()
+
+
 @pytest.mark.parametrize("name", ["mug", "blob"])
 def test_an_object_pushed_beyond_icps_reach_is_found_from_around_its_last_pose(name, tmp_path):
     """5 cm and 30° from the last pose: ICP from there alone settles off the object, and
