@@ -1,6 +1,7 @@
 """How many of the grasps the planner judges held the robot bridge then holds.
 
     .venv/bin/python bench/planner_transfer.py [--samples 150] [--top 30] [--gripper robotiq_2f85]
+        [--arm none]
 
 For each object of `bench/planner_vs_peer.py`, set on the bridge's table unturned (so that
 both worlds collide it as the same V-HACD parts), the planner plans on its true mesh in one
@@ -15,7 +16,6 @@ import argparse
 import tempfile
 from pathlib import Path
 
-import trimesh
 from planner_vs_peer import objects, world_mesh
 
 from shapegrasp.schemas import GraspRequest, LiftRequest, PlannerParams, SceneRequest
@@ -28,6 +28,7 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=150)
     parser.add_argument("--top", type=int, default=30)
     parser.add_argument("--gripper", default="robotiq_2f85")
+    parser.add_argument("--arm", default="none", help="the arm the bridge executes with")
     args = parser.parse_args()
     robot = SimulatedRobot()
     rows = []
@@ -35,8 +36,8 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as scratch:
             folder = Path(scratch)
             for name, path in objects(folder).items():
-                scene = SceneRequest(object=str(path), gripper=args.gripper)
-                mesh = trimesh.load(world_mesh(robot, scene, folder / f"{name}.obj"), force="mesh")
+                scene = SceneRequest(object=str(path), gripper=args.gripper, arm=args.arm)
+                mesh = world_mesh(robot, scene)
                 plan = plan_locally(mesh, args.gripper, PlannerParams(samples=args.samples))
                 held = tried = 0
                 for grasp in (g for g in plan.grasps if g.quality > 0):
@@ -53,7 +54,8 @@ def main() -> None:
                 print(rows[-1], flush=True)
     finally:
         robot.close()
-    print(f"\n{args.gripper}, {args.samples} samples, the best {args.top} held, feasible\n")
+    print(f"\n{args.gripper} on arm {args.arm}, {args.samples} samples,", end=" ")
+    print(f"the best {args.top} held, feasible\n")
     print("object | executed | held by the bridge")
     print("--- | --- | ---")
     for name, tried, held in rows:
