@@ -72,9 +72,11 @@ def test_the_top_planned_grasp_holds_the_object_in_the_robots_world(tmp_path, gr
         else trimesh.creation.cylinder(radius=0.03, height=0.10, sections=48)
     )
     mesh.apply_translation([0, 0, 0.05])
-    plan = plan_locally(mesh, gripper, PlannerParams(samples=20, seed=1))
-    shapes = 1 + len(resolve_gripper(gripper).spec.preshapes)  # `open` and the others
-    assert plan.candidates_generated == 20 * 3 * shapes
+    params = PlannerParams(samples=20, seed=1)
+    plan = plan_locally(mesh, gripper, params)
+    preshapes = resolve_gripper(gripper).spec.preshapes  # beside `open`, at its own distances
+    distances = len(params.approach_distances) + sum(len(p.approach_distances) for p in preshapes)
+    assert plan.candidates_generated == 20 * distances
     assert (
         plan.candidates_simulated + left_out_before_physics(plan) == plan.candidates_generated
     )  # every candidate is accounted for
