@@ -54,8 +54,10 @@ def main() -> None:
                 print(rows[-1], flush=True)
     finally:
         robot.close()
-    print(f"\n{args.gripper} on arm {args.arm}, {args.samples} samples,", end=" ")
-    print(f"the best {args.top} held, feasible\n")
+    print(
+        f"\n{args.gripper} on arm {args.arm}, {args.samples} samples, "
+        f"the best {args.top} held, feasible\n"
+    )
     print("object | executed | held by the bridge")
     print("--- | --- | ---")
     for name, tried, held in rows:
