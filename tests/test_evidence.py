@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import trimesh
 from scipy.spatial.transform import Rotation
 
 from shapegrasp.schemas import (
@@ -23,6 +24,7 @@ from shapegrasp.schemas import (
 from shapegrasp.services.orchestrator.evidence import (
     available,
     completion_request,
+    confirms,
     grasp_doubts,
     with_grasp,
 )
@@ -188,3 +190,19 @@ def test_left_out_evidence_is_not_gathered_and_the_rest_is():
     assert len(kept.wrist) == 1
     everything = with_grasp(gathered(), free, [patch], [wrist])
     assert available(everything) == {Source.visual, *SENSED, *WRIST}
+
+
+def test_free_space_wholly_outside_the_last_shape_confirms_it_and_a_point_inside_does_not():
+    box = trimesh.creation.box((0.08, 0.08, 0.12))
+    box.apply_translation((0.1, 0.0, 0.06))
+    shape = gathered().model_copy(
+        update={"mesh": TriangleMesh(frame="canonical", vertices=box.vertices, faces=box.faces)}
+    )
+    outside = can(centre=(0.1, 0.0, 0.06), radius=0.06)  # a hand closed round the box
+    free = PointCloud(frame="canonical", points=outside)
+    only_free = [Source.gripper_free_space]
+    assert confirms(shape, only_free, free)
+    into = PointCloud(frame="canonical", points=np.vstack([outside, [[0.1, 0.0, 0.06]]]))
+    assert not confirms(shape, only_free, into)
+    assert not confirms(shape, [Source.gripper_free_space, Source.tactile], free)
+    assert not confirms(gathered(), only_free, free), "no shape yet: nothing to confirm"

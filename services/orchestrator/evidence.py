@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 
+from shapegrasp.raycast import occupied, raycasting_scene
 from shapegrasp.schemas import (
     CompletionRequest,
     CompletionResult,
@@ -156,10 +157,23 @@ def new_evidence(
     return [s for s, n in count.items() if s in sources and n(after) > n(before)]
 
 
+def confirms(gathered: RunCheckpoint, added: list[Source], free_space: PointCloud) -> bool:
+    """Whether a grasp that `added` these sources only confirmed O_{r-1} (`gathered.mesh`):
+    the hand's free space alone, none of it inside the shape. A bound the shape already meets
+    leaves the best shape where it was; completed again, it moves only by the fit's own
+    variation (−0.01 to +0.06 mm, mean +0.016, over the eleven such grasps of the Barrett
+    bench at 8fefaeb)."""
+    if added != [Source.gripper_free_space] or not len(gathered.mesh.faces):
+        return False
+    shape = trimesh.Trimesh(gathered.mesh.vertices, gathered.mesh.faces, process=False)
+    return not occupied(raycasting_scene(shape), free_space.points).any()
+
+
 def kept_shape(gathered: RunCheckpoint, seed: int, points: int = 3000) -> CompletionResult:
     """The last completion again, as a completion's result, for a grasp that added nothing
-    to complete from: a shape changes only when its evidence does (the same evidence completed
-    again from its own latent moved the strawberry's shape by 0.34 mm in the bench)."""
+    to complete from, or only `confirms` it: a shape changes only when its evidence does (the
+    same evidence completed again from its own latent moved the strawberry's shape by 0.34 mm
+    in the bench)."""
     mesh = trimesh.Trimesh(gathered.mesh.vertices, gathered.mesh.faces, process=False)
     cloud, faces = trimesh.sample.sample_surface(mesh, points, seed=seed)
     return CompletionResult(

@@ -43,6 +43,7 @@ from shapegrasp.services.orchestrator.artifacts import view_tag
 from shapegrasp.services.orchestrator.evidence import (
     CANONICAL,
     completion_request,
+    confirms,
     grasp_doubts,
     in_canonical,
     input_points,
@@ -168,12 +169,15 @@ class RunLoop:
         )
         planned = [in_canonical(g.pose, pose) for g in record.planned if g.quality > 0]
         request = completion_request(gathered, self.sources, run.request.seed)
-        kept = None
-        if not new_evidence(before, gathered, self.sources):
+        kept, added = None, new_evidence(before, gathered, self.sources)
+        if not added or confirms(gathered, added, placed[0]):
             kept = kept_shape(gathered, run.request.seed)
-            run.info(
-                f"attempt {r} added nothing to complete from: O_{r} is the last shape", iteration=r
+            what = (
+                f"only confirms O_{r - 1}: the hand's free space, none of it inside the shape"
+                if added
+                else "added nothing to complete from"
             )
+            run.info(f"attempt {r} {what}: O_{r} is the last shape", iteration=r)
         gathered, record.metrics = self._complete(
             gathered, self.sources, request, r, view_tag(r), planned, executed, kept
         )
