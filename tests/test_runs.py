@@ -289,6 +289,26 @@ def test_evidence_placed_by_a_doubtful_pose_is_left_out_and_the_shape_stays_as_i
     assert attempt.metrics == status.initial.metrics
 
 
+def test_a_grasp_that_adds_only_free_space_keeps_the_shape_exactly_when_none_lies_inside_it(
+    api, box
+):
+    sources = ["visual", "camera_free_space", "gripper_free_space"]
+    body = {**SMALL, "object": str(box), "failing_lifts": 1, "max_iters": 1, "sources": sources}
+    status = finished(api, start_run(api, body))
+    assert status.state == "succeeded", status.error
+    [attempt] = status.iterations
+    assert attempt.left_out is None and attempt.free_space_points > 0
+    folder = Path(attempt.mesh).parent
+    o_0 = trimesh.load(status.initial.mesh, force="mesh")
+    free = trimesh.load(folder / "gripper_free_space_01.ply").vertices  # canonical frame
+    inside = int(o_0.contains(free).sum())
+    kept = Path(attempt.mesh).read_bytes() == Path(status.initial.mesh).read_bytes()
+    confirmed = [
+        e for e in event_messages(api, status.run_id) if "only confirms O_0" in e["message"]
+    ]
+    assert kept == (inside == 0) == bool(confirmed), (inside, kept, confirmed)
+
+
 def test_a_subscriber_in_another_process_receives_every_shape_update(failed_lift_run):
     status, lines = failed_lift_run.status, failed_lift_run.updates
     restarts = sum(it.resegmented for it in status.iterations)
