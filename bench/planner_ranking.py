@@ -30,7 +30,7 @@ from shapegrasp.schemas import PlannerParams
 from shapegrasp.services.completion import household
 from shapegrasp.services.planner.candidates import Rejector
 from shapegrasp.services.planner.plan import candidates_to_simulate, score_chunk
-from shapegrasp.services.planner.simulate import PlannerWorld, hand_points, mesh_file
+from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file, open_hand
 from shapegrasp.sim.gripper_spec import resolve_gripper
 
 CHUNK = 4
@@ -68,7 +68,7 @@ def main() -> None:
         scores = np.zeros(len(kept.poses))
         for preshape in set(kept.preshapes):  # each pose scored with its own fingers
             mine = np.array(kept.preshapes) == preshape
-            rejector = Rejector(mesh, hand_points(args.gripper, preshape))
+            rejector = Rejector(mesh, open_hand(args.gripper, preshape))
             scores[mine] = rejector.closing_scores(np.array(kept.poses)[mine], mesh.center_mass)
         with tempfile.TemporaryDirectory() as scratch:
             world = PlannerWorld(

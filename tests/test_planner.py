@@ -116,6 +116,29 @@ def test_a_low_lying_box_gets_enough_top_grasps_that_stop_over_the_table_and_hol
         robot.close()
 
 
+def test_every_grasp_planned_on_a_small_ball_clears_the_table_as_the_robot_checks_it(tmp_path):
+    # the claw's curved fingertips reach below the lowest of the hand's surface samples: a
+    # plan that stopped them over the table by those refused 20 of its 60 grasps here
+    ball = trimesh.creation.icosphere(3, 0.03)  # a plum
+    ball.apply_translation([0, 0, 0.03])
+    params = PlannerParams(samples=20, seed=1, min_candidates=30, rotations=4)
+    plan = plan_locally(ball, "barrett", params)
+    path = tmp_path / "ball.obj"
+    ball.export(path)
+    robot = SimulatedRobot()
+    try:
+        robot.scene(SceneRequest(object=str(path), gripper="barrett"))
+        refused = [
+            reason
+            for g in plan.grasps
+            if (reason := robot.check_grasp(GraspRequest(pose=g.pose, preshape=g.preshape)).reason)
+            and "table" in reason
+        ]
+    finally:
+        robot.close()
+    assert len(plan.grasps) >= 30 and refused == []
+
+
 def test_the_barretts_claw_holds_a_flat_bar_its_spread_fingers_cannot(tmp_path):
     bar = trimesh.creation.box((0.16, 0.05, 0.022))  # a remote control, lying
     bar.apply_translation([0, 0, 0.011])

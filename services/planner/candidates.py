@@ -21,7 +21,7 @@ from shapegrasp.raycast import first_hits, occupied, raycasting_scene, signed_di
 START_BACKOFF = 0.10
 """The simulation starts the hand this much further out along the normal, m."""
 TABLE_CLEARANCE = 0.002
-"""Hand points lower than this at the grasp pose hit the table, m."""
+"""A hand whose lowest point is lower than this at the grasp pose hits the table, m."""
 OBJECT_CLEARANCE = 0.001
 """Hand points deeper than this inside the object at the start pose collide with it, m."""
 TABLE_STOP = 0.003
@@ -36,6 +36,16 @@ CLOSING_INSET = 0.01
 COM_FALLOFF = 0.03
 """The closing score falls by 1/e per this distance of the closing line from the centre of
 mass, m."""
+
+
+@dataclass(frozen=True)
+class OpenHand:
+    """The hand in its palm frame, the fingers in a pre-shape, for geometric rejection."""
+
+    surface: np.ndarray
+    """points sampled on its links' surfaces"""
+    hull: np.ndarray
+    """its links' convex-hull vertices: its extreme points in every direction, exactly"""
 
 
 @dataclass(frozen=True)
@@ -89,11 +99,13 @@ def start_poses(poses: np.ndarray) -> np.ndarray:
 class Rejector:
     """Vectorised collision tests of the open hand (sampled points) against table and mesh."""
 
-    def __init__(self, mesh: trimesh.Trimesh, hand_points: np.ndarray) -> None:
+    def __init__(self, mesh: trimesh.Trimesh, hand: OpenHand) -> None:
         self.scene = raycasting_scene(mesh)
         self.bounds = mesh.bounds
-        self.hand = hand_points
+        self.hand = hand.surface
         """hand surface points in the palm frame, open"""
+        self.hull = hand.hull
+        """the open hand's convex-hull vertices in the palm frame: its lowest point is one"""
 
     def _depth(self, points: np.ndarray) -> np.ndarray:
         """How deep each point is inside the mesh (negative outside); only points within its
@@ -106,12 +118,17 @@ class Rejector:
     def _in_world(self, poses: np.ndarray) -> np.ndarray:
         return np.einsum("nij,kj->nki", poses[:, :3, :3], self.hand) + poses[:, None, :3, 3]
 
+    def lowest(self, poses: np.ndarray) -> np.ndarray:
+        """The height of the open hand's lowest point at each palm pose, m: exact, as the
+        robot's collision check sees the hand (surface samples miss a curved fingertip's)."""
+        return (self.hull @ poses[:, 2, :3].T).min(axis=0) + poses[:, 2, 3]
+
     def stopped_over_the_table(self, candidates: Candidates) -> Candidates:
         """Candidates from above whose open hand would reach below the table, backed off along
         their approach just far enough to stop `TABLE_STOP` over it (and those that become
         the same pose, once); others are left for `reasons` to judge."""
         poses, distances = candidates.poses.copy(), candidates.distances.copy()
-        lowest = self._in_world(poses)[..., 2].min(axis=1)
+        lowest = self.lowest(poses)
         downward = -poses[:, 2, 2]
         backoff = (TABLE_STOP - lowest) / np.maximum(downward, 1e-9)
         stop = (lowest < TABLE_CLEARANCE) & (downward >= FROM_ABOVE)
@@ -154,10 +171,9 @@ class Rejector:
 
     def reasons(self, poses: np.ndarray) -> list[str | None]:
         """Why each candidate is rejected before physics, or None to simulate it."""
-        at_grasp = self._in_world(poses)
         starts = self._in_world(start_poses(poses))
-        table = at_grasp[..., 2].min(axis=1) < TABLE_CLEARANCE
-        table_start = starts[..., 2].min(axis=1) < TABLE_CLEARANCE
+        table = self.lowest(poses) < TABLE_CLEARANCE
+        table_start = self.lowest(start_poses(poses)) < TABLE_CLEARANCE
         depth = self._depth(starts.reshape(-1, 3))
         inside = depth.reshape(len(poses), -1).max(axis=1) > OBJECT_CLEARANCE
         out: list[str | None] = []

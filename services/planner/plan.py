@@ -32,7 +32,7 @@ from shapegrasp.schemas import (
 from shapegrasp.sim.gripper_spec import resolve_gripper
 
 from .candidates import Rejector, generate
-from .simulate import PlannerWorld, hand_points, mesh_file
+from .simulate import PlannerWorld, mesh_file, open_hand
 
 
 def score_chunk(
@@ -132,7 +132,7 @@ def _one_preshape(
     `Rejector.closing_scores`, order all survivors best first by that score (so that chunks
     are simulated, and a `first_k` answer drawn, in that order) and leave out those close to
     a better one (`thinned`, never below the floor)."""
-    rejector = Rejector(mesh, hand_points(gripper, preshape))
+    rejector = Rejector(mesh, open_hand(gripper, preshape))
     poses, kept_distances, points, scores = [], [], [], []
     rejected: Counter = Counter()
     generated = 0

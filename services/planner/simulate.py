@@ -34,7 +34,7 @@ from shapegrasp.sim.gripper import SimGripper
 from shapegrasp.sim.gripper_spec import ResolvedGripper, resolve_gripper
 from shapegrasp.sim.world import SimWorld
 
-from .candidates import START_BACKOFF
+from .candidates import START_BACKOFF, OpenHand
 
 LIFT = 0.10
 """m, as the bridge's default lift"""
@@ -169,20 +169,20 @@ class PlannerWorld:
 
 
 @functools.cache
-def hand_points(gripper: str, preshape: str = OPEN, count: int = 600) -> np.ndarray:
-    """The open hand's surface points in its palm frame, the fingers in `preshape`, for
-    geometric rejection: once per gripper, pre-shape and process, since they do not depend on
-    the object (read-only)."""
+def open_hand(gripper: str, preshape: str = OPEN, count: int = 600) -> OpenHand:
+    """The open hand, the fingers in `preshape`, once per gripper, pre-shape and process, since
+    it does not depend on the object (read-only)."""
     world = SimWorld()
     try:
         hand = SimGripper(world.client, resolve_gripper(gripper), world.TIME_STEP)
         hand.use_preshape(preshape)
         hand.teleport(np.eye(4))
-        points = hand.free_space(count)
+        found = OpenHand(hand.free_space(count), hand.hull_vertices())
     finally:
         world.close()
-    points.setflags(write=False)
-    return points
+    for points in (found.surface, found.hull):
+        points.setflags(write=False)
+    return found
 
 
 def _about_z(angle: float) -> np.ndarray:

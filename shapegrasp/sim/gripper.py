@@ -9,6 +9,7 @@ arm's wrist would move it; fingers are position-controlled with force limits and
 from __future__ import annotations
 
 import contextlib
+import functools
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from xml.etree import ElementTree
@@ -309,6 +310,18 @@ class SimGripper:
     def tactile(self, target: int, surface: trimesh.Trimesh | None = None) -> TactileReading:
         """What the pads feel of `target`; on `surface`, its true mesh in the world, if given."""
         return tactile.read(self.client, self.body, target, self.pads, surface)
+
+    @functools.cached_property
+    def _hulls(self) -> dict[int, np.ndarray]:
+        return {link: mesh.convex_hull.vertices for link, mesh in self.surfaces.items()}
+
+    def hull_vertices(self) -> np.ndarray:
+        """The vertices of every link's convex hull as the hand stands now, in the world frame:
+        the hand's farthest point in any direction is one of them (its lowest, which the
+        robot's table check finds, lay up to 8 mm below the lowest of 600 surface samples)."""
+        links = sorted(self._hulls)
+        frames = link_frames(self.client, self.body, links)
+        return np.concatenate([transformed(self._hulls[link], frames[link]) for link in links])
 
     def free_space(self, count: int | None = None, seed: int = 0) -> np.ndarray:
         """Points on the surfaces of every link as the hand stands now, in the world frame."""
