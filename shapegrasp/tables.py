@@ -143,11 +143,13 @@ OUTCOMES = ("held", "no feasible grasp", "no contact", "dropped on the lift")
 
 
 def outcome(iteration: IterationRecord) -> str:
+    """What became of one attempt; held counts first: a hand that touched nothing as it
+    closed can still catch the object on the lift (the Barrett's on the shampoo at 7c990af)."""
+    if iteration.grasp_success:
+        return "held"
     if iteration.grasp is None:
         return "no feasible grasp"
-    if not iteration.contact:
-        return "no contact"
-    return "held" if iteration.grasp_success else "dropped on the lift"
+    return "dropped on the lift" if iteration.contact else "no contact"
 
 
 def outcome_table(results: list[Result]) -> str:
