@@ -97,7 +97,8 @@ def start_poses(poses: np.ndarray) -> np.ndarray:
 
 
 class Rejector:
-    """Vectorised collision tests of the open hand (sampled points) against table and mesh."""
+    """Vectorised collision tests of the open hand against table (its exact lowest point) and
+    mesh (its sampled points)."""
 
     def __init__(self, mesh: trimesh.Trimesh, hand: OpenHand) -> None:
         self.scene = raycasting_scene(mesh)
@@ -171,9 +172,10 @@ class Rejector:
 
     def reasons(self, poses: np.ndarray) -> list[str | None]:
         """Why each candidate is rejected before physics, or None to simulate it."""
-        starts = self._in_world(start_poses(poses))
+        at_start = start_poses(poses)
+        starts = self._in_world(at_start)
         table = self.lowest(poses) < TABLE_CLEARANCE
-        table_start = self.lowest(start_poses(poses)) < TABLE_CLEARANCE
+        table_start = self.lowest(at_start) < TABLE_CLEARANCE
         depth = self._depth(starts.reshape(-1, 3))
         inside = depth.reshape(len(poses), -1).max(axis=1) > OBJECT_CLEARANCE
         out: list[str | None] = []
