@@ -12,9 +12,10 @@ send_signal, returncode). A child starts in the caller's working directory with 
 environment (but for what the server's libraries read when it imported them, such as
 OMP_NUM_THREADS), writes its output to its log file when given one, is named after its
 service (`ps -o comm`, `top`), and gets SIGTERM when the fork server, and so the supervisor,
-dies. As in any multiprocessing program, a script that starts children this way (a `Cluster`
-in a benchmark) keeps its entry point under `if __name__ == "__main__":`, since each child
-imports it again.
+dies; a child that has not stopped `ORPHAN_GRACE_S` later writes its threads' stacks to its
+log and exits, as the supervisor's own stop would kill it. As in any multiprocessing program,
+a script that starts children this way (a `Cluster` in a benchmark) keeps its entry point
+under `if __name__ == "__main__":`, since each child imports it again.
 """
 
 from __future__ import annotations
@@ -22,17 +23,22 @@ from __future__ import annotations
 import atexit
 import contextlib
 import ctypes
+import faulthandler
 import multiprocessing
 import os
+import select
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 from shapegrasp.runtime import SERVICES
 
 PR_SET_PDEATHSIG = 1
 PR_SET_NAME = 15
+ORPHAN_GRACE_S = 10.0
+"""how long a child whose fork server died may take to stop on its SIGTERM"""
 
 PRELOADED = [
     "shapegrasp.forked_lifeline",
@@ -113,10 +119,24 @@ def die_with_parent() -> None:
     _libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
+def _exit_when_orphaned(parent: int, grace_s: float) -> None:
+    """Wait for `parent` to exit, give this process `grace_s` to stop on its SIGTERM, then
+    write every thread's stack to stderr (the log) and exit: a stop that hangs is shown, not
+    left running."""
+    with contextlib.suppress(ProcessLookupError):  # already gone: the grace starts now
+        descriptor = os.pidfd_open(parent)
+        select.select([descriptor], [], [])
+    threading.Event().wait(grace_s)
+    print(f"{grace_s:g} s after its fork server died, still running:", file=sys.stderr)
+    faulthandler.dump_traceback(all_threads=True)
+    os._exit(1)
+
+
 def _child_main(name: str, args: list[str], log: str | None, environment: dict[str, str]) -> None:
     die_with_parent()
     _libc.prctl(PR_SET_NAME, name.encode()[:15])
-    if os.getppid() == 1:  # the server died before the line above
+    parent = os.getppid()
+    if parent == 1:  # the server died before the line above
         os._exit(1)
     os.environ.clear()
     os.environ.update(environment)
@@ -128,6 +148,9 @@ def _child_main(name: str, args: list[str], log: str | None, environment: dict[s
         os.dup2(output, 1)
         os.dup2(output, 2)
         os.close(output)
+    threading.Thread(
+        target=_exit_when_orphaned, args=(parent, ORPHAN_GRACE_S), name="orphan-watch", daemon=True
+    ).start()
     from shapegrasp.cli import main
 
     sys.argv = ["shapegrasp", *args]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib
 import signal
 import subprocess
+import sys
 
 import psutil
 import pytest
@@ -47,3 +48,31 @@ def test_every_preloaded_module_imports():
     make every start slow again, so this says which."""
     for module in forked.PRELOADED:
         importlib.import_module(module)
+
+
+ORPHAN = """
+import os, signal, sys, time
+from shapegrasp import forked
+if os.fork() == 0:  # the child: deaf to SIGTERM, as a stop that hangs would be
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    print(os.getpid(), flush=True)
+    forked._exit_when_orphaned(os.getppid(), 0.5)
+time.sleep(60)
+"""
+
+
+def test_a_child_that_ignores_its_stop_exits_with_its_stacks_once_its_parent_died(tmp_path):
+    log = tmp_path / "orphan.log"
+    with log.open("w") as output:
+        parent = subprocess.Popen(
+            [sys.executable, "-c", ORPHAN], stdout=subprocess.PIPE, stderr=output, text=True
+        )
+        child = psutil.Process(int(parent.stdout.readline()))
+        with pytest.raises(psutil.TimeoutExpired):  # it waits while its parent lives
+            child.wait(timeout=1.5)
+        parent.kill()
+        parent.wait(10)
+        child.wait(timeout=20)  # raises psutil.TimeoutExpired if it outlived its grace
+    printed = log.read_text()
+    assert "0.5 s after its fork server died, still running:" in printed
+    assert "_exit_when_orphaned" in printed  # the stack of every thread, this one's too
