@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from shapegrasp.services.completion.shapes import handle, revolved, union
-from shapegrasp.surface import extract
+from shapegrasp.services.completion.surface import extract
 
 OUT = Path(__file__).resolve().parents[1] / "shapegrasp" / "assets" / "objects"
 PITCH = 0.003

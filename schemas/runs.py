@@ -122,14 +122,6 @@ class RunRequest(Message):
         description="trials from perturbed palm poses (3 mm, 3°) of each of the best feasible "
         "grasps; the run executes the one that holds in the most (0: the best-ranked)",
     )
-    planner_shape_margin: float = Field(
-        0.005,
-        ge=0.0,
-        le=0.02,
-        description="m: a third of the perturbed trials run on the shape with its unseen surface "
-        "(no seen or touched point near) grown out by this much, a third on it shrunk in by it; "
-        "0: every trial on the completed shape (a plan on the true mesh has no unseen surface)",
-    )
     variants: bool = Field(
         False, description="also complete once per ablation variant at every iteration (bench)"
     )

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import trimesh
 from scipy.spatial.transform import Rotation
 
 from shapegrasp.plan_robustness import (
@@ -12,7 +11,6 @@ from shapegrasp.plan_robustness import (
     held_share,
     most_robust,
     perturbed,
-    unseen_offsets,
 )
 
 
@@ -40,18 +38,3 @@ def test_the_most_robust_grasp_wins_and_the_better_ranked_of_equals():
     assert most_robust([0.5, 1.0, 0.83]) == 1
     assert most_robust([0.67, 0.33, 0.67]) == 0
     assert most_robust([0.0, 0.0]) == 0
-
-
-def test_only_the_unseen_surface_of_a_shape_grows_and_shrinks_and_it_stays_on_the_table():
-    ball = trimesh.creation.icosphere(subdivisions=4, radius=0.031)
-    ball.apply_translation([0.0113, -0.0071, 0.031])
-    surface = ball.sample(8000, seed=2)
-    seen = surface[surface[:, 0] < ball.centroid[0] - 0.015]  # its front, as a camera at −x
-    grown, shrunk = unseen_offsets(ball, seen, margin=0.005)
-    assert grown.is_watertight and shrunk.is_watertight
-    assert shrunk.volume < ball.volume < grown.volume
-    for hypothesis, back in ((grown, 0.005), (shrunk, -0.005)):
-        low, high = hypothesis.bounds - ball.bounds
-        assert abs(low[0]) < 0.0015  # the seen front stays where it was seen
-        assert abs(high[0] - back) < 0.0015  # the unseen back moves by the margin
-        assert low[2] > -0.0005  # nothing goes through the table

@@ -21,7 +21,7 @@ from tqdm import tqdm
 from shapegrasp.raycast import raycasting_scene, signed_distance
 from shapegrasp.services.completion import household
 from shapegrasp.services.completion.shapes import Shape, random_shape
-from shapegrasp.surface import extract
+from shapegrasp.services.completion.surface import extract
 
 RANDOM_URDFS = Path(pybullet_data.getDataPath()) / "random_urdfs"
 TRAIN_URDFS = range(0, 800)

@@ -40,7 +40,7 @@ from torch.optim.adam import adam
 from shapegrasp.services.completion.camera_space import CameraSpace
 from shapegrasp.services.completion.model import load
 from shapegrasp.services.completion.support import Support
-from shapegrasp.surface import Grid, closed_surface, coarse_to_fine
+from shapegrasp.services.completion.surface import Grid, closed_surface, coarse_to_fine
 
 WEIGHTS = Path(__file__).resolve().parent / "weights" / "prior.pt"
 COARSE_FACTOR = 4

@@ -45,7 +45,6 @@ from shapegrasp.schemas import (
     TrackRequest,
     TrackResult,
     TransformRequest,
-    TriangleMesh,
 )
 from shapegrasp.transport import Node
 
@@ -204,46 +203,30 @@ class Services:
         prepared = self._call(keys.PLANNER_PREPARE, job)
         return plan_on_workers(self.node, job, prepared, usable=usable, check=self.check)
 
-    def robustness(
-        self,
-        job: PlanJob,
-        grasp: GraspCandidate,
-        trials: int,
-        index: int,
-        hypotheses: list[TriangleMesh] | None = None,
-    ) -> float:
+    def robustness(self, job: PlanJob, grasp: GraspCandidate, trials: int, index: int) -> float:
         """The share of `trials` from perturbed palm poses (`shapegrasp.plan_robustness`) in
         which `grasp`, the `index`-th of `job`'s plan that is checked, holds: simulated on the
-        planner pool as jobs of their own whose candidates are those poses, one per chunk.
-        With `hypotheses` (other shapes the object may have, world frame), the trials take
-        `job`'s mesh and each hypothesis in turn."""
+        planner pool as a job of its own whose candidates are those poses, one per chunk."""
         palms = perturbed(grasp.pose.matrix(), trials, trial_seed(job.params.seed, index))
-        meshes = [job.mesh, *(hypotheses or [])]
-        qualities: list[float] = []
-        for shape, mesh in enumerate(meshes):
-            poses = [Pose.from_matrix(p) for p in palms[shape :: len(meshes)]]
-            if not poses:
-                continue
-            robust = job.model_copy(
-                update={
-                    "job_id": f"{job.job_id}-robust-{index}" + (f"-{shape}" if shape else ""),
-                    "mesh": mesh,
-                    "first_k": None,
-                    "chunk_size": 1,
-                    "params": job.params.model_copy(update={"turns": False}),
-                }
-            )
-            prepared = PreparedJob(
-                job_id=robust.job_id,
-                poses=poses,
-                approach_distances=[grasp.approach_distance] * len(poses),
-                preshapes=[grasp.preshape] * len(poses),
-                candidates_generated=len(poses),
-            )
-            planned = plan_on_workers(self.node, robust, prepared, check=self.check).grasps
-            quality = {_position(g.pose): g.quality for g in planned}
-            qualities.extend(quality[_position(p)] for p in poses)
-        return held_share(qualities)
+        poses = [Pose.from_matrix(p) for p in palms]
+        robust = job.model_copy(
+            update={
+                "job_id": f"{job.job_id}-robust-{index}",
+                "first_k": None,
+                "chunk_size": 1,
+                "params": job.params.model_copy(update={"turns": False}),
+            }
+        )
+        prepared = PreparedJob(
+            job_id=robust.job_id,
+            poses=poses,
+            approach_distances=[grasp.approach_distance] * trials,
+            preshapes=[grasp.preshape] * trials,
+            candidates_generated=trials,
+        )
+        planned = plan_on_workers(self.node, robust, prepared, check=self.check).grasps
+        quality = {_position(g.pose): g.quality for g in planned}
+        return held_share([quality[_position(p)] for p in poses])
 
 
 def _position(pose: Pose) -> tuple[float, ...]:

@@ -13,7 +13,7 @@ import numpy as np
 import trimesh
 
 from shapegrasp.errors import InvalidRequest, ShapeGraspError
-from shapegrasp.plan_robustness import most_robust, unseen_offsets
+from shapegrasp.plan_robustness import most_robust
 from shapegrasp.schemas import (
     CompletionRequest,
     GraspCandidate,
@@ -29,7 +29,6 @@ from shapegrasp.schemas import (
     TrackResult,
     TriangleMesh,
 )
-from shapegrasp.schemas.geometry import transformed
 from shapegrasp.services.orchestrator.evidence import in_canonical, moved
 
 if TYPE_CHECKING:
@@ -179,7 +178,7 @@ def plan_once(
         feasible = list(islice(filter(checks.feasible, new), ROBUST_GRASPS))
     if feasible:
         record.note = None
-        return most_robust_of(run, r, job, feasible, record, gathered, pose), plan.widens
+        return most_robust_of(run, r, job, feasible, record), plan.widens
     refused = "; ".join(f"{n} × {kind}" for kind, n in checks.refusals().most_common())
     record.note = planned.reason or (
         f"no feasible grasp: {len(good)} of {planned.candidates_simulated} simulated "
@@ -192,30 +191,18 @@ def plan_once(
 
 
 def most_robust_of(
-    run: RunControl,
-    r: int,
-    job: PlanJob,
-    feasible: list[GraspCandidate],
-    record: IterationRecord,
-    gathered: RunCheckpoint,
-    pose: Pose,
+    run: RunControl, r: int, job: PlanJob, feasible: list[GraspCandidate], record: IterationRecord
 ) -> GraspCandidate:
     """Of the best feasible grasps (best-ranked first), the first that holds in the most trials
-    from perturbed palm poses, on the planned shape and on its unseen surface grown and shrunk
-    (`unseen_offsets`): one trial of chaotic contact physics may hold by luck, and a shape
-    may be off where nothing saw it. They are tried in rank order until one holds in every
-    trial, which no later one can beat."""
-    q = run.request
-    trials = q.planner_robust_trials
+    from perturbed palm poses: one trial of chaotic contact physics may hold by luck. They
+    are tried in rank order until one holds in every trial, which no later one can beat."""
+    trials = run.request.planner_robust_trials
     if trials == 0 or len(feasible) == 1:
         return feasible[0]
     with run.stage(Stage.verify, r):
-        margin = 0.0 if q.plan_on_ground_truth else q.planner_shape_margin
-        hypotheses = shape_hypotheses(job.mesh, gathered, pose, margin)
         for index, grasp in enumerate(feasible):
-            share = run.services.robustness(job, grasp, trials, index, hypotheses)
-            record.robustness.append(share)
-            if share == 1.0:
+            record.robustness.append(run.services.robustness(job, grasp, trials, index))
+            if record.robustness[-1] == 1.0:
                 break
     shares = record.robustness
     chosen = most_robust(shares)
@@ -227,24 +214,6 @@ def most_robust_of(
             iteration=r,
         )
     return feasible[chosen]
-
-
-def shape_hypotheses(
-    mesh: TriangleMesh, gathered: RunCheckpoint, pose: Pose, margin: float
-) -> list[TriangleMesh]:
-    """`mesh` (world frame) with the surface that none of the gathered evidence (seen or
-    touched, moved by `pose`) is near grown out by `margin` and shrunk in by it; none for
-    a zero margin."""
-    if margin == 0.0:
-        return []
-    clouds = [gathered.visual, *gathered.wrist, *(p.patch for p in gathered.tactile.patches)]
-    evidence = transformed(np.vstack([c.points for c in clouds]), pose.matrix())
-    shape = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
-    return [
-        TriangleMesh(frame=mesh.frame, vertices=m.vertices, faces=m.faces)
-        for m in unseen_offsets(shape, evidence, margin)
-        if len(m.faces)
-    ]
 
 
 class RobotChecks:
