@@ -31,6 +31,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 from shapegrasp.runtime import SERVICES
@@ -126,7 +127,7 @@ def _exit_when_orphaned(parent: int, grace_s: float) -> None:
     with contextlib.suppress(ProcessLookupError):  # already gone: the grace starts now
         descriptor = os.pidfd_open(parent)
         select.select([descriptor], [], [])
-    threading.Event().wait(grace_s)
+    time.sleep(grace_s)
     print(f"{grace_s:g} s after its fork server died, still running:", file=sys.stderr)
     faulthandler.dump_traceback(all_threads=True)
     os._exit(1)

@@ -51,7 +51,7 @@ def test_every_preloaded_module_imports():
 
 
 ORPHAN = """
-import os, signal, sys, time
+import os, signal, time
 from shapegrasp import forked
 if os.fork() == 0:  # the child: deaf to SIGTERM, as a stop that hangs would be
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
