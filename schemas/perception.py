@@ -38,6 +38,9 @@ class SegmentResult(Message):
         None, description="a, b, c, d of a·x + b·y + c·z + d = 0, normal up; None with a mask"
     )
     object_pixels: int = Field(ge=0)
+    reaches_image_border: bool = Field(
+        False, description="the object's pixels reach the image's edge: part of it may lie outside"
+    )
     timing: Timing
 
 

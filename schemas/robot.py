@@ -11,7 +11,7 @@ from typing import Self
 
 from pydantic import Field, model_validator
 
-from .base import Message, Timing
+from .base import Message, Timing, Vector3
 from .geometry import Pose, TriangleMesh
 from .grasp import GripperRef
 from .gripper import OPEN
@@ -57,6 +57,11 @@ class SceneRequest(Message):
         "dropouts at depth edges and at random)",
     )
     seed: int = Field(0, ge=0, description="depth noise and sampling")
+    camera_aim: tuple[float, float] | None = Field(
+        None,
+        description="x, y on the table that the table camera looks at first, m (None: the "
+        "object's position; elsewhere, the object may lie partly outside the view)",
+    )
     failing_lifts: int = Field(
         0, ge=0, le=20, description="test hook: each of the first N lifts loses the grip"
     )
@@ -78,11 +83,19 @@ class CaptureRequest(Message):
 
     camera: CameraName = CameraName.table
     palm: Pose | None = Field(None, description="palm pose for the wrist camera")
+    look_at: Vector3 | None = Field(
+        None,
+        description="the table camera first turns (pan and tilt about its optical centre) to "
+        "look at this point, world, m, and stays so aimed until the next scene; a robot whose "
+        "table camera cannot turn refuses it (invalid_request)",
+    )
 
     @model_validator(mode="after")
     def _wrist_needs_pose(self) -> Self:
         if self.camera is CameraName.wrist and self.palm is None:
             raise ValueError("the wrist camera needs `palm`, the palm pose to capture from")
+        if self.camera is CameraName.wrist and self.look_at is not None:
+            raise ValueError("`look_at` turns the table camera; the wrist camera looks from `palm`")
         return self
 
 

@@ -133,6 +133,11 @@ class RunRequest(Message):
     )
     object_position: tuple[float, float] = Field((0.0, 0.0), description="x, y on the table, m")
     object_yaw: float = Field(0.0, ge=-6.2832, le=6.2832, description="rad about z")
+    camera_aim: tuple[float, float] | None = Field(
+        None,
+        description="x, y on the table that the simulated table camera looks at first, m "
+        "(None: the object's position)",
+    )
     evidence: EvidenceLimits = Field(
         default_factory=EvidenceLimits,
         description="a grasp's evidence is left out when the pose that places it fits worse",
@@ -172,6 +177,7 @@ class RunRequest(Message):
             gripper=self.gripper,
             arm=self.arm,
             seed=self.seed,
+            camera_aim=self.camera_aim,
             failing_lifts=self.failing_lifts,
         )
 

@@ -288,7 +288,7 @@ def test_bad_frames_get_typed_errors_that_say_why(tmp_path):
     with pytest.raises(InvalidRequest, match="collinear"):
         segment(frame.model_copy(update={"mask": column}))
     world.load_object(tmp_path / "box.obj", position=(2.0, 2.0))  # off the camera's view
-    world.object_xy = (0.0, 0.0)
+    world.point_camera((0.0, 0.0))
     with pytest.raises(InvalidRequest, match="no object left after table removal"):
         segment(world.capture())
     world.close()

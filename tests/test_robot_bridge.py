@@ -28,6 +28,7 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.services.completion.household import HOUSEHOLD
 from shapegrasp.services.perception.deproject import deproject
+from shapegrasp.services.perception.segment import segment
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.sim.collision import cache_dir, convex_parts
 from shapegrasp.sim.gripper_spec import ASSETS, resolve_gripper
@@ -70,6 +71,26 @@ def test_depth_of_the_table_camera_matches_the_distance_to_the_object(robot):
     centre = frame.depth[frame.intrinsics.height // 2, frame.intrinsics.width // 2]
     assert centre == pytest.approx(np.linalg.norm(hit - eye), abs=0.002)
     assert 0.5 < centre < 0.6  # the camera stands 0.60 m from the mug's axis
+
+
+def test_the_table_camera_turns_where_it_stands_to_see_an_object_it_cut_off(robot, tmp_path):
+    long_box = box(tmp_path, (0.06, 0.16, 0.05))
+    robot.scene(SceneRequest(object=long_box, position=(0.0, 0.26), camera_aim=(0.0, -0.10)))
+    cut = robot.capture(CaptureRequest())
+    found = segment(cut)
+    assert found.reaches_border  # the camera looks 36 cm beside it: cut off
+    centre = tuple(found.points.mean(axis=0))
+    turned = robot.capture(CaptureRequest(look_at=centre))
+    assert turned.camera_pose.position == pytest.approx(cut.camera_pose.position)
+    assert robot.capture(CaptureRequest()).camera_pose == turned.camera_pose  # stays aimed
+    whole = segment(turned)
+    assert not whole.reaches_border
+    span = np.ptp(whole.points[:, 1])
+    assert span > np.ptp(found.points[:, 1]) + 0.02 and span == pytest.approx(0.16, abs=0.01)
+    with pytest.raises(ValidationError, match="turns the table camera"):
+        CaptureRequest(camera="wrist", palm=Pose(), look_at=centre)
+    robot.scene(SceneRequest(object=long_box, position=(0.0, 0.26)))  # a scene aims anew
+    assert not segment(robot.capture(CaptureRequest())).reaches_border
 
 
 @pytest.mark.parametrize("gripper", ["robotiq_2f85", "barrett"])

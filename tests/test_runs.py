@@ -245,6 +245,21 @@ def test_an_attempt_whose_second_plan_has_a_feasible_grasp_executes_it(api, box)
     assert only.grasp is not None and only.note is None and only.grasp_success
 
 
+def test_an_object_the_camera_cut_off_is_completed_whole_once_the_camera_turned_to_it(
+    api, tmp_path
+):
+    long_box = tmp_path / "long_box.obj"
+    trimesh.creation.box((0.06, 0.16, 0.05)).export(long_box)
+    aside = {"object_position": [0.0, 0.26], "camera_aim": [0.0, -0.10]}  # 36 cm beside it
+    status = finished(api, start_run(api, {"object": str(long_box), **aside, **SMALL}))
+    assert status.state == "succeeded", status.error
+    messages = [e["message"] for e in event_messages(api, status.run_id)]
+    assert any("the table camera turned to look at" in m for m in messages), messages
+    view = trimesh.load(Path(status.initial.cloud).parent / "camera_cloud_00.ply").vertices
+    assert np.ptp(view[:, 1]) == pytest.approx(0.16, abs=0.01)  # the whole length, end to end
+    assert status.initial.metrics.chamfer_mm < 8.0
+
+
 def test_the_same_request_twice_gives_the_same_shape_and_the_same_grasps(
     api, failed_lift, failed_lift_run
 ):

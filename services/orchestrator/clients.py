@@ -132,10 +132,14 @@ class Services:
         """Simulation only: a robot without it is Unreachable."""
         return self._robot(keys.ROBOT_GROUND_TRUTH, Empty())
 
-    def capture(self, palm: Pose | None = None) -> RGBDFrame:
-        """The table camera, or the wrist camera with the palm at `palm`."""
+    def capture(
+        self, palm: Pose | None = None, look_at: tuple[float, float, float] | None = None
+    ) -> RGBDFrame:
+        """The table camera (turned to `look_at` first, where given), or the wrist camera
+        with the palm at `palm`."""
         camera = CameraName.table if palm is None else CameraName.wrist
-        return self._robot(keys.ROBOT_CAPTURE, CaptureRequest(camera=camera, palm=palm))
+        request = CaptureRequest(camera=camera, palm=palm, look_at=look_at)
+        return self._robot(keys.ROBOT_CAPTURE, request)
 
     def check_grasp(self, request: GraspRequest) -> GraspCheck:
         return self._robot(keys.ROBOT_CHECK_GRASP, request)

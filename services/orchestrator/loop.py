@@ -1,6 +1,7 @@
 """Algorithm 2 for one run, over the services.
 
-capture → segment → complete O_0 → for r = 1..R: track T_r (from the second attempt, or
+capture → segment (the camera turned to the object should it reach the image's edge) →
+complete O_0 → for r = 1..R: track T_r (from the second attempt, or
 after a restart) → plan on T_r · O_{r-1} → the first grasp the robot finds feasible →
 optional wrist capture at pre-grasp → grasp → free space (always) and tactile (on contact)
 → the object tracked again with the hand closed (closing pushes it), and what the hand sensed
@@ -57,6 +58,7 @@ from shapegrasp.services.orchestrator.steps import (
     PRE_GRASP_DISTANCE,
     plan_and_choose,
     relocate,
+    seen_whole,
     track_closed,
     wrist_view,
 )
@@ -108,7 +110,7 @@ class RunLoop:
                 run.info(f"tracking failed ({tracked.reason}); seeing the object anew", iteration=r)
                 with run.stage(Stage.segment, r):
                     found = self.services.segment(frame)
-                gathered, _ = self._first_view(r - 1, (frame, found))
+                gathered, _ = self._first_view(r - 1, seen_whole(run, r, frame, found))
                 record.resegmented, tracked = True, None
         grasp, taught_nothing = plan_and_choose(run, r, gathered, pose, record)
         fruitless = [*gathered.fruitless, *taught_nothing]
@@ -190,14 +192,16 @@ class RunLoop:
     def _first_view(
         self, iteration: int, seen: tuple[RGBDFrame, SegmentResult] | None = None
     ) -> tuple[RunCheckpoint, ShapeMetrics | None]:
-        """Capture and segment (unless `seen` gives both), fix the canonical frame as the
-        world now, and complete from scratch: O_iteration (a restart view when `seen`)."""
+        """Capture and segment (unless `seen` gives both), with the object whole in view
+        (`seen_whole`), fix the canonical frame as the world now, and complete from scratch:
+        O_iteration (a restart view when `seen`)."""
         restart = seen is not None
         if seen is None:
             with self.run.stage(Stage.capture, iteration):
                 frame = self.services.capture()
             with self.run.stage(Stage.segment, iteration):
-                seen = frame, self.services.segment(frame)
+                found = self.services.segment(frame)
+            seen = seen_whole(self.run, iteration, frame, found)
         frame, found = seen
         gathered = RunCheckpoint(
             run_id=self.run.run_id,

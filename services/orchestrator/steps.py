@@ -1,5 +1,6 @@
-"""The steps of an attempt that take more than one call: choosing a grasp, the wrist view,
-tracking under the closed hand, finding the object again from its shape."""
+"""The steps of an attempt that take more than one call: choosing a grasp, keeping the object
+in view, the wrist view, tracking under the closed hand, finding the object again from its
+shape."""
 
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ from shapegrasp.schemas import (
     Pose,
     RGBDFrame,
     RunCheckpoint,
+    SegmentResult,
     Stage,
     TrackResult,
     TriangleMesh,
@@ -44,6 +46,9 @@ SHAPE_SEEN_THROUGH = 0.10
 camera sees farther: a whole surface has more points at its silhouette than a view (5 % for
 a tipped shape at its true pose), a wrong pose puts many where the table shows"""
 PRE_GRASP_DISTANCE = 0.10
+AIM_TRIES = 2
+"""how often the table camera turns towards an object that reaches the image's edge: the
+first turn centres the part it saw, the second the whole that this turn brought into view"""
 WIDER = 3
 """after a try that taught nothing, the next plan samples this many times the surface points
 and waits for this many times the good grasps"""
@@ -253,6 +258,33 @@ def wrist_view(run: RunControl, r: int, grasp: GraspCandidate, pose: Pose) -> li
         [cloud] = run.services.to_canonical([found.cloud], pose)
     run.artifacts.write_wrist_view(r, cloud)
     return [cloud]
+
+
+def seen_whole(
+    run: RunControl, r: int, frame: RGBDFrame, found: SegmentResult
+) -> tuple[RGBDFrame, SegmentResult]:
+    """The object in view: while its pixels reach the image's edge (it was pushed or knocked
+    partly out of the view, or lies away from where the camera looks), the table camera turns
+    to look at the centre of what it saw of it and takes the frame again, up to `AIM_TRIES`
+    times. A camera that cannot turn leaves the view as it is."""
+    for _ in range(AIM_TRIES):
+        if not found.reaches_image_border:
+            break
+        centre = tuple(float(c) for c in found.cloud.points.mean(axis=0))
+        try:
+            with run.stage(Stage.capture, r):
+                frame = run.services.capture(look_at=centre)
+        except InvalidRequest as error:
+            run.info(f"the object reaches the image's edge: {error.message}", iteration=r)
+            break
+        run.info(
+            "the object reached the image's edge: the table camera turned to look at "
+            f"({centre[0]:.3f}, {centre[1]:.3f}, {centre[2]:.3f}) m",
+            iteration=r,
+        )
+        with run.stage(Stage.segment, r):
+            found = run.services.segment(frame)
+    return frame, found
 
 
 def track_closed(

@@ -53,6 +53,11 @@ class SegmentConfig:
     """of the table plane's RANSAC"""
 
 
+BORDER_PX = 2
+"""an object pixel this close to the image's edge may be the edge of the view, not of the
+object"""
+
+
 @dataclass
 class Segmentation:
     points: np.ndarray
@@ -62,6 +67,14 @@ class Segmentation:
     plane: np.ndarray | None
     """Table plane (a, b, c, d) with a·x + b·y + c·z + d = 0 and (a, b, c) pointing up."""
     eye: np.ndarray
+
+    @property
+    def reaches_border(self) -> bool:
+        """Whether the object's pixels reach the image's edge (within `BORDER_PX`): part of it
+        may lie outside the view."""
+        inner = np.zeros_like(self.mask)
+        inner[BORDER_PX:-BORDER_PX, BORDER_PX:-BORDER_PX] = True
+        return bool((self.mask & ~inner).any())
 
 
 def valid_depth(frame: RGBDFrame) -> np.ndarray:

@@ -46,6 +46,7 @@ class PerceptionService(Service):
             cloud=PointCloud(points=found.points, normals=found.normals),
             table_plane=None if found.plane is None else tuple(found.plane),
             object_pixels=int(found.mask.sum()),
+            reaches_image_border=found.reaches_border,
             timing=Timing(total_s=done - start, segment_s=done - start),
         )
 

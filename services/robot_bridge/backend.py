@@ -52,7 +52,8 @@ class RobotBackend(Protocol):
     """The operations Algorithm 2 needs from a robot with a table camera and a gripper."""
 
     def capture(self, request: CaptureRequest) -> RGBDFrame:
-        """A frame of the table camera, or of the wrist camera with the palm at a pose."""
+        """A frame of the table camera (first turned to `look_at`, where given; a fixed
+        camera raises InvalidRequest), or of the wrist camera with the palm at a pose."""
 
     def check_grasp(self, request: GraspRequest) -> GraspCheck:
         """Whether the grasp is safe to execute: reachable, above the table, free at pre-grasp."""
@@ -114,6 +115,8 @@ class SimulatedRobot:
             request.friction,
             request.scale,
         )
+        if request.camera_aim is not None:
+            self.world.point_camera(request.camera_aim)
         self.gripper = SimGripper(self.world.client, resolved, self.world.TIME_STEP)
         self.arm = None
         if request.arm is ArmName.kuka_iiwa:
@@ -144,6 +147,8 @@ class SimulatedRobot:
     def capture(self, request: CaptureRequest) -> RGBDFrame:
         self._need_scene()
         if request.camera is CameraName.table:
+            if request.look_at is not None:
+                self.world.aim_camera(np.array(request.look_at))
             return self.world.capture()
         with self.gripper.trial():
             self.gripper.park()  # the simulated wrist camera does not see the hand

@@ -113,6 +113,8 @@ class SimWorld:
         self.object: int | None = None
         self.object_mesh: trimesh.Trimesh | None = None
         self.object_xy = (0.0, 0.0)
+        self.camera_eye, self.camera_target = self.camera.eye(self.object_xy)
+        """where the table camera is and the point it looks at, world"""
         self.placement = np.eye(4)
         """the file's frame in the object frame: the mesh is re-centred on loading"""
         self._centre_of_mass = np.zeros(3)
@@ -159,6 +161,7 @@ class SimWorld:
         )
         self.object_mesh = mesh
         self.object_xy = position
+        self.point_camera(position)
         orientation = Rotation.from_euler("z", yaw).as_quat()
         self.set_object_pose(Pose(position=(*position, 0.0), orientation=tuple(orientation)))
         return self.object
@@ -213,10 +216,17 @@ class SimWorld:
         )
         return color
 
+    def point_camera(self, target_xy: tuple[float, float]) -> None:
+        """Place the table camera as `CameraSpec` says for an object at `target_xy`."""
+        self.camera_eye, self.camera_target = self.camera.eye(target_xy)
+
+    def aim_camera(self, target: np.ndarray) -> None:
+        """Turn the table camera where it stands (a pan-tilt head) to look at `target`."""
+        self.camera_target = np.asarray(target, dtype=float)
+
     def capture(self) -> RGBDFrame:
         """An RGB-D frame of the table camera: depth in metres along the optical axis."""
-        eye, target = self.camera.eye(self.object_xy)
-        return self.capture_from(optical_pose(eye, target).matrix())
+        return self.capture_from(optical_pose(self.camera_eye, self.camera_target).matrix())
 
     def capture_from(self, optical: np.ndarray) -> RGBDFrame:
         """An RGB-D frame of a camera with the table camera's intrinsics and depth model at
