@@ -38,6 +38,7 @@ from shapegrasp.schemas import (
     ShapeUpdate,
     Source,
     Stage,
+    TrackResult,
     TriangleMesh,
 )
 from shapegrasp.services.orchestrator.artifacts import view_tag
@@ -95,23 +96,10 @@ class RunLoop:
     def iteration(self, r: int, gathered: RunCheckpoint, track: bool) -> tuple[RunCheckpoint, bool]:
         """Attempt r: returns what was gathered after it and whether the object is held."""
         run, record = self.run, IterationRecord(iteration=r)
-        pose, tracked = Pose(), None  # tracked: what gave T_r; None while T_r is exact
+        tracked = None  # what gave T_r; None while T_r is exact
         if track:
-            with run.stage(Stage.capture, r):
-                frame = self.services.capture()
-            with run.stage(Stage.track, r):
-                tracked = self.services.track(gathered.visual, frame)
-            record.track_fitness = tracked.fitness
-            if not tracked.ok and (found := relocate(run, r, gathered, frame, tracked)):
-                tracked, record.relocated = found, True
-            if tracked.ok:
-                pose = tracked.pose
-            else:
-                run.info(f"tracking failed ({tracked.reason}); seeing the object anew", iteration=r)
-                with run.stage(Stage.segment, r):
-                    found = self.services.segment(frame)
-                gathered, _ = self._first_view(r - 1, seen_whole(run, r, frame, found))
-                record.resegmented, tracked = True, None
+            gathered, tracked = self._found_again(r, gathered, record)
+        pose = Pose() if tracked is None else tracked.pose
         grasp, taught_nothing = plan_and_choose(run, r, gathered, pose, record)
         fruitless = [*gathered.fruitless, *taught_nothing]
         if grasp is None:
@@ -188,6 +176,39 @@ class RunLoop:
         record.input_points = input_points(request)
         run.finished(record, gathered)
         return gathered, held
+
+    def _found_again(
+        self, r: int, gathered: RunCheckpoint, record: IterationRecord
+    ) -> tuple[RunCheckpoint, TrackResult | None]:
+        """T_r, tracked in a new frame from the first view. When tracking flags its pose (the
+        object fell, rolled or was pushed), the camera turns to the object should it reach
+        the image's edge and tracking tries the whole view; then the view is registered onto
+        O_{r-1} (`relocate`); failing that too, the object is seen anew, in a new canonical
+        frame where T_r is exact (None)."""
+        run = self.run
+        with run.stage(Stage.capture, r):
+            frame = self.services.capture()
+        with run.stage(Stage.track, r):
+            tracked = self.services.track(gathered.visual, frame)
+        record.track_fitness = tracked.fitness
+        if tracked.ok:
+            return gathered, tracked
+        with run.stage(Stage.segment, r):
+            found = self.services.segment(frame)
+        turned, found = seen_whole(run, r, frame, found)
+        if turned is not frame:
+            frame = turned
+            with run.stage(Stage.track, r):
+                tracked = self.services.track(gathered.visual, frame)
+            record.track_fitness = tracked.fitness
+        if not tracked.ok and (shaped := relocate(run, r, gathered, frame, tracked)):
+            tracked, record.relocated = shaped, True
+        if tracked.ok:
+            return gathered, tracked
+        run.info(f"tracking failed ({tracked.reason}); seeing the object anew", iteration=r)
+        gathered, _ = self._first_view(r - 1, (frame, found))
+        record.resegmented = True
+        return gathered, None
 
     def _first_view(
         self, iteration: int, seen: tuple[RGBDFrame, SegmentResult] | None = None
