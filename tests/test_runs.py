@@ -251,7 +251,8 @@ def test_an_object_the_camera_cut_off_is_completed_whole_once_the_camera_turned_
     long_box = tmp_path / "long_box.obj"
     trimesh.creation.box((0.06, 0.16, 0.05)).export(long_box)
     aside = {"object_position": [0.0, 0.26], "camera_aim": [0.0, -0.10]}  # 36 cm beside it
-    status = finished(api, start_run(api, {"object": str(long_box), **aside, **SMALL}))
+    body = {"object": str(long_box), **aside, **SMALL, "max_iters": 1}
+    status = finished(api, start_run(api, body))
     assert status.state == "succeeded", status.error
     messages = [e["message"] for e in event_messages(api, status.run_id)]
     assert any("the table camera turned to look at" in m for m in messages), messages
