@@ -61,6 +61,17 @@ class Pose(Message):
         return Pose.from_matrix(backed_off(self.matrix(), distance))
 
 
+def optical_pose(eye: np.ndarray, target: np.ndarray) -> Pose:
+    """The OpenCV optical frame (x right, y down, z forward) at `eye` looking at `target`,
+    its image upright (the world's +z up in it)."""
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    down = np.cross(forward, right)
+    rotation = Rotation.from_matrix(np.column_stack([right, down, forward]))
+    return Pose(position=tuple(eye), orientation=tuple(rotation.as_quat()))
+
+
 def transformed(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     """Points (N×3) moved by a 4×4 rigid transform."""
     return points @ matrix[:3, :3].T + matrix[:3, 3]

@@ -115,7 +115,8 @@ def _not_json(constant: str) -> float:
 
 def _look_at(camera: LookAtCamera, what: str) -> CameraView:
     # the simulated camera's conventions, imported here: a camera file needs no PyBullet else
-    from shapegrasp.sim.world import CameraSpec, optical_pose
+    from shapegrasp.schemas.geometry import optical_pose
+    from shapegrasp.sim.world import CameraSpec
 
     eye, target = np.array(camera.eye), np.array(camera.target)
     forward = target - eye

@@ -10,7 +10,8 @@ import pytest
 
 from shapegrasp.camera_file import parse_camera, read_camera, write_camera
 from shapegrasp.errors import InvalidRequest
-from shapegrasp.sim.world import SimWorld, optical_pose
+from shapegrasp.schemas.geometry import optical_pose
+from shapegrasp.sim.world import SimWorld
 
 LOOK_AT = {
     "eye": [-0.55, 0.0, 0.30],

@@ -19,6 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from shapegrasp.meshes import load_mesh
 from shapegrasp.schemas import CameraIntrinsics, Pose, RGBDFrame
+from shapegrasp.schemas.geometry import optical_pose
 from shapegrasp.sim.collision import convex_parts
 from shapegrasp.sim.depth_model import ActiveStereo, active_stereo_depth
 
@@ -61,16 +62,6 @@ class CameraSpec:
         azimuth = math.radians(self.azimuth_deg)
         eye = target + np.array([run * math.cos(azimuth), run * math.sin(azimuth), rise])
         return eye, target
-
-
-def optical_pose(eye: np.ndarray, target: np.ndarray) -> Pose:
-    """The OpenCV optical frame (x right, y down, z forward) at `eye` looking at `target`."""
-    forward = (target - eye) / np.linalg.norm(target - eye)
-    right = np.cross(forward, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    down = np.cross(forward, right)
-    rotation = Rotation.from_matrix(np.column_stack([right, down, forward]))
-    return Pose(position=tuple(eye), orientation=tuple(rotation.as_quat()))
 
 
 @dataclass(frozen=True)
