@@ -25,6 +25,13 @@ class CompletionRequest(Message):
         description="the camera that saw `cloud`: the space it saw empty (outside the cloud's "
         "silhouette, or in front of it) bounds the shape",
     )
+    views: list[PointCloud] = Field(
+        default_factory=list,
+        max_length=16,
+        description="other views of the object in the cloud's frame (the wrist camera's): "
+        "surface points the shape passes through, which `camera` did not see, so they neither "
+        "shape its field nor bound the shape",
+    )
     tactile: TactileReading | None = None
     free_space: list[FreeSpace] = Field(default_factory=list, max_length=64)
     latent_init: Latent | None = Field(None, description="warm start from a previous iteration")

@@ -27,6 +27,7 @@ from shapegrasp.schemas import (
     TactilePatch,
     TactileReading,
 )
+from shapegrasp.schemas.geometry import optical_pose
 from shapegrasp.services.completion import household
 from shapegrasp.services.completion.baselines import convex_hull
 from shapegrasp.services.completion.camera_space import CameraSpace
@@ -159,6 +160,31 @@ def test_the_completion_passes_through_the_view_and_stays_out_of_seen_empty_spac
     box = np.random.default_rng(0).uniform(mesh.bounds[0] - 0.03, mesh.bounds[1] + 0.03, (20000, 3))
     seen_empty = box[space.free(box) > 0.002]
     assert np.mean(occupied(scene, seen_empty)) < 0.01
+
+
+def test_a_view_the_camera_did_not_take_does_not_shape_its_field(completer):
+    pitcher = household.HOUSEHOLD / "pitcher.ply"  # its handle faces away from the camera
+    robot = SimulatedRobot()
+    try:
+        robot.scene(SceneRequest(object=str(pitcher), yaw=-2.9))
+        frame = robot.capture(CaptureRequest())
+        centre = segment(frame).points.mean(axis=0)
+        eye = np.array(frame.camera_pose.position)
+        away = (centre - eye)[:2] / np.linalg.norm((centre - eye)[:2])
+        behind = np.array([*(centre[:2] + 0.3 * away), centre[2] + 0.3])
+        wrist = robot.capture(CaptureRequest(camera="wrist", palm=optical_pose(behind, centre)))
+        truth = robot.world.ground_truth_mesh()
+    finally:
+        robot.close()
+    near, far = (segment(f) for f in (frame, wrist))
+    cloud, other = (PointCloud(points=v.points, normals=v.normals) for v in (near, far))
+    alone = complete(CompletionRequest(cloud=cloud, camera=frame.view()), completer)
+    both = complete(CompletionRequest(cloud=cloud, views=[other], camera=frame.view()), completer)
+    shapes = [trimesh.Trimesh(r.mesh.vertices, r.mesh.faces) for r in (alone, both)]
+    scores = [shape_metrics(m, truth).chamfer_mm for m in shapes]
+    assert both.watertight and scores[1] < scores[0] + 0.5, scores  # it does no harm
+    inner = trimesh.proximity.signed_distance(truth, shapes[1].sample(2000, seed=0))
+    assert np.mean(inner > 0.005) < 0.05  # 61 % of it lay deep inside, merged into the cloud
 
 
 def test_where_the_hand_felt_the_object_bounds_the_shape_unless_the_camera_saw_it_empty(

@@ -45,23 +45,27 @@ def evidence(
     request: CompletionRequest,
     smooth: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(surface points, their normals, free-space points) of a request, checked; with
-    `smooth`, the cloud's points are moved onto their local surface (the depth noise)."""
-    points = request.cloud.points.astype(np.float64)
-    if len(points) < MIN_POINTS:
-        raise InvalidRequest(f"the cloud has {len(points)} points; completion needs {MIN_POINTS}")
-    extent = float(np.ptp(points, axis=0).max())
+    """(surface points, their normals, free-space points) of a request, checked: the cloud's
+    first, then the other views', then the tactile patches'; with `smooth`, each view's points
+    are moved onto their local surface (the depth noise)."""
+    if len(request.cloud.points) < MIN_POINTS:
+        raise InvalidRequest(
+            f"the cloud has {len(request.cloud.points)} points; completion needs {MIN_POINTS}"
+        )
+    views = [request.cloud, *request.views]
+    seen = [view.points.astype(np.float64) for view in views]
+    extent = float(np.ptp(np.concatenate(seen), axis=0).max())
     if extent > MAX_EXTENT:
         raise InvalidRequest(
             f"the cloud spans {extent:.2f} m; one object on the table spans at most {MAX_EXTENT} m"
         )
-    normals = (
-        request.cloud.normals.astype(np.float64)
-        if request.cloud.normals is not None
-        else _normals(points)
+    normals = np.concatenate(
+        [
+            view.normals.astype(np.float64) if view.normals is not None else _normals(points)
+            for view, points in zip(views, seen, strict=True)
+        ]
     )
-    if smooth:
-        points = onto_local_planes(points)
+    points = np.concatenate([onto_local_planes(p) if smooth else p for p in seen])
     if request.tactile is not None:
         for patch in request.tactile.patches:
             points = np.concatenate([points, patch.patch.points])
@@ -114,7 +118,7 @@ def complete(request: CompletionRequest, completer: Completer | None) -> Complet
     else:
         if completer is None:
             raise InvalidRequest("this completion service has no trained prior loaded")
-        seen = points[: len(request.cloud.points)]
+        seen = points[: len(request.cloud.points)]  # what `camera` saw
         camera = None if request.camera is None else CameraSpace(seen, request.camera)
         touched, contradicted = touched_support(request.tactile, camera)
         result = completer.complete(

@@ -98,14 +98,15 @@ def completion_request(
     method: str = "igr",
 ) -> CompletionRequest:
     """The completion of X_r (camera cloud, wrist clouds, tactile) with FS_r, per `sources`:
-    the camera's free space is the first capture's camera, which the completion carves with."""
+    the camera's free space is the first capture's camera, which the completion carves with;
+    the wrist's clouds are other views, which that camera did not see."""
     use = set(sources)
-    visual = [gathered.visual, *(gathered.wrist if Source.wrist in use else [])]
     camera = gathered.camera if Source.camera_free_space in use else None
     free_space = gathered.gripper_free_space if Source.gripper_free_space in use else []
     tactile = gathered.tactile if Source.tactile in use and gathered.tactile.patches else None
     return CompletionRequest(
-        cloud=merged(visual),
+        cloud=gathered.visual,
+        views=gathered.wrist if Source.wrist in use else [],
         camera=camera,
         tactile=tactile,
         free_space=free_space,
@@ -117,9 +118,10 @@ def completion_request(
 
 
 def input_points(request: CompletionRequest) -> int:
-    """Points the completion is fitted to: the clouds and every tactile patch."""
+    """Points the completion is fitted to: the views and every tactile patch."""
     patches = request.tactile.patches if request.tactile else []
-    return len(request.cloud.points) + sum(len(p.patch.points) for p in patches)
+    clouds = [request.cloud, *request.views, *(p.patch for p in patches)]
+    return sum(len(c.points) for c in clouds)
 
 
 def with_grasp(
