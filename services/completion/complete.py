@@ -61,8 +61,8 @@ def evidence(
         )
     normals = np.concatenate(
         [
-            view.normals.astype(np.float64) if view.normals is not None else _normals(points)
-            for view, points in zip(views, seen, strict=True)
+            view.normals.astype(np.float64) if view.normals is not None else _normals(raw)
+            for view, raw in zip(views, seen, strict=True)
         ]
     )
     points = np.concatenate([onto_local_planes(p) if smooth else p for p in seen])

@@ -72,9 +72,9 @@ class Segmentation:
     def reaches_border(self) -> bool:
         """Whether the object's pixels reach the image's edge (within `BORDER_PX`): part of it
         may lie outside the view."""
-        inner = np.zeros_like(self.mask)
-        inner[BORDER_PX:-BORDER_PX, BORDER_PX:-BORDER_PX] = True
-        return bool((self.mask & ~inner).any())
+        edge = BORDER_PX
+        strips = (self.mask[:edge], self.mask[-edge:], self.mask[:, :edge], self.mask[:, -edge:])
+        return any(bool(strip.any()) for strip in strips)
 
 
 def valid_depth(frame: RGBDFrame) -> np.ndarray:

@@ -104,8 +104,9 @@ class SimWorld:
         self.object: int | None = None
         self.object_mesh: trimesh.Trimesh | None = None
         self.object_xy = (0.0, 0.0)
-        self.camera_eye, self.camera_target = self.camera.eye(self.object_xy)
-        """where the table camera is and the point it looks at, world"""
+        self.camera_eye, self.camera_target = np.zeros(3), np.zeros(3)
+        """where the table camera is and the point it looks at, world (`point_camera`)"""
+        self.point_camera(self.object_xy)
         self.placement = np.eye(4)
         """the file's frame in the object frame: the mesh is re-centred on loading"""
         self._centre_of_mass = np.zeros(3)
