@@ -64,7 +64,7 @@ def flushed_denormals() -> Iterator[None]:
 
 @dataclass(frozen=True)
 class InferenceConfig:
-    steps: int = 40
+    steps: int = 30
     lr: float = 0.02
     offset_lr: float = 0.004
     surface_batch: int = 600

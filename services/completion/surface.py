@@ -1,9 +1,9 @@
 """Watertight meshes from signed distance functions: coarse-to-fine marching cubes.
 
-A costly field is evaluated on a coarse lattice, upsampled, and evaluated again only where the
-upsampled values say the surface may pass (and where the caller says its value matters); the
-volume is padded with outside values so the marching-cubes surface is closed. Only the largest
-closed piece is kept.
+A costly field is evaluated on a coarse lattice, then on lattices twice as fine in turn, each
+upsampled from the one before and evaluated again only where that says the surface may pass
+(and where the caller says its value matters); the volume is padded with outside values so the
+marching-cubes surface is closed. Only the largest closed piece is kept.
 """
 
 from __future__ import annotations
@@ -57,13 +57,25 @@ class Grid:
 def coarse_to_fine(
     field: Field, grid: Grid, needed: np.ndarray | None = None, coarse_factor: int = 4
 ) -> np.ndarray:
-    """`field` on every node of `grid`: exact near its zero level set, elsewhere upsampled
-    from every `coarse_factor`-th node; with `needed` (a boolean grid), exact only there."""
-    coarse_grid = grid.every(coarse_factor)
-    coarse = field(coarse_grid.points()).reshape(coarse_grid.shape)
-    values = zoom(coarse, np.divide(grid.shape, coarse_grid.shape), order=1)
+    """`field` on every node of `grid`: evaluated on every `coarse_factor`-th node (a power of
+    2), then level by level on a lattice twice as fine, upsampled from the level before and
+    evaluated exactly where that says the surface may pass (within 1.5 of its cells'
+    diagonals); with `needed` (a boolean grid), exactly only there. Halving level by level
+    evaluates the band around the surface at the fine pitch half as wide as a single jump
+    from the coarsest level would, for the same surface."""
+    if coarse_factor == 1:
+        return field(grid.points()).reshape(grid.shape)
+    if coarse_factor % 2:
+        raise ValueError(f"the coarse factor must be a power of 2, got {coarse_factor}")
+    coarser = coarse_to_fine(
+        field,
+        grid.every(2),
+        None if needed is None else needed[::2, ::2, ::2],
+        coarse_factor // 2,
+    )
+    values = zoom(coarser, np.divide(grid.shape, coarser.shape), order=1)
     values = values[: grid.shape[0], : grid.shape[1], : grid.shape[2]]
-    near = np.abs(values) < 1.5 * coarse_factor * grid.pitch * np.sqrt(3)
+    near = np.abs(values) < 1.5 * 2 * grid.pitch * np.sqrt(3)
     if needed is not None:
         near &= needed
     if near.any():
