@@ -7,6 +7,8 @@ from shapegrasp.services.completion.surface import Grid, coarse_to_fine, extract
 
 RADIUS = 0.05
 PITCH = 0.003
+LOW, HIGH = [-0.08, -0.08, -0.02], [0.08, 0.08, 0.14]
+"""a box around the sphere, m"""
 
 
 def sphere(points: np.ndarray) -> np.ndarray:
@@ -20,7 +22,7 @@ def test_the_field_is_exact_wherever_the_surface_passes_and_evaluated_on_few_nod
         evaluated.append(len(points))
         return sphere(points)
 
-    grid = Grid.covering([-0.08, -0.08, -0.02], [0.08, 0.08, 0.14], PITCH, 4)
+    grid = Grid.covering(LOW, HIGH, PITCH, 4)
     values = coarse_to_fine(counted, grid, coarse_factor=4)
     exact = sphere(grid.points()).reshape(grid.shape)
     crossing = np.abs(exact) < PITCH * np.sqrt(3)
@@ -30,7 +32,7 @@ def test_the_field_is_exact_wherever_the_surface_passes_and_evaluated_on_few_nod
 
 
 def test_only_needed_nodes_are_evaluated_at_the_fine_pitch():
-    grid = Grid.covering([-0.08, -0.08, -0.02], [0.08, 0.08, 0.14], PITCH, 4)
+    grid = Grid.covering(LOW, HIGH, PITCH, 4)
     needed = np.zeros(grid.shape, bool)
     needed[: grid.shape[0] // 2] = True
     values = coarse_to_fine(sphere, grid, needed, coarse_factor=4)
@@ -41,12 +43,12 @@ def test_only_needed_nodes_are_evaluated_at_the_fine_pitch():
 
 
 def test_a_coarse_factor_other_than_a_power_of_two_is_refused():
-    grid = Grid.covering([-0.08, -0.08, -0.02], [0.08, 0.08, 0.14], PITCH, 6)
+    grid = Grid.covering(LOW, HIGH, PITCH, 6)
     with pytest.raises(ValueError, match="power of 2"):
         coarse_to_fine(sphere, grid, coarse_factor=6)
 
 
 def test_a_sphere_comes_out_closed_with_its_volume():
-    mesh = extract(sphere, [-0.08, -0.08, -0.02], [0.08, 0.08, 0.14], PITCH)
+    mesh = extract(sphere, LOW, HIGH, PITCH)
     assert mesh.is_watertight
     assert mesh.volume == pytest.approx(4 / 3 * np.pi * RADIUS**3, rel=0.02)

@@ -63,10 +63,10 @@ def coarse_to_fine(
     diagonals); with `needed` (a boolean grid), exactly only there. Halving level by level
     evaluates the band around the surface at the fine pitch half as wide as a single jump
     from the coarsest level would, for the same surface."""
+    if coarse_factor < 1 or coarse_factor & (coarse_factor - 1):
+        raise ValueError(f"the coarse factor must be a power of 2, got {coarse_factor}")
     if coarse_factor == 1:
         return field(grid.points()).reshape(grid.shape)
-    if coarse_factor % 2:
-        raise ValueError(f"the coarse factor must be a power of 2, got {coarse_factor}")
     coarser = coarse_to_fine(
         field,
         grid.every(2),
