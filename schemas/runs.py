@@ -226,8 +226,14 @@ class IterationRecord(Message):
         default_factory=list,
         max_length=32,
         description="of the best feasible grasps, best-ranked first, the share of perturbed "
-        "trials that held, up to the first that held in all; `grasp` is the first with the "
-        "highest",
+        "trials that held, up to the first that held in all, then those of `robust_search`'s "
+        "plan; `grasp` is the first with the highest",
+    )
+    robust_search: str | None = Field(
+        None,
+        max_length=1024,
+        description="why the attempt planned once more for a grasp that holds in every "
+        "perturbed trial (none of its plan's best feasible grasps did), and what it tried",
     )
     contact: bool | None = Field(None, description="the closed hand touched the object")
     note: str | None = Field(None, max_length=1024, description="why no grasp was tried, etc.")

@@ -154,19 +154,25 @@ def outcome(iteration: IterationRecord) -> str:
 
 def outcome_table(results: list[Result]) -> str:
     """Every attempt by what became of it, on the completed shape and on the true mesh, and
-    how many planned twice (their first plan had no feasible grasp); and the robot's
-    refusals (from the iterations' notes) where a plan had no feasible grasp."""
+    how many planned twice (their first plan had no feasible grasp) and how many searched a
+    wider plan for a more robust grasp; and the robot's refusals (from the iterations'
+    notes) where a plan had no feasible grasp."""
     rows = [
-        "| planned on | attempts | " + " | ".join(OUTCOMES) + " | planned twice |",
-        "|---|---|" + "---|" * (len(OUTCOMES) + 1),
+        "| planned on | attempts | "
+        + " | ".join(OUTCOMES)
+        + " | planned twice | searched for robustness |",
+        "|---|---|" + "---|" * (len(OUTCOMES) + 2),
     ]
     for bound in (False, True):
         iterations = [it for r in results if r.bound == bound for it in r.status.iterations]
         attempts = [outcome(it) for it in iterations]
         counts = [str(attempts.count(o)) for o in OUTCOMES]
         twice = sum(it.replanned is not None for it in iterations)
+        searched = sum(it.robust_search is not None for it in iterations)
         name = "the true mesh" if bound else "the completed shape"
-        rows.append(f"| {name} | {len(attempts)} | " + " | ".join(counts) + f" | {twice} |")
+        rows.append(
+            f"| {name} | {len(attempts)} | " + " | ".join(counts) + f" | {twice} | {searched} |"
+        )
     notes = [
         f"- {r.object} seed {r.seed}{' (true mesh)' if r.bound else ''}, attempt "
         f"{it.iteration}{which}: {note}"

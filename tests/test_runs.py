@@ -44,6 +44,7 @@ def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box)
     shares = attempt.robustness
     assert 1 <= len(shares) <= 5 and all(0.0 <= s <= 1.0 for s in shares)
     assert all(s < 1.0 for s in shares[:-1])  # tried until one held in every trial
+    assert shares[-1] == 1.0 and attempt.robust_search is None  # so no wider plan was searched
     good = [g for g in attempt.planned if g.quality > 0]
     assert attempt.grasp == good[most_robust(shares)]
     assert attempt.free_space_points > 0 and attempt.tactile_points > 0
@@ -245,6 +246,46 @@ def test_an_attempt_whose_second_plan_has_a_feasible_grasp_executes_it(api, box)
     assert only.grasp is not None and only.note is None and only.grasp_success
 
 
+def test_an_attempt_whose_best_grasps_all_drop_in_some_trials_searches_a_wider_plan(api, box):
+    body = {  # at seed 0, the one feasible grasp of a 2-point plan holds in 7 of 8 trials
+        "object": str(box),
+        "max_iters": 1,
+        "planner_samples": 2,
+        "planner_min_candidates": 0,
+        "planner_first_k": 1,
+        "planner_robust_trials": 8,
+        "plan_on_ground_truth": True,
+    }
+    status = finished(api, start_run(api, body))
+    assert status.state == "succeeded", status.error
+    [only] = status.iterations
+    first = [g for g in only.planned if g.quality > 0]
+    [share, *searched] = only.robustness  # the first plan's one grasp, then the wider plan's
+    assert share < 1.0 and searched and all(s < 1.0 for s in searched[:-1])
+    assert only.robust_search.startswith(
+        f"the most robust of the plan's 1 best feasible grasps held in {share:.0%} of 8 "
+        "perturbed trials: planned once more with 6 surface samples; its feasible grasps "
+        f"tried held in {', '.join(f'{s:.0%}' for s in searched)}"
+    )
+    if max(searched) > share:  # the most robust of both plans is executed, the first at equal
+        assert only.grasp not in first
+    else:
+        assert only.grasp == first[0]
+    stages = [
+        e["stage"] for e in event_messages(api, status.run_id) if e["kind"] == "stage_started"
+    ]
+    plan = stages.index("plan")
+    assert stages[plan : plan + 7] == [
+        "plan",
+        "check",
+        "verify",
+        "plan",
+        "check",
+        "verify",
+        "grasp",
+    ]
+
+
 def test_an_object_the_camera_cut_off_is_completed_whole_once_the_camera_turned_to_it(
     api, tmp_path
 ):
@@ -364,9 +405,10 @@ def test_bench_writes_its_tables_and_plots_and_resumes_without_rerunning(
     )
     held = sum(bool(it.grasp_success) for it in run.iterations)  # every attempt by its outcome
     twice = sum(it.replanned is not None for it in run.iterations)  # and those that replanned
+    searched = sum(it.robust_search is not None for it in run.iterations)  # or searched
     row = f"| the completed shape | {len(run.iterations)} | {held} |"
     [line] = [line for line in summary.splitlines() if line.startswith(row)]
-    assert line.endswith(f" | {twice} |"), line
+    assert line.endswith(f" | {twice} | {searched} |"), line
     o_0 = run.initial.metrics.chamfer_mm
     assert f"| box | 0 | {o_0:.2f} |" in summary  # O_0 to the final shape, per run
     for png in written[1:]:

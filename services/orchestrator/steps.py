@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import re
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import islice
 from typing import TYPE_CHECKING
@@ -54,6 +55,8 @@ WIDER = 3
 and waits for this many times the good grasps"""
 SECOND_PLAN_SEED = 500
 """added to an attempt's planner seed for its second plan, which samples the surface anew"""
+ROBUST_SEARCH_SEED = 900
+"""added to a plan's seed for the plan that searches it for a more robust grasp"""
 REPEAT_DISTANCE = 0.03
 """a planned palm pose this close to that of a grasp that failed (m, canonical frame) ..."""
 REPEAT_ANGLE = np.radians(30.0)
@@ -151,6 +154,9 @@ def plan_once(
     def fresh(grasp: GraspCandidate) -> bool:
         return not repeats(in_canonical(grasp.pose, pose), gathered.failed_grasps)
 
+    def usable(grasp: GraspCandidate) -> bool:
+        return fresh(grasp) and checks.feasible(grasp)
+
     with run.stage(Stage.plan, r):
         plan = planning(run, gathered, fruitless)
         if plan.change:
@@ -168,7 +174,7 @@ def plan_once(
             ),
             first_k=plan.first_k,
         )
-        planned = run.services.plan(job, lambda g: fresh(g) and checks.feasible(g))
+        planned = run.services.plan(job, usable)
     record.planned = planned.grasps[:PLANNED_KEPT]
     good = [g for g in planned.grasps if g.quality > 0]
     new = [g for g in good if fresh(g)]
@@ -183,7 +189,7 @@ def plan_once(
         feasible = list(islice(filter(checks.feasible, new), ROBUST_GRASPS))
     if feasible:
         record.note = None
-        return most_robust_of(run, r, job, feasible, record), plan.widens
+        return most_robust_of(run, r, job, feasible, usable, record), plan.widens
     refused = "; ".join(f"{n} × {kind}" for kind, n in checks.refusals().most_common())
     record.note = planned.reason or (
         f"no feasible grasp: {len(good)} of {planned.candidates_simulated} simulated "
@@ -196,29 +202,94 @@ def plan_once(
 
 
 def most_robust_of(
-    run: RunControl, r: int, job: PlanJob, feasible: list[GraspCandidate], record: IterationRecord
+    run: RunControl,
+    r: int,
+    job: PlanJob,
+    feasible: list[GraspCandidate],
+    usable: Callable[[GraspCandidate], bool],
+    record: IterationRecord,
 ) -> GraspCandidate:
     """Of the best feasible grasps (best-ranked first), the first that holds in the most trials
     from perturbed palm poses: one trial of chaotic contact physics may hold by luck. They
-    are tried in rank order until one holds in every trial, which no later one can beat."""
+    are tried in rank order until one holds in every trial, which no later one can beat; when
+    none does, those of a wider plan are tried too (`searched_further`)."""
     trials = run.request.planner_robust_trials
-    if trials == 0 or len(feasible) == 1:
+    if trials == 0:
         return feasible[0]
     with run.stage(Stage.verify, r):
-        for index, grasp in enumerate(feasible):
-            record.robustness.append(run.services.robustness(job, grasp, trials, index))
-            if record.robustness[-1] == 1.0:
-                break
+        tried = tried_in_trials(run, job, feasible, record)
+    if record.robustness[-1] < 1.0:
+        tried += searched_further(run, r, job, usable, record)
     shares = record.robustness
     chosen = most_robust(shares)
     if chosen:
         run.info(
-            f"attempt {r} executes the feasible grasp ranked {chosen + 1}: it held in "
-            f"{shares[chosen]:.0%} of {trials} perturbed trials, the best-ranked one in "
-            f"{shares[0]:.0%}",
+            f"attempt {r} executes grasp {chosen + 1} of the {len(tried)} feasible grasps "
+            f"tried: it held in {shares[chosen]:.0%} of {trials} perturbed trials, the "
+            f"best-ranked one in {shares[0]:.0%}",
             iteration=r,
         )
-    return feasible[chosen]
+    return tried[chosen]
+
+
+def tried_in_trials(
+    run: RunControl, job: PlanJob, grasps: list[GraspCandidate], record: IterationRecord
+) -> list[GraspCandidate]:
+    """The first of `grasps` (all of them, or up to the first that holds in every trial), each
+    simulated from perturbed palm poses; their shares are appended to the record's."""
+    tried: list[GraspCandidate] = []
+    for grasp in grasps:
+        share = run.services.robustness(job, grasp, run.request.planner_robust_trials, len(tried))
+        record.robustness.append(share)
+        tried.append(grasp)
+        if share == 1.0:
+            break
+    return tried
+
+
+def searched_further(
+    run: RunControl,
+    r: int,
+    job: PlanJob,
+    usable: Callable[[GraspCandidate], bool],
+    record: IterationRecord,
+) -> list[GraspCandidate]:
+    """The grasps of one more plan tried in perturbed trials, when none of `job`'s best
+    feasible grasps held in all of its: on the same shape, from other surface points (a seed
+    of its own), with `WIDER` times the default samples and good grasps. On the true meshes of
+    the arm benches at d24dc44, the first grasps that held in all 6 trials held in the robot
+    38 of 40 times, those that did not 23 of 33."""
+    q = run.request
+    wider = job.model_copy(
+        update={
+            "job_id": f"{job.job_id}-robust",
+            "first_k": None if q.planner_first_k is None else q.planner_first_k * WIDER,
+            "params": job.params.model_copy(
+                update={
+                    "samples": q.planner_samples * WIDER,
+                    "seed": job.params.seed + ROBUST_SEARCH_SEED,
+                }
+            ),
+        }
+    )
+    why = (
+        f"the most robust of the plan's {len(record.robustness)} best feasible grasps held in "
+        f"{max(record.robustness):.0%} of {q.planner_robust_trials} perturbed trials: planned "
+        f"once more with {wider.params.samples} surface samples"
+    )
+    run.info(f"attempt {r} {why}", iteration=r)
+    with run.stage(Stage.plan, r):
+        planned = run.services.plan(wider, usable)
+    with run.stage(Stage.check, r):
+        good = (g for g in planned.grasps if g.quality > 0)
+        more = list(islice(filter(usable, good), ROBUST_GRASPS))
+    with run.stage(Stage.verify, r):
+        tried = tried_in_trials(run, wider, more, record)
+    shares = record.robustness[-len(tried) :] if tried else []
+    record.robust_search = f"{why}; its feasible grasps tried held in " + (
+        ", ".join(f"{s:.0%}" for s in shares) if shares else "none: it had none"
+    )
+    return tried
 
 
 class RobotChecks:
