@@ -115,6 +115,13 @@ class GripperSpec(Message):
         description="pre-shapes the planner tries beside `open` (the fingers' open positions)",
     )
     close_time: float = Field(0.6, gt=0.0, le=10.0, description="longest closing motion, s")
+    clear_table_while_closing: bool = Field(
+        False,
+        description="the planner keeps the hand's lowest point off the table over the fingers' "
+        "whole closing motion, not only open: fingers that swing down as they close jam on the "
+        "table (the Barrett's reach 7 cm further half-closed than open), where a parallel "
+        "gripper's pads slide along it (the 2F-85's reach 1.5 cm further closed)",
+    )
     free_space_points: int = Field(2000, ge=0, le=100_000)
 
     _unit_approach = field_validator("approach_axis")(_unit)

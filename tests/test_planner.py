@@ -30,6 +30,7 @@ from shapegrasp.schemas import (
     SceneRequest,
     TriangleMesh,
 )
+from shapegrasp.services.planner.candidates import FROM_ABOVE
 from shapegrasp.services.planner.plan import (
     ANOTHER_VARIANT,
     CLOSE_TO_BETTER,
@@ -41,7 +42,9 @@ from shapegrasp.services.planner.plan import (
 )
 from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file, quality
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
+from shapegrasp.sim.gripper import SimGripper
 from shapegrasp.sim.gripper_spec import resolve_gripper
+from shapegrasp.sim.world import SimWorld
 
 from .conftest import wait_until
 
@@ -145,8 +148,9 @@ def test_the_barretts_claw_holds_a_flat_bar_its_spread_fingers_cannot(tmp_path):
     params = PlannerParams(samples=20, seed=1, min_candidates=30, rotations=4)
     plan = plan_locally(bar, "barrett", params)
     held = [g for g in plan.grasps if g.quality > 0]
-    assert {g.preshape for g in plan.grasps} == {"open", "claw"}  # both were simulated
-    assert held and {g.preshape for g in held} == {"claw"}
+    # the spread fingers would sweep into the table as they close: none of theirs is simulated
+    assert {g.preshape for g in plan.grasps} == {"claw"}
+    assert plan.rejected_by_reason["hand hits the table"] > 0 and held
     best = plan.grasps[0]
     path = tmp_path / "bar.obj"
     bar.export(path)
@@ -159,6 +163,26 @@ def test_the_barretts_claw_holds_a_flat_bar_its_spread_fingers_cannot(tmp_path):
         assert robot.lift(LiftRequest()).held
     finally:
         robot.close()
+
+
+def test_a_barrett_grasp_stops_where_its_closing_fingers_stay_clear_of_the_table():
+    # half-closed, its fingers reach 7 cm further along the approach than open: a grasp from
+    # above stopped by the open hand alone drives them into the table as they close
+    low = trimesh.creation.box((0.05, 0.05, 0.04))
+    low.apply_translation([0, 0, 0.02])
+    kept = candidates_to_simulate(low, PlannerParams(samples=30, seed=0), "barrett")
+    from_above = [i for i, pose in enumerate(kept.poses) if pose[2, 2] < -FROM_ABOVE]
+    assert len(from_above) >= 5
+    world = SimWorld()
+    try:
+        hand = SimGripper(world.client, resolve_gripper("barrett"), world.TIME_STEP)
+        for i in from_above:
+            hand.use_preshape(kept.preshapes[i])
+            for closure in np.linspace(0.0, 1.0, 21):  # finer than the planner's hulls
+                hand.teleport(kept.poses[i], closure)
+                assert hand.hull_vertices()[:, 2].min() > 0.0, (kept.preshapes[i], closure)
+    finally:
+        world.close()
 
 
 @pytest.mark.parametrize("shape", ["convex can", "compound mug"])

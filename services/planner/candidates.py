@@ -45,7 +45,8 @@ class OpenHand:
     surface: np.ndarray
     """points sampled on its links' surfaces"""
     hull: np.ndarray
-    """its links' convex-hull vertices: its extreme points in every direction, exactly"""
+    """its links' convex-hull vertices: its extreme points in every direction, exactly (over
+    the closing motion too, for a hand that must clear the table while it closes)"""
 
 
 @dataclass(frozen=True)
@@ -120,8 +121,9 @@ class Rejector:
         return np.einsum("nij,kj->nki", poses[:, :3, :3], self.hand) + poses[:, None, :3, 3]
 
     def lowest(self, poses: np.ndarray) -> np.ndarray:
-        """The height of the open hand's lowest point at each palm pose, m: exact, as the
-        robot's collision check sees the hand (surface samples miss a curved fingertip's)."""
+        """The height of the open hand's lowest point at each palm pose (`OpenHand.hull`), m:
+        exact, as the robot's collision check sees the hand (surface samples miss a curved
+        fingertip's)."""
         return (self.hull @ poses[:, 2, :3].T).min(axis=0) + poses[:, 2, 3]
 
     def stopped_over_the_table(self, candidates: Candidates) -> Candidates:

@@ -168,16 +168,27 @@ class PlannerWorld:
         return Scored(quality(terms), terms, None)
 
 
+CLOSING_POSES = 10
+"""closures at which the hull of a hand that must clear the table while closing is taken"""
+
+
 @functools.cache
 def open_hand(gripper: str, preshape: str = OPEN, count: int = 600) -> OpenHand:
     """The open hand, the fingers in `preshape`, once per gripper, pre-shape and process, since
-    it does not depend on the object (read-only)."""
+    it does not depend on the object (read-only). For a gripper that must clear the table
+    while it closes (`GripperSpec.clear_table_while_closing`), the hull is that of the hand
+    at every closure from `preshape` to closed."""
     world = SimWorld()
     try:
         hand = SimGripper(world.client, resolve_gripper(gripper), world.TIME_STEP)
         hand.use_preshape(preshape)
         hand.teleport(np.eye(4))
-        found = OpenHand(hand.free_space(count), hand.hull_vertices())
+        surface, hulls = hand.free_space(count), [hand.hull_vertices()]
+        if hand.spec.clear_table_while_closing:
+            for closure in np.linspace(0.0, 1.0, CLOSING_POSES + 1)[1:]:
+                hand.teleport(np.eye(4), closure)
+                hulls.append(hand.hull_vertices())
+        found = OpenHand(surface, np.concatenate(hulls))
     finally:
         world.close()
     for points in (found.surface, found.hull):
