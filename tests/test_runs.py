@@ -228,17 +228,23 @@ def test_a_plan_on_the_true_mesh_without_a_feasible_grasp_plans_once_more_wider(
     assert only.plan_change.endswith("planned on the true mesh with 18 surface samples")
 
 
-def test_an_attempt_whose_second_plan_has_a_feasible_grasp_executes_it(api, box):
-    body = {  # one surface point, one candidate: at seed 0 (as at 16 of 25 seeds) none holds
+def tiny_plan(box: Path, samples: int, robust_trials: int) -> dict:
+    """A request of one attempt on the box's true mesh whose plan samples `samples` surface
+    points and waits for one good grasp."""
+    return {
         "object": str(box),
         "max_iters": 1,
-        "planner_samples": 1,
+        "planner_samples": samples,
         "planner_min_candidates": 0,
         "planner_first_k": 1,
-        "planner_robust_trials": 0,
+        "planner_robust_trials": robust_trials,
         "plan_on_ground_truth": True,
     }
-    status = finished(api, start_run(api, body))
+
+
+def test_an_attempt_whose_second_plan_has_a_feasible_grasp_executes_it(api, box):
+    # one surface point, one candidate: at seed 0 (as at 16 of 25 seeds) none holds
+    status = finished(api, start_run(api, tiny_plan(box, samples=1, robust_trials=0)))
     assert status.state == "succeeded", status.error
     [only] = status.iterations
     assert only.replanned == "no feasible grasp: 0 of 1 simulated candidates held the object"
@@ -247,16 +253,8 @@ def test_an_attempt_whose_second_plan_has_a_feasible_grasp_executes_it(api, box)
 
 
 def test_an_attempt_whose_best_grasps_all_drop_in_some_trials_searches_a_wider_plan(api, box):
-    body = {  # at seed 0, the one feasible grasp of a 2-point plan holds in 7 of 8 trials
-        "object": str(box),
-        "max_iters": 1,
-        "planner_samples": 2,
-        "planner_min_candidates": 0,
-        "planner_first_k": 1,
-        "planner_robust_trials": 8,
-        "plan_on_ground_truth": True,
-    }
-    status = finished(api, start_run(api, body))
+    # at seed 0, the one feasible grasp of a 2-point plan holds in 7 of 8 trials
+    status = finished(api, start_run(api, tiny_plan(box, samples=2, robust_trials=8)))
     assert status.state == "succeeded", status.error
     [only] = status.iterations
     first = [g for g in only.planned if g.quality > 0]
