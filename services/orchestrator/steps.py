@@ -27,6 +27,7 @@ from shapegrasp.schemas import (
     Pose,
     RGBDFrame,
     RunCheckpoint,
+    RunRequest,
     SegmentResult,
     Stage,
     TrackResult,
@@ -103,8 +104,7 @@ def planning(run: RunControl, gathered: RunCheckpoint, fruitless: list[str]) -> 
         mesh, shape = gathered.ground_truth, "the true mesh"
     if not fruitless:
         return Planning(mesh, q.planner_samples, q.planner_first_k, None, widens=True)
-    samples = q.planner_samples * WIDER
-    first_k = None if q.planner_first_k is None else q.planner_first_k * WIDER
+    samples, first_k = wider(q)
     if len(fruitless) >= 2 and not q.plan_on_ground_truth:
         hull = CompletionRequest(cloud=gathered.visual, method="convex_hull")
         mesh, shape = run.services.complete(hull).mesh, "the convex hull of the view"
@@ -112,6 +112,12 @@ def planning(run: RunControl, gathered: RunCheckpoint, fruitless: list[str]) -> 
     why = f"{tries} taught nothing ({fruitless[-1]})"
     change = f"{why}: planned on {shape} with {samples} surface samples"
     return Planning(mesh, samples, first_k, change, widens=len(fruitless) < top)
+
+
+def wider(request: RunRequest) -> tuple[int, int | None]:
+    """The surface samples and good grasps of a wider plan: `WIDER` times the request's."""
+    first_k = request.planner_first_k
+    return request.planner_samples * WIDER, None if first_k is None else first_k * WIDER
 
 
 def plan_and_choose(
@@ -259,32 +265,29 @@ def searched_further(
     of its own), with `WIDER` times the default samples and good grasps. On the true meshes of
     the arm benches at d24dc44, the first grasps that held in all 6 trials held in the robot
     38 of 40 times, those that did not 23 of 33."""
-    q = run.request
-    wider = job.model_copy(
+    samples, first_k = wider(run.request)
+    search = job.model_copy(
         update={
             "job_id": f"{job.job_id}-robust",
-            "first_k": None if q.planner_first_k is None else q.planner_first_k * WIDER,
+            "first_k": first_k,
             "params": job.params.model_copy(
-                update={
-                    "samples": q.planner_samples * WIDER,
-                    "seed": job.params.seed + ROBUST_SEARCH_SEED,
-                }
+                update={"samples": samples, "seed": job.params.seed + ROBUST_SEARCH_SEED}
             ),
         }
     )
     why = (
         f"the most robust of the plan's {len(record.robustness)} best feasible grasps held in "
-        f"{max(record.robustness):.0%} of {q.planner_robust_trials} perturbed trials: planned "
-        f"once more with {wider.params.samples} surface samples"
+        f"{max(record.robustness):.0%} of {run.request.planner_robust_trials} perturbed "
+        f"trials: planned once more with {samples} surface samples"
     )
     run.info(f"attempt {r} {why}", iteration=r)
     with run.stage(Stage.plan, r):
-        planned = run.services.plan(wider, usable)
+        planned = run.services.plan(search, usable)
     with run.stage(Stage.check, r):
         good = (g for g in planned.grasps if g.quality > 0)
         more = list(islice(filter(usable, good), ROBUST_GRASPS))
     with run.stage(Stage.verify, r):
-        tried = tried_in_trials(run, wider, more, record)
+        tried = tried_in_trials(run, search, more, record)
     shares = record.robustness[-len(tried) :] if tried else []
     record.robust_search = f"{why}; its feasible grasps tried held in " + (
         ", ".join(f"{s:.0%}" for s in shares) if shares else "none: it had none"
