@@ -237,6 +237,21 @@ def test_where_the_hand_felt_the_object_bounds_the_shape_unless_the_camera_saw_i
     assert chamfers[1] < chamfers[0]
 
 
+def test_a_thin_walled_cups_far_rim_seen_through_its_opening_stays_in_the_completion(
+    completer, tmp_path
+):
+    """Of a cup's far wall, 2 mm thick, the camera sees only the inner face, through the
+    opening: the skin behind what was seen keeps the wall in a mesh of 3 mm cells."""
+    path = tmp_path / "thin_cup.obj"
+    trimesh.creation.annulus(0.038, 0.040, 0.066).export(path)
+    result = completed(seen_once(path, yaw=0.0), completer)  # the camera looks along +x
+    mesh = trimesh.Trimesh(result.mesh.vertices, result.mesh.faces)
+    far_wall = [
+        [0.039 * np.cos(a), 0.039 * np.sin(a), z] for a in (-0.5, 0, 0.5) for z in (0.045, 0.06)
+    ]
+    assert occupied(raycasting_scene(mesh), np.array(far_wall)).all()
+
+
 def shaft_seen(length: float = 0.2, width: float = 0.01, height: float = 0.01) -> np.ndarray:
     """What a camera above the −y side sees of a bar lying along x: its top and near faces."""
     x, s = np.meshgrid(np.linspace(0, length, 81), np.linspace(0, 1, 5))

@@ -47,6 +47,8 @@ class CameraSpace:
     ) -> None:
         self.config = config
         k = camera.intrinsics
+        self.origin = np.array(camera.pose.position)
+        """where the camera is, in the cloud's frame"""
         self._world_to_camera = np.linalg.inv(camera.pose.matrix())
         self._k = np.array([[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy]])
         pixels, depth = self._project(points)

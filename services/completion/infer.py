@@ -97,6 +97,10 @@ class InferenceConfig:
     hand's free space bounds the shape only outside that depth of the seen hull. The hand is
     sampled on its skin: where it reached into the hull-filled opening of a cup, carving its
     skin out of the filled hull leaves hand-shaped slits, further from the cup than the hull."""
+    skin_depth: float = 0.005
+    """The solid reaches at least this far behind each point the camera saw, along its ray, m
+    (support.py): more than the meshing grid's pitch, so that a thin wall seen from one side
+    stays in the mesh."""
     touch_reach: float = 0.05
     """A group of contacts' local hull takes in the evidence this near them, m (support.py):
     about a hand's span, within which one convex part of the object closes around them."""
@@ -195,6 +199,8 @@ class Completer:
             points if seen is None else seen,
             np.zeros((0, 3)) if touched is None else touched,
             self.config.touch_reach,
+            None if camera is None else camera.origin,
+            self.config.skin_depth,
         )
         bounds = Bounds(support, camera, free_space, self.config)
         samples = bounds.samples(np.random.default_rng(seed))

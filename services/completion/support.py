@@ -9,9 +9,16 @@
   unseen side, would fill the gap between it and the body, and a contact behind a
   screwdriver's shaft makes a wedge of the whole tool.
 
-`Support.distance` is a signed distance to the union of these convex pieces, from each
-piece's own (`baselines.hull_distance`): inside, at least that deep; outside, at most that far.
-A local piece counts only within `NEAR` of its box: beyond, it is farther than that.
+- Behind each point the camera saw, along the camera's ray, a skin `skin_depth` thick: a
+  seen point lies on material. Where the view's hull ends at a seen surface (the inner face
+  of a cup's far wall, seen through its opening), nothing else puts solid behind it, and a
+  wall thinner than the meshing grid drops out of the mesh: the completed cup lost its far
+  rim, and grasps planned on it closed on the rim that was there.
+
+`Support.distance` is a signed distance to the union of these pieces, from each piece's own
+(`baselines.hull_distance`; the skin's, to balls along the rays): inside, at least that deep;
+outside, at most that far. A local piece counts only within `NEAR` of its box: beyond, it is
+farther than that.
 """
 
 from __future__ import annotations
@@ -65,10 +72,28 @@ def touch_hulls(evidence: np.ndarray, touched: np.ndarray, reach: float) -> list
     return hulls
 
 
-class Support:
-    """The union of the seen hull and the touch hulls, as a signed distance and a box."""
+def skin_balls(seen: np.ndarray, viewpoint: np.ndarray, depth: float) -> tuple[np.ndarray, float]:
+    """(centres, radius) of balls that fill the first `depth` behind each seen point along
+    the ray from `viewpoint`, none reaching in front of it: two per point, a radius apart."""
+    radius = depth / 2.5
+    rays = seen - viewpoint
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    return np.concatenate([seen + radius * rays, seen + (depth - radius) * rays]), radius
 
-    def __init__(self, seen: np.ndarray, touched: np.ndarray, reach: float) -> None:
+
+class Support:
+    """The union of the seen hull, the touch hulls and the seen skin, as a signed distance and
+    a box."""
+
+    def __init__(
+        self,
+        seen: np.ndarray,
+        touched: np.ndarray,
+        reach: float,
+        viewpoint: np.ndarray | None = None,
+        skin_depth: float = 0.0,
+    ) -> None:
+        """`viewpoint`: where the camera that saw `seen` was (no skin without it)."""
         self.seen_hull = convex_hull(seen)
         self.seen_distance = hull_distance(self.seen_hull)
         """Signed distance to the hull of what the camera saw alone, m."""
@@ -77,9 +102,14 @@ class Support:
             (piece.bounds[0] - NEAR, piece.bounds[1] + NEAR, hull_distance(piece))
             for piece in local
         ]
-        pieces = [self.seen_hull, *local]
-        self.low = np.min([piece.bounds[0] for piece in pieces], axis=0)
-        self.high = np.max([piece.bounds[1] for piece in pieces], axis=0)
+        pieces = [self.seen_hull.bounds, *(piece.bounds for piece in local)]
+        self._skin: tuple[cKDTree, float] | None = None
+        if viewpoint is not None and skin_depth > 0.0:
+            centres, radius = skin_balls(seen, viewpoint, skin_depth)
+            self._skin = (cKDTree(centres), radius)
+            pieces.append(np.array([centres.min(axis=0) - radius, centres.max(axis=0) + radius]))
+        self.low = np.min([bounds[0] for bounds in pieces], axis=0)
+        self.high = np.max([bounds[1] for bounds in pieces], axis=0)
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance to the supported solid (negative inside), m."""
@@ -87,4 +117,8 @@ class Support:
         for low, high, to_piece in self._local:
             near = np.all((points >= low) & (points <= high), axis=1)
             distance[near] = np.minimum(distance[near], to_piece(points[near]))
+        if self._skin is not None:
+            tree, radius = self._skin
+            to_ball = tree.query(points, distance_upper_bound=NEAR + radius)[0] - radius
+            distance = np.minimum(distance, to_ball)
         return distance
