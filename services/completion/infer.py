@@ -86,9 +86,12 @@ class InferenceConfig:
     hand's surface touches the object's where it grasped)."""
     open_samples: int = 1000
     """Points of the space no evidence decides (outside the hull, not seen empty)."""
-    volume_weight: float = 1.0
+    volume_weight: float = 0.3
     """Weight of the share of that space the prior fills: of the shapes that explain the
-    evidence, the smaller is the likelier (the hull is the smallest convex one)."""
+    evidence, the smaller is the likelier (the hull is the smallest convex one). At 1.0 the
+    unseen back came out short: on the household validation views by a mean 5.2 mm along the
+    camera's axis (more than 1 cm on 14 of 59), at 0.3 by 3.2 mm (10 of 59), for the same mean
+    Chamfer distance (8.34 mm); at 0 it bloats (10.38 mm)."""
     volume_softness: float = 0.002
     """Width of the sigmoid that counts a point as filled, m."""
     hull_samples: int = 2000
