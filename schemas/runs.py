@@ -245,8 +245,9 @@ class IterationRecord(Message):
     replanned: str | None = Field(
         None,
         max_length=1024,
-        description="what the attempt's first plan found when it found no feasible grasp: the "
-        "attempt planned once more, as `plan_change` says",
+        description="what the attempt's plans before its last found, when they found no "
+        "feasible grasp ('; then ' between two): the attempt planned again, as `plan_change` "
+        "says",
     )
     track_fitness: float | None = Field(None, ge=0.0, le=1.0, description="ICP fitness of T_r")
     relocated: bool = Field(

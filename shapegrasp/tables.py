@@ -154,13 +154,13 @@ def outcome(iteration: IterationRecord) -> str:
 
 def outcome_table(results: list[Result]) -> str:
     """Every attempt by what became of it, on the completed shape and on the true mesh, and
-    how many planned twice (their first plan had no feasible grasp) and how many searched a
+    how many planned again (their first plan had no feasible grasp) and how many searched a
     wider plan for a more robust grasp; and the robot's refusals (from the iterations'
     notes) where a plan had no feasible grasp."""
     rows = [
         "| planned on | attempts | "
         + " | ".join(OUTCOMES)
-        + " | planned twice | searched for robustness |",
+        + " | planned again | searched for robustness |",
         "|---|---|" + "---|" * (len(OUTCOMES) + 2),
     ]
     for bound in (False, True):
@@ -179,7 +179,7 @@ def outcome_table(results: list[Result]) -> str:
         for r in results
         for it in r.status.iterations
         for which, note in (
-            (", first plan", it.replanned),
+            (", earlier plans", it.replanned),
             ("", it.note if it.grasp is None else None),
         )
         if note

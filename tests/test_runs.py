@@ -206,13 +206,15 @@ def test_a_plan_without_a_feasible_grasp_is_followed_by_a_different_one_that_say
     assert status.state == "succeeded" and status.success is False, status.error
     first, second, third = status.iterations
     assert first.grasp is None and first.note.startswith("no feasible grasp")
-    assert first.replanned.startswith("no feasible grasp")  # the attempt planned once more
-    assert first.plan_change.startswith("1 try taught nothing (attempt 1: no feasible")
-    assert "the latest completion with 18 surface samples" in first.plan_change
+    # the attempt planned twice more at once: with more samples, then on the view's hull
+    earlier = first.replanned.split("; then ")
+    assert len(earlier) == 2 and all(n.startswith("no feasible grasp") for n in earlier)
+    assert first.plan_change.startswith("2 tries taught nothing (attempt 1, second plan: no")
+    assert "convex hull of the view with 18 surface samples" in first.plan_change
     assert second.grasp is None and second.replanned is None
-    assert second.plan_change.startswith("2 tries taught nothing (attempt 1, second plan: no")
+    assert second.plan_change.startswith("3 tries taught nothing (attempt 1, third plan: no")
     assert "convex hull of the view with 18 surface samples" in second.plan_change
-    assert third.plan_change.startswith("3 tries taught nothing (attempt 2: no feasible")
+    assert third.plan_change.startswith("4 tries taught nothing (attempt 2: no feasible")
     messages = [e["message"] for e in event_messages(api, status.run_id)]
     for r in (1, 2, 3):
         assert any(m.startswith(f"attempt {r} plans differently: ") for m in messages)

@@ -55,7 +55,10 @@ WIDER = 3
 """after a try that taught nothing, the next plan samples this many times the surface points
 and waits for this many times the good grasps"""
 SECOND_PLAN_SEED = 500
-"""added to an attempt's planner seed for its second plan, which samples the surface anew"""
+"""added to an attempt's planner seed for each plan after its first, which samples the
+surface anew"""
+PLAN_NAMES = ("", ", second plan", ", third plan")
+"""how a try names which of its attempt's plans it was (the ladder has three rungs)"""
 ROBUST_SEARCH_SEED = 900
 """added to a plan's seed for the plan that searches it for a more robust grasp"""
 REPEAT_DISTANCE = 0.03
@@ -124,19 +127,19 @@ def plan_and_choose(
     run: RunControl, r: int, gathered: RunCheckpoint, pose: Pose, record: IterationRecord
 ) -> tuple[GraspCandidate | None, list[str]]:
     """The best grasp the robot finds feasible on the mesh at its current pose, and the tries
-    of this attempt that taught nothing. When the plan has none and the next rung of the
-    ladder plans differently, the attempt plans once more that way at once: nothing was
-    touched, so a lost attempt would only have led to that plan an attempt later."""
+    of this attempt that taught nothing. While the plan has none and the next rung of the
+    ladder plans differently, the attempt plans again that way at once: nothing was touched,
+    so a lost attempt would only have led to that plan an attempt later."""
     tried: list[str] = []
-    for second in (False, True):
+    for index in range(len(PLAN_NAMES)):
         fruitless = [*gathered.fruitless, *tried]
-        grasp, widens = plan_once(run, r, gathered, pose, fruitless, second, record)
+        grasp, widens = plan_once(run, r, gathered, pose, fruitless, index, record)
         if grasp is not None:
             return grasp, tried
-        tried.append(f"attempt {r}{', second plan' if second else ''}: {record.note}")
+        tried.append(f"attempt {r}{PLAN_NAMES[index]}: {record.note}")
         if not widens:
             break
-        record.replanned = record.note
+        record.replanned = record.note if index == 0 else f"{record.replanned}; then {record.note}"
     return None, tried
 
 
@@ -146,12 +149,12 @@ def plan_once(
     gathered: RunCheckpoint,
     pose: Pose,
     fruitless: list[str],
-    second: bool,
+    index: int,
     record: IterationRecord,
 ) -> tuple[GraspCandidate | None, bool]:
-    """One plan (the rung after `fruitless`; `second`: the attempt's second plan) and the
-    robot's checks of its grasps: the best feasible grasp or None, with why in the record's
-    note; and whether a plan after this one would differ. An early answer waits for
+    """One plan (the rung after `fruitless`; `index`: which of the attempt's plans, 0 for its
+    first) and the robot's checks of its grasps: the best feasible grasp or None, with why in
+    the record's note; and whether a plan after this one would differ. An early answer waits for
     `first_k` grasps that are good and feasible, so a robot that refuses the first good ones
     (out of its arm's reach) lets the plan go on."""
     q = run.request
@@ -169,14 +172,14 @@ def plan_once(
             record.plan_change = plan.change
             run.info(f"attempt {r} plans differently: {plan.change}", iteration=r)
         job = PlanJob(
-            job_id=f"{run.run_id}-{r}" + ("-2" if second else ""),
+            job_id=f"{run.run_id}-{r}" + (f"-{index + 1}" if index else ""),
             mesh=moved(plan.mesh, pose),
             gripper=q.gripper,
             params=PlannerParams(
                 samples=plan.samples,
                 min_candidates=q.planner_min_candidates,
                 rotations=q.planner_rotations,
-                seed=q.seed * 1000 + r + (SECOND_PLAN_SEED if second else 0),
+                seed=q.seed * 1000 + r + SECOND_PLAN_SEED * index,
             ),
             first_k=plan.first_k,
         )
