@@ -86,12 +86,15 @@ class InferenceConfig:
     hand's surface touches the object's where it grasped)."""
     open_samples: int = 1000
     """Points of the space no evidence decides (outside the hull, not seen empty)."""
-    volume_weight: float = 0.3
-    """Weight of the share of that space the prior fills: of the shapes that explain the
-    evidence, the smaller is the likelier (the hull is the smallest convex one). At 1.0 the
-    unseen back came out short: on the household validation views by a mean 5.2 mm along the
-    camera's axis (more than 1 cm on 14 of 59), at 0.3 by 3.2 mm (10 of 59), for the same mean
-    Chamfer distance (8.34 mm); at 0 it bloats (10.38 mm)."""
+    volume_weight: float = 1.0
+    """Weight of the share of that space the prior fills, from points alone: of the shapes that
+    explain the evidence, the smaller is the likelier (the hull is the smallest convex one)."""
+    camera_volume_weight: float = 0.3
+    """The same with a camera's free space, which already bounds the shape beside the object:
+    there the weight mostly shortens the unseen back. At 1.0 it came out short on the household
+    validation views by a mean 5.2 mm along the camera's axis (more than 1 cm on 14 of 59), at
+    0.3 by 3.2 mm (10 of 59), for the same mean Chamfer distance (8.34 mm); at 0 it bloats
+    (10.38 mm)."""
     volume_softness: float = 0.002
     """Width of the sigmoid that counts a point as filled, m."""
     hull_samples: int = 2000
@@ -209,8 +212,11 @@ class Completer:
         samples = bounds.samples(np.random.default_rng(seed))
         prepared = time.perf_counter()
         with flushed_denormals():
+            volume = (
+                self.config.volume_weight if camera is None else self.config.camera_volume_weight
+            )
             latent, offset, warnings = self._fit(
-                points, normals, samples, support.seen_hull, latent_init, offset_init, seed
+                points, normals, samples, support.seen_hull, latent_init, offset_init, seed, volume
             )
             fitted = time.perf_counter()
             mesh = bounds.mesh(lambda p: self._prior(latent, offset, p))
@@ -248,8 +254,10 @@ class Completer:
         latent_init: np.ndarray | None,
         offset_init: np.ndarray | None,
         seed: int,
+        volume_weight: float,
     ) -> tuple[torch.Tensor, torch.Tensor, list[str]]:
-        """(latent, horizontal offset, warnings) of the lowest loss seen."""
+        """(latent, horizontal offset, warnings) of the lowest loss seen; `volume_weight`: of
+        the share of the open space the shape fills."""
         c = self.config
         generator = torch.Generator(device="cpu").manual_seed(seed)
         surface, surface_normals = self._tensor(points), self._tensor(normals)
@@ -275,7 +283,7 @@ class Completer:
         best = (np.inf, latent.detach().clone(), offset.detach().clone())
         warnings: list[str] = []
         constraints = {"outside": free, "inside": solid, "open": unseen}
-        if c.volume_weight == 0:
+        if volume_weight == 0:
             del constraints["open"]
         constraints = {name: points for name, points in constraints.items() if len(points)}
         for _ in range(c.steps):
@@ -302,7 +310,7 @@ class Completer:
                     loss = loss + c.free_weight * torch.relu(values["inside"]).mean() / scale
                 if "open" in values:
                     filled = torch.sigmoid(-values["open"] / c.volume_softness).mean()
-                    loss = loss + c.volume_weight * filled
+                    loss = loss + volume_weight * filled
             if not torch.isfinite(loss):
                 warnings.append("the latent diverged; the best iterate before it is returned")
                 break
