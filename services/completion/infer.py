@@ -210,11 +210,9 @@ class Completer:
         )
         bounds = Bounds(support, camera, free_space, self.config)
         samples = bounds.samples(np.random.default_rng(seed))
+        volume = self.config.volume_weight if camera is None else self.config.camera_volume_weight
         prepared = time.perf_counter()
         with flushed_denormals():
-            volume = (
-                self.config.volume_weight if camera is None else self.config.camera_volume_weight
-            )
             latent, offset, warnings = self._fit(
                 points, normals, samples, support.seen_hull, latent_init, offset_init, seed, volume
             )

@@ -54,7 +54,7 @@ first turn centres the part it saw, the second the whole that this turn brought 
 WIDER = 3
 """after a try that taught nothing, the next plan samples this many times the surface points
 and waits for this many times the good grasps"""
-SECOND_PLAN_SEED = 500
+REPLAN_SEED = 500
 """added to an attempt's planner seed for each plan after its first, which samples the
 surface anew"""
 PLAN_NAMES = ("", ", second plan", ", third plan")
@@ -179,7 +179,7 @@ def plan_once(
                 samples=plan.samples,
                 min_candidates=q.planner_min_candidates,
                 rotations=q.planner_rotations,
-                seed=q.seed * 1000 + r + SECOND_PLAN_SEED * index,
+                seed=q.seed * 1000 + r + REPLAN_SEED * index,
             ),
             first_k=plan.first_k,
         )
