@@ -11,14 +11,19 @@ The tables, tests and plots come from `shapegrasp.tables`.
 from __future__ import annotations
 
 import json
+import os
+import platform
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from shapegrasp.client import follow
+from shapegrasp.errors import InvalidRequest
 from shapegrasp.schemas import ArmName, RunRequest, RunStatus, Source
+from shapegrasp.tables import Result, result_of
 
 BENCH_SOURCES = [Source.visual, Source.camera_free_space, Source.gripper_free_space, Source.tactile]
 """what each run gathers and feeds its own re-completions (the variants pick from it)"""
@@ -98,3 +103,26 @@ def run_bench(config: BenchConfig, api: str) -> list[tuple[Planned, RunStatus]]:
         )
     )
     return done
+
+
+def finished_runs(out: Path) -> list[Result]:
+    """The runs an earlier bench wrote to `out`/runs/ (to compare with, run for run)."""
+    files = sorted((out / "runs").glob("*.json"))
+    if not files:
+        raise InvalidRequest(f"{out} holds no bench runs (no {out / 'runs'}/*.json)")
+    return [result_of(RunStatus.model_validate_json(f.read_text())) for f in files]
+
+
+def machine() -> str:
+    """The CPU and the float kernels torch chose on it: a run repeats to the last digit only
+    where both are the same (the completion with AVX2 kernels instead of AVX-512 moved a
+    strawberry's O_0 by 0.22 mm Chamfer, and the planner's physics amplify such changes)."""
+    cpuinfo = Path("/proc/cpuinfo")
+    names = [
+        line.split(":", 1)[1].strip()
+        for line in (cpuinfo.read_text().splitlines() if cpuinfo.is_file() else [])
+        if line.startswith("model name")
+    ]
+    model = names[0] if names else platform.processor() or platform.machine()
+    kernels = torch.backends.cpu.get_cpu_capability()
+    return f"{model}, {os.cpu_count()} CPUs, torch {torch.__version__} with {kernels} kernels"

@@ -125,6 +125,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--samples", type=int, default=60, help="planner surface samples")
     bench.add_argument("--out", type=Path, required=True, help="results, summary.md, plots")
     bench.add_argument("--api", help="the API of a running cluster (default: start one here)")
+    bench.add_argument(
+        "--against", type=Path, help="an earlier bench's --out, compared run for run in summary.md"
+    )
 
     render = commands.add_parser(
         "render", help="a PNG of the simulated hand closed at a grasp on an object"
@@ -396,18 +399,19 @@ def _bench(args: argparse.Namespace) -> int:
     import shlex
     import time
 
-    from shapegrasp.bench import BenchConfig, run_bench
+    from shapegrasp.bench import BenchConfig, finished_runs, machine, run_bench
     from shapegrasp.demo import START_TIMEOUT_S
     from shapegrasp.errors import InvalidRequest
     from shapegrasp.logs import configure_logging
     from shapegrasp.meshes import object_file_problem
     from shapegrasp.runtime import SERVICES
     from shapegrasp.supervisor import Cluster, running, wait_for_services
-    from shapegrasp.tables import Result, write_summary
+    from shapegrasp.tables import result_of, write_summary
 
     for path in args.objects:
         if problem := object_file_problem(path.expanduser().resolve()):
             raise InvalidRequest(problem)
+    earlier = (args.against, finished_runs(args.against)) if args.against else None
     config = BenchConfig(
         args.objects, args.gripper, args.runs, args.max_iters, args.out, args.samples, args.arm
     )
@@ -420,12 +424,9 @@ def _bench(args: argparse.Namespace) -> int:
         with running(cluster) as (node, _):
             wait_for_services(node, set(SERVICES), START_TIMEOUT_S)
             done = run_bench(config, f"http://{cluster.api_host}:{cluster.api_port}")
-    results = [
-        Result(Path(p.request.object).stem, p.request.seed, p.request.plan_on_ground_truth, s)
-        for p, s in done
-    ]
+    results = [result_of(status) for _, status in done]
     command = "shapegrasp " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    written = write_summary(results, args.out, command)
+    written = write_summary(results, args.out, command, machine(), earlier)
     print(
         f"bench: {len(done)} runs in {time.perf_counter() - started:.0f} s; wrote "
         f"{', '.join(str(p) for p in written)} and {args.out / 'results.json'}"

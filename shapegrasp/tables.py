@@ -5,12 +5,13 @@ mean over its runs, and the table gives mean ± standard deviation across object
 are compared pairwise with Wilcoxon signed-rank tests on the per-run values (paired by run).
 Grasp success per object and over all: GSR@1 (the first attempt held), GSR (held within R
 attempts), attempts, planning time, and GSR@1 of the planner on the true mesh (its upper
-bound); and what became of every attempt.
+bound); what became of every attempt; and, against an earlier bench, run for run.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 import statistics
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +33,12 @@ class Result:
     bound: bool
     """planned on the true mesh (the planner's upper bound)"""
     status: RunStatus
+
+
+def result_of(status: RunStatus) -> Result:
+    """A finished run as the bench counts it: by its object's file name, seed and bound."""
+    request = status.request
+    return Result(Path(request.object).stem, request.seed, request.plan_on_ground_truth, status)
 
 
 def last_variants(status: RunStatus) -> dict[str, ShapeMetrics]:
@@ -187,6 +194,62 @@ def outcome_table(results: list[Result]) -> str:
     return "\n".join(rows + (["", *notes] if notes else []))
 
 
+def first_held(status: RunStatus) -> int | None:
+    """The attempt that first held the object; None when none did."""
+    return next((it.iteration for it in status.iterations if it.grasp_success), None)
+
+
+def same_run(a: RunStatus, b: RunStatus) -> bool:
+    """Whether two runs came out alike to the last digit: O_0's metrics, every executed
+    grasp's pose and whether it held. A request repeats so on one machine; another CPU's
+    float kernels complete another O_0 (by a fraction of a millimetre), which contact physics
+    can turn into another grasp."""
+    shapes = [s.initial.metrics if s.initial else None for s in (a, b)]
+    grasps = [[it for it in s.iterations if it.grasp] for s in (a, b)]
+    return (
+        shapes[0] == shapes[1]
+        and len(grasps[0]) == len(grasps[1])
+        and all(
+            x.grasp_success == y.grasp_success
+            and np.array_equal(x.grasp.pose.matrix(), y.grasp.pose.matrix())
+            for x, y in zip(*grasps, strict=True)
+        )
+    )
+
+
+def run_for_run_table(results: list[Result], earlier: list[Result]) -> str:
+    """The runs that both benches made (the same object, seed and bound): how many held
+    sooner or later here, how many came out exactly alike, and a row for each run that was
+    first held at another attempt."""
+    before = {(r.object, r.seed, r.bound): r.status for r in earlier}
+    pairs = [(r, before[key]) for r in results if (key := (r.object, r.seed, r.bound)) in before]
+
+    def rank(status: RunStatus) -> float:
+        held = first_held(status)
+        return math.inf if held is None else held
+
+    def attempt(status: RunStatus) -> str:
+        held = first_held(status)
+        return "never" if held is None else str(held)
+
+    sooner = sum(rank(r.status) < rank(b) for r, b in pairs)
+    later = sum(rank(r.status) > rank(b) for r, b in pairs)
+    exact = sum(same_run(r.status, b) for r, b in pairs)
+    differ = [
+        f"| {r.object} seed {r.seed}{' (true mesh)' if r.bound else ''} | {attempt(r.status)} "
+        f"| {attempt(b)} |"
+        for r, b in pairs
+        if first_held(r.status) != first_held(b)
+    ]
+    said = (
+        f"{len(pairs)} runs in both: {sooner} held sooner here, {later} later or never, "
+        f"{len(pairs) - sooner - later} at the same attempt; {exact} came out exactly alike "
+        "(O_0 and every executed grasp)."
+    )
+    table = ["", "| run | first held here | there |", "|---|---|---|", *differ]
+    return "\n".join([said, *(table if differ else [])])
+
+
 def fusion_table(results: list[Result]) -> str:
     """Per run, the Chamfer distance of O_0 and of its final shape (the completion the run
     ended on, what a subscriber last received), and how the run kept its frame: iterations
@@ -287,8 +350,15 @@ def plot_precision_recall(results: list[Result], path: Path) -> Path:
     return path
 
 
-def write_summary(results: list[Result], out: Path, command: str) -> list[Path]:
-    """summary.md and the three plots in `out`; returns the paths written."""
+def write_summary(
+    results: list[Result],
+    out: Path,
+    command: str,
+    machine: str | None = None,
+    earlier: tuple[Path, list[Result]] | None = None,
+) -> list[Path]:
+    """summary.md and the three plots in `out`; returns the paths written. `machine` says
+    where the runs ran; `earlier`, another bench's folder and runs, to compare run for run."""
     plots = [
         plot_metrics(results, out / "metrics_by_variant.png"),
         plot_by_object(results, out / "chamfer_by_object.png"),
@@ -300,12 +370,21 @@ def write_summary(results: list[Result], out: Path, command: str) -> list[Path]:
             [
                 "# ShapeGrasp bench",
                 f"`{command}`",
+                *([f"Ran on {machine}."] if machine else []),
                 "## Shape quality at the last iteration (mean ± std across objects)",
                 shape_table(results),
                 "## Grasp success per object",
                 grasp_table(results),
                 "## What became of every attempt",
                 outcome_table(results),
+                *(
+                    [
+                        f"## Run for run against `{earlier[0]}`",
+                        run_for_run_table(results, earlier[1]),
+                    ]
+                    if earlier
+                    else []
+                ),
                 "## From O_0 to the final shape, per run (Chamfer distance)",
                 fusion_table(results),
                 f"## Wilcoxon signed-rank tests on Chamfer distance ({len(pairs)} pairs; p-values, "

@@ -3,6 +3,7 @@
 import argparse
 import subprocess
 import sys
+from pathlib import Path
 
 from shapegrasp.cli import COMMANDS, build_parser
 
@@ -32,3 +33,28 @@ def test_cli_run_with_a_missing_object_says_so_without_a_traceback(tmp_path):
     assert result.returncode == 2
     assert "does not exist" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_cli_bench_against_a_folder_without_runs_says_so_before_it_runs_anything(tmp_path):
+    bottle = Path(__file__).parents[1] / "shapegrasp" / "assets" / "objects" / "bottle.obj"
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "shapegrasp",
+            "bench",
+            "--objects",
+            str(bottle),
+            "--out",
+            str(tmp_path / "bench"),
+            "--against",
+            str(tmp_path / "nothing"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2
+    assert "holds no bench runs" in result.stderr and "nothing" in result.stderr
+    assert "Traceback" not in result.stderr
+    assert not (tmp_path / "bench").exists()

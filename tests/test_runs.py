@@ -398,8 +398,12 @@ def test_bench_writes_its_tables_and_plots_and_resumes_without_rerunning(
     assert variants["visual_only"] == run.initial.variants["visual_only"]
     assert bound.request.plan_on_ground_truth and len(bound.iterations) == 1
     results = [Result("box", 0, False, run), Result("box", 0, True, bound)]
-    written = write_summary(results, config.out, "shapegrasp bench --objects box.obj")
+    written = write_summary(
+        results, config.out, "shapegrasp bench --objects box.obj", "a CPU", (config.out, results)
+    )
     summary = (config.out / "summary.md").read_text()
+    assert "Ran on a CPU." in summary and f"## Run for run against `{config.out}`" in summary
+    assert "0 later or never, 2 at the same attempt; 2 came out exactly alike" in summary
     assert (
         "| visuo_haptic |" in summary and "| box | 1 |" in summary and "| **all** | 1 |" in summary
     )
