@@ -29,12 +29,14 @@ X86_64_V3 = {
     "ATEN_CPU_CAPABILITY": "avx2",
 }
 """what each library reads to keep to AVX2 kernels on a machine with AVX-512"""
+X86_64 = platform.machine().lower() in ("x86_64", "amd64")
+"""whether this machine is one that `X86_64_V3` names kernels of"""
 
 
 def pin_cpu_kernels() -> None:
     """Set `X86_64_V3` in this process's environment (which its children inherit) where
     unset, on x86-64; elsewhere the kernels are the platform's own."""
-    if platform.machine().lower() not in ("x86_64", "amd64"):
+    if not X86_64:
         return
     for name, value in X86_64_V3.items():
         os.environ.setdefault(name, value)

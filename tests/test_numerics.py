@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import platform
 import subprocess
 import sys
 
-from shapegrasp.numerics import X86_64_V3
-
-X86 = platform.machine().lower() in ("x86_64", "amd64")
+from shapegrasp.numerics import X86_64, X86_64_V3
 
 
 def _python(code: str) -> subprocess.CompletedProcess:
@@ -28,8 +25,8 @@ def test_importing_shapegrasp_first_keeps_numpy_and_torch_to_avx2_kernels():
     )
     assert done.returncode == 0, done.stderr
     kernels, avx512, avx2, pinned = done.stdout.split()
-    assert pinned == str(X86)
-    if X86:  # AVX2 where the machine has it (else torch's and NumPy's baseline), never AVX-512
+    assert pinned == str(X86_64)
+    if X86_64:  # AVX2 where the machine has it (else torch's and NumPy's baseline), never AVX-512
         assert avx512 == "False" and kernels == ("AVX2" if avx2 == "True" else "DEFAULT")
     assert "Warning" not in done.stderr
 
@@ -37,4 +34,4 @@ def test_importing_shapegrasp_first_keeps_numpy_and_torch_to_avx2_kernels():
 def test_a_process_that_loaded_numpy_first_is_warned_that_its_kernels_are_its_machines():
     done = _python("import numpy, shapegrasp")
     assert done.returncode == 0, done.stderr
-    assert ("numpy loaded before shapegrasp" in done.stderr) == X86
+    assert ("numpy loaded before shapegrasp" in done.stderr) == X86_64
