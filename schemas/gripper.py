@@ -122,6 +122,14 @@ class GripperSpec(Message):
         "table (the Barrett's reach 7 cm further half-closed than open), where a parallel "
         "gripper's pads slide along it (the 2F-85's reach 1.5 cm further closed)",
     )
+    press_to_table_while_closing: bool = Field(
+        False,
+        description="once the closing fingers come within 1 cm of the table, the arm lowers "
+        "the hand along its approach as far as they rise, holding them at that height (a "
+        "force-compliant close, as Kazemi et al. 2012 grasp small objects with a Barrett "
+        "Hand): fingers that curl up off the table as they close pinch a low object at its "
+        "foot instead of closing over it",
+    )
     free_space_points: int = Field(2000, ge=0, le=100_000)
 
     _unit_approach = field_validator("approach_axis")(_unit)

@@ -96,3 +96,41 @@ def test_a_grasp_whose_first_ik_solution_is_on_the_table_is_reached_another_way_
         assert robot.arm.lowest_clearance >= 0.0, robot.arm.lowest_clearance
     finally:
         robot.close()
+
+
+def test_a_barrett_pressed_to_the_table_is_carried_down_by_the_arm_and_checked_there(tmp_path):
+    """A claw grasp from above with its fingertips 3 mm over the table: the check reaches
+    down to where the arm will press the closing hand, the arm carries it there, and a
+    pressed pose it cannot take is refused by name."""
+    robot = SimulatedRobot()
+    try:
+        robot.scene(box_scene(tmp_path, "barrett"))
+        hand = robot.gripper
+        palm = np.eye(4)
+        palm[:3, :3] = Rotation.from_quat(DOWN).as_matrix()
+        palm[:3, 3] = (0.0, 0.12, 0.3)  # over the table beside the box
+        hand.use_preshape("claw")
+        with hand.trial():
+            hand.teleport(palm)
+            palm[2, 3] -= hand.hull_vertices()[:, 2].min() - 0.003
+        depth = hand.press_depth(palm)
+        assert depth > 0.03
+        grasp = GraspRequest(pose=Pose.from_matrix(palm), preshape="claw")
+        check = robot.check_grasp(grasp)
+        assert check.feasible, check.reason
+        outcome = robot.execute_grasp(grasp)
+        assert abs(palm[2, 3] - outcome.palm.position[2] - depth) < 0.005
+        root = hand.palm_pose() @ hand.root_in_palm
+        assert np.linalg.norm(robot.arm.flange_pose()[:3, 3] - root[:3, 3]) < 0.01
+        assert robot.arm.lowest_clearance >= 0.0, robot.arm.lowest_clearance
+        bodies = {"table": robot.world.table}
+        under_the_table = backed_off(palm, -0.4) @ hand.root_in_palm
+        reason = robot.arm.refusal(
+            backed_off(palm, 0.1) @ hand.root_in_palm,
+            palm @ hand.root_in_palm,
+            bodies,
+            under_the_table,
+        )
+        assert reason is not None and "pressed grasp" in reason, reason
+    finally:
+        robot.close()

@@ -165,6 +165,55 @@ def test_the_barretts_claw_holds_a_flat_bar_its_spread_fingers_cannot(tmp_path):
         robot.close()
 
 
+def claw_over_the_table(hand: SimGripper, height: float) -> np.ndarray:
+    """A palm pose from straight above whose open claw's lowest point is `height` up."""
+    palm = np.eye(4)
+    palm[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    palm[2, 3] = 0.3
+    hand.use_preshape("claw")
+    hand.teleport(palm)
+    palm[2, 3] -= hand.hull_vertices()[:, 2].min() - height
+    hand.teleport(palm)
+    return palm
+
+
+def test_a_barrett_closing_near_the_table_is_pressed_down_as_far_as_its_fingertips_rise(
+    tmp_path,
+):
+    # the claw's fingertips curl 6 cm up as they close: the arm lowers the hand as far, so
+    # they sweep along the table (and pinch a low object at its foot, not over its top)
+    spec = resolve_gripper("barrett")
+    stiff = spec.spec.model_copy(
+        update={"press_to_table_while_closing": False, "urdf": str(spec.urdf)}
+    )
+    (tmp_path / "stiff.json").write_text(stiff.model_dump_json())
+    world = SimWorld()
+    try:
+        pressed = SimGripper(world.client, spec, world.TIME_STEP)
+        palm = claw_over_the_table(pressed, 0.003)
+        depth = pressed.press_depth(palm)
+        assert 0.03 < depth <= 0.06
+        pressed.close()
+        assert abs(pressed.hull_vertices()[:, 2].min() - 0.003) < 0.003
+        lowered = palm[2, 3] - pressed.palm_pose()[2, 3]
+        assert abs(lowered - depth) < 0.005  # where the robot's check said it would end
+        pressed.park()
+        rigid = SimGripper(
+            world.client, resolve_gripper(str(tmp_path / "stiff.json")), world.TIME_STEP
+        )
+        rigid_palm = claw_over_the_table(rigid, 0.003)
+        assert rigid.press_depth(rigid_palm) == 0.0
+        rigid.close()
+        assert rigid.hull_vertices()[:, 2].min() > 0.03  # closed over a low object's top
+        # high above the table, or from the side, nothing presses
+        assert pressed.press_depth(claw_over_the_table(pressed, 0.05)) == 0.0
+        side = palm.copy()
+        side[:3, :3] = [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]
+        assert pressed.press_depth(side) == 0.0
+    finally:
+        world.close()
+
+
 def test_a_barrett_grasp_stops_where_its_closing_fingers_stay_clear_of_the_table():
     # half-closed, its fingers reach 7 cm further along the approach than open: a grasp from
     # above stopped by the open hand alone drives them into the table as they close

@@ -235,10 +235,12 @@ class SimulatedRobot:
         if self.arm is None:
             return None
         root = self.gripper.root_in_palm
+        depth = self.gripper.press_depth(palm)
         return self.arm.refusal(
             backed_off(palm, request.pre_grasp_distance) @ root,
             palm @ root,
             {"table": self.world.table, "object": self.world.object},
+            backed_off(palm, -depth) @ root if depth > 0.0 else None,
         )
 
     def _forget_grasp(self) -> None:

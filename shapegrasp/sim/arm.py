@@ -4,7 +4,8 @@ from the camera, as in a real table cell.
 It answers what a real robot's motion planner answers about a grasp (`Arm.refusal`): an IK
 solution within the joint limits at the pre-grasp pose and at the grasp pose, neither with
 the arm touching the table or the object, and a straight Cartesian path between the two with
-an IK solution all along it and no joint jumping. The hand stays its own body
+an IK solution all along it and no joint jumping; for a hand that presses to the table as it
+closes, the pose it is pressed to as well, on the same line. The hand stays its own body
 (`SimGripper`, carried by its wrist constraint); the arm carries it by following it: each
 time the hand is placed or stepped along a motion, the arm's joints are set to the IK
 solution for the hand's root at the flange, from where they were (`Arm.carry`), so the
@@ -186,21 +187,34 @@ class Arm:
         return sorted(set(found))
 
     def refusal(
-        self, pre_grasp: np.ndarray, grasp: np.ndarray, bodies: dict[str, int]
+        self,
+        pre_grasp: np.ndarray,
+        grasp: np.ndarray,
+        bodies: dict[str, int],
+        pressed: np.ndarray | None = None,
     ) -> str | None:
         """Why the arm cannot carry the hand's root from `pre_grasp` to `grasp` (4×4 flange
-        poses, world) in a straight line, or None. The arm ends where it was."""
+        poses, world) in a straight line, and on along it to `pressed` (where a hand that
+        presses to the table while it closes ends, `SimGripper.press_depth`), or None. The
+        arm ends where it was."""
         was, self.approach = self.configuration(), None
         try:
-            return self._refusal(pre_grasp, grasp, bodies)
+            return self._refusal(pre_grasp, grasp, bodies, pressed)
         finally:
             self.place(was)
 
     def _refusal(
-        self, pre_grasp: np.ndarray, grasp: np.ndarray, bodies: dict[str, int]
+        self,
+        pre_grasp: np.ndarray,
+        grasp: np.ndarray,
+        bodies: dict[str, int],
+        pressed: np.ndarray | None,
     ) -> str | None:
+        poses = [("pre-grasp", pre_grasp), ("grasp", grasp)]
+        if pressed is not None:
+            poses.append(("pressed grasp", pressed))
         start = None
-        for name, pose in (("pre-grasp", pre_grasp), ("grasp", grasp)):
+        for name, pose in poses:
             found = self.reach(pose, bodies)
             if not found.reached:
                 return (
@@ -211,20 +225,23 @@ class Arm:
             if touched := self.touching(bodies):
                 return f"the arm at the {name} pose would touch {', '.join(touched)}"
             start = found.joints if start is None else start
+        end_name, end = poses[-1]
         joints = start
         for step in range(1, PATH_STEPS + 1):
             share = step / PATH_STEPS
-            pose = _between(pre_grasp, grasp, share)
+            pose = _between(pre_grasp, end, share)
             found = self.solve(pose, joints)
             if not found.reached:
-                return f"no straight path from pre-grasp to grasp: IK fails at {share:.0%} of it"
+                return (
+                    f"no straight path from pre-grasp to {end_name}: IK fails at {share:.0%} of it"
+                )
             if (jump := float(np.abs(found.joints - joints).max())) > MAX_JOINT_STEP:
                 return (
-                    f"no straight path from pre-grasp to grasp: a joint jumps {jump:.2f} rad "
-                    f"at {share:.0%} of it"
+                    f"no straight path from pre-grasp to {end_name}: a joint jumps {jump:.2f} "
+                    f"rad at {share:.0%} of it"
                 )
             if touched := self.touching(bodies):
-                return f"the arm on the path to the grasp would touch {', '.join(touched)}"
+                return f"the arm on the path to the {end_name} would touch {', '.join(touched)}"
             joints = found.joints
         self.approach = start
         return None

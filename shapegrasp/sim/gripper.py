@@ -22,7 +22,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from shapegrasp.errors import InvalidRequest
 from shapegrasp.schemas import TactileReading
-from shapegrasp.schemas.geometry import transformed
+from shapegrasp.schemas.geometry import backed_off, transformed
 from shapegrasp.sim import tactile
 from shapegrasp.sim.body import BASE, collision_mesh, inertial_offset, link_frames, matrix
 from shapegrasp.sim.gripper_spec import ResolvedGripper
@@ -37,6 +37,19 @@ closing (their speed alone jitters against a contact)."""
 STALL_STEPS = 12
 LINKAGE_FORCE = 100.0
 """Force limit with which mimic joints follow their leaders: a stiff linkage, N or N·m."""
+PRESS_BAND = 0.01
+"""Closing fingers that come this close to the table (z = 0) are held at that height, m
+(`GripperSpec.press_to_table_while_closing`)."""
+PRESS_HEIGHT = 0.001
+"""A pressing hand holds its lowest point no lower than this over the table, m."""
+PRESS_FROM_ABOVE = 0.5
+"""Only a hand approaching at least this steeply downward (cosine with −z) presses down."""
+PRESS_EVERY = 4
+"""A pressing hand's height is corrected every this many steps (60 Hz)."""
+PRESS_CLOSURES = 20
+"""`SimGripper.press_depth` finds the lowest point of the closing hand at this many closures."""
+MAX_PRESS = 0.06
+"""The arm lowers a pressing hand at most this far along its approach, m."""
 
 
 @dataclass(frozen=True)
@@ -257,22 +270,69 @@ class SimGripper:
         coms = self._com_target(targets)
         orientations = Rotation.from_matrix(coms[:, :3, :3]).as_quat()
         for target, com, orientation in zip(targets, coms, orientations, strict=True):
-            self.client.changeConstraint(
-                self.wrist, com[:3, 3].tolist(), orientation.tolist(), maxForce=WRIST_FORCE
-            )
-            if self.carrier is not None:
-                self.carrier(target @ self.root_in_palm)
+            self._drive(target, com, orientation)
             self.step()
             if until is not None and until():
                 return False
         return True
 
+    def _drive(
+        self,
+        palm: np.ndarray,
+        com: np.ndarray | None = None,
+        orientation: np.ndarray | None = None,
+    ) -> None:
+        """Set the wrist's target to `palm` (its centre-of-mass pose `com`, quaternion
+        `orientation`, when known), the carrier following."""
+        com = self._com_target(palm) if com is None else com
+        if orientation is None:
+            orientation = Rotation.from_matrix(com[:3, :3]).as_quat()
+        self.client.changeConstraint(
+            self.wrist, com[:3, 3].tolist(), orientation.tolist(), maxForce=WRIST_FORCE
+        )
+        if self.carrier is not None:
+            self.carrier(palm @ self.root_in_palm)
+
+    def _presses(self, palm: np.ndarray) -> bool:
+        """Whether the arm presses the hand at `palm` to the table while it closes."""
+        return self.spec.press_to_table_while_closing and -palm[2, 2] >= PRESS_FROM_ABOVE
+
+    def press_depth(self, palm: np.ndarray) -> float:
+        """How far along its approach the arm lowers the hand at `palm` while it closes on
+        nothing (`close`), m: what the robot's path must reach beyond the grasp pose."""
+        if not self._presses(palm):
+            return 0.0
+        with self.trial():
+            heights = []
+            for closure in np.linspace(0.0, 1.0, PRESS_CLOSURES + 1):
+                self.teleport(palm, closure)
+                heights.append(float(self.hull_vertices()[:, 2].min()))
+        near = np.flatnonzero(np.array(heights) < PRESS_BAND)
+        if not len(near):
+            return 0.0
+        floor = max(heights[near[0]], PRESS_HEIGHT)
+        return float(np.clip((max(heights[near[0] :]) - floor) / -palm[2, 2], 0.0, MAX_PRESS))
+
     def close(self) -> None:
-        """Drive the fingers closed until they stall on something or `close_time` passes."""
+        """Drive the fingers closed until they stall on something or `close_time` passes; a
+        hand that presses to the table (`GripperSpec.press_to_table_while_closing`) is lowered
+        along its approach meanwhile, as far as its fingers rise once near the table."""
         self._targets = np.array([f.closed for f in self.spec.fingers])
         self._control()
+        start = self.palm_pose()
+        approach = start[:3, 2]
+        pressing = self._presses(start)
+        floor, advance = np.inf, 0.0
         positions = [self.finger_positions()]
-        for _ in range(int(self.spec.close_time / self.time_step)):
+        for index in range(int(self.spec.close_time / self.time_step)):
+            if pressing and index % PRESS_EVERY == 0:
+                lowest = float(self.hull_vertices()[:, 2].min())
+                if floor == np.inf and lowest < PRESS_BAND:
+                    floor = max(lowest, PRESS_HEIGHT)
+                if lowest > floor:
+                    done = float((self.palm_pose()[:3, 3] - start[:3, 3]) @ approach)
+                    advance = min(MAX_PRESS, max(advance, done + (lowest - floor) / -approach[2]))
+                    self._drive(backed_off(start, -advance))
             self.step()
             positions.append(self.finger_positions())
             if len(positions) > STALL_STEPS:
