@@ -37,6 +37,11 @@ closing (their speed alone jitters against a contact)."""
 STALL_STEPS = 12
 LINKAGE_FORCE = 100.0
 """Force limit with which mimic joints follow their leaders: a stiff linkage, N or N·m."""
+REST_BEFORE_CLOSING = 0.1
+"""s the hand holds still at the grasp pose before its fingers move, as a robot's arm stops
+before its hand closes: without it, how the hand arrived (from 2 cm or from 10 cm out)
+changed whether a grasp held, so the planner's trial and the robot's execution of the same
+grasp could disagree."""
 PRESS_BAND = 0.01
 """Closing fingers that come this close to the table (z = 0) are held at that height, m
 (`GripperSpec.press_to_table_while_closing`)."""
@@ -314,9 +319,11 @@ class SimGripper:
         return float(np.clip((max(heights[near[0] :]) - floor) / -palm[2, 2], 0.0, MAX_PRESS))
 
     def close(self) -> None:
-        """Drive the fingers closed until they stall on something or `close_time` passes; a
-        hand that presses to the table (`GripperSpec.press_to_table_while_closing`) is lowered
-        along its approach meanwhile, as far as its fingers rise once near the table."""
+        """Let the hand come to rest where it is (`REST_BEFORE_CLOSING`), then drive the
+        fingers closed until they stall on something or `close_time` passes; a hand that
+        presses to the table (`GripperSpec.press_to_table_while_closing`) is lowered along its
+        approach meanwhile, as far as its fingers rise once near the table."""
+        self.step(int(REST_BEFORE_CLOSING / self.time_step))
         self._targets = np.array([f.closed for f in self.spec.fingers])
         self._control()
         start = self.palm_pose()
