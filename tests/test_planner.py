@@ -172,7 +172,7 @@ def claw_over_the_table(hand: SimGripper, height: float) -> np.ndarray:
     palm[2, 3] = 0.3
     hand.use_preshape("claw")
     hand.teleport(palm)
-    palm[2, 3] -= hand.hull_vertices()[:, 2].min() - height
+    palm[2, 3] -= hand.lowest() - height
     hand.teleport(palm)
     return palm
 
@@ -194,7 +194,7 @@ def test_a_barrett_closing_near_the_table_is_pressed_down_as_far_as_its_fingerti
         depth = pressed.press_depth(palm)
         assert 0.03 < depth <= 0.06
         pressed.close()
-        assert abs(pressed.hull_vertices()[:, 2].min() - 0.003) < 0.003
+        assert abs(pressed.lowest() - 0.003) < 0.003
         lowered = palm[2, 3] - pressed.palm_pose()[2, 3]
         assert abs(lowered - depth) < 0.005  # where the robot's check said it would end
         pressed.park()
@@ -204,7 +204,7 @@ def test_a_barrett_closing_near_the_table_is_pressed_down_as_far_as_its_fingerti
         rigid_palm = claw_over_the_table(rigid, 0.003)
         assert rigid.press_depth(rigid_palm) == 0.0
         rigid.close()
-        assert rigid.hull_vertices()[:, 2].min() > 0.03  # closed over a low object's top
+        assert rigid.lowest() > 0.03  # closed over a low object's top
         # high above the table, or from the side, nothing presses
         assert pressed.press_depth(claw_over_the_table(pressed, 0.05)) == 0.0
         side = palm.copy()
@@ -229,7 +229,7 @@ def test_a_barrett_grasp_stops_where_its_closing_fingers_stay_clear_of_the_table
             hand.use_preshape(kept.preshapes[i])
             for closure in np.linspace(0.0, 1.0, 21):  # finer than the planner's hulls
                 hand.teleport(kept.poses[i], closure)
-                assert hand.hull_vertices()[:, 2].min() > 0.0, (kept.preshapes[i], closure)
+                assert hand.lowest() > 0.0, (kept.preshapes[i], closure)
     finally:
         world.close()
 

@@ -311,7 +311,7 @@ class SimGripper:
             heights = []
             for closure in np.linspace(0.0, 1.0, PRESS_CLOSURES + 1):
                 self.teleport(palm, closure)
-                heights.append(float(self.hull_vertices()[:, 2].min()))
+                heights.append(self.lowest())
         near = np.flatnonzero(np.array(heights) < PRESS_BAND)
         if not len(near):
             return 0.0
@@ -333,7 +333,7 @@ class SimGripper:
         positions = [self.finger_positions()]
         for index in range(int(self.spec.close_time / self.time_step)):
             if pressing and index % PRESS_EVERY == 0:
-                lowest = float(self.hull_vertices()[:, 2].min())
+                lowest = self.lowest()
                 if floor == np.inf and lowest < PRESS_BAND:
                     floor = max(lowest, PRESS_HEIGHT)
                 if lowest > floor:
@@ -389,6 +389,10 @@ class SimGripper:
         links = sorted(self._hulls)
         frames = link_frames(self.client, self.body, links)
         return np.concatenate([transformed(self._hulls[link], frames[link]) for link in links])
+
+    def lowest(self) -> float:
+        """The height of the hand's lowest point as it stands now, m (`hull_vertices`)."""
+        return float(self.hull_vertices()[:, 2].min())
 
     def free_space(self, count: int | None = None, seed: int = 0) -> np.ndarray:
         """Points on the surfaces of every link as the hand stands now, in the world frame."""
