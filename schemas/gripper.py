@@ -124,8 +124,9 @@ class GripperSpec(Message):
     )
     press_to_table_while_closing: bool = Field(
         False,
-        description="once the closing fingers come within 1 cm of the table, the arm lowers "
-        "the hand along its approach as far as they rise, holding them at that height (a "
+        description="once the closing fingers of a hand approaching from above (within 60° "
+        "of straight down) come within 1 cm of the table, the arm lowers the hand along its "
+        "approach as far as they rise, at most 6 cm, holding them at that height (a "
         "force-compliant close, as Kazemi et al. 2012 grasp small objects with a Barrett "
         "Hand): fingers that curl up off the table as they close pinch a low object at its "
         "foot instead of closing over it",

@@ -198,6 +198,22 @@ def test_a_barrett_closing_near_the_table_is_pressed_down_as_far_as_its_fingerti
         lowered = palm[2, 3] - pressed.palm_pose()[2, 3]
         assert abs(lowered - depth) < 0.005  # where the robot's check said it would end
         pressed.park()
+        # spread flat, its fingertips first swing down, then curl up, and close_time ends
+        # before they are fully closed: the check follows the same motion
+        pressed.use_preshape("open")
+        flat = palm.copy()
+        with pressed.trial():
+            lowest = []
+            for closure in np.linspace(0.0, 1.0, 101):
+                pressed.teleport(flat, closure)
+                lowest.append(pressed.lowest())
+        flat[2, 3] -= min(lowest) - 0.003
+        depth = pressed.press_depth(flat)
+        pressed.teleport(flat)
+        pressed.close()
+        assert depth > 0.02
+        assert abs(flat[2, 3] - pressed.palm_pose()[2, 3] - depth) < 0.005
+        pressed.park()
         rigid = SimGripper(
             world.client, resolve_gripper(str(tmp_path / "stiff.json")), world.TIME_STEP
         )

@@ -17,6 +17,7 @@ arm's links are in the world as the hand moves.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -225,24 +226,19 @@ class Arm:
             if touched := self.touching(bodies):
                 return f"the arm at the {name} pose would touch {', '.join(touched)}"
             start = found.joints if start is None else start
-        end_name, end = poses[-1]
         joints = start
-        for step in range(1, PATH_STEPS + 1):
-            share = step / PATH_STEPS
-            pose = _between(pre_grasp, end, share)
-            found = self.solve(pose, joints)
-            if not found.reached:
-                return (
-                    f"no straight path from pre-grasp to {end_name}: IK fails at {share:.0%} of it"
-                )
-            if (jump := float(np.abs(found.joints - joints).max())) > MAX_JOINT_STEP:
-                return (
-                    f"no straight path from pre-grasp to {end_name}: a joint jumps {jump:.2f} "
-                    f"rad at {share:.0%} of it"
-                )
-            if touched := self.touching(bodies):
-                return f"the arm on the path to the {end_name} would touch {', '.join(touched)}"
-            joints = found.joints
+        for (from_name, begin), (to_name, end) in itertools.pairwise(poses):
+            for step in range(1, PATH_STEPS + 1):
+                share = step / PATH_STEPS
+                found = self.solve(_between(begin, end, share), joints)
+                path = f"no straight path from {from_name} to {to_name}"
+                if not found.reached:
+                    return f"{path}: IK fails at {share:.0%} of it"
+                if (jump := float(np.abs(found.joints - joints).max())) > MAX_JOINT_STEP:
+                    return f"{path}: a joint jumps {jump:.2f} rad at {share:.0%} of it"
+                if touched := self.touching(bodies):
+                    return f"the arm on the path to the {to_name} would touch {', '.join(touched)}"
+                joints = found.joints
         self.approach = start
         return None
 

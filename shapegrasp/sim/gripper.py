@@ -50,9 +50,12 @@ PRESS_HEIGHT = 0.001
 PRESS_FROM_ABOVE = 0.5
 """Only a hand approaching at least this steeply downward (cosine with −z) presses down."""
 PRESS_EVERY = 4
-"""A pressing hand's height is corrected every this many steps (60 Hz)."""
-PRESS_CLOSURES = 20
-"""`SimGripper.press_depth` finds the lowest point of the closing hand at this many closures."""
+"""A pressing hand's height is corrected every this many simulation steps (60 Hz at the
+world's 240 Hz)."""
+PRESS_MARGIN = 0.002
+"""`SimGripper.press_depth` counts a hand as pressing once its fingers come this much nearer
+than `PRESS_BAND` too, m: its closures sample the motion less finely than `close` steps it,
+so a dip that `close` finds just inside the band is not missed."""
 MAX_PRESS = 0.06
 """The arm lowers a pressing hand at most this far along its approach, m."""
 
@@ -302,20 +305,31 @@ class SimGripper:
         """Whether the arm presses the hand at `palm` to the table while it closes."""
         return self.spec.press_to_table_while_closing and -palm[2, 2] >= PRESS_FROM_ABOVE
 
+    def _closures_within_close_time(self) -> np.ndarray:
+        """The closures (0 the pre-shape, 1 closed) the fingers pass through within
+        `close_time` at their `max_velocity`, as finely as `close` corrects a press."""
+        spans = np.abs(np.array([f.closed for f in self.spec.fingers]) - self.opening)
+        speeds = np.array([f.max_velocity for f in self.spec.fingers])
+        durations = np.maximum(spans / speeds, 1e-9)
+        reach = float(min(1.0, (self.spec.close_time / durations).max()))
+        step = PRESS_EVERY * self.time_step / durations.max()
+        return np.append(np.arange(0.0, reach, step), reach)
+
     def press_depth(self, palm: np.ndarray) -> float:
         """How far along its approach the arm lowers the hand at `palm` while it closes on
-        nothing (`close`), m: what the robot's path must reach beyond the grasp pose."""
+        nothing (`close`), m, erring deeper: what the robot's path must reach beyond the
+        grasp pose."""
         if not self._presses(palm):
             return 0.0
         with self.trial():
             heights = []
-            for closure in np.linspace(0.0, 1.0, PRESS_CLOSURES + 1):
+            for closure in self._closures_within_close_time():
                 self.teleport(palm, closure)
                 heights.append(self.lowest())
-        near = np.flatnonzero(np.array(heights) < PRESS_BAND)
+        near = np.flatnonzero(np.array(heights) < PRESS_BAND + PRESS_MARGIN)
         if not len(near):
             return 0.0
-        floor = max(heights[near[0]], PRESS_HEIGHT)
+        floor = max(min(heights[near[0]], PRESS_BAND), PRESS_HEIGHT)
         return float(np.clip((max(heights[near[0] :]) - floor) / -palm[2, 2], 0.0, MAX_PRESS))
 
     def close(self) -> None:
