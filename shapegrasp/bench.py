@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from pydantic import ValidationError
 from tqdm import tqdm
 
 from shapegrasp.client import follow
@@ -49,7 +50,12 @@ class Planned:
 
 
 def planned_runs(config: BenchConfig) -> list[Planned]:
-    """Every run of the bench, in order: for each object and seed, the run and its bound."""
+    """Every run of the bench, in order: for each object and seed, the run and its bound.
+
+    Raises InvalidRequest when the config makes no valid run (no runs, an unknown gripper).
+    """
+    if config.runs < 1:
+        raise InvalidRequest(f"runs must be at least 1, not {config.runs}")
     out = []
     for path in config.objects:
         for seed in range(config.runs):
@@ -62,10 +68,13 @@ def planned_runs(config: BenchConfig) -> list[Planned]:
                 "object_yaw": yaw,
                 "planner_samples": config.planner_samples,
             }
-            run = RunRequest(
-                **base, max_iters=config.max_iters, sources=BENCH_SOURCES, variants=True
-            )
-            bound = RunRequest(**base, max_iters=1, plan_on_ground_truth=True)
+            try:
+                run = RunRequest(
+                    **base, max_iters=config.max_iters, sources=BENCH_SOURCES, variants=True
+                )
+                bound = RunRequest(**base, max_iters=1, plan_on_ground_truth=True)
+            except ValidationError as error:
+                raise InvalidRequest.from_validation(error, "bench run") from None
             folder = config.out / "runs"
             out.append(Planned(folder / f"{path.stem}-{seed}.json", run))
             out.append(Planned(folder / f"{path.stem}-{seed}-true-mesh.json", bound))

@@ -118,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = commands.add_parser("bench", help="the paper's tables, in simulation, on mesh files")
     bench.add_argument("--objects", nargs="+", type=Path, required=True, help="OBJ/STL/PLY/URDF")
-    bench.add_argument("--gripper", default="robotiq_2f85")
+    bench.add_argument("--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec")
     bench.add_argument("--arm", default="none", choices=ARMS, help="the arm under the hand")
     bench.add_argument("--runs", type=int, default=2, help="runs per object (seeds 0..N-1)")
     bench.add_argument("--max-iters", type=int, default=3, help="R, attempts per run")
@@ -399,7 +399,7 @@ def _bench(args: argparse.Namespace) -> int:
     import shlex
     import time
 
-    from shapegrasp.bench import BenchConfig, finished_runs, machine, run_bench
+    from shapegrasp.bench import BenchConfig, finished_runs, machine, planned_runs, run_bench
     from shapegrasp.demo import START_TIMEOUT_S
     from shapegrasp.errors import InvalidRequest
     from shapegrasp.logs import configure_logging
@@ -415,6 +415,7 @@ def _bench(args: argparse.Namespace) -> int:
     config = BenchConfig(
         args.objects, args.gripper, args.runs, args.max_iters, args.out, args.samples, args.arm
     )
+    planned_runs(config)  # refuses a bad gripper or count before a cluster starts
     started = time.perf_counter()
     if args.api:
         done = run_bench(config, args.api)
