@@ -37,34 +37,10 @@ def test_cli_run_with_a_missing_object_says_so_without_a_traceback(tmp_path):
     assert "Traceback" not in result.stderr
 
 
-def test_cli_bench_against_a_folder_without_runs_says_so_before_it_runs_anything(tmp_path):
-    bottle = Path(__file__).parents[1] / "shapegrasp" / "assets" / "objects" / "bottle.obj"
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "shapegrasp",
-            "bench",
-            "--objects",
-            str(bottle),
-            "--out",
-            str(tmp_path / "bench"),
-            "--against",
-            str(tmp_path / "nothing"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert result.returncode == 2
-    assert "holds no bench runs" in result.stderr and "nothing" in result.stderr
-    assert "Traceback" not in result.stderr
-    assert not (tmp_path / "bench").exists()
-
-
 @pytest.mark.parametrize(
     ("option", "words"),
     [
+        (["--against", "nothing"], "nothing holds no bench runs"),
         (["--gripper", "robotiq"], "gripper: Value error, unknown gripper 'robotiq'"),
         (["--runs", "0"], "runs must be at least 1, not 0"),
         (["--max-iters", "0"], "max_iters: Input should be greater than or equal to 1"),
@@ -72,21 +48,13 @@ def test_cli_bench_against_a_folder_without_runs_says_so_before_it_runs_anything
 )
 def test_cli_bench_with_a_bad_option_names_it_before_it_starts_anything(tmp_path, option, words):
     bottle = Path(__file__).parents[1] / "shapegrasp" / "assets" / "objects" / "bottle.obj"
+    command = [sys.executable, "-m", "shapegrasp", "bench", "--objects", str(bottle)]
     result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "shapegrasp",
-            "bench",
-            "--objects",
-            str(bottle),
-            *option,
-            "--out",
-            str(tmp_path / "bench"),
-        ],
+        [*command, "--out", "bench", *option],
         capture_output=True,
         text=True,
         timeout=60,
+        cwd=tmp_path,
     )
     assert result.returncode == 2
     assert words in result.stderr, result.stderr
