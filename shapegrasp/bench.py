@@ -3,8 +3,9 @@
 N full runs per object (seeds 0..N−1, each at its own yaw), every one collecting all
 sources and completing once per ablation variant at every iteration, so that variants
 differ only in the information they use; plus one run per object and seed that plans on the
-true mesh (the planner's upper bound on grasp success). Each finished run is written to
-`OUT/runs/` at once, and a run found there is not run again: an interrupted bench resumes.
+true mesh, with as many attempts (the planner's upper bound on GSR@1 and on GSR). Each
+finished run is written to `OUT/runs/` at once, and a run found there is not run again: an
+interrupted bench resumes.
 The tables, tests and plots come from `shapegrasp.tables`.
 """
 
@@ -72,7 +73,7 @@ def planned_runs(config: BenchConfig) -> list[Planned]:
                 run = RunRequest(
                     **base, max_iters=config.max_iters, sources=BENCH_SOURCES, variants=True
                 )
-                bound = RunRequest(**base, max_iters=1, plan_on_ground_truth=True)
+                bound = RunRequest(**base, max_iters=config.max_iters, plan_on_ground_truth=True)
             except ValidationError as error:
                 raise InvalidRequest.from_validation(error, "bench run") from None
             folder = config.out / "runs"

@@ -4,8 +4,8 @@ Shape quality is taken at each run's last iteration, per variant; a value per ob
 mean over its runs, and the table gives mean ± standard deviation across objects. Variants
 are compared pairwise with Wilcoxon signed-rank tests on the per-run values (paired by run).
 Grasp success per object and over all: GSR@1 (the first attempt held), GSR (held within R
-attempts), attempts, planning time, and GSR@1 of the planner on the true mesh (its upper
-bound); what became of every attempt; and, against an earlier bench, run for run.
+attempts), attempts, planning time, and GSR@1 and GSR of the planner on the true mesh (its
+upper bounds); what became of every attempt; and, against an earlier bench, run for run.
 """
 
 from __future__ import annotations
@@ -116,8 +116,8 @@ def wilcoxon_table(results: list[Result], metric: str = "chamfer_mm") -> str:
 
 def grasp_table(results: list[Result]) -> str:
     rows = [
-        "| object | runs | GSR@1 | GSR | attempts | planning s | GSR@1 planner on true mesh |",
-        "|---|---|---|---|---|---|---|",
+        "| object | runs | GSR@1 | GSR | attempts | planning s | true mesh GSR@1 | true mesh GSR |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for obj in dict.fromkeys(r.object for r in results):
         rows.append(_grasp_row(obj, [r for r in results if r.object == obj]))
@@ -132,13 +132,14 @@ def _grasp_row(name: str, results: list[Result], bold: bool = False) -> str:
     within = [bool(s.success) for s in runs]
     attempts = [sum(it.grasp is not None for it in s.iterations) for s in runs]
     plan = [it.timing.model_dump().get("plan_s", 0.0) for s in runs for it in s.iterations]
-    bound = [bool(s.iterations and s.iterations[0].grasp_success) for s in bounds]
+    bound_first = [bool(s.iterations and s.iterations[0].grasp_success) for s in bounds]
+    bound_within = [bool(s.success) for s in bounds]
     cells = [
         f"{np.mean(first):.2f}",
         f"{np.mean(within):.2f}",
         f"{np.mean(attempts):.1f}",
         _mean_std(plan, 1),
-        f"{np.mean(bound) if bound else float('nan'):.2f}",
+        *(f"{np.mean(b) if b else float('nan'):.2f}" for b in (bound_first, bound_within)),
     ]
     if bold:
         cells = [f"**{c}**" for c in cells]

@@ -1,4 +1,4 @@
-"""The bench's tables: what each attempt counts as, and two benches run for run."""
+"""The bench's tables: what each attempt counts as, its bounds, and two benches run for run."""
 
 from __future__ import annotations
 
@@ -11,7 +11,14 @@ from shapegrasp.schemas import (
     RunStatus,
     ShapeMetrics,
 )
-from shapegrasp.tables import Result, outcome, result_of, run_for_run_table, same_run
+from shapegrasp.tables import (
+    Result,
+    grasp_table,
+    outcome,
+    result_of,
+    run_for_run_table,
+    same_run,
+)
 
 
 def test_a_held_attempt_counts_as_held_even_when_the_closing_hand_touched_nothing():
@@ -72,3 +79,15 @@ def test_a_run_with_another_o_0_or_another_grasp_is_not_the_same_run():
     )
     assert not same_run(run, run.model_copy(update={"iterations": [run.iterations[0], last]}))
     assert not same_run(run, _run(0, 1, 5.0, attempts=1).status)
+
+
+def test_the_true_mesh_bounds_both_gsr_at_1_and_gsr_over_as_many_attempts():
+    runs = [_run(0, 1, 5.0), _run(1, 2, 6.0)]
+    bounds = [Result("box", 0, True, _run(0, 2, 5.0).status)]
+    bounds.append(Result("box", 1, True, _run(1, None, 6.0).status))
+    table = grasp_table(runs + bounds).splitlines()
+    assert table[0].endswith("| attempts | planning s | true mesh GSR@1 | true mesh GSR |")
+    assert (
+        table[-1]
+        == "| **all** | 2 | **0.50** | **1.00** | **2.0** | **0.0 ± 0.0** | **0.00** | **0.50** |"
+    )
