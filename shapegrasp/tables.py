@@ -125,15 +125,19 @@ def grasp_table(results: list[Result]) -> str:
     return "\n".join(rows)
 
 
+def _held(statuses: list[RunStatus]) -> tuple[list[bool], list[bool]]:
+    """Per run: whether its first attempt held (GSR@1), and whether any attempt did (GSR)."""
+    first = [bool(s.iterations and s.iterations[0].grasp_success) for s in statuses]
+    return first, [bool(s.success) for s in statuses]
+
+
 def _grasp_row(name: str, results: list[Result], bold: bool = False) -> str:
     runs = [r.status for r in _runs(results)]
     bounds = [r.status for r in results if r.bound]
-    first = [bool(s.iterations and s.iterations[0].grasp_success) for s in runs]
-    within = [bool(s.success) for s in runs]
+    first, within = _held(runs)
     attempts = [sum(it.grasp is not None for it in s.iterations) for s in runs]
     plan = [it.timing.model_dump().get("plan_s", 0.0) for s in runs for it in s.iterations]
-    bound_first = [bool(s.iterations and s.iterations[0].grasp_success) for s in bounds]
-    bound_within = [bool(s.success) for s in bounds]
+    bound_first, bound_within = _held(bounds)
     cells = [
         f"{np.mean(first):.2f}",
         f"{np.mean(within):.2f}",
