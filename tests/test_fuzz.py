@@ -114,7 +114,9 @@ def test_every_queryable_answers_hostile_payloads_with_typed_errors(cluster, ope
     assert node.members() == before, "a service died or restarted"
 
 
-run_ids = st.text(min_size=1, max_size=30).map(lambda t: quote(t, safe=""))
+run_ids = st.text(min_size=1, max_size=30).map(lambda t: quote(t, safe="").replace(".", "%2E"))
+"""an id as one path segment: its dots encoded too, since a URL client resolves a literal
+`.` or `..` segment before it sends (httpx turns `/runs/.` into `/runs`, the list)"""
 rest_calls = st.one_of(
     st.tuples(st.just("POST"), st.just("/runs"), payloads),
     st.tuples(st.just("GET"), run_ids.map(lambda t: f"/runs/{t}"), st.just(b"")),
@@ -131,6 +133,7 @@ def test_every_rest_endpoint_answers_hostile_requests_with_typed_errors(cluster,
     @FUZZ
     @given(call=rest_calls)
     @example(call=("GET", "/runs/%2F", b""))  # once answered 307, a redirect to /runs/
+    @example(call=("GET", "/runs/%2E", b""))  # the id ".", not the list
     def answers_typed(call: tuple[str, str, bytes]) -> None:
         method, path, body = call
         response = api.request(
