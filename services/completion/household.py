@@ -1,4 +1,4 @@
-"""The household meshes of `shared/data/household/`: real shapes, split into train and test.
+"""The household meshes of `data/household/`: real shapes, split into train and test.
 
 The split is a rule, fixed before any result was seen: objects are grouped into families (the
 name without its colour or size word and its trailing number, so `blue_cup` and `yellow_cup`,
@@ -18,8 +18,8 @@ from typing import Literal
 
 import trimesh
 
-HOUSEHOLD = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "household"
-"""Where the set lies beside a checkout (`../shared/data/household`)."""
+HOUSEHOLD = Path(__file__).resolve().parents[2] / "data" / "household"
+"""The set as the repository carries it, with its licence (`data/household/LICENSE`)."""
 QUALIFIERS = {
     "black",
     "blue",
