@@ -37,11 +37,11 @@ import open3d as o3d
 import trimesh
 from tqdm import tqdm
 
-from shapegrasp.camera_file import write_camera
-from shapegrasp.errors import InvalidRequest
-from shapegrasp.files import write_cloud
-from shapegrasp.metrics import shape_metrics
-from shapegrasp.raycast import occupied, raycasting_scene
+from shapegrasp.evaluation.metrics import shape_metrics
+from shapegrasp.geometry.camera_file import write_camera
+from shapegrasp.geometry.files import write_cloud
+from shapegrasp.geometry.raycast import occupied, raycasting_scene
+from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import (
     CaptureRequest,
     CompletionRequest,

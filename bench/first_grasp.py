@@ -18,11 +18,11 @@ from pathlib import Path
 
 import httpx
 
-from shapegrasp.client import events, submit
-from shapegrasp.demo import DEMO_OBJECT
-from shapegrasp.runtime import SERVICES
+from shapegrasp.app.client import events, submit
+from shapegrasp.app.demo import DEMO_OBJECT
+from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services
+from shapegrasp.platform.runtime import SERVICES
 from shapegrasp.schemas import EventKind, RunRequest
-from shapegrasp.supervisor import Cluster, running, wait_for_services
 
 OBJECTS = {"bottle": DEMO_OBJECT, "mug": DEMO_OBJECT.with_name("mug.obj")}
 BEFORE_GRASP = ("scene", "capture", "segment", "complete", "metrics", "plan", "check", "verify")

@@ -5,14 +5,14 @@
 For each run of a finished `shapegrasp bench` (not its true-mesh runs) whose first attempt
 executed a grasp from its first plan, the attempt's best feasible grasps (up to
 `ROBUST_GRASPS`, as the run's robot checks them on its recorded plan) are each:
-- simulated from the run's perturbed palm poses (`shapegrasp.plan_robustness`, with the
+- simulated from the run's perturbed palm poses (`shapegrasp.services.planner.robustness`, with the
   seeds of the run's own trials) on the completed O_0 and on the convex hull of the first
   view, in the planner's world;
 - executed in the robot's world from the run's scene (approach with the arm, close, lift).
 
 Printed per run the three rows, then the GSR@1 that each rule of choice would have had:
 the best-ranked grasp; the most robust on the completion (the runs' rule,
-`services/orchestrator/steps.py`); the highest lower share of completion and hull (tried at
+`services/orchestrator/choice.py`); the highest lower share of completion and hull (tried at
 50640d4 and reverted: it held no more); the most robust on the hull; and the best that any
 rule could do (one of the grasps holds).
 """
@@ -27,8 +27,7 @@ from pathlib import Path
 
 import trimesh
 
-from shapegrasp.meshes import closed_mesh
-from shapegrasp.plan_robustness import held_share, most_robust, perturbed, trial_seed
+from shapegrasp.geometry.meshes import closed_mesh
 from shapegrasp.schemas import (
     CaptureRequest,
     GraspCandidate,
@@ -39,9 +38,9 @@ from shapegrasp.schemas import (
     RunStatus,
 )
 from shapegrasp.services.completion.baselines import convex_hull
-from shapegrasp.services.orchestrator.loop import LIFT_HEIGHT
-from shapegrasp.services.orchestrator.steps import PRE_GRASP_DISTANCE, ROBUST_GRASPS
+from shapegrasp.services.orchestrator.choice import ROBUST_GRASPS
 from shapegrasp.services.planner.plan import score_chunk
+from shapegrasp.services.planner.robustness import held_share, most_robust, perturbed, trial_seed
 from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.sim.gripper_spec import resolve_gripper
@@ -104,13 +103,9 @@ def robot_holds(robot: SimulatedRobot, request: RunRequest, grasp: GraspCandidat
     """The grasp executed as a run's first attempt does it, from the run's scene."""
     robot.scene(request.scene())
     robot.capture(CaptureRequest())
-    robot.execute_grasp(
-        GraspRequest(
-            pose=grasp.pose, pre_grasp_distance=PRE_GRASP_DISTANCE, preshape=grasp.preshape
-        )
-    )
+    robot.execute_grasp(GraspRequest(pose=grasp.pose, preshape=grasp.preshape))
     robot.capture(CaptureRequest())  # as the run tracks the object under the closed hand
-    return robot.lift(LiftRequest(height=LIFT_HEIGHT)).held
+    return robot.lift(LiftRequest()).held
 
 
 def main() -> None:

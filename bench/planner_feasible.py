@@ -18,7 +18,7 @@ from collections import Counter
 
 from shapegrasp.schemas import GraspRequest, PlannerParams, SceneRequest
 from shapegrasp.services.completion import household
-from shapegrasp.services.orchestrator.steps import refusal_kind
+from shapegrasp.services.orchestrator.choice import refusal_kind
 from shapegrasp.services.planner.plan import plan_locally
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 

@@ -40,7 +40,7 @@ import numpy as np
 import trimesh
 from planner_vs_peer import objects, peer, world_mesh
 
-from shapegrasp.meshes import closed_mesh
+from shapegrasp.geometry.meshes import closed_mesh
 from shapegrasp.schemas import PlannerParams, SceneRequest
 from shapegrasp.services.planner.plan import candidates_to_simulate
 from shapegrasp.services.planner.simulate import PlannerWorld, Scored, mesh_file

@@ -21,10 +21,10 @@ from pathlib import Path
 import trimesh
 from planner import meshes
 
-from shapegrasp.netns import VirtualHosts, unavailable_reason
-from shapegrasp.plan_jobs import plan_on_workers
+from shapegrasp.cluster.netns import VirtualHosts, unavailable_reason
+from shapegrasp.platform.transport import NetworkConfig, Node
 from shapegrasp.schemas import PlanJob, PlannerParams, TriangleMesh
-from shapegrasp.transport import NetworkConfig, Node
+from shapegrasp.services.planner.jobs import plan_on_workers
 
 WORKERS = (1, 2, 4)
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shapegrasp.meshes import closed_mesh
+from shapegrasp.geometry.meshes import closed_mesh
 from shapegrasp.schemas import PlannerParams
 from shapegrasp.services.completion import household
 from shapegrasp.services.planner import simulate

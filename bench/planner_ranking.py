@@ -24,8 +24,8 @@ import numpy as np
 import trimesh
 from scipy.stats import spearmanr
 
-from shapegrasp.demo import DEMO_OBJECT
-from shapegrasp.meshes import closed_mesh
+from shapegrasp.app.demo import DEMO_OBJECT
+from shapegrasp.geometry.meshes import closed_mesh
 from shapegrasp.schemas import PlannerParams
 from shapegrasp.services.completion import household
 from shapegrasp.services.planner.candidates import Rejector

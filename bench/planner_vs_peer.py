@@ -41,8 +41,9 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from shapegrasp.demo import DEMO_OBJECT
-from shapegrasp.plan_jobs import plan_on_workers
+from shapegrasp.app.demo import DEMO_OBJECT
+from shapegrasp.cluster.supervisor import Cluster, running
+from shapegrasp.platform.transport import Node
 from shapegrasp.schemas import (
     Empty,
     GraspRequest,
@@ -56,9 +57,8 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.services.completion import household
 from shapegrasp.services.completion.dataset import upright_mesh, urdf_mesh
+from shapegrasp.services.planner.jobs import plan_on_workers
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
-from shapegrasp.supervisor import Cluster, running
-from shapegrasp.transport import Node
 
 ROOT = Path(__file__).resolve().parents[1]
 PEER = ROOT.parent / "shared" / "bench" / "peer_planner.py"

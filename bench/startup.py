@@ -4,7 +4,7 @@ the API's first answer, and the moment `GET /health` says ready.
     .venv/bin/python bench/startup.py [--repeats 3]
 
 Every start is a new `shapegrasp up` process, as a user starts it, so each pays for its fork
-server's imports (`shapegrasp.forked`). The first start is cold for this process tree (files
+server's imports (`shapegrasp.cluster.forked`). The first start is cold for this process tree (files
 not in the page cache yet when the machine is fresh); the repeats are warm. Prints one row per
 start, the median of the warm ones, and the CPU seconds the whole process tree used.
 """
@@ -23,10 +23,10 @@ from pathlib import Path
 import httpx
 import psutil
 
-from shapegrasp.runtime import SERVICES
+from shapegrasp.cluster.supervisor import free_port
+from shapegrasp.platform.runtime import SERVICES
+from shapegrasp.platform.transport import NetworkConfig, Node
 from shapegrasp.schemas import Health
-from shapegrasp.supervisor import free_port
-from shapegrasp.transport import NetworkConfig, Node
 
 
 def one_start(folder: Path) -> dict[str, float]:

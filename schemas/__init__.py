@@ -13,6 +13,7 @@ from .geometry import PointCloud, Pose, TriangleMesh
 from .grasp import BUILTIN_GRIPPERS, GraspCandidate, QualityTerms
 from .gripper import OPEN, FingerJoint, GripperSpec, Preshape, TactilePad
 from .membership import Health, ServiceInfo, Worker, Workers
+from .motion import MOTION, GraspMotion
 from .perception import (
     SegmentRequest,
     SegmentResult,
@@ -82,6 +83,7 @@ __all__ = [
     "BUILTIN_GRIPPERS",
     "DEFAULT_SOURCES",
     "MESSAGES",
+    "MOTION",
     "OPEN",
     "ArmName",
     "CameraIntrinsics",
@@ -102,6 +104,7 @@ __all__ = [
     "FreeSpaceSource",
     "GraspCandidate",
     "GraspCheck",
+    "GraspMotion",
     "GraspOutcome",
     "GraspRequest",
     "GripperSpec",

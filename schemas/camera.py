@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Self
 
 import numpy as np
@@ -30,6 +31,16 @@ class CameraIntrinsics(Message):
     fy: PositiveFloat
     cx: float
     cy: float
+
+    @classmethod
+    def from_field_of_view(
+        cls, width: int, height: int, vertical_fov_deg: float
+    ) -> CameraIntrinsics:
+        """Square pixels, the principal point at the image centre."""
+        fy = 0.5 * height / math.tan(math.radians(vertical_fov_deg) / 2)
+        return cls(
+            width=width, height=height, fx=fy, fy=fy, cx=(width - 1) / 2, cy=(height - 1) / 2
+        )
 
 
 class CameraView(Message):

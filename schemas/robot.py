@@ -15,6 +15,7 @@ from .base import Message, Timing, Vector3
 from .geometry import Pose, TriangleMesh
 from .grasp import GripperRef
 from .gripper import OPEN
+from .motion import MOTION
 from .perception import WorkspaceBox
 
 
@@ -103,7 +104,9 @@ class GraspRequest(Message):
     """A palm pose in the world (approach along the palm's +z) and how far out to start."""
 
     pose: Pose
-    pre_grasp_distance: float = Field(0.10, ge=0.0, le=0.5, description="m back along −approach")
+    pre_grasp_distance: float = Field(
+        MOTION.pre_grasp_distance, ge=0.0, le=0.5, description="m back along −approach"
+    )
     preshape: str = Field(
         OPEN, min_length=1, max_length=64, description="the fingers' pre-shape (GripperSpec)"
     )
@@ -125,7 +128,7 @@ class GraspOutcome(Message):
 
 
 class LiftRequest(Message):
-    height: float = Field(0.10, gt=0.0, le=0.5, description="m, straight up")
+    height: float = Field(MOTION.lift_height, gt=0.0, le=0.5, description="m, straight up")
 
 
 class LiftOutcome(Message):

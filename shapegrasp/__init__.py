@@ -1,7 +1,11 @@
 """ShapeGrasp: visuo-haptic shape completion and grasping as distributed services."""
 
-from shapegrasp.numerics import pin_cpu_kernels
+from pathlib import Path
+
+from shapegrasp.platform.numerics import pin_cpu_kernels
 
 pin_cpu_kernels()
 
 __version__ = "0.1.0"
+ASSETS = Path(__file__).resolve().parent / "assets"
+"""the object meshes and hand descriptions that ship with the package"""

@@ -1,3 +1,3 @@
-from shapegrasp.cli import main
+from shapegrasp.app.cli import main
 
 raise SystemExit(main())

@@ -14,11 +14,11 @@ import httpx
 import pytest
 import trimesh
 
-from shapegrasp import forked
-from shapegrasp.runtime import SERVICES
+from shapegrasp.cluster import forked
+from shapegrasp.cluster.supervisor import Cluster, free_port, running, wait_for_services
+from shapegrasp.platform.runtime import SERVICES
+from shapegrasp.platform.transport import NetworkConfig, Node
 from shapegrasp.schemas import RunStatus
-from shapegrasp.supervisor import Cluster, free_port, running, wait_for_services
-from shapegrasp.transport import NetworkConfig, Node
 
 __all__ = ["SMALL", "event_messages", "finished", "free_port", "start_run", "wait_until"]
 
@@ -73,7 +73,7 @@ def node(hub: Node, endpoint: str) -> Iterator[Node]:
 @pytest.fixture
 def spawn(tmp_path: Path) -> Iterator[Callable[..., forked.Child]]:
     """Start `shapegrasp ARGS...` as a real process, forked as `shapegrasp up` forks its
-    children (`shapegrasp.forked`); every one is stopped at teardown."""
+    children (`shapegrasp.cluster.forked`); every one is stopped at teardown."""
     children: list[forked.Child] = []
 
     def start(*args: str, log_name: str = "child") -> forked.Child:

@@ -15,10 +15,10 @@ import pytest
 import trimesh
 from fastapi.testclient import TestClient
 
+from shapegrasp.platform.transport import NetworkConfig
 from shapegrasp.schemas import CompletionRecord, EventKind, Source
 from shapegrasp.services.orchestrator.api import ApiSettings, create_app
 from shapegrasp.services.orchestrator.store import RunStore
-from shapegrasp.transport import NetworkConfig
 
 from .conftest import free_port, wait_until
 

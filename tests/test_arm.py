@@ -112,7 +112,7 @@ def test_a_barrett_pressed_to_the_table_is_carried_down_by_the_arm_and_checked_t
         hand.use_preshape("claw")
         with hand.trial():
             hand.teleport(palm)
-            palm[2, 3] -= hand.lowest() - 0.003
+            palm[2, 3] -= hand.sensing.lowest() - 0.003
         depth = hand.press_depth(palm)
         assert depth > 0.03
         grasp = GraspRequest(pose=Pose.from_matrix(palm), preshape="claw")

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shapegrasp.camera_file import parse_camera, read_camera, write_camera
-from shapegrasp.errors import InvalidRequest
+from shapegrasp.geometry.camera_file import parse_camera, read_camera, write_camera
+from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas.geometry import optical_pose
 from shapegrasp.sim.world import SimWorld
 

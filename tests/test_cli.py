@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from shapegrasp.cli import COMMANDS, build_parser
+from shapegrasp.app.cli import COMMANDS, build_parser
 
 
 def test_every_subcommand_of_the_parser_runs_through_the_table():

@@ -7,9 +7,9 @@ import json
 import pytest
 import trimesh
 
-from shapegrasp.camera_file import write_camera
-from shapegrasp.cli import main
-from shapegrasp.files import write_cloud
+from shapegrasp.app.cli import main
+from shapegrasp.geometry.camera_file import write_camera
+from shapegrasp.geometry.files import write_cloud
 from shapegrasp.schemas import PointCloud
 from shapegrasp.services.perception.segment import segment
 from shapegrasp.sim.world import SimWorld

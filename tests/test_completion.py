@@ -12,10 +12,10 @@ import torch
 import trimesh
 from pydantic import ValidationError
 
-from shapegrasp import keys
-from shapegrasp.errors import InvalidRequest
-from shapegrasp.metrics import shape_metrics
-from shapegrasp.raycast import occupied, raycasting_scene
+from shapegrasp.evaluation.metrics import shape_metrics
+from shapegrasp.geometry.raycast import occupied, raycasting_scene
+from shapegrasp.platform import keys
+from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import (
     CameraView,
     CaptureRequest,

@@ -10,7 +10,7 @@ import sys
 import psutil
 import pytest
 
-from shapegrasp import forked
+from shapegrasp.cluster import forked
 
 from .conftest import free_port, wait_until
 
@@ -52,7 +52,7 @@ def test_every_preloaded_module_imports():
 
 ORPHAN = """
 import os, signal, time
-from shapegrasp import forked
+from shapegrasp.cluster import forked
 if os.fork() == 0:  # the child: deaf to SIGTERM, as a stop that hangs would be
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     print(os.getpid(), flush=True)

@@ -16,11 +16,12 @@ import zenoh
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from shapegrasp import keys, schemas
-from shapegrasp.runtime import SERVICES
+from shapegrasp import schemas
+from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services
+from shapegrasp.platform import keys
+from shapegrasp.platform.runtime import SERVICES
+from shapegrasp.platform.transport import Node
 from shapegrasp.schemas import Empty, ErrorCode, ErrorReply, Message
-from shapegrasp.supervisor import Cluster, running, wait_for_services
-from shapegrasp.transport import Node
 
 from .conftest import SMALL, answers, finished, start_run, wait_until
 

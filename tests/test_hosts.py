@@ -11,10 +11,10 @@ from pathlib import Path
 import pytest
 import trimesh
 
-from shapegrasp.netns import VirtualHosts, unavailable_reason
-from shapegrasp.plan_jobs import plan_on_workers
+from shapegrasp.cluster.netns import VirtualHosts, unavailable_reason
+from shapegrasp.platform.transport import NetworkConfig, Node
 from shapegrasp.schemas import PlanJob, PlannerParams, TriangleMesh
-from shapegrasp.transport import NetworkConfig, Node
+from shapegrasp.services.planner.jobs import plan_on_workers
 
 from .conftest import stop_all, wait_until
 

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 
-from shapegrasp import keys
-from shapegrasp.keys import Operation, Topic
+from shapegrasp.cluster.security import access_control
+from shapegrasp.platform import keys
+from shapegrasp.platform.keys import Operation, Topic
+from shapegrasp.platform.transport import Node
 from shapegrasp.schemas import Empty, SegmentRequest, SegmentResult, ServiceInfo
-from shapegrasp.security import access_control
-from shapegrasp.transport import Node
 
 ROOT = Path(__file__).parents[1]
 KEY_LEVEL = {
@@ -35,10 +35,11 @@ def test_an_operation_not_in_the_table_is_neither_served_nor_called():
     lookalike = Operation(
         segment.key, "a copy", SegmentRequest, SegmentResult, "perception", segment.callers, 1.0
     )
+    refused = r"not an operation or topic of shapegrasp\.platform\.keys"
     with Node() as node:
-        with pytest.raises(ValueError, match=r"not an operation or topic of shapegrasp\.keys"):
+        with pytest.raises(ValueError, match=refused):
             node.serve(lookalike, lambda request: SegmentResult)
-        with pytest.raises(ValueError, match=r"not an operation or topic of shapegrasp\.keys"):
+        with pytest.raises(ValueError, match=refused):
             node.call(lookalike, SegmentRequest.model_construct())
         node.serve(keys.INFO, lambda _: ServiceInfo.model_construct(), service="t", instance_id="1")
 

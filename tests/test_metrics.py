@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from shapegrasp.errors import InvalidRequest
-from shapegrasp.metrics import shape_metrics
+from shapegrasp.evaluation.metrics import shape_metrics
+from shapegrasp.platform.errors import InvalidRequest
 
 SAMPLES = 40_000
 """dense enough that the sampling adds well under 1 mm to the distances"""

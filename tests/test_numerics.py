@@ -5,7 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from shapegrasp.numerics import X86_64, X86_64_V3
+from shapegrasp.platform.numerics import X86_64, X86_64_V3
 
 
 def _python(code: str) -> subprocess.CompletedProcess:

@@ -12,8 +12,8 @@ from pydantic import ValidationError
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from shapegrasp import keys
-from shapegrasp.errors import InvalidRequest
+from shapegrasp.platform import keys
+from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import (
     CaptureRequest,
     Empty,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from shapegrasp.plan_robustness import (
+from shapegrasp.services.planner.robustness import (
     ANGLE_SIGMA,
     POSITION_SIGMA,
     held_share,

@@ -9,12 +9,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from shapegrasp import keys
-from shapegrasp.demo import DEMO_OBJECT
-from shapegrasp.errors import InvalidRequest
-from shapegrasp.meshes import closed_mesh
-from shapegrasp.plan_board import JobBoard
-from shapegrasp.plan_jobs import plan_on_workers
+from shapegrasp.app.demo import DEMO_OBJECT
+from shapegrasp.geometry.meshes import closed_mesh
+from shapegrasp.platform import keys
+from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import (
     ChunkResult,
     Empty,
@@ -30,7 +28,9 @@ from shapegrasp.schemas import (
     SceneRequest,
     TriangleMesh,
 )
+from shapegrasp.services.planner.board import JobBoard
 from shapegrasp.services.planner.candidates import FROM_ABOVE
+from shapegrasp.services.planner.jobs import plan_on_workers
 from shapegrasp.services.planner.plan import (
     ANOTHER_VARIANT,
     CLOSE_TO_BETTER,
@@ -172,7 +172,7 @@ def claw_over_the_table(hand: SimGripper, height: float) -> np.ndarray:
     palm[2, 3] = 0.3
     hand.use_preshape("claw")
     hand.teleport(palm)
-    palm[2, 3] -= hand.lowest() - height
+    palm[2, 3] -= hand.sensing.lowest() - height
     hand.teleport(palm)
     return palm
 
@@ -194,7 +194,7 @@ def test_a_barrett_closing_near_the_table_is_pressed_down_as_far_as_its_fingerti
         depth = pressed.press_depth(palm)
         assert 0.03 < depth <= 0.06
         pressed.close()
-        assert abs(pressed.lowest() - 0.003) < 0.003
+        assert abs(pressed.sensing.lowest() - 0.003) < 0.003
         lowered = palm[2, 3] - pressed.palm_pose()[2, 3]
         assert abs(lowered - depth) < 0.005  # where the robot's check said it would end
         pressed.park()
@@ -206,7 +206,7 @@ def test_a_barrett_closing_near_the_table_is_pressed_down_as_far_as_its_fingerti
             lowest = []
             for closure in np.linspace(0.0, 1.0, 101):
                 pressed.teleport(flat, closure)
-                lowest.append(pressed.lowest())
+                lowest.append(pressed.sensing.lowest())
         flat[2, 3] -= min(lowest) - 0.003
         depth = pressed.press_depth(flat)
         pressed.teleport(flat)
@@ -220,7 +220,7 @@ def test_a_barrett_closing_near_the_table_is_pressed_down_as_far_as_its_fingerti
         rigid_palm = claw_over_the_table(rigid, 0.003)
         assert rigid.press_depth(rigid_palm) == 0.0
         rigid.close()
-        assert rigid.lowest() > 0.03  # closed over a low object's top
+        assert rigid.sensing.lowest() > 0.03  # closed over a low object's top
         # high above the table, or from the side, nothing presses
         assert pressed.press_depth(claw_over_the_table(pressed, 0.05)) == 0.0
         side = palm.copy()
@@ -245,7 +245,7 @@ def test_a_barrett_grasp_stops_where_its_closing_fingers_stay_clear_of_the_table
             hand.use_preshape(kept.preshapes[i])
             for closure in np.linspace(0.0, 1.0, 21):  # finer than the planner's hulls
                 hand.teleport(kept.poses[i], closure)
-                assert hand.lowest() > 0.0, (kept.preshapes[i], closure)
+                assert hand.sensing.lowest() > 0.0, (kept.preshapes[i], closure)
     finally:
         world.close()
 

@@ -15,8 +15,8 @@ from PIL import Image
 from pydantic import ValidationError
 from scipy.spatial.transform import Rotation
 
-from shapegrasp import keys
-from shapegrasp.errors import Conflict, Infeasible, InvalidRequest
+from shapegrasp.platform import keys
+from shapegrasp.platform.errors import Conflict, Infeasible, InvalidRequest
 from shapegrasp.schemas import (
     CaptureRequest,
     Empty,
@@ -31,7 +31,7 @@ from shapegrasp.services.perception.deproject import deproject
 from shapegrasp.services.perception.segment import segment
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.sim.collision import cache_dir, convex_parts
-from shapegrasp.sim.gripper_spec import ASSETS, resolve_gripper
+from shapegrasp.sim.gripper_spec import GRIPPERS, resolve_gripper
 
 DATA = Path(pybullet_data.getDataPath())
 DOWN = tuple(Rotation.from_euler("x", 180, degrees=True).as_quat())
@@ -232,8 +232,8 @@ def test_bad_scenes_and_poses_get_typed_errors(robot, tmp_path):
 
 
 def test_a_gripper_spec_whose_preshape_does_not_fit_its_fingers_is_refused(tmp_path):
-    spec = json.loads((ASSETS / "barrett" / "gripper.json").read_text())
-    spec["urdf"] = str(ASSETS / "barrett" / spec["urdf"])
+    spec = json.loads((GRIPPERS / "barrett" / "gripper.json").read_text())
+    spec["urdf"] = str(GRIPPERS / "barrett" / spec["urdf"])
     for preshapes, words in (
         ([{"name": "claw", "open": [1.2, 1.2], "approach_distances": [0.16]}], "2 finger"),
         ([{"name": "open", "open": [1.2] * 3, "approach_distances": [0.16]}], "not 'open'"),

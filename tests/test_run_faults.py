@@ -7,8 +7,8 @@ import time
 import httpx
 import pytest
 
+from shapegrasp.cluster.supervisor import Cluster
 from shapegrasp.services.orchestrator.store import RunStore
-from shapegrasp.supervisor import Cluster
 
 from .conftest import SMALL, answers, event_messages, finished, start_run, wait_until
 

@@ -16,15 +16,15 @@ import pytest
 import trimesh
 from PIL import Image
 
-from shapegrasp import keys
-from shapegrasp.bench import BenchConfig, run_bench
-from shapegrasp.camera_file import read_camera
-from shapegrasp.metrics import chamfer, surface_points
-from shapegrasp.plan_robustness import most_robust
+from shapegrasp.app.bench import BenchConfig, run_bench
+from shapegrasp.evaluation.metrics import chamfer, surface_points
+from shapegrasp.evaluation.tables import Result, write_summary
+from shapegrasp.geometry.camera_file import read_camera
+from shapegrasp.platform import keys
+from shapegrasp.platform.transport import NetworkConfig, Node
 from shapegrasp.schemas import Empty, Pose, RunCheckpoint, RunStatus
-from shapegrasp.services.orchestrator.steps import repeats
-from shapegrasp.tables import Result, write_summary
-from shapegrasp.transport import NetworkConfig, Node
+from shapegrasp.services.orchestrator.choice import repeats
+from shapegrasp.services.planner.robustness import most_robust
 
 from .conftest import SMALL, event_messages, finished, start_run, wait_until
 
@@ -103,8 +103,8 @@ def failed_lift(box: Path) -> dict:
 
 SUBSCRIBER = """
 import sys, time
-from shapegrasp import keys
-from shapegrasp.transport import NetworkConfig, Node
+from shapegrasp.platform import keys
+from shapegrasp.platform.transport import NetworkConfig, Node
 out = open(sys.argv[2], "w", buffering=1)
 with Node(NetworkConfig(connect=[sys.argv[1]])) as node:
     node.subscribe(keys.RUN_SHAPE, lambda u, _key: out.write(

@@ -9,14 +9,14 @@ from pathlib import Path
 import httpx
 import pytest
 
-from shapegrasp import keys
-from shapegrasp.errors import Unreachable
-from shapegrasp.runtime import SERVICES
+from shapegrasp.cluster.security import write_secure_setup
+from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services
+from shapegrasp.platform import keys
+from shapegrasp.platform.errors import Unreachable
+from shapegrasp.platform.runtime import SERVICES
+from shapegrasp.platform.transport import NetworkConfig, Node
 from shapegrasp.schemas import Empty, Lease, LeaseRequest, SceneRequest
-from shapegrasp.security import write_secure_setup
 from shapegrasp.services.robot_bridge.picture import top_grasp
-from shapegrasp.supervisor import Cluster, running, wait_for_services
-from shapegrasp.transport import NetworkConfig, Node
 
 from .conftest import SMALL, answers, finished, start_run, wait_until
 

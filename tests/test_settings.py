@@ -7,11 +7,11 @@ import sys
 
 import pytest
 
-from shapegrasp import keys
-from shapegrasp.errors import InvalidRequest
+from shapegrasp.platform import keys
+from shapegrasp.platform.errors import InvalidRequest
+from shapegrasp.platform.settings import load_settings
 from shapegrasp.schemas import Empty
 from shapegrasp.services.viewer.service import ViewerSettings
-from shapegrasp.settings import load_settings
 
 from .conftest import wait_until
 

@@ -2,7 +2,7 @@
 
 import pytest
 
-from shapegrasp.errors import NotFound
+from shapegrasp.platform.errors import NotFound
 from shapegrasp.schemas import EventKind, RunRequest, RunState
 from shapegrasp.services.orchestrator.store import DATABASE, RunStore
 

@@ -2,6 +2,14 @@
 
 from __future__ import annotations
 
+from shapegrasp.evaluation.tables import (
+    Result,
+    grasp_table,
+    outcome,
+    result_of,
+    run_for_run_table,
+    same_run,
+)
 from shapegrasp.schemas import (
     CompletionRecord,
     GraspCandidate,
@@ -10,14 +18,6 @@ from shapegrasp.schemas import (
     RunRequest,
     RunStatus,
     ShapeMetrics,
-)
-from shapegrasp.tables import (
-    Result,
-    grasp_table,
-    outcome,
-    result_of,
-    run_for_run_table,
-    same_run,
 )
 
 

@@ -7,11 +7,11 @@ import time
 import numpy as np
 import pytest
 
-from shapegrasp import keys
-from shapegrasp.errors import Infeasible, InvalidRequest, ShapeGraspError, Unreachable
+from shapegrasp.platform import keys
+from shapegrasp.platform.errors import Infeasible, InvalidRequest, ShapeGraspError, Unreachable
+from shapegrasp.platform.transport import NetworkConfig, Node
 from shapegrasp.schemas import Empty, ErrorCode, ErrorReply, PointCloud
 from shapegrasp.schemas.arrays import encode_array
-from shapegrasp.transport import NetworkConfig, Node
 
 from .conftest import wait_until
 

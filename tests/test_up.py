@@ -7,7 +7,7 @@ import httpx
 import psutil
 import pytest
 
-from shapegrasp.runtime import SERVICES
+from shapegrasp.platform.runtime import SERVICES
 
 from .conftest import SMALL, answers, free_port, wait_until
 

@@ -9,7 +9,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from shapegrasp.errors import InvalidRequest
+from shapegrasp.platform.errors import InvalidRequest
 
 MIRROR_ANGLES = 18
 """Vertical plane orientations tried, over 180°."""

@@ -18,7 +18,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
-from shapegrasp.raycast import raycasting_scene, signed_distance
+from shapegrasp.geometry.raycast import raycasting_scene, signed_distance
 from shapegrasp.services.completion import household
 from shapegrasp.services.completion.shapes import Shape, random_shape
 from shapegrasp.services.completion.surface import extract

@@ -12,12 +12,12 @@ from typing import cast
 
 from pydantic import Field
 
-from shapegrasp import keys
-from shapegrasp.runtime import Handler, Service, ServiceContext
+from shapegrasp.platform import keys
+from shapegrasp.platform.runtime import Handler, Service, ServiceContext
+from shapegrasp.platform.settings import ServiceSettings
 from shapegrasp.schemas import CompletionRequest, CompletionResult
 from shapegrasp.services.completion.complete import complete
 from shapegrasp.services.completion.infer import WEIGHTS, Completer
-from shapegrasp.settings import ServiceSettings
 
 
 class CompletionSettings(ServiceSettings):

@@ -22,8 +22,10 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from pydantic import BaseModel, Field
 
-from shapegrasp import __version__, keys
-from shapegrasp.errors import (
+from shapegrasp import __version__
+from shapegrasp.geometry.meshes import object_file_problem
+from shapegrasp.platform import keys
+from shapegrasp.platform.errors import (
     InvalidRequest,
     NotFound,
     PayloadTooLarge,
@@ -31,7 +33,7 @@ from shapegrasp.errors import (
     TooManyRequests,
     Unauthorized,
 )
-from shapegrasp.meshes import object_file_problem
+from shapegrasp.platform.transport import NetworkConfig, Node
 from shapegrasp.schemas import (
     Empty,
     ErrorCode,
@@ -46,7 +48,6 @@ from shapegrasp.schemas import (
     Workers,
 )
 from shapegrasp.services.orchestrator.store import RunStore
-from shapegrasp.transport import NetworkConfig, Node
 
 HTTP_STATUS = {
     ErrorCode.invalid_request: 422,

@@ -11,8 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from shapegrasp.camera_file import write_camera
-from shapegrasp.files import write_cloud, write_mesh
+from shapegrasp.geometry.camera_file import write_camera
+from shapegrasp.geometry.files import write_cloud, write_mesh
 from shapegrasp.schemas import CameraView, PointCloud, TriangleMesh
 
 

@@ -1,7 +1,7 @@
 """Typed calls from the orchestrator to the other services, over Zenoh only.
 
 The orchestrator imports no service's internals: each call is an operation of
-`shapegrasp.keys`, which fixes its key, request, reply and timeout.
+`shapegrasp.platform.keys`, which fixes its key, request, reply and timeout.
 """
 
 from __future__ import annotations
@@ -10,12 +10,10 @@ import time
 from collections.abc import Callable
 from typing import TypeVar
 
-from shapegrasp import keys
-from shapegrasp.errors import Unreachable
-from shapegrasp.keys import Operation
-from shapegrasp.plan_board import Usable
-from shapegrasp.plan_jobs import plan_on_workers
-from shapegrasp.plan_robustness import held_share, perturbed, trial_seed
+from shapegrasp.platform import keys
+from shapegrasp.platform.errors import Unreachable
+from shapegrasp.platform.keys import Operation
+from shapegrasp.platform.transport import Node
 from shapegrasp.schemas import (
     CameraName,
     CaptureRequest,
@@ -46,7 +44,9 @@ from shapegrasp.schemas import (
     TrackResult,
     TransformRequest,
 )
-from shapegrasp.transport import Node
+from shapegrasp.services.planner.board import Usable
+from shapegrasp.services.planner.jobs import plan_on_workers
+from shapegrasp.services.planner.robustness import held_share, perturbed, trial_seed
 
 MAX_CLOUDS_PER_TRANSFORM = 256
 
@@ -208,7 +208,7 @@ class Services:
         return plan_on_workers(self.node, job, prepared, usable=usable, check=self.check)
 
     def robustness(self, job: PlanJob, grasp: GraspCandidate, trials: int, index: int) -> float:
-        """The share of `trials` from perturbed palm poses (`shapegrasp.plan_robustness`) in
+        """The share of `trials` from perturbed palm poses (`services.planner.robustness`) in
         which `grasp`, the `index`-th of `job`'s plan that is checked, holds: simulated on the
         planner pool as a job of its own whose candidates are those poses, one per chunk."""
         palms = perturbed(grasp.pose.matrix(), trials, trial_seed(job.params.seed, index))

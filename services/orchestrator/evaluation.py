@@ -6,8 +6,8 @@ import hashlib
 
 import trimesh
 
-from shapegrasp.errors import InvalidRequest, Unreachable
-from shapegrasp.metrics import shape_metrics
+from shapegrasp.evaluation.metrics import shape_metrics
+from shapegrasp.platform.errors import InvalidRequest, Unreachable
 from shapegrasp.schemas import RunCheckpoint, RunRequest, ShapeMetrics, Source, TriangleMesh
 from shapegrasp.services.orchestrator.clients import Services
 from shapegrasp.services.orchestrator.evidence import (

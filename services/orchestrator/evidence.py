@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 
-from shapegrasp.raycast import occupied, raycasting_scene
+from shapegrasp.geometry.raycast import occupied, raycasting_scene
 from shapegrasp.schemas import (
     CompletionRequest,
     CompletionResult,

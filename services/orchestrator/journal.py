@@ -6,10 +6,10 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from shapegrasp import keys
+from shapegrasp.platform import keys
+from shapegrasp.platform.transport import Node
 from shapegrasp.schemas import EventKind, ShapeUpdate, Stage, Timing
 from shapegrasp.services.orchestrator.store import RunStore
-from shapegrasp.transport import Node
 
 
 class Journal:

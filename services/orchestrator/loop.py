@@ -10,7 +10,7 @@ once held.
 
 A grasp's evidence is left out, and the iteration says what and why, when the pose that
 places it is doubtful (`evidence.grasp_doubts`). When tracking flags its pose as poor (the
-object fell or rolled), the new view is registered onto O_{r-1} itself (`steps.relocate`);
+object fell or rolled), the new view is registered onto O_{r-1} itself (`viewing.relocate`);
 only when that fails too does the run see the object anew: a new canonical frame, and what
 was gathered in the old one is dropped. `RunLoop` holds the sequence only: the run's states and
 checks are `RunControl`'s, its files the `Artifacts`', its events and stage times the
@@ -19,11 +19,14 @@ checks are `RunControl`'s, its files the `Artifacts`', its events and stage time
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+import logging
+import time
 
 import numpy as np
 
+from shapegrasp.platform.errors import ShapeGraspError
 from shapegrasp.schemas import (
+    MOTION,
     CompletionRecord,
     CompletionRequest,
     CompletionResult,
@@ -33,15 +36,20 @@ from shapegrasp.schemas import (
     Pose,
     RGBDFrame,
     RunCheckpoint,
+    RunState,
+    RunStatus,
     SegmentResult,
     ShapeMetrics,
     ShapeUpdate,
     Source,
     Stage,
+    Timing,
     TrackResult,
     TriangleMesh,
 )
 from shapegrasp.services.orchestrator.artifacts import view_tag
+from shapegrasp.services.orchestrator.choice import PLANNED_KEPT, plan_and_choose
+from shapegrasp.services.orchestrator.control import Cancelled, Interrupted, RunControl
 from shapegrasp.services.orchestrator.evidence import (
     CANONICAL,
     completion_request,
@@ -54,20 +62,9 @@ from shapegrasp.services.orchestrator.evidence import (
     new_evidence,
     with_grasp,
 )
-from shapegrasp.services.orchestrator.steps import (
-    PLANNED_KEPT,
-    PRE_GRASP_DISTANCE,
-    plan_and_choose,
-    relocate,
-    seen_whole,
-    track_closed,
-    wrist_view,
-)
+from shapegrasp.services.orchestrator.viewing import relocate, seen_whole, track_closed, wrist_view
 
-if TYPE_CHECKING:
-    from shapegrasp.services.orchestrator.control import RunControl
-
-LIFT_HEIGHT = 0.10
+log = logging.getLogger(__name__)
 
 
 class RunLoop:
@@ -110,9 +107,7 @@ class RunLoop:
         wrist = wrist_view(run, r, grasp, pose) if Source.wrist in self.sources else []
         with run.stage(Stage.grasp, r):
             run.grasping = True
-            request = GraspRequest(
-                pose=grasp.pose, pre_grasp_distance=PRE_GRASP_DISTANCE, preshape=grasp.preshape
-            )
+            request = GraspRequest(pose=grasp.pose, preshape=grasp.preshape)
             outcome = self.services.execute_grasp(request)
         record.grasp, record.contact = grasp, outcome.contact
         with run.stage(Stage.sense, r):
@@ -139,7 +134,7 @@ class RunLoop:
                 EventKind.evidence_left_out, f"attempt {r}: {what} left out: {why}", iteration=r
             )
         with run.stage(Stage.lift, r):
-            held = record.grasp_success = self.services.lift(LIFT_HEIGHT).held
+            held = record.grasp_success = self.services.lift(MOTION.lift_height).held
         said = f"attempt {r}: {'held' if held else 'not held'} (contact {outcome.contact}, "
         run.journal.event(
             EventKind.grasp_outcome, f"{said}{len(patches)} tactile patches)", iteration=r
@@ -300,3 +295,44 @@ class RunLoop:
 
     def _initial_sources(self) -> list[Source]:
         return [s for s in (Source.visual, Source.camera_free_space) if s in self.sources]
+
+
+def execute(run: RunControl, resume: bool = False) -> RunStatus:
+    """Move the stored run to a terminal state: running (or resumed from its checkpoint), then
+    succeeded, failed (with the stage and the reason), cancelled, or left running for another
+    orchestrator when this one stops."""
+    started, success = time.perf_counter(), False
+    run.save(state=RunState.running, started_at=run.status.started_at or time.time())
+    how = "resumed" if resume else "running"
+    run.journal.event(EventKind.state, how, state=RunState.running)
+    loop = RunLoop(run)
+    try:
+        run.services.require(run.request.ready_wait_s)
+        gathered = run.store.checkpoint(run.run_id) if resume else None
+        gathered = loop.begin() if gathered is None else run.recover(gathered)
+        for r in range(gathered.iteration + 1, run.request.max_iters + 1):
+            gathered, success = loop.iteration(r, gathered, track=r > 1 or resume)
+            if success:
+                break
+        state, error = RunState.succeeded, None
+    except Cancelled:
+        run.leave_robot_open()
+        state, error = RunState.cancelled, None
+    except Interrupted:
+        run.leave_robot_open()
+        run.info(
+            f"interrupted before {run.journal.current}: the orchestrator is stopping; "
+            "the run resumes from its last finished iteration"
+        )
+        return run.status
+    except ShapeGraspError as failure:
+        run.leave_robot_open()
+        state, error = RunState.failed, f"{run.journal.current}: {failure.message}"
+    except Exception as failure:  # a bug must end the run with its reason, not hang it
+        log.exception("run failed", extra={"run_id": run.run_id})
+        state, error = RunState.failed, f"{run.journal.current}: {failure!r}"
+    total = (run.status.timing.total_s if resume else 0.0) + time.perf_counter() - started
+    run.save(state=state, success=success, error=error, timing=Timing(total_s=total))
+    message = error or ("held after the lift" if success else f"state {state.value}")
+    run.journal.event(EventKind.error if error else EventKind.state, message, state=state)
+    return run.status

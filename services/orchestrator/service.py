@@ -18,9 +18,10 @@ from typing import cast
 
 from pydantic import Field
 
-from shapegrasp import keys
-from shapegrasp.errors import Conflict
-from shapegrasp.runtime import Handler, Service, ServiceContext
+from shapegrasp.platform import keys
+from shapegrasp.platform.errors import Conflict
+from shapegrasp.platform.runtime import Handler, Service, ServiceContext
+from shapegrasp.platform.settings import ServiceSettings
 from shapegrasp.schemas import (
     EventKind,
     RunAccepted,
@@ -32,8 +33,8 @@ from shapegrasp.schemas import (
 from shapegrasp.services.orchestrator.clients import Services
 from shapegrasp.services.orchestrator.control import RunControl
 from shapegrasp.services.orchestrator.journal import Journal
+from shapegrasp.services.orchestrator.loop import execute
 from shapegrasp.services.orchestrator.store import RunStore
-from shapegrasp.settings import ServiceSettings
 
 log = logging.getLogger(__name__)
 
@@ -138,7 +139,7 @@ class OrchestratorService(Service):
             run_id, resume = item
             try:
                 run = RunControl(self.services, self.store, self.journal(run_id), self._stopping)
-                run.execute(resume)
+                execute(run, resume)
             except Exception:  # the store itself failed: keep serving the other runs
                 log.exception("run loop", extra={"run_id": run_id})
             finally:

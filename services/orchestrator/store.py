@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from shapegrasp.errors import NotFound
+from shapegrasp.platform.errors import NotFound
 from shapegrasp.schemas import (
     EventKind,
     RunCheckpoint,

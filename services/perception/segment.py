@@ -18,7 +18,7 @@ import numpy as np
 import open3d as o3d
 from scipy.spatial import cKDTree
 
-from shapegrasp.errors import InvalidRequest
+from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import RGBDFrame, WorkspaceBox
 from shapegrasp.services.perception.deproject import deproject
 

@@ -9,8 +9,8 @@ import time
 
 import numpy as np
 
-from shapegrasp import keys
-from shapegrasp.runtime import Handler, Service
+from shapegrasp.platform import keys
+from shapegrasp.platform.runtime import Handler, Service
 from shapegrasp.schemas import (
     PointCloud,
     Pose,

@@ -4,7 +4,7 @@ For each sampled surface point s with outward normal n and each approach distanc
 palm sits at p = s + d·n with its +z (the approach axis) along −n, turned about that axis by
 each of `rotations` angles in [0, π). A grasp from above that would reach below the table
 stops a few mm over it instead. Before any physics, a candidate is rejected when the
-open hand's body, at the start pose (0.10 m further out) or at the grasp pose, reaches below
+open hand's body, at the start pose (pre-grasp, further out) or at the grasp pose, reaches below
 the table, or at the start pose reaches into the object.
 """
 
@@ -16,10 +16,9 @@ import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from shapegrasp.raycast import first_hits, occupied, raycasting_scene, signed_distance
+from shapegrasp.geometry.raycast import first_hits, occupied, raycasting_scene, signed_distance
+from shapegrasp.schemas import MOTION
 
-START_BACKOFF = 0.10
-"""The simulation starts the hand this much further out along the normal, m."""
 TABLE_CLEARANCE = 0.002
 """A hand whose lowest point is lower than this at the grasp pose hits the table, m."""
 OBJECT_CLEARANCE = 0.001
@@ -91,9 +90,9 @@ def generate(
 
 
 def start_poses(poses: np.ndarray) -> np.ndarray:
-    """The poses moved START_BACKOFF back along their approach axes."""
+    """The poses moved back along their approach axes to where the hand starts."""
     out = poses.copy()
-    out[:, :3, 3] -= START_BACKOFF * poses[:, :3, 2]
+    out[:, :3, 3] -= MOTION.pre_grasp_distance * poses[:, :3, 2]
     return out
 
 

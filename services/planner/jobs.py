@@ -21,9 +21,9 @@ import time
 from collections import Counter
 from collections.abc import Callable
 
-from shapegrasp import keys
-from shapegrasp.errors import Timeout, Unreachable
-from shapegrasp.plan_board import JobBoard, Usable
+from shapegrasp.platform import keys
+from shapegrasp.platform.errors import Timeout, Unreachable
+from shapegrasp.platform.transport import Node
 from shapegrasp.schemas import (
     ChunkResult,
     Empty,
@@ -35,7 +35,7 @@ from shapegrasp.schemas import (
     PreparedJob,
     Timing,
 )
-from shapegrasp.transport import Node
+from shapegrasp.services.planner.board import JobBoard, Usable
 
 log = logging.getLogger(__name__)
 

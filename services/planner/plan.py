@@ -17,8 +17,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from shapegrasp.meshes import closed_mesh
-from shapegrasp.plan_jobs import plan_result
+from shapegrasp.geometry.meshes import closed_mesh
 from shapegrasp.schemas import (
     OPEN,
     GraspCandidate,
@@ -29,6 +28,7 @@ from shapegrasp.schemas import (
     PreparedJob,
     Timing,
 )
+from shapegrasp.services.planner.jobs import plan_result
 from shapegrasp.sim.gripper_spec import resolve_gripper
 
 from .candidates import Rejector, generate
@@ -219,7 +219,7 @@ def best_per_point(points: np.ndarray, scores: np.ndarray, keep: int | None) -> 
 
 def prepare(job: PlanJob) -> PreparedJob:
     """A job's candidates that survive rejection, for a requester's board
-    (`shapegrasp.plan_jobs`)."""
+    (`shapegrasp.services.planner.jobs`)."""
     started = time.perf_counter()
     mesh = closed_mesh(trimesh.Trimesh(job.mesh.vertices, job.mesh.faces))
     kept = candidates_to_simulate(mesh, job.params, job.gripper)

@@ -1,7 +1,7 @@
 """Wiring of the planner service: every instance prepares jobs and works on them.
 
 An instance answers `keys.PLANNER_PREPARE` (generate and reject a job's candidates, about a
-second); the requester then holds the job (`shapegrasp.plan_jobs`), so no planner process
+second); the requester then holds the job (`services.planner.jobs`), so no planner process
 is one a job depends on. Every instance runs a worker loop: find the oldest open job of any
 requester, fetch it once, build its world, lease a chunk, simulate it, send the result,
 repeat; a job still being prepared is fetched and its world built meanwhile. Chunks of a
@@ -21,10 +21,11 @@ from typing import cast
 import trimesh
 from pydantic import Field
 
-from shapegrasp import keys
-from shapegrasp.errors import ShapeGraspError
-from shapegrasp.meshes import closed_mesh
-from shapegrasp.runtime import Handler, Service, ServiceContext
+from shapegrasp.geometry.meshes import closed_mesh
+from shapegrasp.platform import keys
+from shapegrasp.platform.errors import ShapeGraspError
+from shapegrasp.platform.runtime import Handler, Service, ServiceContext
+from shapegrasp.platform.settings import ServiceSettings
 from shapegrasp.schemas import (
     ChunkResult,
     Empty,
@@ -33,7 +34,6 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.services.planner.plan import prepare, score_chunk
 from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file
-from shapegrasp.settings import ServiceSettings
 from shapegrasp.sim.collision import mesh_digest
 from shapegrasp.sim.gripper_spec import resolve_gripper
 

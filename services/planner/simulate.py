@@ -1,13 +1,13 @@
 """Physics of Algorithm 1 for one candidate, and the quality q that scores it.
 
 One world per worker: the table, the object (the mesh to plan on, at rest) and the hand are
-built once; every candidate starts from the same saved state. A candidate: start 0.10 m out
-along the normal, move in to the palm pose, close, lift 0.10 m and hold, all as the robot
-bridge executes a grasp (`shapegrasp.sim.execution`: its speeds and its test of a held
-object), then turn +90° and −90° about the approach axis; a trial ends as soon as the hand
-loses the object on the lift. With Δh_r the change of the object's height relative to the
-hand's on the lift, Δl the object's displacement in the hand's frame during the turns and Δh
-its height change in the hand's frame during the turns:
+built once; every candidate starts from the same saved state. A candidate: start at pre-grasp
+out along the normal, move in to the palm pose, close, lift and hold, all as the robot bridge
+executes a grasp (`schemas.motion` and `shapegrasp.sim.execution`: its distances, speeds and
+test of a held object), then turn +90° and −90° about the approach axis; a trial ends as
+soon as the hand loses the object on the lift. With Δh_r the change of the object's height
+relative to the hand's on the lift, Δl the object's displacement in the hand's frame during
+the turns and Δh its height change in the hand's frame during the turns:
 
     q = 1 / (|Δh_r| + ||Δl|| + |Δh|) + F + S + T
 
@@ -26,17 +26,16 @@ import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from shapegrasp.schemas import OPEN, QualityTerms
+from shapegrasp.schemas import MOTION, OPEN, QualityTerms
 from shapegrasp.schemas.geometry import backed_off
 from shapegrasp.sim.collision import mesh_digest
-from shapegrasp.sim.execution import APPROACH_SPEED, held, lift_and_hold
+from shapegrasp.sim.execution import held, lift_and_hold
 from shapegrasp.sim.gripper import SimGripper
 from shapegrasp.sim.gripper_spec import ResolvedGripper, resolve_gripper
 from shapegrasp.sim.world import SimWorld
 
-from .candidates import START_BACKOFF, OpenHand
+from .candidates import OpenHand
 
-LIFT = 0.10
 """m, as the bridge's default lift"""
 TURN = np.pi / 2
 TURN_SPEED = 2 * np.pi
@@ -105,11 +104,11 @@ class PlannerWorld:
         stepping, by conservative advancement, for as long as it keeps `FREE_CLEARANCE` from
         the object and the table: a move through free space changes nothing in the world, so
         the trial is the one that starts at the start pose, for fewer steps."""
-        hand, backoff = self.hand, START_BACKOFF
+        hand, backoff = self.hand, MOTION.pre_grasp_distance
         for _ in range(FREE_ADVANCES):
             gap = min(
-                hand.clearance(self.world.object, START_BACKOFF),
-                hand.clearance(self.world.table, START_BACKOFF),
+                hand.sensing.clearance(self.world.object, MOTION.pre_grasp_distance),
+                hand.sensing.clearance(self.world.table, MOTION.pre_grasp_distance),
             )
             advance = min(gap - FREE_CLEARANCE, backoff)
             if advance <= 0.0:
@@ -131,19 +130,21 @@ class PlannerWorld:
         hand.use_preshape(preshape)
         self._restore()
         palm = self.object_frame @ palm
-        hand.teleport(backed_off(palm, START_BACKOFF))
-        if hand.collides(target) or hand.collides(self.world.table):
+        hand.teleport(backed_off(palm, MOTION.pre_grasp_distance))
+        if hand.sensing.collides(target) or hand.sensing.collides(self.world.table):
             return Scored(0.0, None, "hand collides at the start pose")
         self._free_approach(palm)
-        hand.move(palm, APPROACH_SPEED)
+        hand.move(palm, MOTION.approach_speed)
         before_close = self._object()
         hand.close()
-        if not hand.touches(target):
+        if not hand.sensing.touches(target):
             return Scored(0.0, None, "no contact after closing")
         after_close = self._object()
         moved = np.linalg.norm(after_close[:3, 3] - before_close[:3, 3])
         hand_before = hand.palm_pose()
-        lifted = lift_and_hold(hand, LIFT, until=lambda: not hand.touches(target))
+        lifted = lift_and_hold(
+            hand, MOTION.lift_height, until=lambda: not hand.sensing.touches(target)
+        )
         hand_after, object_after = hand.palm_pose(), self._object()
         dh_r = (object_after[2, 3] - after_close[2, 3]) - (hand_after[2, 3] - hand_before[2, 3])
         if not lifted or not held(hand, self.world):
@@ -162,7 +163,7 @@ class PlannerWorld:
             dl=float(np.linalg.norm(shift)),
             dh=float(shift @ up),
             f=float(moved < STILL_THRESHOLD),
-            s=float(hand.touches(target)),
+            s=float(hand.sensing.touches(target)),
             t=float(1.0 - abs(palm[:3, 2] @ [0.0, 0.0, -1.0])) if side_preference else 0.0,
         )
         return Scored(quality(terms), terms, None)
@@ -183,11 +184,11 @@ def open_hand(gripper: str, preshape: str = OPEN, count: int = 600) -> OpenHand:
         hand = SimGripper(world.client, resolve_gripper(gripper), world.TIME_STEP)
         hand.use_preshape(preshape)
         hand.teleport(np.eye(4))
-        surface, hulls = hand.free_space(count), [hand.hull_vertices()]
+        surface, hulls = hand.sensing.free_space(count), [hand.sensing.hull_vertices()]
         if hand.spec.clear_table_while_closing:
             for closure in np.linspace(0.0, 1.0, CLOSING_POSES + 1)[1:]:
                 hand.teleport(np.eye(4), closure)
-                hulls.append(hand.hull_vertices())
+                hulls.append(hand.sensing.hull_vertices())
         found = OpenHand(surface, np.concatenate(hulls))
     finally:
         world.close()

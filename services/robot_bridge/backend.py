@@ -2,7 +2,7 @@
 
 A backend for a real robot (a ROS driver, a vendor SDK) implements `RobotBackend`; the
 service puts its methods on the robot's keys unchanged. Every method takes and returns the
-schema messages of `shapegrasp.schemas.robot` and raises `shapegrasp.errors` types.
+schema messages of `shapegrasp.schemas.robot` and raises `shapegrasp.platform.errors` types.
 """
 
 from __future__ import annotations
@@ -14,8 +14,9 @@ from typing import Protocol
 
 import numpy as np
 
-from shapegrasp.errors import Conflict, Infeasible
+from shapegrasp.platform.errors import Conflict, Infeasible
 from shapegrasp.schemas import (
+    MOTION,
     ArmName,
     CameraName,
     CaptureRequest,
@@ -42,7 +43,7 @@ from shapegrasp.schemas.geometry import backed_off
 from shapegrasp.schemas.robot import DepthModel
 from shapegrasp.sim.arm import Arm
 from shapegrasp.sim.depth_model import D435
-from shapegrasp.sim.execution import APPROACH_SPEED, held, lift_and_hold
+from shapegrasp.sim.execution import held, lift_and_hold
 from shapegrasp.sim.gripper import SimGripper
 from shapegrasp.sim.gripper_spec import resolve_gripper
 from shapegrasp.sim.world import SimWorld
@@ -169,17 +170,19 @@ class SimulatedRobot:
         if self.arm is not None:  # in the configuration the check found, not another IK branch
             self.arm.place(self.arm.approach)
         self.gripper.teleport(backed_off(palm, request.pre_grasp_distance))
-        self.gripper.move(palm, APPROACH_SPEED)
+        self.gripper.move(palm, MOTION.approach_speed)
         moved = time.perf_counter()
         self.gripper.close()
         closed = time.perf_counter()
         self._grasp = request
-        self._tactile = self.gripper.tactile(self.world.object, self.world.ground_truth_mesh())
-        self._free_space = self.gripper.free_space()
+        self._tactile = self.gripper.sensing.tactile(
+            self.world.object, self.world.ground_truth_mesh()
+        )
+        self._free_space = self.gripper.sensing.free_space()
         return GraspOutcome(
-            contact=self.gripper.touches(self.world.object),
-            contact_links=self.gripper.contact_links(self.world.object),
-            finger_positions=self.gripper.finger_positions(),
+            contact=self.gripper.sensing.touches(self.world.object),
+            contact_links=self.gripper.sensing.contact_links(self.world.object),
+            finger_positions=self.gripper.sensing.finger_positions(),
             palm=Pose.from_matrix(self.gripper.palm_pose()),
             timing=_elapsed(start, approach_s=moved - start, close_s=closed - moved),
         )
@@ -197,7 +200,7 @@ class SimulatedRobot:
         self._need_grasp()
         self.gripper.open()
         palm = self.gripper.palm_pose()
-        self.gripper.move(backed_off(palm, self._grasp.pre_grasp_distance), APPROACH_SPEED)
+        self.gripper.move(backed_off(palm, self._grasp.pre_grasp_distance), MOTION.approach_speed)
         self.gripper.park()
         self.world.settle(1.0)
         self._grasp = None
@@ -225,12 +228,12 @@ class SimulatedRobot:
         self.gripper.use_preshape(request.preshape)
         with self.gripper.trial():
             self.gripper.teleport(palm)
-            if self.gripper.collides(self.world.table):
+            if self.gripper.sensing.collides(self.world.table):
                 return f"the hand, {request.preshape}, at the grasp pose would hit the table"
             self.gripper.teleport(backed_off(palm, request.pre_grasp_distance))
-            if self.gripper.collides(self.world.table):
+            if self.gripper.sensing.collides(self.world.table):
                 return "the hand at pre-grasp would hit the table"
-            if self.gripper.collides(self.world.object):
+            if self.gripper.sensing.collides(self.world.object):
                 return "the hand at pre-grasp would hit the object"
         if self.arm is None:
             return None

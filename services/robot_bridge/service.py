@@ -9,8 +9,8 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
-from shapegrasp import keys
-from shapegrasp.runtime import Handler, Service, ServiceContext
+from shapegrasp.platform import keys
+from shapegrasp.platform.runtime import Handler, Service, ServiceContext
 from shapegrasp.schemas import Message
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 

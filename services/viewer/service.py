@@ -16,12 +16,12 @@ from typing import cast
 import viser
 from pydantic import Field
 
-from shapegrasp import keys
-from shapegrasp.runtime import Handler, Service, ServiceContext
+from shapegrasp.platform import keys
+from shapegrasp.platform.runtime import Handler, Service, ServiceContext
+from shapegrasp.platform.settings import ServiceSettings
 from shapegrasp.schemas import Empty, RunEvent, ShapeUpdate, ViewerState
 from shapegrasp.services.viewer.scene import RunScenes
 from shapegrasp.services.viewer.snapshot import snapshot
-from shapegrasp.settings import ServiceSettings
 
 log = logging.getLogger(__name__)
 

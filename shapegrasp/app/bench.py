@@ -6,7 +6,7 @@ differ only in the information they use; plus one run per object and seed that p
 true mesh, with as many attempts (the planner's upper bound on GSR@1 and on GSR). Each
 finished run is written to `OUT/runs/` at once, and a run found there is not run again: an
 interrupted bench resumes.
-The tables, tests and plots come from `shapegrasp.tables`.
+The tables, tests and plots come from `shapegrasp.evaluation.tables`.
 """
 
 from __future__ import annotations
@@ -22,10 +22,10 @@ import torch
 from pydantic import ValidationError
 from tqdm import tqdm
 
-from shapegrasp.client import follow
-from shapegrasp.errors import InvalidRequest
+from shapegrasp.app.client import follow
+from shapegrasp.evaluation.tables import Result, result_of
+from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import ArmName, RunRequest, RunStatus, Source
-from shapegrasp.tables import Result, result_of
 
 BENCH_SOURCES = [Source.visual, Source.camera_free_space, Source.gripper_free_space, Source.tactile]
 """what each run gathers and feeds its own re-completions (the variants pick from it)"""

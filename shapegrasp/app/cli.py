@@ -9,10 +9,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 from shapegrasp import __version__
-from shapegrasp.errors import ShapeGraspError
-from shapegrasp.runtime import SERVICES
+from shapegrasp.platform.errors import ShapeGraspError
+from shapegrasp.platform.runtime import SERVICES
+from shapegrasp.platform.transport import DEFAULT_ENDPOINT, NetworkConfig
 from shapegrasp.schemas import DEFAULT_SOURCES, ArmName
-from shapegrasp.transport import DEFAULT_ENDPOINT, NetworkConfig
 
 ARMS = [arm.value for arm in ArmName]
 
@@ -264,8 +264,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _up(args: argparse.Namespace) -> int:
-    from shapegrasp.logs import configure_logging
-    from shapegrasp.supervisor import Cluster, run_up
+    from shapegrasp.cluster.supervisor import Cluster, run_up
+    from shapegrasp.platform.logs import configure_logging
 
     configure_logging("up", "supervisor")
     cluster = Cluster(
@@ -275,9 +275,9 @@ def _up(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from shapegrasp.demo import run_demo
-    from shapegrasp.logs import configure_logging
-    from shapegrasp.supervisor import Cluster
+    from shapegrasp.app.demo import run_demo
+    from shapegrasp.cluster.supervisor import Cluster
+    from shapegrasp.platform.logs import configure_logging
 
     configure_logging("demo", "supervisor", logging.WARNING)
     return run_demo(
@@ -286,7 +286,7 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _worker(args: argparse.Namespace) -> int:
-    from shapegrasp.runtime import run_service
+    from shapegrasp.platform.runtime import run_service
 
     return run_service(
         args.service,
@@ -300,13 +300,13 @@ def _worker(args: argparse.Namespace) -> int:
 
 
 def _router(args: argparse.Namespace) -> int:
-    from shapegrasp.router import run_router
+    from shapegrasp.cluster.router import run_router
 
     return run_router(_network(args))
 
 
 def _secure_setup(args: argparse.Namespace) -> int:
-    from shapegrasp.security import write_secure_setup
+    from shapegrasp.cluster.security import write_secure_setup
 
     written = write_secure_setup(args.out, args.router, args.port)
     print(f"wrote {len(written)} configurations to {args.out}: {', '.join(sorted(written))}")
@@ -314,7 +314,7 @@ def _secure_setup(args: argparse.Namespace) -> int:
 
 
 def _viewer(args: argparse.Namespace) -> int:
-    from shapegrasp.runtime import run_service
+    from shapegrasp.platform.runtime import run_service
 
     overrides = [f"host={args.host}", f"port={args.port}"]
     return run_service("viewer", _network(args), args.data_dir, overrides=overrides)
@@ -323,7 +323,7 @@ def _viewer(args: argparse.Namespace) -> int:
 def _api(args: argparse.Namespace) -> int:
     import os
 
-    from shapegrasp.logs import configure_logging
+    from shapegrasp.platform.logs import configure_logging
     from shapegrasp.services.orchestrator.api import ApiSettings, serve
 
     configure_logging("api", f"{args.host}:{args.port}")
@@ -347,7 +347,7 @@ def _train_completion(args: argparse.Namespace) -> int:
 
 
 def _schemas(args: argparse.Namespace) -> int:
-    from shapegrasp.schemas.export import export_json_schemas
+    from shapegrasp.platform.export import export_json_schemas
 
     *schemas, table = export_json_schemas(args.directory)
     print(f"wrote {len(schemas)} JSON Schema files and {table.name} to {args.directory}")
@@ -357,13 +357,13 @@ def _schemas(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
-    from shapegrasp.client import follow, iteration_table
-    from shapegrasp.demo import local_run
-    from shapegrasp.errors import InvalidRequest
-    from shapegrasp.logs import configure_logging
-    from shapegrasp.meshes import object_file_problem
+    from shapegrasp.app.client import follow, iteration_table
+    from shapegrasp.app.demo import local_run
+    from shapegrasp.cluster.supervisor import Cluster
+    from shapegrasp.geometry.meshes import object_file_problem
+    from shapegrasp.platform.errors import InvalidRequest
+    from shapegrasp.platform.logs import configure_logging
     from shapegrasp.schemas import RunRequest, RunState
-    from shapegrasp.supervisor import Cluster
 
     try:
         request = RunRequest(
@@ -399,14 +399,14 @@ def _bench(args: argparse.Namespace) -> int:
     import shlex
     import time
 
-    from shapegrasp.bench import BenchConfig, finished_runs, machine, planned_runs, run_bench
-    from shapegrasp.demo import START_TIMEOUT_S
-    from shapegrasp.errors import InvalidRequest
-    from shapegrasp.logs import configure_logging
-    from shapegrasp.meshes import object_file_problem
-    from shapegrasp.runtime import SERVICES
-    from shapegrasp.supervisor import Cluster, running, wait_for_services
-    from shapegrasp.tables import result_of, write_summary
+    from shapegrasp.app.bench import BenchConfig, finished_runs, machine, planned_runs, run_bench
+    from shapegrasp.app.demo import START_TIMEOUT_S
+    from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services
+    from shapegrasp.evaluation.tables import result_of, write_summary
+    from shapegrasp.geometry.meshes import object_file_problem
+    from shapegrasp.platform.errors import InvalidRequest
+    from shapegrasp.platform.logs import configure_logging
+    from shapegrasp.platform.runtime import SERVICES
 
     for path in args.objects:
         if problem := object_file_problem(path.expanduser().resolve()):
@@ -438,7 +438,7 @@ def _bench(args: argparse.Namespace) -> int:
 def _render(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
-    from shapegrasp.errors import InvalidRequest
+    from shapegrasp.platform.errors import InvalidRequest
     from shapegrasp.schemas import GraspRequest, SceneRequest
     from shapegrasp.services.robot_bridge.picture import grasp_picture, save_png
 
@@ -460,7 +460,7 @@ def _render(args: argparse.Namespace) -> int:
 def _read(path: Path, what: str):
     import trimesh
 
-    from shapegrasp.errors import InvalidRequest
+    from shapegrasp.platform.errors import InvalidRequest
 
     try:
         return trimesh.load(path, process=False)
@@ -471,8 +471,8 @@ def _read(path: Path, what: str):
 def _complete(args: argparse.Namespace) -> int:
     import json
 
-    from shapegrasp.camera_file import read_camera
-    from shapegrasp.files import read_cloud, write_mesh
+    from shapegrasp.geometry.camera_file import read_camera
+    from shapegrasp.geometry.files import read_cloud, write_mesh
     from shapegrasp.schemas import CompletionRequest, FreeSpace
     from shapegrasp.services.completion.complete import complete
     from shapegrasp.services.completion.infer import Completer
@@ -505,7 +505,7 @@ def _metrics(args: argparse.Namespace) -> int:
     import json
     import time
 
-    from shapegrasp.metrics import shape_metrics
+    from shapegrasp.evaluation.metrics import shape_metrics
 
     started = time.perf_counter()
     values = shape_metrics(_read(args.pred, "mesh"), _read(args.gt, "mesh"))
@@ -525,12 +525,12 @@ def _plan(args: argparse.Namespace) -> int:
     import trimesh
     from pydantic import ValidationError
 
-    from shapegrasp import keys
-    from shapegrasp.errors import InvalidRequest, Unreachable
-    from shapegrasp.plan_jobs import plan_on_workers
+    from shapegrasp.cluster.supervisor import Cluster, running
+    from shapegrasp.platform import keys
+    from shapegrasp.platform.errors import InvalidRequest, Unreachable
+    from shapegrasp.platform.transport import Node
     from shapegrasp.schemas import PlanJob, PlannerParams, TriangleMesh
-    from shapegrasp.supervisor import Cluster, running
-    from shapegrasp.transport import Node
+    from shapegrasp.services.planner.jobs import plan_on_workers
 
     mesh = _read(args.mesh, "mesh")
     if not isinstance(mesh, trimesh.Trimesh):

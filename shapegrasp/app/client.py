@@ -11,7 +11,7 @@ from collections.abc import Iterator
 import httpx
 from tqdm import tqdm
 
-from shapegrasp.errors import InvalidRequest, ShapeGraspError
+from shapegrasp.platform.errors import InvalidRequest, ShapeGraspError
 from shapegrasp.schemas import EventKind, RunEvent, RunRequest, RunStatus, ShapeMetrics, Stage
 
 

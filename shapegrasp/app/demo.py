@@ -10,12 +10,13 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from shapegrasp.client import follow, iteration_table
-from shapegrasp.runtime import SERVICES
+from shapegrasp import ASSETS
+from shapegrasp.app.client import follow, iteration_table
+from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services
+from shapegrasp.platform.runtime import SERVICES
 from shapegrasp.schemas import RunRequest, RunState, RunStatus, Source
-from shapegrasp.supervisor import Cluster, running, wait_for_services
 
-DEMO_OBJECT = Path(__file__).parent / "assets" / "objects" / "bottle.obj"
+DEMO_OBJECT = ASSETS / "objects" / "bottle.obj"
 START_TIMEOUT_S = 90.0
 VIEWER_WAIT_S = 15.0
 

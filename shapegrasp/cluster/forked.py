@@ -5,7 +5,7 @@ seven times over on the same cores when every child starts its own interpreter. 
 supervisor's children come from a multiprocessing fork server that imported all of them once
 (`PRELOADED`): a child is a copy-on-write fork that runs `shapegrasp ARGS` at once. The server
 runs no Python threads and has opened no Zenoh session, so forking it is safe; it lives as
-long as the supervisor (`shapegrasp.forked_lifeline`), so a restarted child forks from it too.
+long as the supervisor (`forked_lifeline`), so a restarted child forks from it too.
 
 `start` returns a `Child`, which answers as `subprocess.Popen` does (pid, poll, wait, kill,
 send_signal, returncode). A child starts in the caller's working directory with the caller's
@@ -32,19 +32,23 @@ import subprocess
 import sys
 import threading
 import time
+from importlib.metadata import entry_points
 from pathlib import Path
 
-from shapegrasp.runtime import SERVICES
+from shapegrasp.platform.runtime import SERVICES
 
 PR_SET_PDEATHSIG = 1
 PR_SET_NAME = 15
 ORPHAN_GRACE_S = 10.0
 """how long a child whose fork server died may take to stop on its SIGTERM"""
 
+(COMMAND,) = entry_points(group="console_scripts", name="shapegrasp")
+"""the installed `shapegrasp` command, which a child runs: found by name, as a shell finds it,
+so that this layer below the command line never imports it"""
 PRELOADED = [
-    "shapegrasp.forked_lifeline",
-    "shapegrasp.cli",
-    "shapegrasp.router",
+    "shapegrasp.cluster.forked_lifeline",
+    COMMAND.module,
+    "shapegrasp.cluster.router",
     "shapegrasp.services.orchestrator.api",
     *(target.split(":")[0] for target in SERVICES.values()),
 ]
@@ -152,7 +156,5 @@ def _child_main(name: str, args: list[str], log: str | None, environment: dict[s
     threading.Thread(
         target=_exit_when_orphaned, args=(parent, ORPHAN_GRACE_S), name="orphan-watch", daemon=True
     ).start()
-    from shapegrasp.cli import main
-
     sys.argv = ["shapegrasp", *args]
-    sys.exit(main(args))
+    sys.exit(COMMAND.load()(args))

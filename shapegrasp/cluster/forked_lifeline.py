@@ -1,8 +1,8 @@
-"""Imported by the fork server alone, first of `shapegrasp.forked.PRELOADED`: the server gets
+"""Imported by the fork server alone, first of `forked.PRELOADED`: the server gets
 SIGTERM when the process that started it dies. Every forked child holds the server's lifeline
 pipe open, so without this a supervisor killed outright (SIGKILL) would leave the server, and
 so every service, running; with it the server dies, and its children with it."""
 
-from shapegrasp.forked import die_with_parent
+from shapegrasp.cluster.forked import die_with_parent
 
 die_with_parent()

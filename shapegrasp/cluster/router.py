@@ -10,9 +10,9 @@ from __future__ import annotations
 import logging
 import os
 
-from shapegrasp.logs import configure_logging
-from shapegrasp.runtime import wait_for_stop_signal
-from shapegrasp.transport import NetworkConfig, Node
+from shapegrasp.platform.logs import configure_logging
+from shapegrasp.platform.runtime import wait_for_stop_signal
+from shapegrasp.platform.transport import NetworkConfig, Node
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 from ipaddress import ip_address
 from pathlib import Path
 
-from shapegrasp import keys
-from shapegrasp.errors import InvalidRequest
+from shapegrasp.platform import keys
+from shapegrasp.platform.errors import InvalidRequest
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,7 @@ class Role:
 
 
 def role(name: str) -> Role:
-    """A role's rights, read off the operations and topics of `shapegrasp.keys`."""
+    """A role's rights, read off the operations and topics of `shapegrasp.platform.keys`."""
     ops = [op for op in keys.OPERATIONS if op is not keys.INFO]  # membership: `_membership`
     return Role(
         queries=tuple(op.pattern for op in ops if name in op.callers),

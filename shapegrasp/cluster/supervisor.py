@@ -7,7 +7,7 @@ several hosts; secured, that router takes TLS, users and its access-control list
 `shapegrasp secure-setup` directory and each process joins with its own role's credentials.
 
 The supervisor starts the children, forked from a server that imported every service once
-(`shapegrasp.forked`), and on SIGINT/SIGTERM stops them: SIGTERM first, SIGKILL after a grace
+(`forked`), and on SIGINT/SIGTERM stops them: SIGTERM first, SIGKILL after a grace
 period. Children also get SIGTERM from the kernel if the supervisor itself dies.
 """
 
@@ -23,11 +23,11 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from shapegrasp import forked
-from shapegrasp.errors import Unreachable
-from shapegrasp.keys import RUN_SERVICES
-from shapegrasp.runtime import SERVICES, wait_for_stop_signal
-from shapegrasp.transport import NetworkConfig, Node
+from shapegrasp.cluster import forked
+from shapegrasp.platform.errors import Unreachable
+from shapegrasp.platform.keys import RUN_SERVICES
+from shapegrasp.platform.runtime import SERVICES, wait_for_stop_signal
+from shapegrasp.platform.transport import NetworkConfig, Node
 
 STOP_GRACE_S = 10.0
 

@@ -13,8 +13,8 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from shapegrasp.errors import InvalidRequest
-from shapegrasp.raycast import occupied, raycasting_scene
+from shapegrasp.geometry.raycast import occupied, raycasting_scene
+from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import ShapeMetrics
 
 SAMPLES = 10_000

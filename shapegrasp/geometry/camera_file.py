@@ -20,9 +20,10 @@ from pathlib import Path
 import numpy as np
 from pydantic import Field, ValidationError
 
-from shapegrasp.errors import InvalidRequest
+from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import CameraIntrinsics, CameraView, Message, Pose
 from shapegrasp.schemas.base import Vector3
+from shapegrasp.schemas.geometry import optical_pose
 
 ROTATION_TOLERANCE = 1e-3
 """how far from orthonormal (‖RᵀR − I‖) the rotation of a `pose` may be"""
@@ -114,10 +115,6 @@ def _not_json(constant: str) -> float:
 
 
 def _look_at(camera: LookAtCamera, what: str) -> CameraView:
-    # the simulated camera's conventions, imported here: a camera file needs no PyBullet else
-    from shapegrasp.schemas.geometry import optical_pose
-    from shapegrasp.sim.world import CameraSpec
-
     eye, target = np.array(camera.eye), np.array(camera.target)
     forward = target - eye
     if np.linalg.norm(forward) < 1e-6:
@@ -128,8 +125,8 @@ def _look_at(camera: LookAtCamera, what: str) -> CameraView:
             "undefined; give K and pose instead",
             ["eye", "target"],
         )
-    spec = CameraSpec(width=camera.width, height=camera.height, vertical_fov_deg=camera.fov_deg)
-    return CameraView(intrinsics=spec.intrinsics(), pose=optical_pose(eye, target))
+    intrinsics = CameraIntrinsics.from_field_of_view(camera.width, camera.height, camera.fov_deg)
+    return CameraView(intrinsics=intrinsics, pose=optical_pose(eye, target))
 
 
 def _matrices(camera: MatrixCamera, what: str) -> CameraView:

@@ -8,7 +8,7 @@ import numpy as np
 import open3d as o3d
 import trimesh
 
-from shapegrasp.errors import InvalidRequest
+from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import PointCloud, TriangleMesh
 
 

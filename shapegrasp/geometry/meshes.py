@@ -11,7 +11,7 @@ import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from shapegrasp.errors import InvalidRequest
+from shapegrasp.platform.errors import InvalidRequest
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply")
 OBJECT_SUFFIXES = (*MESH_SUFFIXES, ".urdf")

@@ -5,14 +5,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from shapegrasp import keys
-
-from . import MESSAGES
+from shapegrasp.platform import keys
+from shapegrasp.schemas import MESSAGES
 
 
 def export_json_schemas(directory: Path) -> list[Path]:
     """Write `<Message>.schema.json` for every message and `operations.json` (every key with
-    the names of its messages and its roles, from `shapegrasp.keys`); returns the files."""
+    the names of its messages and its roles, from `shapegrasp.platform.keys`); returns the files."""
     directory.mkdir(parents=True, exist_ok=True)
     written = []
     for model in MESSAGES:

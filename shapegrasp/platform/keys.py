@@ -4,7 +4,7 @@ As a ROS `.srv` names a service's request and reply, an `Operation` names a quer
 its request, its reply, the role that answers and the roles that may ask. A `Topic` does the
 same for published samples. Everything else is derived from `OPERATIONS` and `TOPICS`:
 serving (`Service.operations`), typed calls (`Node.call(op, request) -> reply`), the
-router's ACL (`shapegrasp.security`), the README's key-space table (`key_space_table`) and
+router's ACL (`shapegrasp.cluster.security`), the README's key-space table (`key_space_table`) and
 the JSON Schema export. To trace a message, look it up here::
 
     reply = node.call(keys.PERCEPTION_SEGMENT, SegmentRequest(frame=frame))  # SegmentResult

@@ -15,11 +15,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
-from shapegrasp import __version__, keys
-from shapegrasp.logs import configure_logging
+from shapegrasp import __version__
+from shapegrasp.platform import keys
+from shapegrasp.platform.logs import configure_logging
+from shapegrasp.platform.settings import ServiceSettings, load_settings
+from shapegrasp.platform.transport import NetworkConfig, Node
 from shapegrasp.schemas import Empty, Message, ServiceInfo
-from shapegrasp.settings import ServiceSettings, load_settings
-from shapegrasp.transport import NetworkConfig, Node
 
 SERVICES: dict[str, str] = {
     "perception": "shapegrasp.services.perception.service:PerceptionService",
@@ -50,11 +51,11 @@ Handler = Callable[[Any], Message]
 
 class Service:
     """Base of every service. A subclass names itself and lists the operations of
-    `shapegrasp.keys` it answers, with the fields of their keys (`key_fields`)."""
+    `shapegrasp.platform.keys` it answers, with the fields of their keys (`key_fields`)."""
 
     name: ClassVar[str]
     settings_model: ClassVar[type[ServiceSettings]] = ServiceSettings
-    """what a deployer may set (`shapegrasp.settings`)"""
+    """what a deployer may set (`shapegrasp.platform.settings`)"""
 
     def __init__(self, context: ServiceContext) -> None:
         self.context = context

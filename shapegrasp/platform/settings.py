@@ -18,7 +18,7 @@ from typing import TypeVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from shapegrasp.errors import InvalidRequest
+from shapegrasp.platform.errors import InvalidRequest
 
 
 class ServiceSettings(BaseModel):

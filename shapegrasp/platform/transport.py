@@ -3,7 +3,7 @@
 Every payload is a `shapegrasp.schemas` message encoded as JSON. A queryable answers either
 its reply model or an `ErrorReply` (sent with Zenoh's `reply_err`); a query raises the
 `ShapeGraspError` subclass of the error's code, so `except Unreachable` works across hosts.
-Services speak only the operations and topics of `shapegrasp.keys`, which fix the key, the
+Services speak only the operations and topics of `shapegrasp.platform.keys`, which fix the key, the
 messages and the timeout::
 
     with Node(NetworkConfig(connect=["tcp/127.0.0.1:7447"])) as node:
@@ -28,8 +28,8 @@ from typing import Literal, TypeVar
 import zenoh
 from pydantic import BaseModel, Field, ValidationError
 
-from shapegrasp import keys
-from shapegrasp.errors import (
+from shapegrasp.platform import keys
+from shapegrasp.platform.errors import (
     InvalidRequest,
     PayloadTooLarge,
     ShapeGraspError,
@@ -37,7 +37,7 @@ from shapegrasp.errors import (
     Unreachable,
     error_from_reply,
 )
-from shapegrasp.keys import Operation, Topic
+from shapegrasp.platform.keys import Operation, Topic
 from shapegrasp.schemas import ErrorCode, ErrorReply, Message
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -137,7 +137,7 @@ class Node:
         with self._lock:
             self._entities.append(entity)
 
-    # -- the operations and topics of shapegrasp.keys ---------------------------------------
+    # -- the operations and topics of shapegrasp.platform.keys -------------------------------
 
     def serve(self, op: Operation[Req, R], handler: Callable[[Req], R], **fields: str) -> object:
         """Answer `op` (at `fields`, e.g. `robot_id="sim"`) with `handler(request)`."""
@@ -319,5 +319,5 @@ class Node:
 
 def _listed(entry: Operation | Topic) -> Operation | Topic:
     if not keys.listed(entry):
-        raise ValueError(f"{entry.key} is not an operation or topic of shapegrasp.keys")
+        raise ValueError(f"{entry.key} is not an operation or topic of shapegrasp.platform.keys")
     return entry

@@ -1,4 +1,5 @@
-"""A free-floating gripper in a PyBullet world: move, close, sense.
+"""A free-floating gripper in a PyBullet world: place, move, close (its sensing is
+`hand_sensing.HandSensing`, at `SimGripper.sensing`).
 
 The hand is a URDF held by a fixed constraint whose target is moved with a force limit, as an
 arm's wrist would move it; fingers are position-controlled with force limits and the URDF's
@@ -9,23 +10,20 @@ arm's wrist would move it; fingers are position-controlled with force limits and
 from __future__ import annotations
 
 import contextlib
-import functools
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from xml.etree import ElementTree
 
 import numpy as np
 import pybullet
-import trimesh
 from pybullet_utils.bullet_client import BulletClient
 from scipy.spatial.transform import Rotation, Slerp
 
-from shapegrasp.errors import InvalidRequest
-from shapegrasp.schemas import TactileReading
-from shapegrasp.schemas.geometry import backed_off, transformed
-from shapegrasp.sim import tactile
-from shapegrasp.sim.body import BASE, collision_mesh, inertial_offset, link_frames, matrix
+from shapegrasp.platform.errors import InvalidRequest
+from shapegrasp.schemas.geometry import backed_off
+from shapegrasp.sim.body import BASE, inertial_offset, link_frames, matrix
 from shapegrasp.sim.gripper_spec import ResolvedGripper
+from shapegrasp.sim.hand_sensing import HandSensing
 
 PARK = np.array([0.0, 0.0, 5.0])
 """Where an idle gripper waits, far above the table (one metre apart per body)."""
@@ -100,8 +98,8 @@ class SimGripper:
         count = client.getNumJoints(self.body)
         infos = [client.getJointInfo(self.body, j) for j in range(count)]
         self.joints = {info[1].decode(): info[0] for info in infos}
-        self.links = {info[12].decode(): info[0] for info in infos}
-        self.links[client.getBodyInfo(self.body)[0].decode()] = BASE
+        links = {info[12].decode(): info[0] for info in infos}
+        links[client.getBodyInfo(self.body)[0].decode()] = BASE
         self.fingers = [self.joints[f.name] for f in self.spec.fingers]
         self.mimics = [  # an actuated joint is driven by its own motor, not its leader
             m for m in _mimics(str(gripper.urdf), self.joints) if m.joint not in self.fingers
@@ -123,23 +121,8 @@ class SimGripper:
             [0, 0, 0],
             self.parking.tolist(),
         )
-        surfaces = {link: collision_mesh(client, self.body, link) for link in self.links.values()}
-        self.surfaces = {link: mesh for link, mesh in surfaces.items() if mesh is not None}
-        named = {name for pad in self.spec.tactile for name in (pad.link, *pad.force_links)}
-        if unknown := sorted(named - set(self.links)):
-            raise InvalidRequest(
-                f"gripper {self.spec.name!r}: its tactile pads name links its URDF lacks: {unknown}"
-            )
-        self.pads = [
-            tactile.lay_out(
-                client,
-                self.body,
-                self.links[pad.link],
-                pad,
-                tuple(self.links[name] for name in pad.force_links),
-            )
-            for pad in self.spec.tactile
-        ]
+        self.sensing = HandSensing(client, self.body, links, self.fingers, self.spec)
+        """what the hand feels and where it is: contacts, tactile pads, free space, hulls"""
         self.opening = np.array(self.spec.opened())
         """the fingers' positions when open: the pre-shape of the grasp at hand"""
         self._targets = self.opening.copy()
@@ -325,7 +308,7 @@ class SimGripper:
             heights = []
             for closure in self._closures_within_close_time():
                 self.teleport(palm, closure)
-                heights.append(self.lowest())
+                heights.append(self.sensing.lowest())
         near = np.flatnonzero(np.array(heights) < PRESS_BAND + PRESS_MARGIN)
         if not len(near):
             return 0.0
@@ -344,10 +327,10 @@ class SimGripper:
         approach = start[:3, 2]
         pressing = self._presses(start)
         floor, advance = np.inf, 0.0
-        positions = [self.finger_positions()]
+        positions = [self.sensing.finger_positions()]
         for index in range(int(self.spec.close_time / self.time_step)):
             if pressing and index % PRESS_EVERY == 0:
-                lowest = self.lowest()
+                lowest = self.sensing.lowest()
                 if floor == np.inf and lowest < PRESS_BAND:
                     floor = max(lowest, PRESS_HEIGHT)
                 if lowest > floor:
@@ -355,7 +338,7 @@ class SimGripper:
                     advance = min(MAX_PRESS, max(advance, done + (lowest - floor) / -approach[2]))
                     self._drive(backed_off(start, -advance))
             self.step()
-            positions.append(self.finger_positions())
+            positions.append(self.sensing.finger_positions())
             if len(positions) > STALL_STEPS:
                 travel = np.subtract(positions[-1], positions[-1 - STALL_STEPS])
                 if np.abs(travel).max() < STALL_TRAVEL:
@@ -365,59 +348,3 @@ class SimGripper:
         self._targets = self.opening.copy()
         self._control()
         self.step(int(seconds / self.time_step))
-
-    # -- sensing ---------------------------------------------------------------------------
-
-    def touches(self, body: int) -> bool:
-        return len(self.client.getContactPoints(self.body, body)) > 0
-
-    def collides(self, body: int, margin: float = 0.0) -> bool:
-        """Whether any part of the hand is within `margin` of `body`, without stepping."""
-        return len(self.client.getClosestPoints(self.body, body, margin)) > 0
-
-    def clearance(self, body: int, horizon: float) -> float:
-        """The hand's distance to `body`, m (`horizon` when farther than that), without
-        stepping."""
-        found = self.client.getClosestPoints(self.body, body, horizon)
-        return min((c[8] for c in found), default=horizon)
-
-    def contact_links(self, body: int) -> list[str]:
-        names = {index: name for name, index in self.links.items()}
-        return sorted({names[c[3]] for c in self.client.getContactPoints(self.body, body)})
-
-    def finger_positions(self) -> list[float]:
-        return [s[0] for s in self.client.getJointStates(self.body, self.fingers)]
-
-    def tactile(self, target: int, surface: trimesh.Trimesh | None = None) -> TactileReading:
-        """What the pads feel of `target`; on `surface`, its true mesh in the world, if given."""
-        return tactile.read(self.client, self.body, target, self.pads, surface)
-
-    @functools.cached_property
-    def _hulls(self) -> dict[int, np.ndarray]:
-        return {link: mesh.convex_hull.vertices for link, mesh in self.surfaces.items()}
-
-    def hull_vertices(self) -> np.ndarray:
-        """The vertices of every link's convex hull as the hand stands now, in the world frame:
-        the hand's farthest point in any direction is one of them (its lowest, which the
-        robot's table check finds, lay up to 8 mm below the lowest of 600 surface samples)."""
-        links = sorted(self._hulls)
-        frames = link_frames(self.client, self.body, links)
-        return np.concatenate([transformed(self._hulls[link], frames[link]) for link in links])
-
-    def lowest(self) -> float:
-        """The height of the hand's lowest point as it stands now, m (`hull_vertices`)."""
-        return float(self.hull_vertices()[:, 2].min())
-
-    def free_space(self, count: int | None = None, seed: int = 0) -> np.ndarray:
-        """Points on the surfaces of every link as the hand stands now, in the world frame."""
-        count = self.spec.free_space_points if count is None else count
-        links = sorted(self.surfaces)
-        areas = np.array([self.surfaces[link].area for link in links])
-        shares = np.random.default_rng(seed).multinomial(count, areas / areas.sum())
-        frames = link_frames(self.client, self.body, links)
-        clouds = []
-        for link, share in zip(links, shares, strict=True):
-            if share:
-                local, _ = trimesh.sample.sample_surface(self.surfaces[link], int(share), seed=seed)
-                clouds.append(transformed(local, frames[link]))
-        return np.concatenate(clouds) if clouds else np.zeros((0, 3))

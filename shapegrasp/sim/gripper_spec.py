@@ -7,10 +7,11 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from shapegrasp.errors import InvalidRequest
+from shapegrasp import ASSETS
+from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import BUILTIN_GRIPPERS, GripperSpec
 
-ASSETS = Path(__file__).resolve().parent.parent / "assets" / "grippers"
+GRIPPERS = ASSETS / "grippers"
 
 
 @dataclass(frozen=True)
@@ -23,7 +24,9 @@ class ResolvedGripper:
 
 def resolve_gripper(reference: str) -> ResolvedGripper:
     """`robotiq_2f85`, `barrett`, or a spec file path → its spec, or InvalidRequest saying why."""
-    path = ASSETS / reference / "gripper.json" if reference in BUILTIN_GRIPPERS else Path(reference)
+    path = (
+        GRIPPERS / reference / "gripper.json" if reference in BUILTIN_GRIPPERS else Path(reference)
+    )
     if not path.is_file():
         raise InvalidRequest(
             f"unknown gripper {reference!r}: not one of {list(BUILTIN_GRIPPERS)} and no spec "

@@ -21,8 +21,8 @@ import numpy as np
 import trimesh
 from pybullet_utils.bullet_client import BulletClient
 
-from shapegrasp.errors import InvalidRequest
-from shapegrasp.raycast import first_hits, occupied, raycasting_scene
+from shapegrasp.geometry.raycast import first_hits, occupied, raycasting_scene
+from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import PointCloud, TactilePad, TactilePatch, TactileReading
 from shapegrasp.schemas.geometry import transformed
 from shapegrasp.sim.body import link_frames

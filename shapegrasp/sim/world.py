@@ -17,7 +17,7 @@ import trimesh
 from pybullet_utils.bullet_client import BulletClient
 from scipy.spatial.transform import Rotation
 
-from shapegrasp.meshes import load_mesh
+from shapegrasp.geometry.meshes import load_mesh
 from shapegrasp.schemas import CameraIntrinsics, Pose, RGBDFrame
 from shapegrasp.schemas.geometry import optical_pose
 from shapegrasp.sim.collision import convex_parts
@@ -44,15 +44,7 @@ class CameraSpec:
     """how the camera measures depth; None: perfect depth"""
 
     def intrinsics(self) -> CameraIntrinsics:
-        fy = 0.5 * self.height / math.tan(math.radians(self.vertical_fov_deg) / 2)
-        return CameraIntrinsics(
-            width=self.width,
-            height=self.height,
-            fx=fy,
-            fy=fy,
-            cx=(self.width - 1) / 2,
-            cy=(self.height - 1) / 2,
-        )
+        return CameraIntrinsics.from_field_of_view(self.width, self.height, self.vertical_fov_deg)
 
     def eye(self, target_xy: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
         """(eye, target) in the world for an object at `target_xy`."""

@@ -1,6 +1,6 @@
-"""The steps of an attempt that take more than one call: choosing a grasp, keeping the object
-in view, the wrist view, tracking under the closed hand, finding the object again from its
-shape."""
+"""Which grasp an attempt executes: a plan on the shape at its current pose, the robot's checks
+of its grasps, passing over grasps that repeat one that failed, a wider plan after a try that
+taught nothing, and the most robust of the best feasible grasps in perturbed trials."""
 
 from __future__ import annotations
 
@@ -9,13 +9,10 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import islice
-from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 
-from shapegrasp.errors import InvalidRequest, ShapeGraspError
-from shapegrasp.plan_robustness import most_robust
+from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import (
     CompletionRequest,
     GraspCandidate,
@@ -23,34 +20,19 @@ from shapegrasp.schemas import (
     IterationRecord,
     PlanJob,
     PlannerParams,
-    PointCloud,
     Pose,
-    RGBDFrame,
     RunCheckpoint,
     RunRequest,
-    SegmentResult,
     Stage,
-    TrackResult,
     TriangleMesh,
 )
+from shapegrasp.services.orchestrator.control import RunControl
 from shapegrasp.services.orchestrator.evidence import in_canonical, moved
-
-if TYPE_CHECKING:
-    from shapegrasp.services.orchestrator.control import RunControl
+from shapegrasp.services.planner.robustness import most_robust
 
 PLANNED_KEPT = 20
 ROBUST_GRASPS = 5
 """the best feasible grasps whose robustness decides which one is executed"""
-SHAPE_SAMPLES = 4000
-"""surface points of O_{r-1} that a lost object's new view is registered onto"""
-SHAPE_SEEN_THROUGH = 0.10
-"""at most this share of O_{r-1}'s points, placed by the pose found from it, may lie where the
-camera sees farther: a whole surface has more points at its silhouette than a view (5 % for
-a tipped shape at its true pose), a wrong pose puts many where the table shows"""
-PRE_GRASP_DISTANCE = 0.10
-AIM_TRIES = 2
-"""how often the table camera turns towards an object that reaches the image's edge: the
-first turn centres the part it saw, the second the whole that this turn brought into view"""
 WIDER = 3
 """after a try that taught nothing, the next plan samples this many times the surface points
 and waits for this many times the good grasps"""
@@ -321,88 +303,3 @@ class RobotChecks:
 def refusal_kind(reason: str) -> str:
     """A robot's refusal without its figures, so that like refusals count together."""
     return re.sub(r" \[[^\]]*\]", "", reason.split(":")[0])
-
-
-def wrist_view(run: RunControl, r: int, grasp: GraspCandidate, pose: Pose) -> list[PointCloud]:
-    """The object seen by the wrist camera at pre-grasp, in the canonical frame."""
-    with run.stage(Stage.wrist, r):
-        frame = run.services.capture(grasp.pose.backed_off(PRE_GRASP_DISTANCE))
-        try:
-            found = run.services.segment(frame)
-        except ShapeGraspError as error:
-            run.info(f"wrist view not used: {error.message}", iteration=r)
-            return []
-        [cloud] = run.services.to_canonical([found.cloud], pose)
-    run.artifacts.write_wrist_view(r, cloud)
-    return [cloud]
-
-
-def seen_whole(
-    run: RunControl, r: int, frame: RGBDFrame, found: SegmentResult
-) -> tuple[RGBDFrame, SegmentResult]:
-    """The object in view: while its pixels reach the image's edge (it was pushed or knocked
-    partly out of the view, or lies away from where the camera looks), the table camera turns
-    to look at the centre of what it saw of it and takes the frame again, up to `AIM_TRIES`
-    times. A camera that cannot turn leaves the view as it is."""
-    for _ in range(AIM_TRIES):
-        if not found.reaches_image_border:
-            break
-        centre = tuple(float(c) for c in found.cloud.points.mean(axis=0))
-        try:
-            with run.stage(Stage.capture, r):
-                frame = run.services.capture(look_at=centre)
-        except InvalidRequest as error:
-            run.info(f"the object reaches the image's edge: {error.message}", iteration=r)
-            break
-        run.info(
-            "the object reached the image's edge: the table camera turned to look at "
-            f"({centre[0]:.3f}, {centre[1]:.3f}, {centre[2]:.3f}) m",
-            iteration=r,
-        )
-        with run.stage(Stage.segment, r):
-            found = run.services.segment(frame)
-    return frame, found
-
-
-def track_closed(
-    run: RunControl, gathered: RunCheckpoint, pose: Pose, hand: PointCloud
-) -> TrackResult | str:
-    """The object tracked with the hand closed on it (ICP from T_r and, when the view
-    contradicts that, from around it: the hand pushed the object; what lies near the hand's
-    points left out of the view), or why it could not be."""
-    frame = run.services.capture()
-    limit = run.request.evidence.max_seen_through
-    try:
-        return run.services.track(
-            gathered.visual, frame, initial=pose, exclude=hand, max_seen_through=limit
-        )
-    except InvalidRequest as error:  # e.g. the hand hides the object
-        return error.message
-
-
-def relocate(
-    run: RunControl, r: int, gathered: RunCheckpoint, frame: RGBDFrame, lost: TrackResult
-) -> TrackResult | None:
-    """T_r from the shape when the first view no longer registers (the object was pushed or
-    turned so far that the two views barely overlap): the new view registered onto
-    O_{r-1}'s whole surface. None when that fits poorly too, or the camera sees through the
-    shape so placed; the run then sees the object anew."""
-    if not len(gathered.mesh.faces):
-        return None
-    shape = trimesh.Trimesh(gathered.mesh.vertices, gathered.mesh.faces)
-    points, _ = trimesh.sample.sample_surface_even(shape, SHAPE_SAMPLES, seed=run.request.seed)
-    with run.stage(Stage.track, r):
-        found = run.services.track(PointCloud(points=points), frame, shape=True)
-    if not found.ok or found.seen_through > SHAPE_SEEN_THROUGH:
-        why = found.reason or (
-            f"the camera sees through {found.seen_through:.0%} of it so placed (at most "
-            f"{SHAPE_SEEN_THROUGH:.0%})"
-        )
-        run.info(f"O_{r - 1} does not explain the new view either: {why}", iteration=r)
-        return None
-    run.info(
-        f"tracking the first view failed ({lost.reason}); O_{r - 1} explains the new view "
-        f"(fitness {found.fitness:.2f}, seen through {found.seen_through:.1%}): its pose is T_{r}",
-        iteration=r,
-    )
-    return found
