@@ -51,13 +51,13 @@ def test_every_preloaded_module_imports():
 
 
 ORPHAN = """
-import os, signal, time
+import os, signal
 from shapegrasp.cluster import forked
 if os.fork() == 0:  # the child: deaf to SIGTERM, as a stop that hangs would be
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     print(os.getpid(), flush=True)
     forked._exit_when_orphaned(os.getppid(), 0.5)
-time.sleep(60)
+signal.pause()  # the parent lives until the test kills it
 """
 
 

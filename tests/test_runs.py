@@ -7,7 +7,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -102,7 +101,7 @@ def failed_lift(box: Path) -> dict:
 
 
 SUBSCRIBER = """
-import sys, time
+import sys, threading
 from shapegrasp.platform import keys
 from shapegrasp.platform.transport import NetworkConfig, Node
 out = open(sys.argv[2], "w", buffering=1)
@@ -110,7 +109,7 @@ with Node(NetworkConfig(connect=[sys.argv[1]])) as node:
     node.subscribe(keys.RUN_SHAPE, lambda u, _key: out.write(
         f"{u.run_id} {u.iteration} {u.restart} {len(u.mesh.vertices)} {','.join(u.sources)}\\n"))
     out.write("ready\\n")
-    time.sleep(600)
+    threading.Event().wait()
 """
 
 
@@ -451,18 +450,22 @@ def test_the_viewer_page_draws_the_last_run_and_its_snapshot_and_recording_are_k
         options.add_argument(argument)
     service = webdriver.ChromeService(executable_path=shutil.which("chromedriver"))
     driver = webdriver.Chrome(options=options, service=service)
+    screenshot = tmp_path / "viewer.png"
+
+    def drawn() -> bool:
+        """The scene arrived over the viewer's websocket and is rendered in the 3D view."""
+        driver.save_screenshot(str(screenshot))
+        pixels = np.asarray(Image.open(screenshot).convert("RGB"), dtype=float)
+        height, width, _ = pixels.shape
+        centre = pixels[height // 4 : 3 * height // 4, width // 4 : 3 * width // 4]
+        return centre.std() > 10 and len(np.unique(centre.reshape(-1, 3), axis=0)) > 100
+
     try:
         driver.get(url)
         wait_until(lambda: driver.find_elements(By.TAG_NAME, "canvas"), 60, "the 3D canvas")
-        time.sleep(5)  # the scene arrives over the viewer's websocket, then renders
-        screenshot = tmp_path / "viewer.png"
-        driver.save_screenshot(str(screenshot))
+        wait_until(drawn, 60, "the run's scene drawn in the 3D view")
     finally:
         driver.quit()
-    pixels = np.asarray(Image.open(screenshot).convert("RGB"), dtype=float)
-    height, width, _ = pixels.shape
-    centre = pixels[height // 4 : 3 * height // 4, width // 4 : 3 * width // 4]  # the 3D view
-    assert centre.std() > 10 and len(np.unique(centre.reshape(-1, 3), axis=0)) > 100
     folder = cluster.data_dir / status.run_id
     wait_until(lambda: (folder / "recording.viser").is_file(), 20, "the recording")
     assert (folder / "snapshot.png").read_bytes().startswith(b"\x89PNG")

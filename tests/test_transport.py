@@ -36,16 +36,22 @@ def test_query_returns_the_typed_reply_of_a_queryable_on_another_node(hub, node,
 
 
 def test_a_query_is_answered_by_one_of_two_instances_serving_the_key_not_both(hub, node, endpoint):
-    handled: list[str] = []
+    handled: list[tuple[str, int]] = []
     with Node(NetworkConfig(connect=[endpoint])) as twin:
         for instance, serving in (("first", node), ("second", twin)):
-            serving.serve_key(ECHO, PointCloud, lambda c, i=instance: (handled.append(i), c)[1])
-        assert hub.wait_for_key(ECHO, 5.0)
-        time.sleep(0.3)
+            serving.serve_key(
+                ECHO, PointCloud, lambda c, i=instance: (handled.append((i, len(c.points))), c)[1]
+            )
+
+        def both_answer(size: int) -> bool:
+            return len(hub.request_all_key(ECHO, cloud(size), PointCloud, 2.0)) == 2
+
+        wait_until(lambda: both_answer(1), 10, "both instances to be reachable")
         for _ in range(5):
             hub.request_key(ECHO, cloud(), PointCloud, 2.0)
-        time.sleep(0.3)
-    assert len(handled) == 5, f"handled by {handled}"
+        assert both_answer(2)  # answered after any query sent before it, on either instance
+    asked_once = [instance for instance, size in handled if size == 10]
+    assert len(asked_once) == 5, f"handled by {asked_once}"
 
 
 def test_malformed_payload_gets_a_typed_error_naming_the_field_and_service_goes_on(hub, node):
@@ -108,14 +114,18 @@ def test_query_with_nobody_serving_fails_fast_as_unreachable(node):
 def test_subscriber_receives_typed_messages_and_drops_invalid_ones(hub, node):
     received: list[tuple[PointCloud, str]] = []
     node.subscribe_key("shapegrasp/test/clouds/*", PointCloud, lambda m, k: received.append((m, k)))
-    time.sleep(0.3)
+
+    def subscribed() -> bool:
+        hub.publish_key("shapegrasp/test/clouds/probe", cloud(1))
+        return bool(received)
+
+    wait_until(subscribed, 10, "the subscription to reach the publisher")
     hub.session.put("shapegrasp/test/clouds/bad", b'{"points": 1}')
     hub.publish_key("shapegrasp/test/clouds/good", cloud(4))
-    wait_until(lambda: received, 5, "a sample")
-    message, key = received[0]
-    assert key == "shapegrasp/test/clouds/good"
-    assert message.points.shape == (4, 3)
-    assert len(received) == 1
+    wait_until(lambda: received[-1][1].endswith("good"), 5, "the good sample")
+    after_probes = [(m, k) for m, k in received if not k.endswith("probe")]
+    assert [k for _, k in after_probes] == ["shapegrasp/test/clouds/good"]
+    assert after_probes[0][0].points.shape == (4, 3)
 
 
 def test_liveliness_lists_members_and_drops_them_when_their_node_closes(hub, endpoint):
