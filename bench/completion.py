@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/completion.py [--sets household procedural urdfs]
         [--depth perfect active_stereo] [--split test] [--limit N] [--cli N] [--json OUT]
+        [--report docs/results]
 
 Sets (`--split test`, the default; never trained or tuned on):
 - household: the household test split (household.py's rule), as each object lies;
@@ -38,6 +39,7 @@ import trimesh
 from tqdm import tqdm
 
 from shapegrasp.evaluation.metrics import shape_metrics
+from shapegrasp.evaluation.report import BenchReport, save
 from shapegrasp.geometry.camera_file import write_camera
 from shapegrasp.geometry.files import write_cloud
 from shapegrasp.geometry.raycast import occupied, raycasting_scene
@@ -170,13 +172,15 @@ def evaluate(
         robot.close()
 
 
-def report(rows: list[dict]) -> None:
-    print(
-        f"\n{'set':<11}{'depth':<14}{'n':>3}  "
-        + "".join(f"{m + ' CD':>11}{m + ' JS':>10}" for m in METHODS)
-        + f"{'fit 2mm':>9}{'truth':>7}"
-        f"{'empty in':>10}{'closed':>8}"
-    )
+def report(rows: list[dict]) -> tuple[str, dict[str, dict[str, str]]]:
+    """The table per set and depth model as Markdown, with what was left out and the
+    completion time; and the headline rows."""
+    header = [
+        "set", "depth", "n", *(f"{m} {q}" for m in METHODS for q in ("CD mm", "JS")),
+        "fit 2 mm", "truth", "empty in", "closed",
+    ]  # fmt: skip
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    headline = {}
     for name in SETS:
         for depth in DepthModel:
             group = [
@@ -186,30 +190,45 @@ def report(rows: list[dict]) -> None:
             ]
             if not group:
                 continue
-            line = f"{name:<11}{depth!s:<14}{len(group):>3}  "
-            for method in METHODS:
-                line += f"{np.mean([r[method]['chamfer_mm'] for r in group]):>11.1f}"
-                line += f"{np.mean([r[method]['jaccard'] for r in group]):>10.3f}"
+            means = {
+                (method, metric): np.mean([r[method][metric] for r in group])
+                for method in METHODS
+                for metric in ("chamfer_mm", "jaccard")
+            }
             fit = np.mean([r["camera"]["observed_within_2mm"] for r in group])
             truth = np.mean([r["truth_fit"]["observed_within_2mm"] for r in group])
             inside = np.mean([r["camera"]["seen_empty_inside"] for r in group])
             closed = sum(r["camera"]["watertight"] and not r["camera"]["warnings"] for r in group)
-            print(line + f"{fit:>9.1%}{truth:>7.1%}{inside:>10.2%}{closed:>5}/{len(group)}")
-    for row in rows:
-        if "error" in row:
-            print(
-                f"left out of every mean: {row['set']} {row['object']} {row['depth']}: "
-                f"{row['error']}"
+            cells = [
+                f"{means[m, q]:.1f}" if q == "chamfer_mm" else f"{means[m, q]:.3f}"
+                for m in METHODS
+                for q in ("chamfer_mm", "jaccard")
+            ]
+            lines.append(
+                f"| {name} | {depth} | {len(group)} | "
+                + " | ".join(cells)
+                + f" | {fit:.1%} | {truth:.1%} | {inside:.2%} | {closed}/{len(group)} |"
             )
+            headline[f"{name}, {depth} depth ({len(group)} objects)"] = {
+                **{f"{m} CD mm": f"{means[m, 'chamfer_mm']:.1f}" for m in METHODS},
+                **{f"{m} JS": f"{means[m, 'jaccard']:.2f}" for m in METHODS},
+            }
+    lines += [
+        "",
+        *(
+            f"- left out of every mean: {r['set']} {r['object']} {r['depth']}: {r['error']}"
+            for r in rows
+            if "error" in r
+        ),
+    ]
     times = [r["camera"]["timing"]["total_s"] for r in rows if "error" not in r]
-    print(
-        f"\ncamera completion time: median {np.median(times):.2f} s, "
-        f"max {np.max(times):.2f} s over {len(times)} views"
-    )
-    print(
-        "fit 2mm: observed points within 2 mm of the camera completion; truth: of the true "
-        "surface (the depth noise's floor); empty in: seen-empty samples inside the mesh"
-    )
+    lines += [
+        f"Camera completion time: median {np.median(times):.2f} s, max {np.max(times):.2f} s "
+        f"over {len(times)} views. fit 2 mm: observed points within 2 mm of the camera "
+        "completion; truth: of the true surface (the depth noise's floor); empty in: seen-empty "
+        "samples inside the mesh.",
+    ]
+    return "\n".join(lines) + "\n", headline
 
 
 def main() -> None:
@@ -224,6 +243,7 @@ def main() -> None:
     parser.add_argument(
         "--cli", type=int, default=10, help="views also timed through `shapegrasp complete`"
     )
+    parser.add_argument("--report", type=Path, metavar="DIR", help="write the headline here")
     args = parser.parse_args()
     completer = Completer(args.weights) if args.weights else Completer()
     folder = Path(tempfile.mkdtemp(prefix="completion-bench-"))
@@ -257,7 +277,14 @@ def main() -> None:
     bar.close()
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(rows, indent=1))
-    report(rows)
+    tables, headline = report(rows)
+    print(tables)
+    if args.report:
+        command = "python bench/completion.py " + " ".join(sys.argv[1:])
+        found = BenchReport(
+            area="completion", name=args.split, rows=headline, details=tables, command=command
+        )
+        print(f"wrote {save(found, args.report)}")
     if args.cli:
         command_line_times(folder / "views", args.cli)
     print(f"per-view rows: {args.json}")

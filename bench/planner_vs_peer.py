@@ -2,9 +2,11 @@
 surface points and the same two cores: time to a good verified top-1, time to the full
 ranked set, and whether each planner's top-1 holds in the robot bridge's world.
 
-    python3 -m venv /tmp/peer && /tmp/peer/bin/pip install "numpy<2" pybullet open3d \\
-        scipy pyyaml scikit-learn matplotlib pybullet-grasper==0.0.2
-    .venv/bin/python bench/planner_vs_peer.py [--yaws 3] [--out runs/planner-vs-peer.jsonl]
+    .venv/bin/python bench/planner_vs_peer.py [--yaws 3] [--out runs/planner-vs-peer.jsonl] \\
+        [--peer-venv /tmp/peer] [--report docs/results]
+
+The peer's virtual environment is made at `--peer-venv` when it is missing
+(`bench/peer_planner.py --setup`).
 
 Meshes: the household test split (`services/completion/household.py`, never trained on; one
 of each identical file), two held-out random_urdfs (12 cm) and the bundled bottle, each set on
@@ -32,6 +34,7 @@ import hashlib
 import json
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 import uuid
@@ -43,6 +46,7 @@ import trimesh
 
 from shapegrasp.app.demo import DEMO_OBJECT
 from shapegrasp.cluster.supervisor import Cluster, running
+from shapegrasp.evaluation.report import BenchReport, save
 from shapegrasp.platform.transport import Node
 from shapegrasp.schemas import (
     Empty,
@@ -61,7 +65,7 @@ from shapegrasp.services.planner.jobs import plan_on_workers
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 
 ROOT = Path(__file__).resolve().parents[1]
-PEER = ROOT.parent / "shared" / "bench" / "peer_planner.py"
+PEER = ROOT / "bench" / "peer_planner.py"
 PEER_GRIPPER = {"robotiq_2f85": "robotiq", "barrett": "barrett"}
 APPROACH = 0.10
 """the peer's hand moves this far along its z from the pose it reports to the grasp"""
@@ -200,19 +204,23 @@ def placement(
     }
 
 
-def report(rows: list[dict], gripper: str) -> None:
-    header = (
-        "object | yaw | points | ours generated / simulated | peer generated / simulated | "
-        "ours good top-1 s (answer) | ours first_k=1 s | first_k=5 s | full s | peer s | "
-        "good/peer | full/peer | ours holds | peer holds"
-    )
-    print(f"\n{gripper}, {WORKERS} planner workers each, the peer's number of surface points\n")
-    print(header)
-    print(" | ".join("---" for _ in header.split(" | ")))
+def report(rows: list[dict], gripper: str) -> tuple[str, dict[str, str]]:
+    """The per-placement and per-object tables and the totals, as Markdown; and the headline."""
+    header = [
+        "object", "yaw", "points", "ours generated / simulated", "peer generated / simulated",
+        "ours good top-1 s (answer)", "ours first_k=1 s", "first_k=5 s", "full s", "peer s",
+        "good/peer", "full/peer", "ours holds", "peer holds",
+    ]  # fmt: skip
+    lines = [
+        f"{gripper}, {WORKERS} planner workers each, the peer's number of surface points.",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+    ]
     for r in rows:
         o, p = r["ours"], r["peer"]
-        print(
-            f"{r['object']} | {r['yaw']:.1f} | {r['points']} | "
+        lines.append(
+            f"| {r['object']} | {r['yaw']:.1f} | {r['points']} | "
             f"{o['full']['generated']} / {o['full']['simulated']} | "
             f"{p['generated']} / {p['simulated']} | "
             f"{r['good_top1']['s']:.2f} ({r['good_top1']['mode']}) | "
@@ -220,23 +228,27 @@ def report(rows: list[dict], gripper: str) -> None:
             f"{o['full']['total_s']:.1f} | {p['total_s']:.1f} | "
             f"{r['good_top1']['s'] / p['total_s']:.3f} | "
             f"{o['full']['total_s'] / p['total_s']:.2f} | "
-            f"{'yes' if r['ours_holds'] else 'no'} | {'yes' if r['peer_holds'] else 'no'}"
+            f"{'yes' if r['ours_holds'] else 'no'} | {'yes' if r['peer_holds'] else 'no'} |"
         )
-    print(f"\nPer object, the median over its {len({r['yaw'] for r in rows})} yaws:\n")
-    header = (
-        "object | points | ours simulated | peer simulated | ours good top-1 s | ours full s | "
-        "peer s | good/peer | full/peer | top-1 held ours / peer"
-    )
-    print(header)
-    print(" | ".join("---" for _ in header.split(" | ")))
+    header = [
+        "object", "points", "ours simulated", "peer simulated", "ours good top-1 s",
+        "ours full s", "peer s", "good/peer", "full/peer", "top-1 held ours / peer",
+    ]  # fmt: skip
+    lines += [
+        "",
+        f"Per object, the median over its {len({r['yaw'] for r in rows})} yaws:",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+    ]
     for name in dict.fromkeys(r["object"] for r in rows):
         mine = [r for r in rows if r["object"] == name]
 
         def median(value) -> float:
             return statistics.median(value(r) for r in mine)  # noqa: B023
 
-        print(
-            f"{name} | {mine[0]['points']} | "
+        lines.append(
+            f"| {name} | {mine[0]['points']} | "
             f"{median(lambda r: r['ours']['full']['simulated']):.0f} | "
             f"{median(lambda r: r['peer']['simulated']):.0f} | "
             f"{median(lambda r: r['good_top1']['s']):.2f} | "
@@ -245,36 +257,49 @@ def report(rows: list[dict], gripper: str) -> None:
             f"{median(lambda r: r['good_top1']['s'] / r['peer']['total_s']):.3f} | "
             f"{median(lambda r: r['ours']['full']['total_s'] / r['peer']['total_s']):.2f} | "
             f"{sum(r['ours_holds'] for r in mine)}/{len(mine)} / "
-            f"{sum(r['peer_holds'] for r in mine)}/{len(mine)}"
+            f"{sum(r['peer_holds'] for r in mine)}/{len(mine)} |"
         )
     good = [r["good_top1"]["s"] for r in rows]
     full = [r["ours"]["full"]["total_s"] for r in rows]
     peer_s = [r["peer"]["total_s"] for r in rows]
-    print(
-        f"\n{len(rows)} placements. Median wall time: good top-1 {statistics.median(good):.2f} s, "
-        f"our full set {statistics.median(full):.1f} s, peer {statistics.median(peer_s):.1f} s."
-    )
-    print(
-        "Median of per-placement ratios: good top-1 / peer "
-        f"{statistics.median(g / p for g, p in zip(good, peer_s, strict=True)):.3f} (goal ≤ 0.1), "
-        "full / peer "
-        f"{statistics.median(f / p for f, p in zip(full, peer_s, strict=True)):.2f} (goal ≤ 0.33)."
-    )
+    good_ratio = statistics.median(g / p for g, p in zip(good, peer_s, strict=True))
+    full_ratio = statistics.median(f / p for f, p in zip(full, peer_s, strict=True))
     mine = sum(r["ours_holds"] for r in rows)
     theirs = sum(r["peer_holds"] for r in rows)
-    print(f"Top-1 held in the bridge: ours {mine}/{len(rows)}, peer {theirs}/{len(rows)}.")
     early = Counter(r["good_top1"]["mode"] for r in rows)
-    print(f"The first answer with a top-1 among our 10 best: {dict(early)}.")
+    lines += [
+        "",
+        f"{len(rows)} placements. Median wall time: good top-1 {statistics.median(good):.2f} s, "
+        f"our full set {statistics.median(full):.1f} s, peer {statistics.median(peer_s):.1f} s. "
+        f"Median of per-placement ratios: good top-1 / peer {good_ratio:.3f}, full / peer "
+        f"{full_ratio:.2f}. Top-1 held in the bridge: ours {mine}/{len(rows)}, peer "
+        f"{theirs}/{len(rows)}. The first answer with a top-1 among our {TOP} best: "
+        f"{dict(early)}.",
+    ]
+    headline = {
+        "placements": str(len(rows)),
+        "peer s": f"{statistics.median(peer_s):.1f}",
+        "good top-1 s": f"{statistics.median(good):.2f}",
+        "good top-1 / peer": f"{good_ratio:.3f}",
+        "full set / peer": f"{full_ratio:.2f}",
+        "top-1 held, ours": f"{mine}/{len(rows)}",
+        "top-1 held, peer": f"{theirs}/{len(rows)}",
+    }
+    return "\n".join(lines) + "\n", headline
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--peer-python", default="/tmp/peer/bin/python")
+    parser.add_argument("--peer-venv", type=Path, default=Path("/tmp/peer"))
     parser.add_argument("--gripper", default="robotiq_2f85", choices=sorted(PEER_GRIPPER))
     parser.add_argument("--yaws", type=int, default=3, help="placements per object")
     parser.add_argument("--only", nargs="*", help="these objects only")
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "planner-vs-peer.jsonl")
+    parser.add_argument("--report", type=Path, metavar="DIR", help="write the headline here")
     args = parser.parse_args()
+    setup = [sys.executable, str(PEER), "--setup", str(args.peer_venv)]
+    args.peer_python = subprocess.run(setup, check=True, capture_output=True, text=True).stdout
+    args.peer_python = args.peer_python.strip()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     rows = (
         [json.loads(line) for line in args.out.read_text().splitlines()]
@@ -294,7 +319,15 @@ def main() -> None:
         ]
         if todo:
             rows += run_placements(todo, folder, args)
-    report(rows, args.gripper)
+    tables, headline = report(rows, args.gripper)
+    print(tables)
+    if args.report:
+        command = "python bench/planner_vs_peer.py " + " ".join(sys.argv[1:])
+        rows_by_label = {f"{args.gripper}, {WORKERS} workers each": headline}
+        found = BenchReport(
+            area="planner", name=args.gripper, rows=rows_by_label, details=tables, command=command
+        )
+        print(f"wrote {save(found, args.report)}")
 
 
 def run_placements(

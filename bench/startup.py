@@ -1,12 +1,12 @@
 """Time from `shapegrasp up` to a cluster that takes runs: each service's first liveliness,
 the API's first answer, and the moment `GET /health` says ready.
 
-    .venv/bin/python bench/startup.py [--repeats 3]
+    .venv/bin/python bench/startup.py [--repeats 3] [--report docs/results]
 
 Every start is a new `shapegrasp up` process, as a user starts it, so each pays for its fork
-server's imports (`shapegrasp.cluster.forked`). The first start is cold for this process tree (files
-not in the page cache yet when the machine is fresh); the repeats are warm. Prints one row per
-start, the median of the warm ones, and the CPU seconds the whole process tree used.
+server's imports (`shapegrasp.cluster.forked`). The first start is cold for this process tree
+(files not in the page cache yet when the machine is fresh); the repeats are warm. Prints one
+row per start, the median of the warm ones, and the CPU seconds the whole process tree used.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import httpx
 import psutil
 
 from shapegrasp.cluster.supervisor import free_port
+from shapegrasp.evaluation.report import BenchReport, save
 from shapegrasp.platform.runtime import SERVICES
 from shapegrasp.platform.transport import NetworkConfig, Node
 from shapegrasp.schemas import Health
@@ -63,23 +64,28 @@ def one_start(folder: Path) -> dict[str, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="warm starts after the cold one")
+    parser.add_argument("--report", type=Path, metavar="DIR", help="write the table here too")
     args = parser.parse_args()
     columns = [*SERVICES, "api", "ready", "cpu_s"]
     print("| start | " + " | ".join(columns) + " |")
     print("|---" * (len(columns) + 1) + "|")
-    rows = []
+    rows, table = [], {}
     with tempfile.TemporaryDirectory() as scratch:
         for i in range(args.repeats + 1):
             seen = one_start(Path(scratch) / str(i))
             rows.append(seen)
             label = "cold" if i == 0 else f"warm {i}"
-            cells = [f"{seen[c]:.1f}" if c in seen else "–" for c in columns]
-            print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
+            table[label] = {c: f"{seen[c]:.1f}" if c in seen else "–" for c in columns}
+            print(f"| {label} | " + " | ".join(table[label].values()) + " |", flush=True)
     warm = [r["ready"] for r in rows[1:] if "ready" in r]
     cold = rows[0].get("ready")
     print(f"\ncold start to ready: {cold:.1f} s" if cold else "\ncold start: never ready")
     if warm:
         print(f"warm start to ready (median of {len(warm)}): {statistics.median(warm):.1f} s")
+    if args.report:
+        command = "python bench/startup.py " + " ".join(sys.argv[1:])
+        found = BenchReport(area="startup", name="up", rows=table, command=command)
+        print(f"wrote {save(found, args.report)}")
 
 
 if __name__ == "__main__":

@@ -12,18 +12,22 @@ The tables, tests and plots come from `shapegrasp.evaluation.tables`.
 from __future__ import annotations
 
 import json
-import os
-import platform
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 from pydantic import ValidationError
 from tqdm import tqdm
 
 from shapegrasp.app.client import follow
-from shapegrasp.evaluation.tables import Result, result_of
+from shapegrasp.evaluation.report import BenchReport
+from shapegrasp.evaluation.tables import (
+    Result,
+    grasp_table,
+    headline,
+    outcome_table,
+    result_of,
+)
 from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import ArmName, RunRequest, RunStatus, Source
 
@@ -123,16 +127,14 @@ def finished_runs(out: Path) -> list[Result]:
     return [result_of(RunStatus.model_validate_json(f.read_text())) for f in files]
 
 
-def machine() -> str:
-    """The CPU and the float kernels torch chose on it: a run repeats to the last digit only
-    where both are the same (the completion with AVX2 kernels instead of AVX-512 moved a
-    strawberry's O_0 by 0.22 mm Chamfer, and the planner's physics amplify such changes)."""
-    cpuinfo = Path("/proc/cpuinfo")
-    names = [
-        line.split(":", 1)[1].strip()
-        for line in (cpuinfo.read_text().splitlines() if cpuinfo.is_file() else [])
-        if line.startswith("model name")
-    ]
-    model = names[0] if names else platform.processor() or platform.machine()
-    kernels = torch.backends.cpu.get_cpu_capability()
-    return f"{model}, {os.cpu_count()} CPUs, torch {torch.__version__} with {kernels} kernels"
+def grasp_report(config: BenchConfig, results: list[Result], command: str) -> BenchReport:
+    """The bench's headline row and per-object and per-attempt tables, for the documents."""
+    hand = Path(config.gripper).stem.lower()
+    details = f"{grasp_table(results)}\n\n{outcome_table(results, notes=False)}"
+    return BenchReport(
+        area="grasp",
+        name=f"{hand}-{config.arm}",
+        rows={f"{hand}, arm {config.arm}, R = {config.max_iters}": headline(results)},
+        details=details,
+        command=command,
+    )

@@ -89,6 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="routed over TLS with a password per role and the ACL of `secure-setup DIR`",
     )
+    up.add_argument("--planners", type=int, default=1, help="planner worker processes")
 
     demo = commands.add_parser(
         "demo", help="start the services, one grasp-and-complete run, the iteration table"
@@ -126,7 +127,13 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", type=Path, required=True, help="results, summary.md, plots")
     bench.add_argument("--api", help="the API of a running cluster (default: start one here)")
     bench.add_argument(
+        "--planners", type=int, default=1, help="planner workers of the cluster it starts"
+    )
+    bench.add_argument(
         "--against", type=Path, help="an earlier bench's --out, compared run for run in summary.md"
+    )
+    bench.add_argument(
+        "--report", type=Path, metavar="DIR", help="also write the headline for the docs here"
     )
 
     render = commands.add_parser(
@@ -264,12 +271,18 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _up(args: argparse.Namespace) -> int:
-    from shapegrasp.cluster.supervisor import Cluster, run_up
+    from shapegrasp.cluster.supervisor import Cluster, run_up, with_planners
     from shapegrasp.platform.logs import configure_logging
 
     configure_logging("up", "supervisor")
     cluster = Cluster(
-        args.data_dir, args.zenoh, args.host, args.port, routed=args.routed, secure_dir=args.secure
+        args.data_dir,
+        args.zenoh,
+        args.host,
+        args.port,
+        services=with_planners(args.planners),
+        routed=args.routed,
+        secure_dir=args.secure,
     )
     return run_up(cluster)
 
@@ -399,9 +412,16 @@ def _bench(args: argparse.Namespace) -> int:
     import shlex
     import time
 
-    from shapegrasp.app.bench import BenchConfig, finished_runs, machine, planned_runs, run_bench
+    from shapegrasp.app.bench import (
+        BenchConfig,
+        finished_runs,
+        grasp_report,
+        planned_runs,
+        run_bench,
+    )
     from shapegrasp.app.demo import START_TIMEOUT_S
-    from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services
+    from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services, with_planners
+    from shapegrasp.evaluation.report import machine, save
     from shapegrasp.evaluation.tables import result_of, write_summary
     from shapegrasp.geometry.meshes import object_file_problem
     from shapegrasp.platform.errors import InvalidRequest
@@ -416,18 +436,23 @@ def _bench(args: argparse.Namespace) -> int:
         args.objects, args.gripper, args.runs, args.max_iters, args.out, args.samples, args.arm
     )
     planned_runs(config)  # refuses a bad gripper or count before a cluster starts
+    services = with_planners(args.planners)
     started = time.perf_counter()
     if args.api:
         done = run_bench(config, args.api)
     else:
         configure_logging("bench", "supervisor", logging.WARNING)
-        cluster = Cluster.on_free_ports(args.out / "store", log_dir=args.out / "logs")
+        cluster = Cluster.on_free_ports(
+            args.out / "store", log_dir=args.out / "logs", services=services
+        )
         with running(cluster) as (node, _):
             wait_for_services(node, set(SERVICES), START_TIMEOUT_S)
             done = run_bench(config, f"http://{cluster.api_host}:{cluster.api_port}")
     results = [result_of(status) for _, status in done]
     command = "shapegrasp " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     written = write_summary(results, args.out, command, machine(), earlier)
+    if args.report:
+        written.append(save(grasp_report(config, results, command), args.report))
     print(
         f"bench: {len(done)} runs in {time.perf_counter() - started:.0f} s; wrote "
         f"{', '.join(str(p) for p in written)} and {args.out / 'results.json'}"

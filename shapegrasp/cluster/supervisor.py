@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from shapegrasp.cluster import forked
-from shapegrasp.platform.errors import Unreachable
+from shapegrasp.platform.errors import InvalidRequest, Unreachable
 from shapegrasp.platform.keys import RUN_SERVICES
 from shapegrasp.platform.runtime import SERVICES, wait_for_stop_signal
 from shapegrasp.platform.transport import NetworkConfig, Node
@@ -32,6 +32,13 @@ from shapegrasp.platform.transport import NetworkConfig, Node
 STOP_GRACE_S = 10.0
 
 log = logging.getLogger(__name__)
+
+
+def with_planners(count: int) -> tuple[str, ...]:
+    """Every service once, the planner `count` times (`planner-1` … `planner-N`)."""
+    if count < 1:
+        raise InvalidRequest(f"planners must be at least 1, got {count}", ["planners"])
+    return (*SERVICES, *["planner"] * (count - 1))
 
 
 def free_port() -> int:

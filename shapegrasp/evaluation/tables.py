@@ -150,6 +150,33 @@ def _grasp_row(name: str, results: list[Result], bold: bool = False) -> str:
     return f"| {name} | {len(runs)} | " + " | ".join(cells) + " |"
 
 
+def headline(results: list[Result]) -> dict[str, str]:
+    """A bench in one row: runs, grasp success against its true-mesh bound, and the shape at
+    the start and the end of the runs (mean Chamfer distance)."""
+    runs = [r.status for r in _runs(results)]
+    first, within = _held(runs)
+    bound_first, bound_within = _held([r.status for r in results if r.bound])
+    attempts = [sum(it.grasp is not None for it in s.iterations) for s in runs]
+    shapes = [
+        (s.initial.metrics.chamfer_mm, last.metrics.chamfer_mm if last else None)
+        for s in runs
+        if s.initial and s.initial.metrics
+        for last in [next((it for it in reversed(s.iterations) if it.metrics), None)]
+    ]
+    initial = [a for a, _ in shapes]
+    final = [b if b is not None else a for a, b in shapes]
+    return {
+        "runs": str(len(runs)),
+        "GSR@1": f"{np.mean(first):.2f}",
+        "GSR": f"{np.mean(within):.2f}",
+        "attempts": f"{np.mean(attempts):.1f}",
+        "true mesh GSR@1": f"{np.mean(bound_first):.2f}" if bound_first else "—",
+        "true mesh GSR": f"{np.mean(bound_within):.2f}" if bound_within else "—",
+        "O_0 CD mm": f"{np.mean(initial):.2f}" if initial else "—",
+        "final CD mm": f"{np.mean(final):.2f}" if final else "—",
+    }
+
+
 OUTCOMES = ("held", "no feasible grasp", "no contact", "dropped on the lift")
 """what became of an attempt; the robot's lift has no turns, so nothing drops on one"""
 
@@ -164,11 +191,11 @@ def outcome(iteration: IterationRecord) -> str:
     return "dropped on the lift" if iteration.contact else "no contact"
 
 
-def outcome_table(results: list[Result]) -> str:
+def outcome_table(results: list[Result], notes: bool = True) -> str:
     """Every attempt by what became of it, on the completed shape and on the true mesh, and
     how many planned again (their first plan had no feasible grasp) and how many searched a
-    wider plan for a more robust grasp; and the robot's refusals (from the iterations'
-    notes) where a plan had no feasible grasp."""
+    wider plan for a more robust grasp; with `notes`, the robot's refusals (from the
+    iterations' notes) where a plan had no feasible grasp."""
     rows = [
         "| planned on | attempts | "
         + " | ".join(OUTCOMES)
@@ -185,7 +212,9 @@ def outcome_table(results: list[Result]) -> str:
         rows.append(
             f"| {name} | {len(attempts)} | " + " | ".join(counts) + f" | {twice} | {searched} |"
         )
-    notes = [
+    if not notes:
+        return "\n".join(rows)
+    said = [
         f"- {r.object} seed {r.seed}{' (true mesh)' if r.bound else ''}, attempt "
         f"{it.iteration}{which}: {note}"
         for r in results
@@ -196,7 +225,7 @@ def outcome_table(results: list[Result]) -> str:
         )
         if note
     ]
-    return "\n".join(rows + (["", *notes] if notes else []))
+    return "\n".join(rows + (["", *said] if said else []))
 
 
 def first_held(status: RunStatus) -> int | None:
