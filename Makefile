@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup browser test lint format demo up lock clean
+.PHONY: setup browser test lint format docs demo up lock clean
 
 setup: $(STAMP)
 
@@ -35,6 +35,10 @@ lint: setup
 format: setup
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
+
+# The generated tables of the documents, made anew from the code and docs/results/*.json.
+docs: setup
+	$(BIN)/python -m shapegrasp.app.contract README.md docs/design.md docs/results.md
 
 demo: setup
 	$(BIN)/shapegrasp demo

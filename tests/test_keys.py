@@ -100,11 +100,6 @@ def test_every_role_may_do_exactly_what_the_table_gives_it():
         assert allowed(role, "ingress", "query") >= {keys.INFO.pattern}
 
 
-def test_the_readme_shows_the_key_space_table_of_the_code():
-    readme = (ROOT / "README.md").read_text()
-    assert keys.key_space_table() in readme, "README: paste `keys.key_space_table()` anew"
-
-
 def test_every_topic_and_operation_names_real_messages_and_roles():
     roles = {*keys.ROLES, "*"}
     for op in keys.OPERATIONS:

@@ -178,6 +178,7 @@ def list_runs(
     state: RunState | None = None,
     limit: Annotated[int, Query(ge=1, le=10_000)] = 1000,
 ) -> list[RunStatus]:
+    """Stored runs, oldest first, optionally only those in `state`."""
     return runs.list(state, limit)
 
 

@@ -348,7 +348,7 @@ def listed(entry: Operation | Topic) -> bool:
 
 
 def key_space_table() -> str:
-    """The README's key-space table, in Markdown."""
+    """The key-space table of README.md and docs/design.md, in Markdown (`app.contract`)."""
     lines = ["| key | request → reply | answered by | asked by |", "|---|---|---|---|"]
     for op in OPERATIONS:
         server = "every process" if op.servers == ("*",) else ", ".join(op.servers)
