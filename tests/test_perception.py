@@ -27,7 +27,7 @@ from shapegrasp.schemas import (
     TransformRequest,
 )
 from shapegrasp.services.completion.household import HOUSEHOLD
-from shapegrasp.services.perception.segment import SegmentConfig, segment
+from shapegrasp.services.perception.segment import segment
 from shapegrasp.services.perception.tracking import seen_through, track, track_shape
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.services.robot_bridge.picture import top_grasp
@@ -207,8 +207,7 @@ def test_with_the_closed_hand_in_view_the_object_is_tracked_from_its_last_pose(t
         robot.execute_grasp(top_grasp(height, depth=float(np.clip(0.17 - height, 0.10, 0.16))))
         truth = robot.world.ground_truth_pose().matrix() @ np.linalg.inv(before)
         hand = robot.free_space(Empty()).cloud.points
-        config = SegmentConfig(exclude=hand, exclude_radius=0.01)
-        seen = segment(robot.capture(CaptureRequest()), config)
+        seen = segment(robot.capture(CaptureRequest()), exclude=hand, exclude_radius=0.01)
         assert cKDTree(hand).query(seen.points)[0].min() >= 0.01
         result = track(canonical, seen.points, start=np.eye(4))
         assert result.ok, result.reason
@@ -249,8 +248,7 @@ def test_with_the_arm_in_view_the_object_is_segmented_where_it_was_not_the_arm()
         frame = robot.capture(CaptureRequest())
         on_cup = {}
         for rule, expected in (("centre", None), ("expected", canonical)):
-            config = SegmentConfig(exclude=hand, exclude_radius=0.01, expected=expected)
-            seen = segment(frame, config).points
+            seen = segment(frame, exclude=hand, exclude_radius=0.01, expected=expected).points
             on_cup[rule] = np.mean(surface_distance(robot.world, seen) < 0.003)
         assert on_cup["centre"] < 0.05, "the arm, not the cup, is nearest the workspace centre"
         assert on_cup["expected"] > 0.95, on_cup

@@ -11,6 +11,9 @@ from shapegrasp.platform import keys
 from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.platform.settings import load_settings
 from shapegrasp.schemas import Empty
+from shapegrasp.services.completion.infer import InferenceConfig
+from shapegrasp.services.completion.service import CompletionSettings
+from shapegrasp.services.perception.service import PerceptionSettings
 from shapegrasp.services.viewer.service import ViewerSettings
 
 from .conftest import wait_until
@@ -24,6 +27,29 @@ def test_the_command_line_beats_the_environment_which_beats_the_file(tmp_path):
     from_env = load_settings(ViewerSettings, "viewer", file, environ=environ)
     assert (from_env.host, from_env.port) == ("0.0.0.0", 9100)
     assert load_settings(ViewerSettings, "viewer", file, ["port=9200"], environ).port == 9200
+
+
+def test_a_core_tuning_field_is_set_from_a_file_table_or_a_dotted_override(tmp_path):
+    file = tmp_path / "completion.toml"
+    file.write_text("[inference]\nsteps = 40\npitch = 0.004\n")
+    settings = load_settings(CompletionSettings, "completion", file, ["inference.steps=50"], {})
+    assert (settings.inference.steps, settings.inference.pitch) == (50, 0.004)
+    assert settings.inference.lr == InferenceConfig().lr
+    tracking = load_settings(PerceptionSettings, "perception", None, ["tracking.voxel=0.005"], {})
+    assert tracking.tracking.voxel == 0.005
+
+
+@pytest.mark.parametrize(
+    ("model", "overrides", "words"),
+    [
+        (CompletionSettings, ["inference.stepz=40"], "inference.stepz: Unexpected keyword"),
+        (CompletionSettings, ["inference.steps=many"], "inference.steps: Input should be"),
+        (PerceptionSettings, ["held_min_fitness.x=1"], "held_min_fitness: Input should be a valid"),
+    ],
+)
+def test_a_bad_tuning_field_is_refused_naming_its_group(model, overrides, words):
+    with pytest.raises(InvalidRequest, match=words):
+        load_settings(model, model.__name__, None, overrides, {})
 
 
 @pytest.mark.parametrize(

@@ -18,7 +18,7 @@ from shapegrasp.schemas import (
     TriangleMesh,
 )
 from shapegrasp.services.completion.baselines import convex_hull, mirror
-from shapegrasp.services.completion.camera_space import CameraSpace
+from shapegrasp.services.completion.camera_space import CameraSpace, CameraSpaceConfig
 from shapegrasp.services.completion.infer import Completer
 from shapegrasp.services.completion.smoothing import onto_local_planes
 
@@ -106,8 +106,13 @@ def touched_support(
     return inside[~seen_empty], int(seen_empty.sum())
 
 
-def complete(request: CompletionRequest, completer: Completer | None) -> CompletionResult:
-    """The completed watertight mesh and a cloud sampled from it, in the request's frame."""
+def complete(
+    request: CompletionRequest,
+    completer: Completer | None,
+    camera_space: CameraSpaceConfig | None = None,
+) -> CompletionResult:
+    """The completed watertight mesh and a cloud sampled from it, in the request's frame; a
+    camera's free space drawn as `camera_space` says."""
     started = time.perf_counter()
     points, normals, free = evidence(request, smooth=request.method == "igr")
     latent, offset, warnings, stages = None, None, [], {}
@@ -119,7 +124,11 @@ def complete(request: CompletionRequest, completer: Completer | None) -> Complet
         if completer is None:
             raise InvalidRequest("this completion service has no trained prior loaded")
         seen = points[: len(request.cloud.points)]  # what `camera` saw
-        camera = None if request.camera is None else CameraSpace(seen, request.camera)
+        camera = (
+            None
+            if request.camera is None
+            else CameraSpace(seen, request.camera, camera_space or CameraSpaceConfig())
+        )
         touched, contradicted = touched_support(request.tactile, camera)
         result = completer.complete(
             points,

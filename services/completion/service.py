@@ -16,8 +16,9 @@ from shapegrasp.platform import keys
 from shapegrasp.platform.runtime import Handler, Service, ServiceContext
 from shapegrasp.platform.settings import ServiceSettings
 from shapegrasp.schemas import CompletionRequest, CompletionResult
+from shapegrasp.services.completion.camera_space import CameraSpaceConfig
 from shapegrasp.services.completion.complete import complete
-from shapegrasp.services.completion.infer import WEIGHTS, Completer
+from shapegrasp.services.completion.infer import WEIGHTS, Completer, InferenceConfig
 
 
 class CompletionSettings(ServiceSettings):
@@ -25,6 +26,12 @@ class CompletionSettings(ServiceSettings):
         None, description="torch device (default: cuda when torch sees one, else cpu)"
     )
     weights: Path = Field(WEIGHTS, description="the prior's weights (`train-completion`)")
+    inference: InferenceConfig = Field(
+        default_factory=InferenceConfig, description="the latent fit, its losses and the meshing"
+    )
+    camera_space: CameraSpaceConfig = Field(
+        default_factory=CameraSpaceConfig, description="how a camera's free space is drawn"
+    )
 
 
 class CompletionService(Service):
@@ -35,7 +42,8 @@ class CompletionService(Service):
         super().__init__(context)
         settings = cast(CompletionSettings, context.settings)
         # warmed up before the liveliness token: alive means ready
-        self.completer = Completer(settings.weights, settings.device)
+        self.completer = Completer(settings.weights, settings.device, settings.inference)
+        self.camera_space = settings.camera_space
         self._lock = threading.Lock()
 
     def operations(self) -> dict[keys.Operation, Handler]:
@@ -43,4 +51,4 @@ class CompletionService(Service):
 
     def complete(self, request: CompletionRequest) -> CompletionResult:
         with self._lock:
-            return complete(request, self.completer)
+            return complete(request, self.completer, self.camera_space)

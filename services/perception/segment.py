@@ -41,12 +41,6 @@ class SegmentConfig:
     """clusters smaller than this share of the largest (specks, table edges) are not objects"""
     normal_radius: float = 0.012
     normal_neighbours: int = 30
-    exclude: np.ndarray | None = None
-    """N×3 world points of other bodies in view (the closed hand): not the object"""
-    exclude_radius: float = 0.01
-    """what lies within this of `exclude` is left out, m"""
-    expected: np.ndarray | None = None
-    """N×3 world points where the object is expected (its first view at the last known pose)"""
     expected_radius: float = 0.02
     """a cluster's points within this of `expected` overlap it, m"""
     seed: int = 0
@@ -99,10 +93,13 @@ def table_plane(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
     return plane if plane[2] >= 0 else -plane
 
 
-def object_clusters(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
+def object_clusters(
+    points: np.ndarray, config: SegmentConfig, expected: np.ndarray | None = None
+) -> np.ndarray:
     """Boolean selection of `points` in the object's DBSCAN clusters.
 
-    With `config.expected`: the clusters that overlap it with at least `min_cluster_share` of
+    With `expected` (N×3 world points where the object is expected: its first view at its
+    last known pose): the clusters that overlap it with at least `min_cluster_share` of
     the best overlap (a hand closed on the object may cut its view in two). Without it, or
     where nothing overlaps (the object was knocked away): the cluster nearest the workspace
     centre among the clusters of a substantial size.
@@ -117,10 +114,8 @@ def object_clusters(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
     if labels.max(initial=-1) < 0:
         raise InvalidRequest("no object left after table removal (no cluster found)", ["depth"])
     chosen = None
-    if config.expected is not None and len(config.expected):
-        near, _ = cKDTree(config.expected).query(
-            coarse, distance_upper_bound=config.expected_radius
-        )
+    if expected is not None and len(expected):
+        near, _ = cKDTree(expected).query(coarse, distance_upper_bound=config.expected_radius)
         overlap = np.bincount(labels[np.isfinite(near) & (labels >= 0)])
         if overlap.max(initial=0) > 0:
             chosen = np.flatnonzero(overlap >= config.min_cluster_share * overlap.max())
@@ -137,7 +132,16 @@ def object_clusters(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
     return np.isin(labels[nearest], chosen)
 
 
-def segment(frame: RGBDFrame, config: SegmentConfig | None = None) -> Segmentation:
+def segment(
+    frame: RGBDFrame,
+    config: SegmentConfig | None = None,
+    exclude: np.ndarray | None = None,
+    exclude_radius: float = 0.01,
+    expected: np.ndarray | None = None,
+) -> Segmentation:
+    """The object's cloud in `frame`, tuned by `config`. What lies within `exclude_radius` of
+    `exclude` (N×3 world points of another body in view, the closed hand) is left out;
+    `expected` says where the object should be (`object_clusters`)."""
     config = config or SegmentConfig()
     valid = valid_depth(frame)
     world = deproject(frame.depth, frame.intrinsics, frame.camera_pose)
@@ -152,14 +156,12 @@ def segment(frame: RGBDFrame, config: SegmentConfig | None = None) -> Segmentati
         plane = table_plane(world[inside], config)
         height = world @ plane[:3] + plane[3]
         selected = inside & (height > config.above_plane)
-        if config.exclude is not None and len(config.exclude):
-            near, _ = cKDTree(config.exclude).query(
-                world[selected], distance_upper_bound=config.exclude_radius
-            )
+        if exclude is not None and len(exclude):
+            near, _ = cKDTree(exclude).query(world[selected], distance_upper_bound=exclude_radius)
             selected[selected] = ~np.isfinite(near)
         if not selected.any():
             raise InvalidRequest("no object left after table removal", ["depth"])
-        selected[selected] = object_clusters(world[selected], config)
+        selected[selected] = object_clusters(world[selected], config, expected)
     points = world[selected]
     if len(points) < config.min_points:
         raise InvalidRequest(

@@ -5,12 +5,16 @@ It answers `keys.PERCEPTION_SEGMENT`, `PERCEPTION_TRACK` and `PERCEPTION_TRANSFO
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from typing import cast
 
 import numpy as np
+from pydantic import Field
 
 from shapegrasp.platform import keys
-from shapegrasp.platform.runtime import Handler, Service
+from shapegrasp.platform.runtime import Handler, Service, ServiceContext
+from shapegrasp.platform.settings import ServiceSettings
 from shapegrasp.schemas import (
     PointCloud,
     Pose,
@@ -24,12 +28,47 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.schemas.geometry import transformed
 from shapegrasp.services.perception.segment import SegmentConfig, segment
-from shapegrasp.services.perception.tracking import HELD, seen_through, track, track_shape
+from shapegrasp.services.perception.tracking import (
+    SHAPE_FIT,
+    TrackConfig,
+    seen_through,
+    track,
+    track_shape,
+)
 from shapegrasp.services.perception.transforms import transform_cloud
+
+
+class PerceptionSettings(ServiceSettings):
+    segmentation: SegmentConfig = Field(
+        default_factory=SegmentConfig,
+        description="table plane, clusters, normals (a request's workspace and point count win)",
+    )
+    tracking: TrackConfig = Field(default_factory=TrackConfig, description="ICP and its judge")
+    held_min_fitness: float = Field(
+        0.3,
+        gt=0.0,
+        le=1.0,
+        description="the judge's least fitness with the hand closed on the object, which hides "
+        "part of it",
+    )
+    shape_min_fitness: float = Field(
+        SHAPE_FIT.min_fitness,
+        gt=0.0,
+        le=1.0,
+        description="the share of a view that a completed shape must explain to place it",
+    )
 
 
 class PerceptionService(Service):
     name = "perception"
+    settings_model = PerceptionSettings
+
+    def __init__(self, context: ServiceContext) -> None:
+        super().__init__(context)
+        self.settings = cast(PerceptionSettings, context.settings)
+        tracking = self.settings.tracking
+        self.held = dataclasses.replace(tracking, min_fitness=self.settings.held_min_fitness)
+        self.shape_fit = dataclasses.replace(tracking, min_fitness=self.settings.shape_min_fitness)
 
     def operations(self) -> dict[keys.Operation, Handler]:
         return {
@@ -40,7 +79,12 @@ class PerceptionService(Service):
 
     def segment(self, request: SegmentRequest) -> SegmentResult:
         start = time.perf_counter()
-        found = segment(request.frame, SegmentConfig(request.workspace, request.target_points))
+        config = dataclasses.replace(
+            self.settings.segmentation,
+            workspace=request.workspace,
+            target_points=request.target_points,
+        )
+        found = segment(request.frame, config)
         done = time.perf_counter()
         return SegmentResult(
             cloud=PointCloud(points=found.points, normals=found.normals),
@@ -55,23 +99,18 @@ class PerceptionService(Service):
         exclude = None if request.exclude is None else request.exclude.points
         initial = None if request.initial is None else request.initial.matrix()
         expected = None if initial is None else transformed(request.canonical.points, initial)
-        config = SegmentConfig(
-            request.workspace,
-            exclude=exclude,
-            exclude_radius=request.exclude_radius_m,
-            expected=expected,
-        )
-        found = segment(request.frame, config)
+        config = dataclasses.replace(self.settings.segmentation, workspace=request.workspace)
+        found = segment(request.frame, config, exclude, request.exclude_radius_m, expected)
         segmented = time.perf_counter()
         if request.shape:
             result = track_shape(
-                request.canonical.points, found.points, request.frame, start=initial
+                request.canonical.points, found.points, request.frame, self.shape_fit, initial
             )
         else:
             result = track(
                 request.canonical.points,
                 found.points,
-                HELD if exclude is not None else None,
+                self.held if exclude is not None else self.settings.tracking,
                 start=initial,
                 frame=request.frame,
                 max_seen_through=request.max_seen_through,

@@ -48,10 +48,6 @@ class TrackConfig:
     seed: int = 0
 
 
-HELD = TrackConfig(min_fitness=0.3)
-"""`track`'s judge with the hand closed on the object: the hand hides part of it (right poses
-fit 0.45–1.0 in simulated grasps)"""
-
 PUSH_TURNS_DEG = (0.0, 20.0, -20.0, 45.0, -45.0)
 """turns about the vertical that `track` starts from when a start alone is contradicted"""
 

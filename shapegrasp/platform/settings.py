@@ -3,8 +3,11 @@ and the command line (later wins), and shown in its `info`.
 
     shapegrasp worker viewer --settings viewer.toml --set port=8081
     SHAPEGRASP_VIEWER_PORT=8081 shapegrasp worker viewer
+    shapegrasp worker completion --set inference.steps=40
 
-A file is JSON or TOML and holds the model's fields at its top level.
+A file is JSON or TOML and holds the model's fields at its top level, a group of tuning
+fields (a service's core configuration, such as completion's `inference`) as a table of its
+own; `--set GROUP.FIELD=VALUE` sets one field of a group.
 """
 
 from __future__ import annotations
@@ -56,7 +59,14 @@ def load_settings(
         name, equals, value = item.partition("=")
         if not equals:
             raise InvalidRequest(f"--set {item!r}: expected FIELD=VALUE")
-        values[name.strip()] = value
+        *groups, field = name.strip().split(".")
+        group = values
+        for part in groups:
+            found = group.setdefault(part, {})
+            if not isinstance(found, dict):
+                raise InvalidRequest(f"--set {item!r}: {part} is a field, not a group")
+            group = found
+        group[field] = value
     try:
         return model.model_validate(values)
     except ValidationError as error:
