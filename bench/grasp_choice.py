@@ -12,9 +12,8 @@ executed a grasp from its first plan, the attempt's best feasible grasps (up to
 
 Printed per run the three rows, then the GSR@1 that each rule of choice would have had:
 the best-ranked grasp; the most robust on the completion (the runs' rule,
-`services/orchestrator/choice.py`); the highest lower share of completion and hull (tried at
-50640d4 and reverted: it held no more); the most robust on the hull; and the best that any
-rule could do (one of the grasps holds).
+`services/orchestrator/choice.py`); the highest lower share of completion and hull; the
+most robust on the hull; and the best that any rule could do (one of the grasps holds).
 """
 
 from __future__ import annotations
@@ -54,7 +53,8 @@ def completion_first(completion: list[float], hull: list[float]) -> int:
 
 
 def both_shapes(completion: list[float], hull: list[float]) -> int:
-    """The rule tried at 50640d4: a grasp holds on the completion and on the hull alike."""
+    """The highest lower share of the two: a grasp must hold on the completion and on the hull
+    alike."""
     return most_robust([min(pair) for pair in zip(completion, hull, strict=True)])
 
 

@@ -6,7 +6,7 @@ Each row plans one mesh through the real path (`shapegrasp plan`: worker process
 leases) and prints the wall time, candidates simulated per second, and the two-worker
 speed-up against the one-worker run just before it. One- and two-worker runs alternate
 `--repeats` times per mesh, and the last lines give each mesh's median speed-up: this
-machine is shared, and one pair can be off by half.
+machine is shared, and a single pair is noisy.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ Spearman rank correlation of the score with q; the recall of the 10 best q among
 finished prefix of chunks of 4 that holds k good grasps, as the planner answers), the
 10th-best q of the full set, and the share of candidates simulated before answering. The
 baseline beside it: how often the same rule picks one of the 10 best when the candidates
-come in random order (200 shuffles), as they did before they were ranked.
+come in random order (200 shuffles), as an unranked planner would simulate them.
 """
 
 from __future__ import annotations

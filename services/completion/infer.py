@@ -51,7 +51,7 @@ COARSE_FACTOR = 4
 def flushed_denormals() -> Iterator[None]:
     """Denormal floats flushed to zero inside the block only.
 
-    Tiny gradients make CPU steps ten times slower; but the flag is process-wide and breaks
+    Tiny gradients make CPU steps many times slower; but the flag is process-wide and breaks
     other numeric code (scipy's cKDTree recurses forever on points near z = 0), so it is
     switched off again on the way out.
     """
@@ -91,10 +91,9 @@ class InferenceConfig:
     explain the evidence, the smaller is the likelier (the hull is the smallest convex one)."""
     camera_volume_weight: float = 0.3
     """The same with a camera's free space, which already bounds the shape beside the object:
-    there the weight mostly shortens the unseen back. At 1.0 it came out short on the household
-    validation views by a mean 5.2 mm along the camera's axis (more than 1 cm on 14 of 59), at
-    0.3 by 3.2 mm (10 of 59), for the same mean Chamfer distance (8.34 mm); at 0 it bloats
-    (10.38 mm)."""
+    there the weight mostly shortens the unseen back. Too high, it cuts the back short along
+    the camera's axis; at 0, the shape bloats (`bench/completion.py --split validation`
+    measures the completion on the views tuning may look at)."""
     volume_softness: float = 0.002
     """Width of the sigmoid that counts a point as filled, m."""
     hull_samples: int = 2000
@@ -139,8 +138,9 @@ class Completer:
 
     def _warm_up(self) -> None:
         """A two-step, coarse completion of a small sphere as part of loading, so that the
-        first request does not pay torch's one-time set-up of its kernels (about 1 s on 2 CPU
-        cores); a full completion here would cost the start-up twice that."""
+        first request does not pay torch's one-time set-up of its kernels; it stays coarse
+        because a full completion here would lengthen the start-up (`bench/startup.py`
+        measures it)."""
         directions = np.random.default_rng(0).normal(size=(500, 3))
         directions /= np.linalg.norm(directions, axis=1, keepdims=True)
         visible = directions[directions[:, 0] < 0.3]
@@ -320,8 +320,8 @@ class Completer:
 
 class FunctionalAdam:
     """torch's Adam (default betas and eps) on a few tensors, each with its learning rate,
-    through its functional form: `torch.optim.Adam` imports torch._dynamo when it is made
-    (2 s of CPU on 2 cores), longer than a whole fit, in every process that completes."""
+    through its functional form: `torch.optim.Adam` imports torch._dynamo when it is made,
+    which costs more than a whole fit, in every process that completes."""
 
     def __init__(self, groups: list[tuple[torch.Tensor, float]]) -> None:
         self.groups = groups

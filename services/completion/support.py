@@ -12,8 +12,8 @@
 - Behind each point the camera saw, along the camera's ray, a skin `skin_depth` thick: a
   seen point lies on material. Where the view's hull ends at a seen surface (the inner face
   of a cup's far wall, seen through its opening), nothing else puts solid behind it, and a
-  wall thinner than the meshing grid drops out of the mesh: the completed cup lost its far
-  rim, and grasps planned on it closed on the rim that was there.
+  wall thinner than the meshing grid drops out of the mesh: the completed cup would lose its
+  far rim, and grasps planned on it would close on the rim that is there.
 
 `Support.distance` is a signed distance to the union of these pieces, from each piece's own
 (`baselines.hull_distance`; the skin's, to balls along the rays): inside, at least that deep;
@@ -38,8 +38,7 @@ NEAR = 0.01
 zero crossing of the shape's surface can depend on it."""
 CONTACT_LINK = 0.01
 """Contacts this near one another (a pad's elements, m) bound the shape with one local hull:
-a hull per element would cost a completion seconds in distance evaluations for the same
-solid."""
+a hull per element would multiply the distance evaluations for the same solid."""
 
 
 def contact_groups(touched: np.ndarray, link: float = CONTACT_LINK) -> list[np.ndarray]:

@@ -49,8 +49,8 @@ class TrainConfig:
     eikonal_weight: float = 0.1
     latent_weight: float = 1e-4
     latent_bound: float = 1.0
-    """training latents are kept inside this ball (DeepSDF's code bound): unbounded, they grew
-    until the softplus units saturated and f went constant"""
+    """training latents are kept inside this ball (DeepSDF's code bound): unbounded, they grow
+    until the softplus units saturate and f goes constant"""
     checkpoint_every: int = 500
 
 

@@ -247,9 +247,8 @@ def searched_further(
 ) -> list[GraspCandidate]:
     """The grasps of one more plan tried in perturbed trials, when none of `job`'s best
     feasible grasps held in all of its: on the same shape, from other surface points (a seed
-    of its own), with `WIDER` times the default samples and good grasps. On the true meshes of
-    the arm benches at d24dc44, the first grasps that held in all 6 trials held in the robot
-    38 of 40 times, those that did not 23 of 33."""
+    of its own), with `WIDER` times the default samples and good grasps: a grasp that holds
+    in every perturbed trial holds on the robot far more often than one that does not."""
     samples, first_k = wider(run.request)
     search = job.model_copy(
         update={

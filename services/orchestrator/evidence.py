@@ -162,9 +162,8 @@ def new_evidence(
 def confirms(gathered: RunCheckpoint, added: list[Source], free_space: PointCloud) -> bool:
     """Whether a grasp that `added` these sources only confirmed O_{r-1} (`gathered.mesh`):
     the hand's free space alone, none of it inside the shape. A bound the shape already meets
-    leaves the best shape where it was; completed again, it moves only by the fit's own
-    variation (−0.11 to +0.06 mm, 0.006 mm worse on average, over the 19 such grasps of the
-    two hands' arm benches at 8fefaeb and ba4ce37), and costs a completion."""
+    leaves the best shape where it was; completed again, it would move only by the fit's own
+    variation, and cost a completion."""
     if added != [Source.gripper_free_space] or not len(gathered.mesh.faces):
         return False
     shape = trimesh.Trimesh(gathered.mesh.vertices, gathered.mesh.faces, process=False)

@@ -1,7 +1,7 @@
 """Plan on the planner pool: the requester holds its own job, planner workers pull from it.
 
-One planner instance prepares the job (`keys.PLANNER_PREPARE`: generate and reject, about a
-second); the requester then keeps the job's board and answers the job's operations
+One planner instance prepares the job (`keys.PLANNER_PREPARE`: generate and reject, before
+any physics); the requester then keeps the job's board and answers the job's operations
 (`keys.PLANNER_JOB_*`) itself, while every planner instance's worker loop leases chunks,
 simulates them and sends results back. No planner process holds a job, so the loss of any of
 them, the one that prepared it included, costs at most its leased chunks, which go back to

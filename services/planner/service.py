@@ -1,12 +1,12 @@
 """Wiring of the planner service: every instance prepares jobs and works on them.
 
-An instance answers `keys.PLANNER_PREPARE` (generate and reject a job's candidates, about a
-second); the requester then holds the job (`services.planner.jobs`), so no planner process
-is one a job depends on. Every instance runs a worker loop: find the oldest open job of any
-requester, fetch it once, build its world, lease a chunk, simulate it, send the result,
-repeat; a job still being prepared is fetched and its world built meanwhile. Chunks of a
-worker whose liveliness token disappears, or whose lease expires, are
-leased again by the requester.
+An instance answers `keys.PLANNER_PREPARE` (generate and reject a job's candidates, before
+any physics); the requester then holds the job (`services.planner.jobs`), so no planner
+process is one a job depends on. Every instance runs a worker loop: find the oldest open job
+of any requester, fetch it once, build its world, lease a chunk, simulate it, send the
+result, repeat; a job still being prepared is fetched and its world built meanwhile. Chunks
+of a worker whose liveliness token disappears, or whose lease expires, are leased again by
+the requester.
 """
 
 from __future__ import annotations

@@ -36,7 +36,6 @@ from shapegrasp.sim.world import SimWorld
 
 from .candidates import OpenHand
 
-"""m, as the bridge's default lift"""
 TURN = np.pi / 2
 TURN_SPEED = 2 * np.pi
 """rad/s of the turns."""

@@ -1,6 +1,6 @@
 """Children of `shapegrasp up` forked from one server that has imported every service once.
 
-Each service imports torch, Open3D, PyBullet, SciPy or FastAPI: 2–5 s of CPU apiece, paid
+Each service imports torch, Open3D, PyBullet, SciPy or FastAPI, seconds of CPU apiece, paid
 seven times over on the same cores when every child starts its own interpreter. Instead the
 supervisor's children come from a multiprocessing fork server that imported all of them once
 (`PRELOADED`): a child is a copy-on-write fork that runs `shapegrasp ARGS` at once. The server

@@ -183,7 +183,7 @@ OUTCOMES = ("held", "no feasible grasp", "no contact", "dropped on the lift")
 
 def outcome(iteration: IterationRecord) -> str:
     """What became of one attempt; held counts first: a hand that touched nothing as it
-    closed can still catch the object on the lift (the Barrett's on the shampoo at 7c990af)."""
+    closed can still catch the object on the lift."""
     if iteration.grasp_success:
         return "held"
     if iteration.grasp is None:
@@ -236,8 +236,8 @@ def first_held(status: RunStatus) -> int | None:
 def same_run(a: RunStatus, b: RunStatus) -> bool:
     """Whether two runs came out alike to the last digit: O_0's metrics, every executed
     grasp's pose and whether it held. A request repeats so on one machine; another CPU's
-    float kernels complete another O_0 (by a fraction of a millimetre), which contact physics
-    can turn into another grasp."""
+    float kernels complete a slightly different O_0, which contact physics can turn into
+    another grasp."""
     shapes = [s.initial.metrics if s.initial else None for s in (a, b)]
     grasps = [[it for it in s.iterations if it.grasp] for s in (a, b)]
     return (

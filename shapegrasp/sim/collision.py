@@ -1,8 +1,8 @@
 """Convex decomposition of object meshes for collision, cached on disk by mesh content.
 
 PyBullet collides a mesh as its convex hull; a mug needs its hollow and handle, so objects
-collide as the union of V-HACD parts. Decomposing takes about a second, so each mesh is
-decomposed once and the parts are kept under `cache_dir()/vhacd/<sha256>.obj`.
+collide as the union of V-HACD parts. Decomposing is slow, so each mesh is decomposed once
+and the parts are kept under `cache_dir()/vhacd/<sha256>.obj`.
 """
 
 from __future__ import annotations

@@ -37,9 +37,9 @@ LINKAGE_FORCE = 100.0
 """Force limit with which mimic joints follow their leaders: a stiff linkage, N or N·m."""
 REST_BEFORE_CLOSING = 0.1
 """s the hand holds still at the grasp pose before its fingers move, as a robot's arm stops
-before its hand closes: without it, how the hand arrived (from 2 cm or from 10 cm out)
-changed whether a grasp held, so the planner's trial and the robot's execution of the same
-grasp could disagree."""
+before its hand closes: without it, how far out the hand started its approach would change
+whether a grasp holds, and the planner's trial (which starts near the object) and the robot's
+execution (from pre-grasp) of the same grasp could disagree."""
 PRESS_BAND = 0.01
 """Closing fingers that come this close to the table (z = 0) are held at that height, m
 (`GripperSpec.press_to_table_while_closing`)."""

@@ -75,8 +75,8 @@ class HandSensing:
 
     def hull_vertices(self) -> np.ndarray:
         """The vertices of every link's convex hull as the hand stands now, in the world frame:
-        the hand's farthest point in any direction is one of them (its lowest, which the
-        robot's table check finds, lay up to 8 mm below the lowest of 600 surface samples)."""
+        the hand's farthest point in any direction is one of them (surface samples miss a
+        curved fingertip's lowest point, which the robot's table check finds)."""
         links = sorted(self._hulls)
         frames = link_frames(self.client, self.body, links)
         return np.concatenate([transformed(self._hulls[link], frames[link]) for link in links])

@@ -7,10 +7,10 @@ patch of points where its ray met the object, with normals pointing from the obj
 
 Where the object's true mesh is given, an element reports where its normal meets that mesh:
 PyBullet touches the object's convex decomposition grown by its 1 mm collision margin, which
-lies 1–5 mm outside the mesh the camera renders (median per household test object, by rays),
-and a sensor should feel the object the camera sees, not the simulator's stand-in for it. An
-element whose normal does not meet that mesh within `SURFACE_REACH` touches only the stand-in
-(at a pad's edge, where the object curves away under a hull that does not): it is not active.
+lies millimetres outside the mesh the camera renders, and a sensor should feel the object the
+camera sees, not the simulator's stand-in for it. An element whose normal does not meet that
+mesh within `SURFACE_REACH` touches only the stand-in (at a pad's edge, where the object
+curves away under a hull that does not): it is not active.
 """
 
 from __future__ import annotations
