@@ -20,6 +20,12 @@ class ServiceInfo(Message):
     settings: dict[str, JsonValue] = Field(
         default_factory=dict, description="the instance's settings model, as JSON"
     )
+    restarts: int = Field(
+        0, ge=0, description="how often its supervisor has started it again after it died"
+    )
+    last_exit_code: int | None = Field(
+        None, description="how it last died (−N: signal N), when it was restarted"
+    )
 
 
 class Worker(Message):

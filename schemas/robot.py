@@ -7,9 +7,10 @@ A real-robot backend answers the same messages on the same keys; `SceneRequest` 
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Self
+from pathlib import PurePosixPath
+from typing import Annotated, Self
 
-from pydantic import Field, model_validator
+from pydantic import AfterValidator, Field, model_validator
 
 from .base import Message, Timing, Vector3
 from .geometry import Pose, TriangleMesh
@@ -33,10 +34,40 @@ class ArmName(StrEnum):
     """the hand flies free: feasible means the workspace box and the hand's own collisions"""
 
 
+OBJECT_SUFFIXES = (".obj", ".stl", ".ply", ".urdf")
+"""what an object file may be: a mesh, or the URDF of one link"""
+
+
+def _object_file(path: str) -> str:
+    if "\x00" in path:
+        raise ValueError("an object path cannot hold a NUL character")
+    if PurePosixPath(path).suffix.lower() not in OBJECT_SUFFIXES:
+        raise ValueError(f"object must be one of {', '.join(OBJECT_SUFFIXES)}, got {path!r}")
+    return path
+
+
+ObjectFile = Annotated[
+    str,
+    Field(
+        min_length=1,
+        max_length=4096,
+        description="path of a mesh (OBJ/STL/PLY) or URDF file on the host that reads it",
+        json_schema_extra={
+            "pattern": "^[^\\x00]*[^/\\x00]\\.("
+            + "|".join("".join(f"[{c}{c.upper()}]" for c in s[1:]) for s in OBJECT_SUFFIXES)
+            + ")$"
+        },
+    ),
+    AfterValidator(_object_file),
+]
+"""An object file's path, its suffix one of `OBJECT_SUFFIXES` (whether the file exists is
+for the host that reads it to say)."""
+
+
 class SceneRequest(Message):
     """Put one object upright on the table of the simulated world (replaces any other)."""
 
-    object: str = Field(min_length=1, max_length=4096, description="mesh (OBJ/STL/PLY) or URDF")
+    object: ObjectFile
     position: tuple[float, float] = (0.0, 0.0)
     yaw: float = Field(0.0, ge=-6.2832, le=6.2832)
     scale: float = Field(1.0, gt=0.0, le=100.0)

@@ -11,7 +11,7 @@ from .camera import CameraView
 from .completion import Latent
 from .geometry import PointCloud, Pose, TriangleMesh
 from .grasp import GraspCandidate, GripperRef
-from .robot import ArmName, SceneRequest
+from .robot import ArmName, ObjectFile, SceneRequest
 from .sensing import FreeSpace, TactileReading
 
 
@@ -82,9 +82,7 @@ class EvidenceLimits(Message):
 class RunRequest(Message):
     """One grasp-and-complete run in the simulated world (body of `POST /runs`)."""
 
-    object: str = Field(
-        min_length=1, max_length=4096, description="mesh (OBJ/STL/PLY) or URDF path"
-    )
+    object: ObjectFile
     gripper: GripperRef = "robotiq_2f85"
     arm: ArmName = Field(ArmName.none, description="the simulated arm that carries the hand")
     max_iters: int = Field(5, ge=1, le=20, description="R, the most grasp attempts")
@@ -92,6 +90,9 @@ class RunRequest(Message):
         default_factory=lambda: list(DEFAULT_SOURCES),
         min_length=1,
         max_length=len(Source),
+        description="what feeds completion, each once; `visual` always (O_0 is completed from "
+        "the camera)",
+        json_schema_extra={"uniqueItems": True, "contains": {"const": Source.visual.value}},
     )
     seed: int = Field(0, ge=0, le=2**31 - 1)
     planner_samples: int = Field(
@@ -151,12 +152,12 @@ class RunRequest(Message):
         "(a cluster still starting); then it fails, naming the missing ones",
     )
     service_wait_s: float = Field(
-        0.0,
+        60.0,
         ge=0.0,
         le=3600.0,
         description="how long to wait for a restarted instance when perception, completion or "
-        "the planner is gone (robot motions are never re-sent); 0 fails the run at once, "
-        "naming the service",
+        "the planner is gone, as a supervisor restarts it (robot motions are never re-sent); "
+        "0 fails the run at once, naming the service",
     )
 
     @field_validator("sources")

@@ -19,7 +19,6 @@ from hypothesis import strategies as st
 from shapegrasp import schemas
 from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services
 from shapegrasp.platform import keys
-from shapegrasp.platform.runtime import SERVICES
 from shapegrasp.platform.transport import Node
 from shapegrasp.schemas import Empty, ErrorCode, ErrorReply, Message
 
@@ -70,7 +69,7 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Cluster,
     folder = tmp_path_factory.mktemp("fuzzed")
     cluster = Cluster.on_free_ports(folder / "runs", log_dir=folder / "logs")
     with running(cluster) as (node, _):
-        wait_for_services(node, set(SERVICES), 120)
+        wait_for_services(node, cluster.announced(), 120)
         yield cluster, node
 
 
@@ -80,7 +79,7 @@ def operations(cluster: tuple[Cluster, Node]) -> list[str]:
     infos = cluster[1].call_all(keys.INFO, Empty(), timeout=2.0)
     served = {op for info in infos for op in info.operations}
     served |= {keys.INFO.at(service=i.service, instance_id=i.instance_id) for i in infos}
-    assert len({info.service for info in infos}) == len(SERVICES)
+    assert {info.service for info in infos} == cluster[0].announced()
     return sorted(served)
 
 

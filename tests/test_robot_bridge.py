@@ -259,8 +259,8 @@ def test_the_service_runs_a_grasp_over_zenoh(hub, endpoint, spawn, tmp_path):
         ("broken.obj", "holds no triangles"),
         ("notes.txt", "object must be one of .obj, .stl, .ply, .urdf"),
     ):
-        with pytest.raises(InvalidRequest, match=words):
-            call(keys.ROBOT_SCENE, SceneRequest(object=str(tmp_path / name)), 10)
+        with pytest.raises(InvalidRequest, match=words):  # sent unchecked, refused by the bridge
+            call(keys.ROBOT_SCENE, SceneRequest.model_construct(object=str(tmp_path / name)), 10)
     scene = SceneRequest(object=box(tmp_path, (0.05, 0.06, 0.10)))
     assert call(keys.ROBOT_SCENE, scene, 30).extents == pytest.approx((0.05, 0.06, 0.1))
     frame = call(keys.ROBOT_CAPTURE, CaptureRequest(), 10.0)

@@ -1,7 +1,9 @@
 """The REST control plane (FastAPI): runs in, status, events and meshes out, workers listed.
 
 Runs are stored before anything else happens, so a run is never lost when this process or
-the orchestrator restarts; the stored run is then handed to an orchestrator over Zenoh.
+the orchestrator restarts; the stored run is then handed to an orchestrator over Zenoh. The
+OpenAPI document names every status an endpoint answers, each error as an `ErrorReply`, and
+the process announces itself on Zenoh (liveliness, `info`) only once its socket listens.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ import asyncio
 import logging
 import secrets
 import signal
+import time
 from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -18,9 +21,12 @@ from typing import Annotated
 import trimesh
 import uvicorn
 from fastapi import APIRouter, BackgroundTasks, Depends, FastAPI, Header, Query, Request
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from pydantic import BaseModel, Field
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from shapegrasp import __version__
 from shapegrasp.geometry.meshes import object_file_problem
@@ -33,10 +39,12 @@ from shapegrasp.platform.errors import (
     TooManyRequests,
     Unauthorized,
 )
+from shapegrasp.platform.runtime import new_instance_id, process_info
 from shapegrasp.platform.transport import NetworkConfig, Node
 from shapegrasp.schemas import (
     Empty,
     ErrorCode,
+    ErrorReply,
     EventKind,
     Health,
     RunRef,
@@ -62,6 +70,21 @@ HTTP_STATUS = {
     ErrorCode.internal: 500,
 }
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
+WHY = {
+    400: "the body is not JSON",
+    401: "a token is set and the request does not carry it",
+    404: "no such run, or no such mesh of it",
+    413: "the body is larger than the API takes",
+    429: "too many runs wait already",
+    503: "no orchestrator answers",
+    504: "the orchestrator did not answer in time",
+}
+
+
+def errors(*statuses: int) -> dict[int | str, dict[str, object]]:
+    """The OpenAPI `responses` of `statuses`, each an `ErrorReply` with why it is sent."""
+    return {status: {"model": ErrorReply, "description": WHY[status]} for status in statuses}
+
 
 log = logging.getLogger(__name__)
 
@@ -93,8 +116,12 @@ class RunCreated(BaseModel):
 
 def checked_object_path(request: RunRequest) -> RunRequest:
     """The request with `object` made absolute, or a 422 naming the field."""
-    path = Path(request.object).expanduser().resolve()
-    if problem := object_file_problem(path):
+    try:  # a name the file system cannot encode, too long for it, or of no user's home
+        path = Path(request.object).expanduser().resolve()
+        problem = object_file_problem(path)
+    except (OSError, ValueError, RuntimeError) as error:
+        problem = f"object path {request.object!r} cannot be looked up: {error}"
+    if problem:
         raise RequestValidationError(
             [
                 {
@@ -157,7 +184,11 @@ def hand_over(
 
 
 @router.post(
-    "/runs", status_code=202, response_model=RunCreated, dependencies=[Depends(authorised)]
+    "/runs",
+    status_code=202,
+    response_model=RunCreated,
+    dependencies=[Depends(authorised)],
+    responses=errors(400, 401, 413, 429),
 )
 def create_run(
     body: RunRequest, runs: Store, node: Zenoh, settings: Settings, tasks: BackgroundTasks
@@ -182,7 +213,7 @@ def list_runs(
     return runs.list(state, limit)
 
 
-@router.get("/runs/{run_id}", response_model=RunStatus)
+@router.get("/runs/{run_id}", response_model=RunStatus, responses=errors(404))
 def get_run(run_id: str, runs: Store, node: Zenoh) -> RunStatus:
     """The run, with the address of the live 3D view when a viewer runs."""
     status = runs.get(run_id)
@@ -193,7 +224,12 @@ def get_run(run_id: str, runs: Store, node: Zenoh) -> RunStatus:
     return status.model_copy(update={"viewer": viewer.url})
 
 
-@router.post("/runs/{run_id}/cancel", response_model=RunStatus, dependencies=[Depends(authorised)])
+@router.post(
+    "/runs/{run_id}/cancel",
+    response_model=RunStatus,
+    dependencies=[Depends(authorised)],
+    responses=errors(401, 404, 413, 503, 504),
+)
 def cancel_run(run_id: str, runs: Store, node: Zenoh, settings: Settings) -> RunStatus:
     """Stop a run at its next stage boundary (at once when it has not started)."""
     status = runs.get(run_id)
@@ -216,13 +252,17 @@ def cancel_run(run_id: str, runs: Store, node: Zenoh, settings: Settings) -> Run
         return runs.save(status.model_copy(update={"state": RunState.cancelled}))
 
 
-@router.get("/runs/{run_id}/events")
+@router.get(
+    "/runs/{run_id}/events",
+    response_class=StreamingResponse,
+    responses={200: {"content": {"text/event-stream": {}}}, **errors(404)},
+)
 async def run_events(
     run_id: str,
     request: Request,
     runs: Store,
     settings: Settings,
-    last_event_id: Annotated[int, Header(ge=0)] = 0,
+    last_event_id: Annotated[int, Header(ge=0, le=2**63 - 1)] = 0,
 ) -> StreamingResponse:
     """Server-sent events: the run's stored events, then new ones, until it ends."""
     runs.get(run_id)
@@ -246,7 +286,14 @@ async def run_events(
     )
 
 
-@router.get("/runs/{run_id}/iterations/{iteration}/mesh", response_class=Response)
+@router.get(
+    "/runs/{run_id}/iterations/{iteration}/mesh",
+    response_class=Response,
+    responses={
+        200: {"content": {"model/obj": {}, "application/ply": {}}},
+        **errors(404),
+    },
+)
 def iteration_mesh(
     run_id: str,
     iteration: int,
@@ -306,6 +353,28 @@ async def typed_error(_: Request, error: ShapeGraspError) -> JSONResponse:
     return JSONResponse(error.reply().model_dump(mode="json"), HTTP_STATUS[error.code])
 
 
+async def http_error(request: Request, error: StarletteHTTPException) -> Response:
+    """The router's own refusals: a body that is not JSON as an `ErrorReply`, and a method
+    the path does not take with every method it does in `Allow` (the router names only those
+    of the first route that matched the path)."""
+    if error.status_code == 400:
+        reply = ErrorReply(code=ErrorCode.invalid_request, message=str(error.detail))
+        return JSONResponse(reply.model_dump(mode="json"), 400)
+    if error.status_code == 405:
+        methods = sorted(
+            method
+            for route in router.routes
+            if route.matches(request.scope)[0] is not Match.NONE
+            for method in getattr(route, "methods", None) or ()
+        )
+        reply = ErrorReply(
+            code=ErrorCode.invalid_request,
+            message=f"{request.url.path} takes {', '.join(methods)}, not {request.method}",
+        )
+        return JSONResponse(reply.model_dump(mode="json"), 405, {"Allow": ", ".join(methods)})
+    return await http_exception_handler(request, error)
+
+
 def create_app(settings: ApiSettings | None = None) -> FastAPI:
     """The app: the router's endpoints over one run store and one Zenoh node, opened at
     start-up and closed at shutdown."""
@@ -330,6 +399,7 @@ def create_app(settings: ApiSettings | None = None) -> FastAPI:
     )
     app.add_exception_handler(RequestValidationError, invalid_request)
     app.add_exception_handler(ShapeGraspError, typed_error)
+    app.add_exception_handler(StarletteHTTPException, http_error)
 
     @app.middleware("http")
     async def limit_body(
@@ -352,6 +422,31 @@ def _exit_stopped(signum: int, _: object) -> None:
     raise SystemExit(0)
 
 
+class AnnouncedServer(uvicorn.Server):
+    """uvicorn's server, announcing the API on Zenoh (liveliness and `info`) once its socket
+    listens: a client that sees the token may post at once."""
+
+    def __init__(self, config: uvicorn.Config, settings: ApiSettings) -> None:
+        super().__init__(config)
+        self.settings = settings
+        self.instance_id = new_instance_id("api")
+        self.started_at = time.time()
+
+    async def startup(self, sockets: list | None = None) -> None:
+        await super().startup(sockets)
+        if not self.started:
+            return
+        node: Node = self.config.app.state.node
+        settings = self.settings.model_dump(mode="json", exclude={"token"})
+        node.serve(
+            keys.INFO,
+            lambda _: process_info("api", self.instance_id, self.started_at, [], settings),
+            service="api",
+            instance_id=self.instance_id,
+        )
+        node.declare_alive("api", self.instance_id)
+
+
 def serve(settings: ApiSettings, host: str, port: int) -> int:
     """Run the API with uvicorn until SIGINT/SIGTERM; a signalled stop exits 0. Beyond
     loopback it needs a token."""
@@ -364,5 +459,5 @@ def serve(settings: ApiSettings, host: str, port: int) -> int:
     config = uvicorn.Config(
         create_app(settings), host=host, port=port, log_config=None, log_level="warning"
     )
-    uvicorn.Server(config).run()
+    AnnouncedServer(config, settings).run()
     return 0

@@ -12,18 +12,20 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from shapegrasp.platform.errors import InvalidRequest
+from shapegrasp.schemas.robot import OBJECT_SUFFIXES
 
-MESH_SUFFIXES = (".obj", ".stl", ".ply")
-OBJECT_SUFFIXES = (*MESH_SUFFIXES, ".urdf")
+MESH_SUFFIXES = tuple(s for s in OBJECT_SUFFIXES if s != ".urdf")
 
 
 def object_file_problem(path: Path) -> str | None:
     """What makes `path` unusable as an object file at a glance (its suffix, its absence)."""
     if path.suffix.lower() not in OBJECT_SUFFIXES:
         return f"object must be one of {', '.join(OBJECT_SUFFIXES)}, got {path.name!r}"
-    if not path.is_file():
-        return f"object file {str(path)!r} does not exist"
-    return None
+    try:
+        found = path.is_file()
+    except (OSError, ValueError) as error:  # a name too long for the file system, say
+        return f"object file {str(path)!r} cannot be looked up: {error}"
+    return None if found else f"object file {str(path)!r} does not exist"
 
 
 def load_mesh(path: Path, scale: float = 1.0) -> trimesh.Trimesh:

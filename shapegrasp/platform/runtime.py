@@ -77,15 +77,12 @@ class Service:
         return sorted(op.at(**self._fields_of(op)) for op in self.operations())
 
     def info(self, _: Empty) -> ServiceInfo:
-        return ServiceInfo(
-            service=self.name,
-            instance_id=self.context.instance_id,
-            host=socket.gethostname(),
-            pid=os.getpid(),
-            version=__version__,
-            started_at=self.started_at,
-            operations=self.served_keys(),
-            settings=self.context.settings.model_dump(mode="json"),
+        return process_info(
+            self.name,
+            self.context.instance_id,
+            self.started_at,
+            self.served_keys(),
+            self.context.settings.model_dump(mode="json"),
         )
 
     def start(self) -> None:
@@ -97,6 +94,35 @@ class Service:
 
     def stop(self) -> None:
         """Release what the service holds; the node is closed after this."""
+
+
+RESTARTS = "SHAPEGRASP_RESTARTS"
+LAST_EXIT_CODE = "SHAPEGRASP_LAST_EXIT_CODE"
+"""what a supervisor tells a child it starts again (`cluster.supervisor`), for its `info`"""
+
+
+def process_info(
+    service: str,
+    instance_id: str,
+    started_at: float,
+    operations: list[str],
+    settings: dict[str, Any],
+) -> ServiceInfo:
+    """What this process says of itself in `info`: where it runs and, when a supervisor
+    restarted it, how often and how it last died."""
+    last_exit = os.environ.get(LAST_EXIT_CODE)
+    return ServiceInfo(
+        service=service,
+        instance_id=instance_id,
+        host=socket.gethostname(),
+        pid=os.getpid(),
+        version=__version__,
+        started_at=started_at,
+        operations=operations,
+        settings=settings,
+        restarts=int(os.environ.get(RESTARTS, "0")),
+        last_exit_code=None if last_exit is None else int(last_exit),
+    )
 
 
 def service_class(name: str) -> type[Service]:
