@@ -21,7 +21,6 @@ import httpx
 from shapegrasp.app.client import events, submit
 from shapegrasp.app.demo import DEMO_OBJECT
 from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services
-from shapegrasp.platform.runtime import SERVICES
 from shapegrasp.schemas import EventKind, RunRequest
 
 OBJECTS = {"bottle": DEMO_OBJECT, "mug": DEMO_OBJECT.with_name("mug.obj")}
@@ -54,7 +53,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as scratch:
         cluster = Cluster.on_free_ports(Path(scratch), log_dir=Path(scratch) / "logs")
         with running(cluster) as (node, _):
-            wait_for_services(node, set(SERVICES), 120)
+            wait_for_services(node, cluster.announced(), 120)
             api = f"http://127.0.0.1:{cluster.api_port}"
             rows = []
             for name, path in OBJECTS.items():

@@ -16,7 +16,6 @@ import trimesh
 
 from shapegrasp.cluster import forked
 from shapegrasp.cluster.supervisor import Cluster, free_port, running, wait_for_services
-from shapegrasp.platform.runtime import SERVICES
 from shapegrasp.platform.transport import NetworkConfig, Node
 from shapegrasp.schemas import RunStatus
 
@@ -124,7 +123,7 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
     folder = tmp_path_factory.mktemp("cluster")
     cluster = Cluster.on_free_ports(folder / "runs", log_dir=folder / "logs")
     with running(cluster) as (node, _):
-        wait_for_services(node, set(SERVICES), 120)
+        wait_for_services(node, cluster.announced(), 120)
         yield cluster
 
 

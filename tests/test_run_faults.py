@@ -1,4 +1,7 @@
-"""Runs through faults: a dead orchestrator, a cancel, a missing or dying service, a new API."""
+"""Runs through faults: a dead orchestrator, a cancel, a missing or dying service, a new API.
+
+The cluster supervises its children as `shapegrasp up` does: each process killed here is
+started again by the supervisor, not by the test."""
 
 from __future__ import annotations
 
@@ -22,7 +25,6 @@ def test_a_killed_orchestrator_is_replaced_and_the_run_resumes_after_its_last_it
     run_id = start_run(api, body)
     wait_until(lambda: len(api.get(f"/runs/{run_id}").json()["iterations"]) >= 1, 180, "iter 1")
     kill(cluster, api, "orchestrator")
-    cluster.restart("orchestrator")
     status = finished(api, run_id)
     assert status.state == "succeeded", status.error
     assert [it.iteration for it in status.iterations] == list(range(1, len(status.iterations) + 1))
@@ -50,14 +52,16 @@ def alive(api: httpx.Client, service: str) -> bool:
 
 def kill(cluster: Cluster, api: httpx.Client, service: str) -> None:
     """SIGKILL the service's process and wait until the network no longer lists it."""
-    cluster.children[service].kill()
-    cluster.children[service].wait(10)
+    killed = cluster.children[service]
+    killed.kill()
+    killed.wait(10)
     wait_until(lambda: not alive(api, service), 30, f"{service} to leave the network")
 
 
 def test_with_the_completion_service_stopped_a_run_waits_its_bound_then_fails_naming_it(
     cluster, api, box
 ):
+    cluster.supervised = False  # it stays down, as on a host where it cannot start
     kill(cluster, api, "completion")
     try:
         health = api.get("/health").json()
@@ -71,29 +75,25 @@ def test_with_the_completion_service_stopped_a_run_waits_its_bound_then_fails_na
         messages = [e["message"] for e in event_messages(api, run_id)]
         assert any("completion not ready yet: waiting up to 3 s" in m for m in messages)
     finally:
-        cluster.restart("completion")
+        cluster.supervised = True
+        wait_until(lambda: alive(api, "completion"), 120, "completion restarted")
 
 
-def test_a_run_waits_for_a_completion_service_killed_mid_run_and_continues_when_it_is_back(
-    cluster, api, box
-):
+def test_a_run_in_flight_when_completion_dies_goes_on_once_it_is_restarted(cluster, api, box):
+    """Killed while the run plans, completion is restarted by the supervisor; the run's
+    next completion waits for it if it is not back yet (`service_wait_s`)."""
     wait_until(lambda: alive(api, "completion"), 120, "completion up")
-    body = {"object": str(box), "service_wait_s": 240, "failing_lifts": 1, **SMALL}
-    run_id = start_run(api, body)
+    run_id = start_run(api, {"object": str(box), "failing_lifts": 1, **SMALL})
     store = RunStore(cluster.data_dir)
     wait_until(lambda: any(e.stage == "plan" for e in store.events(run_id)), 120, "planning")
     kill(cluster, api, "completion")
-    waiting = wait_until(
-        lambda: [e for e in store.events(run_id) if "waiting up to 240 s" in e.message],
-        120,
-        "the run to wait for completion",
-    )
-    assert "completion" in waiting[0].message
-    cluster.restart("completion")
     status = finished(api, run_id, 300)
     assert status.state == "succeeded", status.error
     assert len(status.iterations) >= 2, "the failed lift's iteration was completed after all"
-    assert status.iterations[0].mesh is not None
+    assert all(it.mesh is not None for it in status.iterations)
+    workers = api.get("/workers").json()["workers"]
+    (completion,) = [w["info"] for w in workers if w["service"] == "completion"]
+    assert completion["restarts"] >= 1 and completion["last_exit_code"] == -9
 
 
 def test_restarting_the_api_during_a_run_loses_nothing(cluster, api, box):
@@ -102,7 +102,6 @@ def test_restarting_the_api_during_a_run_loses_nothing(cluster, api, box):
     wait_until(lambda: any(e.stage == "plan" for e in store.events(run_id)), 120, "planning")
     cluster.children["api"].kill()
     cluster.children["api"].wait(10)
-    cluster.restart("api")
     wait_until(lambda: answers(api), 30, "the restarted API")
     status = finished(api, run_id, 300)
     assert status.state == "succeeded", status.error

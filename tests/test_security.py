@@ -13,7 +13,6 @@ from shapegrasp.cluster.security import write_secure_setup
 from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services
 from shapegrasp.platform import keys
 from shapegrasp.platform.errors import Unreachable
-from shapegrasp.platform.runtime import SERVICES
 from shapegrasp.platform.transport import NetworkConfig, Node
 from shapegrasp.schemas import Empty, Lease, LeaseRequest, SceneRequest
 from shapegrasp.services.robot_bridge.picture import top_grasp
@@ -38,7 +37,7 @@ def cluster(secure: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[
     folder = tmp_path_factory.mktemp("secured-cluster")
     cluster = Cluster.on_free_ports(folder / "runs", log_dir=folder / "logs", secure_dir=secure)
     with running(cluster) as (node, _):
-        wait_for_services(node, set(SERVICES), 120)
+        wait_for_services(node, cluster.announced(), 120)
         yield cluster
 
 
@@ -109,15 +108,16 @@ def test_only_planner_credentials_lease_the_chunks_of_a_requesters_job(
             intruder.call(keys.PLANNER_JOB_LEASE, LeaseRequest(worker="intruder"), 3, **job)
 
 
-def test_after_the_router_restarts_every_service_reconnects_and_a_run_works(
+def test_after_the_router_dies_it_is_restarted_every_service_reconnects_and_a_run_works(
     cluster: Cluster, secure: Path, box: Path
 ) -> None:
-    cluster.children["router"].kill()
-    cluster.children["router"].wait(10)
-    cluster.restart("router")
+    killed = cluster.children["router"]
+    killed.kill()
+    killed.wait(10)
+    wait_until(lambda: cluster.children["router"] is not killed, 30, "the router's restart")
     cluster.wait_for_router()
     with joined(cluster, secure / "operator.json5") as operator:
-        wait_for_services(operator, set(SERVICES), 60)
+        wait_for_services(operator, cluster.announced(), 60)
     test_a_run_through_the_secured_router_holds_the_box(cluster, box)
 
 

@@ -426,7 +426,6 @@ def _bench(args: argparse.Namespace) -> int:
     from shapegrasp.geometry.meshes import object_file_problem
     from shapegrasp.platform.errors import InvalidRequest
     from shapegrasp.platform.logs import configure_logging
-    from shapegrasp.platform.runtime import SERVICES
 
     for path in args.objects:
         if problem := object_file_problem(path.expanduser().resolve()):
@@ -446,7 +445,7 @@ def _bench(args: argparse.Namespace) -> int:
             args.out / "store", log_dir=args.out / "logs", services=services
         )
         with running(cluster) as (node, _):
-            wait_for_services(node, set(SERVICES), START_TIMEOUT_S)
+            wait_for_services(node, cluster.announced(), START_TIMEOUT_S)
             done = run_bench(config, f"http://{cluster.api_host}:{cluster.api_port}")
     results = [result_of(status) for _, status in done]
     command = "shapegrasp " + " ".join(shlex.quote(a) for a in sys.argv[1:])

@@ -1,23 +1,53 @@
 """A run as a user drives it over REST: submit, follow its events, tabulate its iterations.
 
-`shapegrasp run` and `shapegrasp demo` use this against the API of a cluster, so a run from
-the terminal goes exactly the way `POST /runs` goes.
+`shapegrasp run`, `shapegrasp demo` and `shapegrasp bench` use this against the API of a
+cluster, so a run from the terminal goes exactly the way `POST /runs` goes. An API that is
+not listening yet, or restarts meanwhile, is waited for (up to `API_WAIT_S`); the events
+resume after the last one seen.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
+from typing import TypeVar
 
 import httpx
 from tqdm import tqdm
 
-from shapegrasp.platform.errors import InvalidRequest, ShapeGraspError
+from shapegrasp.platform.errors import InvalidRequest, ShapeGraspError, Unreachable
 from shapegrasp.schemas import EventKind, RunEvent, RunRequest, RunStatus, ShapeMetrics, Stage
+
+API_WAIT_S = 60.0
+"""how long a client waits for an API that does not answer (starting, or restarted)"""
+T = TypeVar("T")
+
+
+def patiently(
+    http: httpx.Client, call: Callable[[], T], idempotent: bool, wait_s: float = API_WAIT_S
+) -> T:
+    """`call()`, tried again while the API does not take connections, up to `wait_s`; then
+    Unreachable naming the API. A request that may have reached an API that died under it is
+    sent again only when `idempotent`, so a run is never posted twice."""
+    retried: tuple[type[Exception], ...] = (httpx.ConnectError,)
+    if idempotent:
+        retried += (httpx.ReadError, httpx.RemoteProtocolError)
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            return call()
+        except retried as error:
+            if time.monotonic() > deadline:
+                raise Unreachable(
+                    f"the API at {http.base_url} took no connection in {wait_s:g} s ({error})"
+                ) from None
+            time.sleep(0.2)
 
 
 def submit(http: httpx.Client, request: RunRequest) -> str:
     """POST /runs; the run id, or the API's complaint as a typed error."""
-    reply = http.post("/runs", json=request.model_dump(mode="json"))
+    body = request.model_dump(mode="json")
+    reply = patiently(http, lambda: http.post("/runs", json=body), idempotent=False)
     if reply.status_code == 422:
         problems = "; ".join(
             f"{'.'.join(str(p) for p in d['loc'][1:]) or 'body'}: {d['msg']}"
@@ -30,11 +60,25 @@ def submit(http: httpx.Client, request: RunRequest) -> str:
 
 
 def events(http: httpx.Client, run_id: str) -> Iterator[RunEvent]:
-    """The run's events as the API streams them (server-sent events), until it ends."""
-    with http.stream("GET", f"/runs/{run_id}/events", timeout=None) as stream:
-        for line in stream.iter_lines():
-            if line.startswith("data: "):
-                yield RunEvent.model_validate_json(line.removeprefix("data: "))
+    """The run's events as the API streams them (server-sent events), until it ends; when
+    the API goes away meanwhile, from the next event on once it is back."""
+    after = 0
+    while True:
+        request = http.build_request(
+            "GET", f"/runs/{run_id}/events", headers={"Last-Event-ID": str(after)}, timeout=None
+        )
+        stream = patiently(http, lambda r=request: http.send(r, stream=True), idempotent=True)
+        try:
+            for line in stream.iter_lines():
+                if line.startswith("data: "):
+                    event = RunEvent.model_validate_json(line.removeprefix("data: "))
+                    after = event.seq
+                    yield event
+            return
+        except (httpx.ReadError, httpx.RemoteProtocolError):
+            continue  # the API went away mid-stream: ask again from the next event
+        finally:
+            stream.close()
 
 
 def follow(api: str, request: RunRequest, progress: bool = True) -> RunStatus:
@@ -56,7 +100,8 @@ def follow(api: str, request: RunRequest, progress: bool = True) -> RunStatus:
                     bar.write(event.message)
                 elif event.kind in (EventKind.error, EventKind.info, EventKind.evidence_left_out):
                     bar.write(event.message)
-        return RunStatus.model_validate(http.get(f"/runs/{run_id}").json())
+        final = patiently(http, lambda: http.get(f"/runs/{run_id}"), idempotent=True)
+        return RunStatus.model_validate(final.json())
 
 
 COLUMNS = (

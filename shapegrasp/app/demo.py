@@ -13,7 +13,6 @@ from pathlib import Path
 from shapegrasp import ASSETS
 from shapegrasp.app.client import follow, iteration_table
 from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services
-from shapegrasp.platform.runtime import SERVICES
 from shapegrasp.schemas import RunRequest, RunState, RunStatus, Source
 
 DEMO_OBJECT = ASSETS / "objects" / "bottle.obj"
@@ -47,7 +46,7 @@ def local_run(
     Returns the run's final status, the exit code of every process and the start-up time.
     """
     with running(cluster) as (node, codes):
-        started = wait_for_services(node, {*SERVICES}, START_TIMEOUT_S)
+        started = wait_for_services(node, cluster.announced(), START_TIMEOUT_S)
         api = f"http://{cluster.api_host}:{cluster.api_port}"
         if progress:
             print(

@@ -35,6 +35,8 @@ import time
 from importlib.metadata import entry_points
 from pathlib import Path
 
+import psutil
+
 from shapegrasp.platform.runtime import SERVICES
 
 PR_SET_PDEATHSIG = 1
@@ -93,12 +95,24 @@ class Child:
     def kill(self) -> None:
         self.send_signal(signal.SIGKILL)
 
+    def gone(self) -> bool:
+        """Whether the process no longer runs. `poll` says 255 as soon as the fork server
+        died, while the child may still be stopping on the SIGTERM that death sent it."""
+        try:
+            return psutil.Process(self.pid).status() == psutil.STATUS_ZOMBIE
+        except psutil.NoSuchProcess:
+            return True
 
-def start(name: str, args: list[str], log: Path | None = None) -> Child:
-    """`shapegrasp ARGS` as child `name`, its output appended to `log` (else this terminal)."""
+
+def start(
+    name: str, args: list[str], log: Path | None = None, environment: dict[str, str] | None = None
+) -> Child:
+    """`shapegrasp ARGS` as child `name`, its output appended to `log` (else this terminal),
+    with the caller's environment and `environment` on top. A fork server that died is
+    started anew first (multiprocessing does that)."""
     process = _context.Process(
         target=_child_main,
-        args=(name, args, None if log is None else str(log), dict(os.environ)),
+        args=(name, args, None if log is None else str(log), os.environ | (environment or {})),
         name=name,
         daemon=False,
     )

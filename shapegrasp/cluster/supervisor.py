@@ -9,6 +9,12 @@ several hosts; secured, that router takes TLS, users and its access-control list
 The supervisor starts the children, forked from a server that imported every service once
 (`forked`), and on SIGINT/SIGTERM stops them: SIGTERM first, SIGKILL after a grace
 period. Children also get SIGTERM from the kernel if the supervisor itself dies.
+
+While it runs it supervises: a child that exits unasked is started again after a back-off
+(1 s, doubling to 30 s, back to 1 s once a child has run for a minute), and is told how often
+and how it died, which it shows in its `info` (and so `GET /workers`). Five exits within a
+minute are reported as a crash loop. When the fork server itself dies, every child dies with
+it; each is restarted from a new server once its old process is gone.
 """
 
 from __future__ import annotations
@@ -17,7 +23,9 @@ import logging
 import signal
 import socket
 import subprocess
+import threading
 import time
+from collections import deque
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -26,10 +34,17 @@ from pathlib import Path
 from shapegrasp.cluster import forked
 from shapegrasp.platform.errors import InvalidRequest, Unreachable
 from shapegrasp.platform.keys import RUN_SERVICES
-from shapegrasp.platform.runtime import SERVICES, wait_for_stop_signal
+from shapegrasp.platform.runtime import LAST_EXIT_CODE, RESTARTS, SERVICES, wait_for_stop_signal
 from shapegrasp.platform.transport import NetworkConfig, Node
 
 STOP_GRACE_S = 10.0
+FIRST_BACKOFF_S = 1.0
+MAX_BACKOFF_S = 30.0
+STEADY_AFTER_S = 60.0
+"""a child that ran this long before it died is restarted after FIRST_BACKOFF_S again"""
+CRASH_LOOP_EXITS = 5
+"""this many exits within STEADY_AFTER_S are a crash loop"""
+SUPERVISE_EVERY_S = 0.2
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +61,34 @@ def free_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         return probe.getsockname()[1]
+
+
+@dataclass
+class Restarts:
+    """What the supervisor knows of one child's deaths."""
+
+    count: int = 0
+    last_exit_code: int | None = None
+    backoff_s: float = 0.0
+    due: float | None = None
+    """when (monotonic) the child, now dead, is started again"""
+    exits: deque[float] = field(default_factory=deque)
+    """when it died, within the last STEADY_AFTER_S"""
+
+    @property
+    def crash_loop(self) -> bool:
+        return len(self.exits) >= CRASH_LOOP_EXITS
+
+    def died(self, code: int, now: float, ran_s: float) -> None:
+        """Note an exit and when to start again: the back-off doubles while the child keeps
+        dying soon after it starts."""
+        self.last_exit_code = code
+        steady = ran_s >= STEADY_AFTER_S or self.backoff_s == 0.0
+        self.backoff_s = FIRST_BACKOFF_S if steady else min(2 * self.backoff_s, MAX_BACKOFF_S)
+        self.due = now + self.backoff_s
+        self.exits.append(now)
+        while self.exits and self.exits[0] < now - STEADY_AFTER_S:
+            self.exits.popleft()
 
 
 @dataclass
@@ -66,7 +109,12 @@ class Cluster:
     """a `router` child listens on the endpoint and every process is its client"""
     secure_dir: Path | None = None
     """`shapegrasp secure-setup` output: TLS, credentials per role and the ACL (routed)"""
+    supervised: bool = True
+    """restart a child that exits unasked (`supervise`)"""
     children: dict[str, forked.Child] = field(default_factory=dict)
+    restarts: dict[str, Restarts] = field(default_factory=dict)
+    started_at: dict[str, float] = field(default_factory=dict)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def __post_init__(self) -> None:
         self.routed = self.routed or self.secure_dir is not None
@@ -94,6 +142,11 @@ class Cluster:
         if self.secure_dir is not None:
             options += ["--zenoh-config", str(self.secure_dir / f"{role}.json5")]
         return options
+
+    def announced(self) -> set[str]:
+        """Every service whose liveliness token says this cluster takes runs: the services,
+        and the API once it listens."""
+        return {*self.services, *(["api"] if self.api else [])}
 
     def member_network(self) -> NetworkConfig:
         """The supervisor's own place in the network: the rendezvous, or the router's client."""
@@ -138,14 +191,49 @@ class Cluster:
                 self.wait_for_router()
 
     def restart(self, name: str) -> forked.Child:
-        """Start child `name` (again, after it died or was killed)."""
+        """Start child `name` (again, after it died or was killed), telling it how often it
+        was restarted and how it last died."""
         if name in self.children and self.children[name].poll() is None:
             raise ValueError(f"{name} is still running (pid {self.children[name].pid})")
         log_file = None if self.log_dir is None else self.log_dir / f"{name}.log"
-        child = forked.start(name, self.commands()[name], log_file)
+        record = self.restarts.setdefault(name, Restarts())
+        told = {RESTARTS: str(record.count)}
+        if record.last_exit_code is not None:
+            told[LAST_EXIT_CODE] = str(record.last_exit_code)
+        child = forked.start(name, self.commands()[name], log_file, told)
         self.children[name] = child
-        log.info("started", extra={"child": name, "pid": child.pid})
+        self.started_at[name] = time.monotonic()
+        log.info("started", extra={"child": name, "pid": child.pid, "restarts": record.count})
         return child
+
+    def supervise(self) -> list[str]:
+        """One look at every child: a death noted, a restart that is due made. Returns what
+        happened, a line each, for the terminal."""
+        said: list[str] = []
+        now = time.monotonic()
+        with self._lock:
+            if not self.supervised:
+                return said
+            for name, child in self.children.items():
+                record = self.restarts.setdefault(name, Restarts())
+                if record.due is None and child.poll() is not None:
+                    record.died(child.returncode, now, now - self.started_at.get(name, now))
+                    said.append(
+                        f"{name} exited with {child.returncode}; restarting in "
+                        f"{record.backoff_s:g} s"
+                        + (
+                            f" (crash loop: {len(record.exits)} exits in {STEADY_AFTER_S:g} s)"
+                            if record.crash_loop
+                            else ""
+                        )
+                    )
+                    level = logging.ERROR if record.crash_loop else logging.WARNING
+                    log.log(level, said[-1], extra={"child": name, "code": child.returncode})
+                elif record.due is not None and now >= record.due and child.gone():
+                    record.due = None
+                    record.count += 1
+                    self.restart(name)
+        return said
 
     def wait_for_router(self, timeout: float = 30.0) -> None:
         address = self.zenoh_endpoint.split("/", 1)[1].split("?")[0].split("#")[0]
@@ -161,11 +249,10 @@ class Cluster:
                     raise Unreachable(f"the router did not listen on {where}") from None
                 time.sleep(0.1)
 
-    def exited(self) -> dict[str, int]:
-        return {n: p.returncode for n, p in self.children.items() if p.poll() is not None}
-
     def stop(self, grace_s: float = STOP_GRACE_S) -> dict[str, int]:
         """Stop every child; returns their exit codes."""
+        with self._lock:
+            self.supervised = False
         for child in self.children.values():
             if child.poll() is None:
                 child.send_signal(signal.SIGTERM)
@@ -183,17 +270,30 @@ class Cluster:
 @contextmanager
 def running(cluster: Cluster) -> Iterator[tuple[Node, dict[str, int]]]:
     """A node of the cluster's network (its rendezvous, or a client of its router) while its
-    children run; the exit codes fill in at exit."""
+    children run, supervised when the cluster is; the exit codes fill in at exit."""
     codes: dict[str, int] = {}
+    watching = threading.Event()
+    watcher = threading.Thread(target=_supervise, args=(cluster, watching), daemon=True)
     try:
         if cluster.routed:
             cluster.start()
         with Node(cluster.member_network()) as node:
             if not cluster.routed:
                 cluster.start()
+            if cluster.supervised:
+                watcher.start()
             yield node, codes
     finally:
+        watching.set()
+        if watcher.is_alive():
+            watcher.join()
         codes.update(cluster.stop())
+
+
+def _supervise(cluster: Cluster, stop: threading.Event) -> None:
+    while not stop.wait(SUPERVISE_EVERY_S):
+        for line in cluster.supervise():
+            print(f"shapegrasp: {line}", flush=True)
 
 
 def alive_services(node: Node) -> set[str]:
@@ -222,17 +322,13 @@ def run_up(cluster: Cluster) -> int:
             f"http://127.0.0.1:{cluster.viewer_port}. Ctrl-C stops.",
             flush=True,
         )
-        reported: set[str] = set()
+        ready: list[float] = []
         started = time.monotonic()
 
         def report() -> None:
-            if "ready" not in reported and set(RUN_SERVICES) <= alive_services(node):
-                reported.add("ready")
-                print(f"shapegrasp up: ready in {time.monotonic() - started:.1f} s", flush=True)
-            for name, code in cluster.exited().items():
-                if name not in reported:
-                    reported.add(name)
-                    log.error("child exited", extra={"child": name, "code": code})
+            if not ready and set(RUN_SERVICES) <= alive_services(node):
+                ready.append(time.monotonic() - started)
+                print(f"shapegrasp up: ready in {ready[0]:.1f} s", flush=True)
 
         wait_for_stop_signal(report)
     print(f"shapegrasp up: stopped {', '.join(f'{n}={c}' for n, c in codes.items())}", flush=True)
