@@ -7,7 +7,9 @@ from pathlib import Path
 
 import pytest
 
+from shapegrasp.app.bench import BENCH_URDFS, objects_of
 from shapegrasp.app.cli import COMMANDS, build_parser
+from shapegrasp.services.completion.household import HOUSEHOLD, names
 
 
 def test_every_subcommand_of_the_parser_runs_through_the_table():
@@ -60,3 +62,12 @@ def test_cli_bench_with_a_bad_option_names_it_before_it_starts_anything(tmp_path
     assert words in result.stderr, result.stderr
     assert "Traceback" not in result.stderr
     assert not (tmp_path / "bench").exists()
+
+
+def test_a_bench_object_set_stands_for_the_held_out_objects_it_names():
+    found = objects_of(["household-test", "urdfs-test", "mine.obj"])
+    assert found[:15] == [HOUSEHOLD / f"{name}.ply" for name in names("test")]
+    assert [path.stem for path in found[15:20]] == [str(i) for i in BENCH_URDFS]
+    assert all(path.is_file() for path in found[:20])
+    assert found[20:] == [Path("mine.obj")]
+    assert not {path.stem for path in objects_of(["household-train"])} & set(names("test"))

@@ -30,6 +30,28 @@ from shapegrasp.evaluation.tables import (
 )
 from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import ArmName, RunRequest, RunStatus, Source
+from shapegrasp.services.completion import household
+from shapegrasp.services.completion.dataset import RANDOM_URDFS
+
+BENCH_URDFS = (906, 910, 912, 915, 917)
+"""the held-out random_urdfs that the arm benches grasp (`TEST_URDFS`, never trained on)"""
+OBJECT_SETS = ("household-test", "household-train", "urdfs-test")
+
+
+def objects_of(names: list[str]) -> list[Path]:
+    """Object files, where a name of `OBJECT_SETS` stands for its files: the household
+    test or train split (`services/completion/household.py`), or `BENCH_URDFS`."""
+    out: list[Path] = []
+    for name in names:
+        if name.startswith("household-"):
+            split = name.removeprefix("household-")
+            out += [household.HOUSEHOLD / f"{n}.ply" for n in household.names(split)]
+        elif name == "urdfs-test":
+            out += [RANDOM_URDFS / str(i) / f"{i}.urdf" for i in BENCH_URDFS]
+        else:
+            out.append(Path(name))
+    return out
+
 
 BENCH_SOURCES = [Source.visual, Source.camera_free_space, Source.gripper_free_space, Source.tactile]
 """what each run gathers and feeds its own re-completions (the variants pick from it)"""

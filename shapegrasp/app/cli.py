@@ -118,7 +118,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--data-dir", type=Path, default=Path("runs"))
 
     bench = commands.add_parser("bench", help="the paper's tables, in simulation, on mesh files")
-    bench.add_argument("--objects", nargs="+", type=Path, required=True, help="OBJ/STL/PLY/URDF")
+    bench.add_argument(
+        "--objects",
+        nargs="+",
+        required=True,
+        metavar="OBJECT",
+        help="OBJ/STL/PLY/URDF files, or sets: household-test, household-train, urdfs-test",
+    )
     bench.add_argument("--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec")
     bench.add_argument("--arm", default="none", choices=ARMS, help="the arm under the hand")
     bench.add_argument("--runs", type=int, default=2, help="runs per object (seeds 0..N-1)")
@@ -416,6 +422,7 @@ def _bench(args: argparse.Namespace) -> int:
         BenchConfig,
         finished_runs,
         grasp_report,
+        objects_of,
         planned_runs,
         run_bench,
     )
@@ -427,12 +434,13 @@ def _bench(args: argparse.Namespace) -> int:
     from shapegrasp.platform.errors import InvalidRequest
     from shapegrasp.platform.logs import configure_logging
 
-    for path in args.objects:
+    objects = objects_of(args.objects)
+    for path in objects:
         if problem := object_file_problem(path.expanduser().resolve()):
             raise InvalidRequest(problem)
     earlier = (args.against, finished_runs(args.against)) if args.against else None
     config = BenchConfig(
-        args.objects, args.gripper, args.runs, args.max_iters, args.out, args.samples, args.arm
+        objects, args.gripper, args.runs, args.max_iters, args.out, args.samples, args.arm
     )
     planned_runs(config)  # refuses a bad gripper or count before a cluster starts
     services = with_planners(args.planners)
