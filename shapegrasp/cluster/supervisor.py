@@ -217,22 +217,20 @@ class Cluster:
             for name, child in self.children.items():
                 record = self.restarts.setdefault(name, Restarts())
                 if record.due is None and child.poll() is not None:
-                    record.died(child.returncode, now, now - self.started_at.get(name, now))
-                    said.append(
-                        f"{name} exited with {child.returncode}; restarting in "
-                        f"{record.backoff_s:g} s"
-                        + (
-                            f" (crash loop: {len(record.exits)} exits in {STEADY_AFTER_S:g} s)"
-                            if record.crash_loop
-                            else ""
-                        )
-                    )
-                    level = logging.ERROR if record.crash_loop else logging.WARNING
-                    log.log(level, said[-1], extra={"child": name, "code": child.returncode})
+                    said.append(self._note_death(name, child, record, now))
                 elif record.due is not None and now >= record.due and child.gone():
                     record.due = None
                     record.count += 1
                     self.restart(name)
+        return said
+
+    def _note_death(self, name: str, child: forked.Child, record: Restarts, now: float) -> str:
+        record.died(child.returncode, now, now - self.started_at.get(name, now))
+        said = f"{name} exited with {child.returncode}; restarting in {record.backoff_s:g} s"
+        if record.crash_loop:
+            said += f" (crash loop: {len(record.exits)} exits in {STEADY_AFTER_S:g} s)"
+        level = logging.ERROR if record.crash_loop else logging.WARNING
+        log.log(level, said, extra={"child": name, "code": child.returncode})
         return said
 
     def wait_for_router(self, timeout: float = 30.0) -> None:
