@@ -49,6 +49,7 @@ def _network_options(parser: argparse.ArgumentParser, modes: bool = True) -> Non
         type=Path,
         default=Path("runs"),
         help="run store and artifacts (default: ./runs)",
+        metavar="DIR",
     )
 
 
@@ -69,15 +70,15 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
 
     up = commands.add_parser("up", help="every service on this host plus the REST API")
-    up.add_argument("--host", default="127.0.0.1", help="REST API address")
-    up.add_argument("--port", type=int, default=8000, help="REST API port")
+    up.add_argument("--host", default="127.0.0.1", help="REST API address", metavar="HOST")
+    up.add_argument("--port", type=int, default=8000, help="REST API port", metavar="PORT")
     up.add_argument(
         "--zenoh",
         default=DEFAULT_ENDPOINT,
         metavar="ENDPOINT",
         help="the endpoint of this host's peer network",
     )
-    up.add_argument("--data-dir", type=Path, default=Path("runs"))
+    up.add_argument("--data-dir", type=Path, default=Path("runs"), metavar="DIR")
     up.add_argument(
         "--routed",
         action="store_true",
@@ -89,33 +90,42 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="routed over TLS with a password per role and the ACL of `secure-setup DIR`",
     )
-    up.add_argument("--planners", type=int, default=1, help="planner worker processes")
+    up.add_argument("--planners", type=int, default=1, help="planner worker processes", metavar="N")
 
     demo = commands.add_parser(
         "demo", help="start the services, one grasp-and-complete run, the iteration table"
     )
-    demo.add_argument("--port", type=int, default=8000, help="REST API port")
+    demo.add_argument("--port", type=int, default=8000, help="REST API port", metavar="PORT")
     demo.add_argument("--zenoh", default=DEFAULT_ENDPOINT, metavar="ENDPOINT")
-    demo.add_argument("--data-dir", type=Path, default=Path("runs"))
+    demo.add_argument("--data-dir", type=Path, default=Path("runs"), metavar="DIR")
 
     run = commands.add_parser("run", help="one grasp-and-complete run, as POST /runs does")
-    run.add_argument("--object", required=True, help="mesh (OBJ/STL/PLY) or URDF")
-    run.add_argument("--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec")
+    run.add_argument("--object", required=True, help="mesh (OBJ/STL/PLY) or URDF", metavar="PATH")
+    run.add_argument(
+        "--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec", metavar="G"
+    )
     run.add_argument("--arm", default="none", choices=ARMS, help="the arm under the hand")
-    run.add_argument("--max-iters", type=int, default=5, help="R, the most grasp attempts")
+    run.add_argument(
+        "--max-iters", type=int, default=5, help="R, the most grasp attempts", metavar="R"
+    )
     run.add_argument(
         "--sources",
         nargs="+",
         default=[s.value for s in DEFAULT_SOURCES],
         help="what feeds completion: visual camera_free_space gripper_free_space tactile wrist "
         f"(default: {' '.join(DEFAULT_SOURCES)})",
+        metavar="SOURCE",
     )
-    run.add_argument("--seed", type=int, default=0)
-    run.add_argument("--yaw", type=float, default=0.0, help="object yaw on the table, rad")
-    run.add_argument("--samples", type=int, default=60, help="planner surface samples")
-    run.add_argument("--json", type=Path, help="the run's final status as JSON")
-    run.add_argument("--api", help="the API of a running cluster (default: start one here)")
-    run.add_argument("--data-dir", type=Path, default=Path("runs"))
+    run.add_argument("--seed", type=int, default=0, metavar="S")
+    run.add_argument(
+        "--yaw", type=float, default=0.0, help="object yaw on the table, rad", metavar="RAD"
+    )
+    run.add_argument("--samples", type=int, default=60, help="planner surface samples", metavar="N")
+    run.add_argument("--json", type=Path, help="the run's final status as JSON", metavar="OUT")
+    run.add_argument(
+        "--api", help="the API of a running cluster (default: start one here)", metavar="URL"
+    )
+    run.add_argument("--data-dir", type=Path, default=Path("runs"), metavar="DIR")
 
     bench = commands.add_parser("bench", help="the paper's tables, in simulation, on mesh files")
     bench.add_argument(
@@ -125,18 +135,33 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="OBJECT",
         help="OBJ/STL/PLY/URDF files, or sets: household-test, household-train, urdfs-test",
     )
-    bench.add_argument("--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec")
-    bench.add_argument("--arm", default="none", choices=ARMS, help="the arm under the hand")
-    bench.add_argument("--runs", type=int, default=2, help="runs per object (seeds 0..N-1)")
-    bench.add_argument("--max-iters", type=int, default=3, help="R, attempts per run")
-    bench.add_argument("--samples", type=int, default=60, help="planner surface samples")
-    bench.add_argument("--out", type=Path, required=True, help="results, summary.md, plots")
-    bench.add_argument("--api", help="the API of a running cluster (default: start one here)")
     bench.add_argument(
-        "--planners", type=int, default=1, help="planner workers of the cluster it starts"
+        "--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec", metavar="G"
+    )
+    bench.add_argument("--arm", default="none", choices=ARMS, help="the arm under the hand")
+    bench.add_argument(
+        "--runs", type=int, default=2, help="runs per object (seeds 0..N-1)", metavar="N"
+    )
+    bench.add_argument("--max-iters", type=int, default=3, help="R, attempts per run", metavar="R")
+    bench.add_argument(
+        "--samples", type=int, default=60, help="planner surface samples", metavar="N"
+    )
+    bench.add_argument("--out", type=Path, required=True, help="results, summary.md, plots")
+    bench.add_argument(
+        "--api", help="the API of a running cluster (default: start one here)", metavar="URL"
     )
     bench.add_argument(
-        "--against", type=Path, help="an earlier bench's --out, compared run for run in summary.md"
+        "--planners",
+        type=int,
+        default=1,
+        help="planner workers of the cluster it starts",
+        metavar="N",
+    )
+    bench.add_argument(
+        "--against",
+        type=Path,
+        help="an earlier bench's --out, compared run for run in summary.md",
+        metavar="DIR",
     )
     bench.add_argument(
         "--report", type=Path, metavar="DIR", help="also write the headline for the docs here"
@@ -145,18 +170,31 @@ def build_parser() -> argparse.ArgumentParser:
     render = commands.add_parser(
         "render", help="a PNG of the simulated hand closed at a grasp on an object"
     )
-    render.add_argument("--object", type=Path, required=True, help="mesh (OBJ/STL/PLY) or URDF")
-    render.add_argument("--scale", type=float, default=1.0, help="mesh units to metres")
-    render.add_argument("--yaw", type=float, default=0.0, help="object yaw on the table, rad")
-    render.add_argument("--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec")
     render.add_argument(
-        "--grasp", type=Path, help="GraspRequest JSON (default: a top grasp over the object)"
+        "--object", type=Path, required=True, help="mesh (OBJ/STL/PLY) or URDF", metavar="PATH"
+    )
+    render.add_argument(
+        "--scale", type=float, default=1.0, help="mesh units to metres", metavar="S"
+    )
+    render.add_argument(
+        "--yaw", type=float, default=0.0, help="object yaw on the table, rad", metavar="RAD"
+    )
+    render.add_argument(
+        "--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec", metavar="G"
+    )
+    render.add_argument(
+        "--grasp",
+        type=Path,
+        help="GraspRequest JSON (default: a top grasp over the object)",
+        metavar="JSON",
     )
     render.add_argument("--lift", action="store_true", help="picture after lifting 0.10 m")
     render.add_argument("--out", type=Path, required=True, help="PNG file to write")
 
     complete = commands.add_parser("complete", help="complete one shape from a cloud")
-    complete.add_argument("--cloud", type=Path, required=True, help="PLY (normals optional)")
+    complete.add_argument(
+        "--cloud", type=Path, required=True, help="PLY (normals optional)", metavar="PLY"
+    )
     complete.add_argument(
         "--camera",
         type=Path,
@@ -165,20 +203,33 @@ def build_parser() -> argparse.ArgumentParser:
         "free space bounds the shape, as in a run",
     )
     complete.add_argument(
-        "--free-space", type=Path, action="append", default=[], help="PLY of points outside"
+        "--free-space",
+        type=Path,
+        action="append",
+        default=[],
+        help="PLY of points outside",
+        metavar="PLY",
     )
     complete.add_argument("--method", default="igr", choices=["igr", "convex_hull", "mirror"])
     complete.add_argument("--out", type=Path, required=True, help="mesh file (OBJ or PLY)")
-    complete.add_argument("--json", type=Path, help="result and timing as JSON")
+    complete.add_argument("--json", type=Path, help="result and timing as JSON", metavar="OUT")
 
     plan = commands.add_parser("plan", help="Algorithm 1 on a mesh: sorted grasps and timing")
     plan.add_argument("mesh", type=Path, help="watertight mesh (OBJ/STL/PLY), z up, metres")
-    plan.add_argument("--gripper", default="robotiq_2f85")
-    plan.add_argument("--workers", type=int, default=2, help="local workers to start if none run")
-    plan.add_argument("--samples", type=int, default=300, help="surface points sampled")
-    plan.add_argument("--rotations", type=int, default=1, help="turns about the approach axis")
-    plan.add_argument("--seed", type=int, default=0)
-    plan.add_argument("--first-k", type=int, help="answer once k good grasps are known")
+    plan.add_argument("--gripper", default="robotiq_2f85", metavar="G")
+    plan.add_argument(
+        "--workers", type=int, default=2, help="local workers to start if none run", metavar="N"
+    )
+    plan.add_argument(
+        "--samples", type=int, default=300, help="surface points sampled", metavar="N"
+    )
+    plan.add_argument(
+        "--rotations", type=int, default=1, help="turns about the approach axis", metavar="N"
+    )
+    plan.add_argument("--seed", type=int, default=0, metavar="S")
+    plan.add_argument(
+        "--first-k", type=int, help="answer once k good grasps are known", metavar="K"
+    )
     plan.add_argument("--connect", help="join this Zenoh endpoint instead of starting workers")
     plan.add_argument(
         "--zenoh-config",
@@ -186,31 +237,43 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="JSON5",
         help="with --connect: a Zenoh configuration (e.g. secure-setup's operator.json5)",
     )
-    plan.add_argument("--json", type=Path)
+    plan.add_argument("--json", type=Path, metavar="OUT")
 
     metrics = commands.add_parser("metrics", help="CD, HD, JS, precision/recall/F1 of a mesh")
-    metrics.add_argument("--pred", type=Path, required=True, help="predicted mesh")
-    metrics.add_argument("--gt", type=Path, required=True, help="ground-truth mesh")
-    metrics.add_argument("--json", type=Path)
+    metrics.add_argument("--pred", type=Path, required=True, help="predicted mesh", metavar="MESH")
+    metrics.add_argument("--gt", type=Path, required=True, help="ground-truth mesh", metavar="MESH")
+    metrics.add_argument("--json", type=Path, metavar="OUT")
 
     train = commands.add_parser(
         "train-completion", help="train the shape prior (checkpoints and resumes in --work)"
     )
-    train.add_argument("--work", type=Path, default=Path("runs/train-completion"))
+    train.add_argument("--work", type=Path, default=Path("runs/train-completion"), metavar="DIR")
     train.add_argument("--out", type=Path, help="weights file (default: the shipped prior.pt)")
-    train.add_argument("--steps", type=int, default=2_000, help="steps (cosine schedule)")
-    train.add_argument("--procedural", type=int, default=480, help="procedural shapes")
-    train.add_argument("--urdfs", type=int, default=240, help="pybullet_data random_urdfs")
     train.add_argument(
-        "--household-copies", type=int, default=8, help="instances per household train object"
+        "--steps", type=int, default=2_000, help="steps (cosine schedule)", metavar="N"
     )
-    train.add_argument("--seed", type=int, default=7)
-    train.add_argument("--device", default=None, help="default: cuda when available, else cpu")
+    train.add_argument("--procedural", type=int, default=480, help="procedural shapes", metavar="N")
+    train.add_argument(
+        "--urdfs", type=int, default=240, help="pybullet_data random_urdfs", metavar="N"
+    )
+    train.add_argument(
+        "--household-copies",
+        type=int,
+        default=8,
+        help="instances per household train object",
+        metavar="N",
+    )
+    train.add_argument("--seed", type=int, default=7, metavar="S")
+    train.add_argument(
+        "--device", default=None, help="default: cuda when available, else cpu", metavar="DEVICE"
+    )
 
     worker = commands.add_parser("worker", help="one service process joining a cluster")
     worker.add_argument("service", choices=sorted(SERVICES))
-    worker.add_argument("--instance-id", help="default: service-host-random")
-    worker.add_argument("--robot-id", default="sim", help="robot_bridge: the robot's id")
+    worker.add_argument("--instance-id", help="default: service-host-random", metavar="ID")
+    worker.add_argument(
+        "--robot-id", default="sim", help="robot_bridge: the robot's id", metavar="ID"
+    )
     worker.add_argument(
         "--settings", type=Path, metavar="FILE", help="the service's settings, JSON or TOML"
     )
@@ -242,21 +305,24 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help="DNS name or IP address clients reach the router by (repeatable)",
     )
-    secure.add_argument("--port", type=int, default=7447)
+    secure.add_argument("--port", type=int, default=7447, metavar="PORT")
 
     viewer = commands.add_parser("viewer", help="the live 3D view of every run, in the browser")
-    viewer.add_argument("--host", default="127.0.0.1", help="address the viewer listens on")
-    viewer.add_argument("--port", type=int, default=8080)
+    viewer.add_argument(
+        "--host", default="127.0.0.1", help="address the viewer listens on", metavar="HOST"
+    )
+    viewer.add_argument("--port", type=int, default=8080, metavar="PORT")
     _network_options(viewer)
 
     api = commands.add_parser("api", help="the REST control plane alone")
-    api.add_argument("--host", default="127.0.0.1")
-    api.add_argument("--port", type=int, default=8000)
+    api.add_argument("--host", default="127.0.0.1", metavar="HOST")
+    api.add_argument("--port", type=int, default=8000, metavar="PORT")
     api.add_argument(
         "--token-file",
         type=Path,
         help="bearer token for mutating requests (default: $SHAPEGRASP_API_TOKEN); required "
         "beyond loopback",
+        metavar="FILE",
     )
     _network_options(api)
 
