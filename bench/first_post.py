@@ -3,15 +3,17 @@ not listening: N cluster starts, each followed at once by one POST /runs, with n
 
     .venv/bin/python bench/first_post.py [--starts 30]
 
-Each start is a new cluster of every service and the API, as `shapegrasp run` starts one; the
-POST is sent as soon as every process's liveliness token is seen (the API declares its own
-only once its socket listens). Prints, per start, the seconds to the tokens and the POST's
-status, then how many POSTs found no listener (connection errors).
+Each start is a new `shapegrasp up` process, as a user starts it; the POST is sent as soon as
+every process's liveliness token is seen (the API declares its own only once its socket
+listens), which is what `shapegrasp run` waits for. Prints, per start, the seconds to the
+tokens and the POST's status, then how many POSTs found no listener (connection errors).
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -19,20 +21,29 @@ from pathlib import Path
 import httpx
 
 from shapegrasp.app.demo import DEMO_OBJECT, START_TIMEOUT_S
-from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services
+from shapegrasp.cluster.supervisor import free_port, wait_for_services
+from shapegrasp.platform.runtime import SERVICES
+from shapegrasp.platform.transport import NetworkConfig, Node
 
 
 def one_start(folder: Path) -> tuple[float, str]:
     """Seconds until every token is seen, and what the POST sent then got."""
-    cluster = Cluster.on_free_ports(folder / "runs", log_dir=folder / "logs")
-    with running(cluster) as (node, _):
-        started = wait_for_services(node, cluster.announced(), START_TIMEOUT_S)
-        body = {"object": str(DEMO_OBJECT), "max_iters": 1}
-        try:
-            answer = httpx.post(f"http://127.0.0.1:{cluster.api_port}/runs", json=body)
-        except httpx.ConnectError as error:
-            return started, f"connection error: {error}"
-        return started, str(answer.status_code)
+    port, endpoint = free_port(), f"tcp/127.0.0.1:{free_port()}"
+    command = [sys.executable, "-m", "shapegrasp", "up", "--port", str(port)]
+    command += ["--zenoh", endpoint, "--data-dir", str(folder)]
+    up = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        with Node(NetworkConfig(connect=[endpoint])) as node:
+            started = wait_for_services(node, {*SERVICES, "api"}, START_TIMEOUT_S)
+            body = {"object": str(DEMO_OBJECT), "max_iters": 1}
+            try:
+                answer = httpx.post(f"http://127.0.0.1:{port}/runs", json=body)
+            except httpx.ConnectError as error:
+                return started, f"connection error: {error}"
+            return started, str(answer.status_code)
+    finally:
+        up.terminate()
+        up.wait(30)
 
 
 def main() -> None:
