@@ -45,8 +45,10 @@ def local_run(
 
     Returns the run's final status, the exit code of every process and the start-up time.
     """
-    with running(cluster) as (node, codes):
-        started = wait_for_services(node, cluster.announced(), START_TIMEOUT_S)
+    began = time.monotonic()
+    with running(cluster) as (node, codes):  # its fork server imports every service first
+        wait_for_services(node, cluster.announced(), START_TIMEOUT_S)
+        started = time.monotonic() - began
         api = f"http://{cluster.api_host}:{cluster.api_port}"
         if progress:
             print(
