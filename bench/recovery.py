@@ -13,6 +13,7 @@ again and until the run has succeeded.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
 import subprocess
 import sys
@@ -51,11 +52,9 @@ def until(predicate, timeout: float = 300.0) -> float:
     """Seconds until `predicate()` holds (it may fail while the API is down)."""
     began = time.monotonic()
     while time.monotonic() - began < timeout:
-        try:
+        with contextlib.suppress(httpx.TransportError):  # the API is down meanwhile
             if predicate():
                 return time.monotonic() - began
-        except httpx.TransportError:
-            pass
         time.sleep(0.1)
     raise TimeoutError(f"not within {timeout:g} s")
 
