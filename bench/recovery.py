@@ -19,6 +19,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import httpx
@@ -48,7 +49,7 @@ def pids(api: httpx.Client) -> dict[str, int]:
     return {w.service: w.info.pid for w in workers if w.info}
 
 
-def until(predicate, timeout: float = 300.0) -> float:
+def until(predicate: Callable[[], bool], timeout: float = 300.0) -> float:
     """Seconds until `predicate()` holds (it may fail while the API is down)."""
     began = time.monotonic()
     while time.monotonic() - began < timeout:
