@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from shapegrasp.app.bench import BENCH_URDFS, objects_of
+from shapegrasp.app.bench import BENCH_URDFS, OBJECT_SETS, objects_of
 from shapegrasp.app.cli import COMMANDS, build_parser
 from shapegrasp.services.completion.household import HOUSEHOLD, names
 
@@ -71,3 +71,8 @@ def test_a_bench_object_set_stands_for_the_held_out_objects_it_names():
     assert all(path.is_file() for path in found[:20])
     assert found[20:] == [Path("mine.obj")]
     assert not {path.stem for path in objects_of(["household-train"])} & set(names("test"))
+    assert objects_of(["household-tests"]) == [Path("household-tests")]  # a file, then
+    bench_help = " ".join(
+        build_parser()._subparsers._group_actions[0].choices["bench"].format_help().split()
+    )
+    assert all(name in bench_help for name in OBJECT_SETS)

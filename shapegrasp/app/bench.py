@@ -36,6 +36,7 @@ from shapegrasp.services.completion.dataset import RANDOM_URDFS
 BENCH_URDFS = (906, 910, 912, 915, 917)
 """the held-out random_urdfs that the arm benches grasp (`TEST_URDFS`, never trained on)"""
 OBJECT_SETS = ("household-test", "household-train", "urdfs-test")
+"""names that `objects_of` takes for sets of objects the project has"""
 
 
 def objects_of(names: list[str]) -> list[Path]:
@@ -43,11 +44,11 @@ def objects_of(names: list[str]) -> list[Path]:
     test or train split (`services/completion/household.py`), or `BENCH_URDFS`."""
     out: list[Path] = []
     for name in names:
-        if name.startswith("household-"):
-            split = name.removeprefix("household-")
-            out += [household.HOUSEHOLD / f"{n}.ply" for n in household.names(split)]
-        elif name == "urdfs-test":
+        if name == "urdfs-test":
             out += [RANDOM_URDFS / str(i) / f"{i}.urdf" for i in BENCH_URDFS]
+        elif name in OBJECT_SETS:
+            split = "test" if name == "household-test" else "train"
+            out += [household.HOUSEHOLD / f"{n}.ply" for n in household.names(split)]
         else:
             out.append(Path(name))
     return out
