@@ -362,10 +362,12 @@ async def http_error(request: Request, error: StarletteHTTPException) -> Respons
         return JSONResponse(reply.model_dump(mode="json"), 400)
     if error.status_code == 405:
         methods = sorted(
-            method
-            for route in router.routes
-            if route.matches(request.scope)[0] is not Match.NONE
-            for method in getattr(route, "methods", None) or ()
+            {
+                method
+                for route in router.routes
+                if route.matches(request.scope)[0] is not Match.NONE
+                for method in getattr(route, "methods", None) or ()
+            }
         )
         reply = ErrorReply(
             code=ErrorCode.invalid_request,
