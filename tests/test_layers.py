@@ -1,6 +1,6 @@
 """The layout is the architecture: layers import one way only, and no module imports itself back.
 
-    schemas ← platform ← geometry ← sim, evaluation ← services ← cluster ← app
+    schemas ← platform ← geometry ← sim, evaluation, ros2 ← services ← cluster ← app
 
 Every import counts, at the top of a module or inside a function.
 """
@@ -23,7 +23,7 @@ LAYERS = [
     ("shapegrasp.schemas",),
     ("shapegrasp", "shapegrasp.platform"),
     ("shapegrasp.geometry",),
-    ("shapegrasp.sim", "shapegrasp.evaluation"),
+    ("shapegrasp.sim", "shapegrasp.evaluation", "shapegrasp.ros2"),
     ("shapegrasp.services",),
     ("shapegrasp.cluster",),
     ("shapegrasp.app", "shapegrasp.__main__"),
