@@ -327,6 +327,11 @@ class ShapeUpdate(Message):
     grasps: list[Pose] = Field(default_factory=list, max_length=20, description="top planned")
     executed: Pose | None = Field(None, description="the grasp executed in this iteration")
     metrics: ShapeMetrics | None = None
+    object_pose: Pose = Field(
+        default_factory=Pose,
+        description="T_r: the canonical frame in the world at this attempt (the world frame "
+        "at the object's view: identity for O_0)",
+    )
 
 
 class RunCheckpoint(Message):

@@ -3,6 +3,7 @@ and what runs leave for people: the bench's tables and plots, the viewer's page 
 
 from __future__ import annotations
 
+import json
 import shutil
 import signal
 import subprocess
@@ -13,7 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+import zenoh
 from PIL import Image
+from rosbags.highlevel import AnyReader
 
 from shapegrasp.app.bench import BenchConfig, run_bench
 from shapegrasp.evaluation.metrics import chamfer, surface_points
@@ -21,6 +24,17 @@ from shapegrasp.evaluation.tables import Result, write_summary
 from shapegrasp.geometry.camera_file import read_camera
 from shapegrasp.platform import keys
 from shapegrasp.platform.transport import NetworkConfig, Node
+from shapegrasp.ros2.messages import cloud_points, from_cdr
+from shapegrasp.ros2.names import (
+    ADMIN_SPACE,
+    CLOUD,
+    EVENTS,
+    ROS_TOPICS,
+    SHAPE,
+    gid,
+    parse_attachment,
+    parse_token,
+)
 from shapegrasp.schemas import Empty, Pose, RunCheckpoint, RunStatus
 from shapegrasp.services.orchestrator.choice import repeats
 from shapegrasp.services.planner.robustness import most_robust
@@ -104,6 +118,17 @@ SUBSCRIBER = """
 import sys, threading
 from shapegrasp.platform import keys
 from shapegrasp.platform.transport import NetworkConfig, Node
+from shapegrasp.ros2.messages import cloud_points, from_cdr
+from shapegrasp.ros2.names import (
+    ADMIN_SPACE,
+    CLOUD,
+    EVENTS,
+    ROS_TOPICS,
+    SHAPE,
+    gid,
+    parse_attachment,
+    parse_token,
+)
 out = open(sys.argv[2], "w", buffering=1)
 with Node(NetworkConfig(connect=[sys.argv[1]])) as node:
     node.subscribe(keys.RUN_SHAPE, lambda u, _key: out.write(
@@ -116,10 +141,21 @@ with Node(NetworkConfig(connect=[sys.argv[1]])) as node:
 @dataclass(frozen=True)
 class Watched:
     """A finished run and the shape updates that a subscriber in another process received
-    while it ran: `run_id iteration restart vertices sources` per line."""
+    while it ran: `run_id iteration restart vertices sources` per line; and what a plain
+    Zenoh session saw of it as ROS 2 would: (key, CDR payload, attachment) of every sample on
+    rmw_zenoh's keys, and the liveliness tokens."""
 
     status: RunStatus
     updates: list[list[str]]
+    ros_samples: list[tuple[str, bytes, bytes]]
+    ros_tokens: list[str]
+
+
+def plain_session(endpoint: str) -> zenoh.Session:
+    config = zenoh.Config()
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    return zenoh.open(config)
 
 
 @pytest.fixture(scope="module")
@@ -129,8 +165,22 @@ def failed_lift_run(cluster, api, failed_lift: dict, tmp_path_factory) -> Watche
     listener = subprocess.Popen(
         [sys.executable, "-c", SUBSCRIBER, cluster.zenoh_endpoint, str(received)]
     )
+    ros_samples: list[tuple[str, bytes, bytes]] = []
+    session = plain_session(cluster.zenoh_endpoint)
     try:
+        for key in ("0/shapegrasp/**", "0/tf/**"):
+            session.declare_subscriber(
+                key,
+                lambda s: ros_samples.append(
+                    (str(s.key_expr), s.payload.to_bytes(), s.attachment.to_bytes())
+                ),
+            )
         wait_until(lambda: received.is_file() and "ready" in received.read_text(), 30, "ready")
+        tokens = [
+            str(reply.ok.key_expr)
+            for reply in session.liveliness().get(f"{ADMIN_SPACE}/0/**", timeout=5)
+            if reply.ok is not None
+        ]
         status = finished(api, start_run(api, failed_lift))
         completed = [status.initial, *(it for it in status.iterations if it.mesh)]
         restarts = sum(it.resegmented for it in status.iterations)
@@ -140,7 +190,9 @@ def failed_lift_run(cluster, api, failed_lift: dict, tmp_path_factory) -> Watche
     finally:
         listener.send_signal(signal.SIGTERM)
         listener.wait(10)
-    return Watched(status, [line.split() for line in received.read_text().splitlines()[1:]])
+        session.close()
+    updates = [line.split() for line in received.read_text().splitlines()[1:]]
+    return Watched(status, updates, ros_samples, tokens)
 
 
 def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_again(failed_lift_run):
@@ -377,6 +429,62 @@ def test_a_subscriber_in_another_process_receives_every_shape_update(failed_lift
     meshes = [status.initial.mesh, *(it.mesh for it in status.iterations if it.mesh)]
     assert [n for _, n, _ in updates] == [len(trimesh.load(m).vertices) for m in meshes]
     assert updates[0][2] == "visual,camera_free_space" and "tactile" in updates[1][2]
+
+
+def test_ros2_nodes_see_every_shape_cloud_and_grasps_on_rmw_zenohs_keys(failed_lift_run):
+    status, samples = failed_lift_run.status, failed_lift_run.ros_samples
+    tokens = {key: parse_token(key) for key in failed_lift_run.ros_tokens}
+    [node] = [t for t in tokens.values() if t.kind == "NN"]
+    assert node.node_name == "shapegrasp" and node.domain_id == 0
+    published = {t.topic: key for key, t in tokens.items() if t.kind == "MP" and t.zid == node.zid}
+    assert set(published) == {topic.name for topic in ROS_TOPICS}
+    shapes = len(failed_lift_run.updates)
+    for topic in ROS_TOPICS:
+        token = tokens[published[topic.name]]
+        assert (token.dds_type, token.type_hash) == (topic.dds_type, topic.type_hash)
+        received = [(payload, a) for key, payload, a in samples if key == topic.key(0)]
+        decoded = [from_cdr(payload, topic.msgtype) for payload, _ in received]
+        attachments = [parse_attachment(a) for _, a in received]
+        sequences = [a.sequence for a in attachments]
+        assert sequences == sorted(sequences) and len(set(sequences)) == len(sequences)
+        assert {a.gid for a in attachments} == {gid(published[topic.name])}
+        if topic is EVENTS:
+            seqs = [
+                e["seq"] for m in decoded if (e := json.loads(m.data))["run_id"] == status.run_id
+            ]
+            assert len(seqs) > 10 and seqs == sorted(seqs)
+        else:
+            assert len(decoded) == shapes, topic.name
+    markers = [from_cdr(p, SHAPE.msgtype) for k, p, _ in samples if k == SHAPE.key(0)]
+    assert all(m.type == m.TRIANGLE_LIST and m.header.frame_id == "world" for m in markers)
+    if not any(it.resegmented for it in status.iterations):  # a marker per mesh, 3 corners a face
+        meshes = [status.initial.mesh, *(it.mesh for it in status.iterations if it.mesh)]
+        assert [len(m.points) for m in markers] == [3 * len(trimesh.load(p).faces) for p in meshes]
+    clouds = [from_cdr(p, CLOUD.msgtype) for k, p, _ in samples if k == CLOUD.key(0)]
+    assert len(cloud_points(clouds[0])) == clouds[0].width > 100
+
+
+def test_every_run_is_an_mcap_file_of_its_ros2_messages(failed_lift_run, api):
+    status = failed_lift_run.status
+    recording = Path(status.initial.mesh).parent / "run.mcap"
+    served = api.get(f"/runs/{status.run_id}/recording")
+    assert served.headers["content-type"] == "application/x-mcap"
+    assert served.content == recording.read_bytes()
+    with AnyReader([recording]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        events = [
+            json.loads(reader.deserialize(raw, c.msgtype).data)
+            for c, _, raw in reader.messages(
+                [c for c in reader.connections if c.topic == EVENTS.name]
+            )
+        ]
+    shapes = len(failed_lift_run.updates)
+    assert {t: n for t, n in counts.items() if t != EVENTS.name} == {
+        t.name: shapes for t in ROS_TOPICS if t is not EVENTS
+    }
+    streamed = event_messages(api, status.run_id)  # from the run's start: the loop's recording
+    start = next(i for i, e in enumerate(streamed) if e.get("state") == "running")
+    assert [e["seq"] for e in events] == [e["seq"] for e in streamed[start:]]
 
 
 def test_bench_writes_its_tables_and_plots_and_resumes_without_rerunning(

@@ -32,6 +32,7 @@ from shapegrasp import __version__
 from shapegrasp.geometry.meshes import object_file_problem
 from shapegrasp.platform import keys
 from shapegrasp.platform.errors import (
+    Conflict,
     InvalidRequest,
     NotFound,
     PayloadTooLarge,
@@ -55,6 +56,7 @@ from shapegrasp.schemas import (
     Worker,
     Workers,
 )
+from shapegrasp.services.orchestrator.artifacts import Artifacts
 from shapegrasp.services.orchestrator.store import RunStore
 
 HTTP_STATUS = {
@@ -73,7 +75,8 @@ LOOPBACK = ("127.0.0.1", "localhost", "::1")
 WHY = {
     400: "the body is not JSON",
     401: "a token is set and the request does not carry it",
-    404: "no such run, or no such mesh of it",
+    404: "no such run, or no such file of it",
+    409: "the run has not ended, or ended before it ran",
     413: "the body is larger than the API takes",
     429: "too many runs wait already",
     503: "no orchestrator answers",
@@ -314,6 +317,27 @@ def iteration_mesh(
         return FileResponse(path, media_type=media, filename=f"{run_id}_{iteration}.{format}")
     data = trimesh.load(path, force="mesh").export(file_type=format)
     return Response(data if isinstance(data, bytes) else data.encode(), media_type=media)
+
+
+MCAP = "application/x-mcap"
+
+
+@router.get(
+    "/runs/{run_id}/recording",
+    response_class=Response,
+    responses={200: {"content": {MCAP: {}}}, **errors(404, 409)},
+)
+def run_recording(run_id: str, runs: Store) -> Response:
+    """The run's ROS 2 messages as an MCAP file (Foxglove, `ros2 bag play`), once it ended."""
+    status = runs.get(run_id)
+    if not status.state.terminal:
+        raise Conflict(f"run {run_id} is {status.state.value}: its recording ends with it")
+    if status.started_at is None:
+        raise Conflict(f"run {run_id} was {status.state.value} before it ran: nothing was recorded")
+    path = Artifacts(runs.artifacts_dir(run_id)).recording()
+    if not path.is_file():
+        raise NotFound(f"run {run_id} has no recording: the orchestrator's ros.record is off")
+    return FileResponse(path, media_type=MCAP, filename=f"{run_id}.mcap")
 
 
 @router.get("/workers", response_model=Workers)

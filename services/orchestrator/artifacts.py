@@ -3,7 +3,8 @@
 Each view of the object (`00`, or `restart_02` when the run saw it anew before attempt 2) has
 its camera cloud, camera (`camera_TAG.json`) and, in simulation, the true mesh; each
 completion its mesh (`mesh_TAG.obj`) and sampled cloud; each attempt the hand's free space
-and, when used, the wrist view. All in the run's folder, in the canonical frame.
+and, when used, the wrist view. All in the run's folder, in the canonical frame; beside them
+the run's ROS 2 messages, in the world frame (`run.mcap`, `run-1.mcap` for a first resumption).
 """
 
 from __future__ import annotations
@@ -42,6 +43,17 @@ class Artifacts:
     def write_shape(self, tag: str, mesh: TriangleMesh, cloud: PointCloud) -> None:
         write_mesh(mesh, self.mesh(tag))
         write_cloud(cloud, self.mesh_cloud(tag))
+
+    def recording(self, part: int = 0) -> Path:
+        """The MCAP file of one orchestrator's part of the run (0: the first)."""
+        return self.folder / ("run.mcap" if part == 0 else f"run-{part}.mcap")
+
+    def new_recording(self) -> Path:
+        """The first recording part not yet written."""
+        part = 0
+        while self.recording(part).exists():
+            part += 1
+        return self.recording(part)
 
     def write_gripper_free_space(self, r: int, cloud: PointCloud) -> None:
         write_cloud(cloud, self.folder / f"gripper_free_space_{r:02d}.ply")

@@ -1,4 +1,8 @@
-"""What a run tells the world: its events (stored, then published), its shapes, its stages."""
+"""What a run tells the world: its events (stored, then published), its shapes, its stages.
+
+Beside the project's own topics, a run can speak ROS 2: every event and shape goes out as ROS 2
+messages on rmw_zenoh's keys (`RosPublisher`) and into the run's MCAP file (`McapRecording`).
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,10 @@ from contextlib import contextmanager
 
 from shapegrasp.platform import keys
 from shapegrasp.platform.transport import Node
+from shapegrasp.ros2.messages import RosMessage, event_message, shape_messages
+from shapegrasp.ros2.names import RosTopic
+from shapegrasp.ros2.publisher import RosPublisher
+from shapegrasp.ros2.recording import McapRecording
 from shapegrasp.schemas import EventKind, ShapeUpdate, Stage, Timing
 from shapegrasp.services.orchestrator.store import RunStore
 
@@ -16,22 +24,42 @@ class Journal:
     """The events and shape updates of one run, and the time of each stage it goes through.
 
     Every event is appended to the store first (the REST plane's event stream reads it back)
-    and then published on `keys.RUN_EVENTS`; shapes go out on `keys.RUN_SHAPE`.
+    and then published on `keys.RUN_EVENTS`; shapes go out on `keys.RUN_SHAPE`. With `ros`
+    and `recording`, both also go out as ROS 2 messages and into the MCAP file.
     """
 
-    def __init__(self, store: RunStore, node: Node, run_id: str) -> None:
+    def __init__(
+        self,
+        store: RunStore,
+        node: Node,
+        run_id: str,
+        ros: RosPublisher | None = None,
+        recording: McapRecording | None = None,
+    ) -> None:
         self.store = store
         self.node = node
         self.run_id = run_id
+        self.ros = ros
+        self.recording = recording
         self.current = Stage.start
         self._timing: dict[str, float] = {}
 
     def event(self, kind: EventKind, message: str, **fields: object) -> None:
         event = self.store.append_event(self.run_id, kind, message, **fields)
         self.node.publish(keys.RUN_EVENTS, event, run_id=self.run_id)
+        self._ros([event_message(event)], round(event.time * 1e9))
 
     def shape(self, update: ShapeUpdate) -> None:
         self.node.publish(keys.RUN_SHAPE, update, run_id=self.run_id)
+        stamp_ns = time.time_ns()
+        self._ros(shape_messages(update, stamp_ns), stamp_ns)
+
+    def _ros(self, messages: list[tuple[RosTopic, RosMessage]], stamp_ns: int) -> None:
+        for topic, message in messages:
+            if self.ros is not None:
+                self.ros.publish(topic, message, stamp_ns)
+            if self.recording is not None:
+                self.recording.write(topic, message, stamp_ns)
 
     @contextmanager
     def stage(self, stage: Stage, iteration: int) -> Iterator[None]:

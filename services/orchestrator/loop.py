@@ -164,7 +164,7 @@ class RunLoop:
             )
             run.info(f"attempt {r} {what}: O_{r} is the last shape", iteration=r)
         gathered, record.metrics = self._complete(
-            gathered, self.sources, request, r, view_tag(r), planned, executed, kept
+            gathered, self.sources, request, r, view_tag(r), planned, executed, kept, pose
         )
         record.mesh = str(run.artifacts.mesh(view_tag(r)))
         record.variants = self._variants(gathered, r)
@@ -243,9 +243,11 @@ class RunLoop:
         grasps: list[Pose] | None = None,
         executed: Pose | None = None,
         kept: CompletionResult | None = None,
+        pose: Pose | None = None,
     ) -> tuple[RunCheckpoint, ShapeMetrics | None]:
         """Complete O_r (or take `kept` as it), keep its files, measure it (simulation), and
-        publish it with what it was completed from and the grasps (canonical frame)."""
+        publish it with what it was completed from and the grasps (canonical frame), and T_r
+        (`pose`; identity at a view)."""
         with self.run.stage(Stage.complete, r):
             result = kept or self.services.complete(request)
         for warning in result.warnings:
@@ -275,6 +277,7 @@ class RunLoop:
                 grasps=(grasps or [])[:PLANNED_KEPT],
                 executed=executed,
                 metrics=metrics,
+                object_pose=pose or Pose(),
             )
         )
         self.run.journal.event(EventKind.shape, f"O_{r} from {', '.join(sources)}", iteration=r)

@@ -11,17 +11,20 @@ at its next stage boundary and stays resumable.
 from __future__ import annotations
 
 import logging
+import os
 import threading
 import time
 from collections import deque
 from typing import cast
 
-from pydantic import Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from shapegrasp.platform import keys
-from shapegrasp.platform.errors import Conflict
+from shapegrasp.platform.errors import Conflict, InvalidRequest
 from shapegrasp.platform.runtime import Handler, Service, ServiceContext
 from shapegrasp.platform.settings import ServiceSettings
+from shapegrasp.ros2.publisher import NODE_NAME, RosPublisher
+from shapegrasp.ros2.recording import McapRecording
 from shapegrasp.schemas import (
     EventKind,
     RunAccepted,
@@ -30,6 +33,7 @@ from shapegrasp.schemas import (
     RunStatus,
     RunSubmission,
 )
+from shapegrasp.services.orchestrator.artifacts import Artifacts
 from shapegrasp.services.orchestrator.clients import Services
 from shapegrasp.services.orchestrator.control import RunControl
 from shapegrasp.services.orchestrator.journal import Journal
@@ -37,6 +41,27 @@ from shapegrasp.services.orchestrator.loop import execute
 from shapegrasp.services.orchestrator.store import RunStore
 
 log = logging.getLogger(__name__)
+
+
+class RosSettings(BaseModel):
+    """ROS 2 output: rmw_zenoh topics on the orchestrator's Zenoh session, an MCAP per run."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    publish: bool = Field(True, description="publish every run's ROS 2 topics")
+    record: bool = Field(True, description="write every run's messages to run.mcap")
+    domain_id: int | None = Field(
+        None, ge=0, le=232, description="ROS_DOMAIN_ID (default: the variable's value, else 0)"
+    )
+    node_name: str = Field(NODE_NAME, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")
+
+    def domain(self) -> int:
+        if self.domain_id is not None:
+            return self.domain_id
+        value = os.environ.get("ROS_DOMAIN_ID", "0")
+        if not value.isdigit() or int(value) > 232:
+            raise InvalidRequest(f"ROS_DOMAIN_ID={value!r} is not a domain id (0 to 232)")
+        return int(value)
 
 
 class OrchestratorSettings(ServiceSettings):
@@ -48,6 +73,7 @@ class OrchestratorSettings(ServiceSettings):
         ge=0.0,
         description="the wait after start (the others' liveliness arrives) before the first look",
     )
+    ros: RosSettings = Field(default_factory=RosSettings, description="ROS 2 topics and MCAP")
 
 
 class OrchestratorService(Service):
@@ -57,6 +83,14 @@ class OrchestratorService(Service):
     def __init__(self, context: ServiceContext) -> None:
         super().__init__(context)
         self.store = RunStore(context.data_dir)
+        self.ros_settings = cast(OrchestratorSettings, context.settings).ros
+        self.ros = (
+            RosPublisher(
+                context.node.session, self.ros_settings.domain(), self.ros_settings.node_name
+            )
+            if self.ros_settings.publish
+            else None
+        )
         self.services = Services(context.node, context.robot_id)
         self.queue: deque[tuple[str, bool]] = deque()
         """(run id, resume) in order"""
@@ -75,9 +109,17 @@ class OrchestratorService(Service):
     def stop(self) -> None:
         self._stopping.set()
         self._worker.join(timeout=120)
+        if self.ros is not None:
+            self.ros.close()
 
-    def journal(self, run_id: str) -> Journal:
-        return Journal(self.store, self.context.node, run_id)
+    def journal(self, run_id: str, recording: McapRecording | None = None) -> Journal:
+        return Journal(self.store, self.context.node, run_id, self.ros, recording)
+
+    def recording(self, run_id: str) -> McapRecording | None:
+        """A new MCAP file for this process's part of the run (`Artifacts.new_recording`)."""
+        if not self.ros_settings.record:
+            return None
+        return McapRecording(Artifacts(self.store.artifacts_dir(run_id)).new_recording())
 
     def submit(self, submission: RunSubmission) -> RunAccepted:
         me = self.context.instance_id
@@ -137,12 +179,16 @@ class OrchestratorService(Service):
                 self._stopping.wait(0.1)
                 continue
             run_id, resume = item
+            recording = None
             try:
-                run = RunControl(self.services, self.store, self.journal(run_id), self._stopping)
-                execute(run, resume)
+                recording = self.recording(run_id)
+                journal = self.journal(run_id, recording)
+                execute(RunControl(self.services, self.store, journal, self._stopping), resume)
             except Exception:  # the store itself failed: keep serving the other runs
                 log.exception("run loop", extra={"run_id": run_id})
             finally:
+                if recording is not None:
+                    recording.close()
                 with self._lock:
                     self.current = None
 

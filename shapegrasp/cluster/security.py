@@ -27,6 +27,7 @@ from pathlib import Path
 
 from shapegrasp.platform import keys
 from shapegrasp.platform.errors import InvalidRequest
+from shapegrasp.ros2.names import ADMIN_SPACE, ROS_TOPICS
 
 
 @dataclass(frozen=True)
@@ -39,14 +40,24 @@ class Role:
     subscribes: tuple[str, ...] = ()
 
 
+ROS_PUBLISHER = "orchestrator"
+ROS_SUBSCRIBERS = ("operator",)
+"""who speaks and who hears a run's ROS 2 topics (`shapegrasp.ros2.names`), in any domain"""
+ROS_GRAPH = f"{ADMIN_SPACE}/**"
+ROS_KEYS = tuple(topic.key("*") for topic in ROS_TOPICS)
+
+
 def role(name: str) -> Role:
-    """A role's rights, read off the operations and topics of `shapegrasp.platform.keys`."""
+    """A role's rights, read off the operations and topics of `shapegrasp.platform.keys` and
+    the ROS 2 topics of `shapegrasp.ros2.names`."""
     ops = [op for op in keys.OPERATIONS if op is not keys.INFO]  # membership: `_membership`
     return Role(
         queries=tuple(op.pattern for op in ops if name in op.callers),
         answers=tuple(op.pattern for op in ops if name in op.servers),
-        publishes=tuple(t.pattern for t in keys.TOPICS if t.publisher == name),
-        subscribes=tuple(t.pattern for t in keys.TOPICS if name in t.subscribers),
+        publishes=tuple(t.pattern for t in keys.TOPICS if t.publisher == name)
+        + (ROS_KEYS if name == ROS_PUBLISHER else ()),
+        subscribes=tuple(t.pattern for t in keys.TOPICS if name in t.subscribers)
+        + (ROS_KEYS if name in ROS_SUBSCRIBERS else ()),
     )
 
 
@@ -92,9 +103,23 @@ def _rule(
     }
 
 
+def _ros_graph(name: str) -> list[dict[str, object]]:
+    """rmw_zenoh's liveliness tokens: the ROS 2 publisher announces its node and publishers;
+    a subscriber (RViz as `operator`) announces its own and sees everyone's."""
+    if name == ROS_PUBLISHER:
+        return [_rule(f"{name} announces ROS 2", "ingress", ["liveliness_token"], (ROS_GRAPH,))]
+    if name in ROS_SUBSCRIBERS:
+        messages = ["liveliness_token", *LIVELINESS_LOOKUPS]
+        return [
+            _rule(f"{name} joins the ROS 2 graph", "ingress", messages, (ROS_GRAPH,)),
+            _rule(f"{name} sees the ROS 2 graph", "egress", messages, (ROS_GRAPH,)),
+        ]
+    return []
+
+
 def _role_rules(name: str, role: Role) -> list[dict[str, object]]:
     """A role's sent messages are checked on ingress from its link, received ones on egress."""
-    rules = _membership(name)
+    rules = _membership(name) + _ros_graph(name)
     if role.queries:
         rules += [
             _rule(f"{name} queries", "ingress", ["query"], role.queries),
