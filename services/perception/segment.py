@@ -19,7 +19,7 @@ import open3d as o3d
 from scipy.spatial import cKDTree
 
 from shapegrasp.platform.errors import InvalidRequest
-from shapegrasp.schemas import RGBDFrame, WorkspaceBox
+from shapegrasp.schemas import CameraIntrinsics, Pose, RGBDFrame, WorkspaceBox
 from shapegrasp.services.perception.deproject import deproject
 
 
@@ -91,6 +91,35 @@ def table_plane(points: np.ndarray, config: SegmentConfig) -> np.ndarray:
     plane, _ = cloud.segment_plane(config.plane_distance, ransac_n=3, num_iterations=200)
     plane = np.asarray(plane)
     return plane if plane[2] >= 0 else -plane
+
+
+def camera_pose_on_table(
+    depth: np.ndarray, intrinsics: CameraIntrinsics, config: SegmentConfig | None = None
+) -> Pose:
+    """Where a camera of unknown pose stands over the table it sees: its optical frame in a
+    table frame with z up the table's normal, the origin where the optical axis meets the
+    table, and x along the image's x. The table is the largest plane in view."""
+    config = config or SegmentConfig()
+    seen = deproject(depth, intrinsics, Pose()).reshape(-1, 3)
+    points = seen[np.isfinite(seen).all(axis=1)]
+    a, b, c, d = table_plane(points, config)
+    if d < 0:  # the normal towards the camera, at the optical frame's origin
+        a, b, c, d = -a, -b, -c, -d
+    if c > -0.1:
+        raise InvalidRequest(
+            "the largest plane in view does not face the camera (it is seen edge-on or "
+            "from below): give the camera's pose",
+            ["depth"],
+        )
+    up = np.array([a, b, c])
+    origin = np.array([0.0, 0.0, -d / c])
+    x = np.array([1.0, 0.0, 0.0]) - up * a
+    x /= np.linalg.norm(x)
+    axes = np.column_stack([x, np.cross(up, x), up])  # the table's axes, in the optical frame
+    pose = np.eye(4)
+    pose[:3, :3] = axes.T
+    pose[:3, 3] = -axes.T @ origin
+    return Pose.from_matrix(pose)
 
 
 def object_clusters(

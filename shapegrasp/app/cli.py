@@ -12,7 +12,7 @@ from shapegrasp import __version__
 from shapegrasp.platform.errors import ShapeGraspError
 from shapegrasp.platform.runtime import SERVICES
 from shapegrasp.platform.transport import DEFAULT_ENDPOINT, NetworkConfig
-from shapegrasp.schemas import DEFAULT_SOURCES, ArmName
+from shapegrasp.schemas import DEFAULT_SOURCES, ArmName, CameraView, PointCloud
 
 ARMS = [arm.value for arm in ArmName]
 
@@ -191,9 +191,17 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--lift", action="store_true", help="picture after lifting 0.10 m")
     render.add_argument("--out", type=Path, required=True, help="PNG file to write")
 
-    complete = commands.add_parser("complete", help="complete one shape from a cloud")
-    complete.add_argument(
-        "--cloud", type=Path, required=True, help="PLY (normals optional)", metavar="PLY"
+    complete = commands.add_parser(
+        "complete", help="complete one shape from a cloud, or from a depth image in a bag"
+    )
+    seen = complete.add_mutually_exclusive_group(required=True)
+    seen.add_argument("--cloud", type=Path, help="PLY (normals optional)", metavar="PLY")
+    seen.add_argument(
+        "--bag",
+        type=Path,
+        help="a ROS 2 bag (folder, .mcap or .db3) or ROS 1 .bag: one depth image and its camera "
+        "info; segmented as in a run",
+        metavar="BAG",
     )
     complete.add_argument(
         "--camera",
@@ -201,6 +209,22 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="CAMERA.json",
         help="the camera that saw the cloud (look-at or K and pose, in the cloud's frame): its "
         "free space bounds the shape, as in a run",
+    )
+    complete.add_argument(
+        "--depth-topic", help="with --bag: sensor_msgs/Image, 16UC1 or 32FC1", metavar="TOPIC"
+    )
+    complete.add_argument(
+        "--info-topic", help="with --bag: its sensor_msgs/CameraInfo", metavar="TOPIC"
+    )
+    complete.add_argument(
+        "--image-index", type=int, default=0, help="with --bag: which image, from 0", metavar="N"
+    )
+    complete.add_argument(
+        "--world-frame",
+        default="world",
+        help="with --bag: the tf frame to complete in, z up, table top at z = 0; where the "
+        "bag's transforms do not link it to the image, the table seen defines the frame",
+        metavar="FRAME",
     )
     complete.add_argument(
         "--free-space",
@@ -571,13 +595,21 @@ def _complete(args: argparse.Namespace) -> int:
 
     from shapegrasp.geometry.camera_file import read_camera
     from shapegrasp.geometry.files import read_cloud, write_mesh
+    from shapegrasp.platform.errors import InvalidRequest
     from shapegrasp.schemas import CompletionRequest, FreeSpace
     from shapegrasp.services.completion.complete import complete
     from shapegrasp.services.completion.infer import Completer
 
+    if args.bag is not None:
+        cloud, camera, seen = _bag_view(args)
+    else:
+        if args.depth_topic or args.info_topic:
+            raise InvalidRequest("--depth-topic and --info-topic go with --bag, not --cloud")
+        cloud, seen = read_cloud(args.cloud), {}
+        camera = read_camera(args.camera) if args.camera else None
     request = CompletionRequest(
-        cloud=read_cloud(args.cloud),
-        camera=read_camera(args.camera) if args.camera else None,
+        cloud=cloud,
+        camera=camera,
         free_space=[FreeSpace(source="camera", cloud=read_cloud(p)) for p in args.free_space],
         method=args.method,
     )
@@ -590,13 +622,45 @@ def _complete(args: argparse.Namespace) -> int:
         "watertight": result.watertight,
         "vertices": len(result.mesh.vertices),
         "faces": len(result.mesh.faces),
-        "warnings": result.warnings,
+        "warnings": [*seen.pop("warnings", []), *result.warnings],
+        **seen,
         "timing": result.timing.model_dump(),
     }
     if args.json:
         args.json.write_text(json.dumps(summary, indent=2) + "\n")
     print(f"wrote {args.out} ({result.method}, {result.timing.total_s:.2f} s)")
     return 0
+
+
+def _bag_view(args: argparse.Namespace) -> tuple[PointCloud, CameraView, dict[str, object]]:
+    """The object's cloud and the camera of one depth image of a bag, and what to say of
+    them: the frame they are in and how it was found."""
+    from shapegrasp.platform.errors import InvalidRequest
+    from shapegrasp.ros2.bags import read_depth_frame
+    from shapegrasp.schemas import RGBDFrame
+    from shapegrasp.services.perception.segment import camera_pose_on_table, segment
+
+    if not (args.depth_topic and args.info_topic):
+        raise InvalidRequest("--bag needs --depth-topic and --info-topic")
+    if args.camera:
+        raise InvalidRequest("--camera goes with --cloud: a bag's camera is its camera info")
+    found = read_depth_frame(
+        args.bag, args.depth_topic, args.info_topic, args.image_index, args.world_frame
+    )
+    pose, frame = found.camera_pose, args.world_frame
+    if pose is None:
+        pose, frame = camera_pose_on_table(found.depth, found.intrinsics), "table"
+    rgbd = RGBDFrame(depth=found.depth, intrinsics=found.intrinsics, camera_pose=pose)
+    segmented = segment(rgbd)
+    said = {
+        "frame": frame,
+        "camera_frame": found.frame_id,
+        "camera_pose": pose.model_dump(mode="json"),
+        "stamp_ns": found.stamp_ns,
+        "warnings": found.warnings,
+    }
+    cloud = PointCloud(points=segmented.points, normals=segmented.normals)
+    return cloud, rgbd.view(), said
 
 
 def _metrics(args: argparse.Namespace) -> int:
