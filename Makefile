@@ -38,7 +38,7 @@ format: setup
 
 # The generated tables of the documents, made anew from the code and docs/results/*.json.
 docs: setup
-	$(BIN)/python -m shapegrasp.app.contract README.md docs/design.md docs/results.md
+	$(BIN)/python -m shapegrasp.app.contract README.md docs/design.md docs/results.md docs/ros2.md
 
 demo: setup
 	$(BIN)/shapegrasp demo

@@ -13,9 +13,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 DOCUMENTS = {
-    "README.md": {"keys", "cli", "rest", *(f"results-{area}" for area in AREAS)},
-    "docs/design.md": {"keys", "cli", "rest"},
+    "README.md": {"keys", "ros-topics", "cli", "rest", *(f"results-{area}" for area in AREAS)},
+    "docs/design.md": {"keys", "ros-topics", "cli", "rest"},
     "docs/results.md": {"results"},
+    "docs/ros2.md": {"ros-topics"},
 }
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from shapegrasp.evaluation import report
 from shapegrasp.platform import keys
+from shapegrasp.ros2.names import ros_topic_table
 
 BLOCK = re.compile(r"(<!-- generated: ([\w-]+) -->\n).*?(<!-- end generated -->)", re.S)
 
@@ -56,6 +57,7 @@ def rest_table() -> str:
 
 TABLES: dict[str, Callable[[], str]] = {
     "keys": keys.key_space_table,
+    "ros-topics": ros_topic_table,
     "cli": cli_table,
     "rest": rest_table,
     **{
