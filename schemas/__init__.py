@@ -5,7 +5,14 @@ ROS; `shapegrasp schemas export DIR` writes the same as JSON Schema for other la
 """
 
 from .base import Empty, Message, Timing
-from .camera import CameraIntrinsics, CameraView, RGBDFrame
+from .camera import (
+    CameraIntrinsics,
+    CameraPlacement,
+    CameraView,
+    LookAtCamera,
+    MatrixCamera,
+    RGBDFrame,
+)
 from .completion import CompletionRequest, CompletionResult
 from .errors import ErrorCode, ErrorReply
 from .events import EventKind, RunEvent, Stage
@@ -88,6 +95,7 @@ __all__ = [
     "ArmName",
     "CameraIntrinsics",
     "CameraName",
+    "CameraPlacement",
     "CameraView",
     "CaptureRequest",
     "ChunkResult",
@@ -117,6 +125,8 @@ __all__ = [
     "LeftOut",
     "LiftOutcome",
     "LiftRequest",
+    "LookAtCamera",
+    "MatrixCamera",
     "Message",
     "PlanChunk",
     "PlanJob",

@@ -6,10 +6,10 @@ import math
 from typing import Annotated, Self
 
 import numpy as np
-from pydantic import Field, PositiveFloat, model_validator
+from pydantic import Discriminator, Field, PositiveFloat, Tag, model_validator
 
 from .arrays import ArraySpec
-from .base import Message
+from .base import Message, Vector3
 from .geometry import Pose
 
 MAX_PIXELS = 4096 * 4096
@@ -80,3 +80,42 @@ class RGBDFrame(Message):
 
     def view(self) -> CameraView:
         return CameraView(intrinsics=self.intrinsics, pose=self.camera_pose)
+
+
+Matrix = list[list[float]]
+ImageSize = Field(gt=0, le=4096, description="pixels")
+
+
+class LookAtCamera(Message):
+    """A camera at `eye` looking at `target`, up = +z (square pixels, the principal point at
+    the image centre, as the simulated table camera)."""
+
+    eye: Vector3
+    target: Vector3
+    fov_deg: float = Field(gt=0.0, lt=180.0, description="vertical field of view, degrees")
+    width: int = ImageSize
+    height: int = ImageSize
+
+
+class MatrixCamera(Message):
+    """Intrinsics K and the optical frame's pose (camera to the cloud's frame) as matrices."""
+
+    K: Matrix = Field(description="3×3: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]")
+    pose: Matrix = Field(
+        description="4×4 rigid transform of the OpenCV optical frame into the cloud's frame"
+    )
+    width: int = ImageSize
+    height: int = ImageSize
+
+
+def _placement_form(value: object) -> str:
+    fields = value if isinstance(value, dict) else vars(value)
+    return "matrices" if "K" in fields or "pose" in fields else "look_at"
+
+
+CameraPlacement = Annotated[
+    Annotated[LookAtCamera, Tag("look_at")] | Annotated[MatrixCamera, Tag("matrices")],
+    Discriminator(_placement_form),
+]
+"""a camera file's content (`shapegrasp.geometry.camera_file`): where a camera stands and how
+it projects; K or pose make it the matrix form"""

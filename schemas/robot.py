@@ -13,6 +13,7 @@ from typing import Annotated, Self
 from pydantic import AfterValidator, Field, model_validator
 
 from .base import Message, Timing, Vector3
+from .camera import CameraPlacement
 from .geometry import Pose, TriangleMesh
 from .grasp import GripperRef
 from .gripper import OPEN
@@ -93,6 +94,11 @@ class SceneRequest(Message):
         None,
         description="x, y on the table that the table camera looks at first, m (None: the "
         "object's position; elsewhere, the object may lie partly outside the view)",
+    )
+    camera: CameraPlacement | None = Field(
+        None,
+        description="the table camera's placement and projection (None: 0.6 m from the "
+        "object, 0.3 m up, looking at it; `camera_aim` then says where it looks)",
     )
     failing_lifts: int = Field(
         0, ge=0, le=20, description="test hook: each of the first N lifts loses the grip"

@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 from enum import StrEnum
+from typing import Self
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from .base import Message, Timing
-from .camera import CameraView
+from .camera import CameraPlacement, CameraView
 from .completion import Latent
 from .geometry import PointCloud, Pose, TriangleMesh
 from .grasp import GraspCandidate, GripperRef
-from .robot import ArmName, ObjectFile, SceneRequest
+from .robot import ArmName, DepthModel, ObjectFile, SceneRequest
 from .sensing import FreeSpace, TactileReading
 
 
@@ -139,6 +140,17 @@ class RunRequest(Message):
         description="x, y on the table that the simulated table camera looks at first, m "
         "(None: the object's position)",
     )
+    depth: DepthModel = Field(
+        DepthModel.perfect,
+        description="the simulated cameras' depth: perfect, or active_stereo (RealSense "
+        "D435-like noise, dropouts and no return at grazing angles)",
+    )
+    camera: CameraPlacement | None = Field(
+        None,
+        description="where the simulated table camera stands and how it projects, as a camera "
+        "file holds it: look-at (eye, target, fov_deg, width, height) or K and pose (None: "
+        "0.6 m from the object and 0.3 m up, looking at it)",
+    )
     evidence: EvidenceLimits = Field(
         default_factory=EvidenceLimits,
         description="a grasp's evidence is left out when the pose that places it fits worse",
@@ -169,6 +181,12 @@ class RunRequest(Message):
             raise ValueError("sources must include 'visual': O_0 is completed from the camera")
         return sources
 
+    @model_validator(mode="after")
+    def _one_camera_placement(self) -> Self:
+        if self.camera is not None and self.camera_aim is not None:
+            raise ValueError("give camera or camera_aim, not both: the camera says where it looks")
+        return self
+
     def scene(self) -> SceneRequest:
         """The simulated scene this run starts from."""
         return SceneRequest(
@@ -179,6 +197,8 @@ class RunRequest(Message):
             arm=self.arm,
             seed=self.seed,
             camera_aim=self.camera_aim,
+            camera=self.camera,
+            depth=self.depth,
             failing_lifts=self.failing_lifts,
         )
 
@@ -327,6 +347,9 @@ class ShapeUpdate(Message):
     grasps: list[Pose] = Field(default_factory=list, max_length=20, description="top planned")
     executed: Pose | None = Field(None, description="the grasp executed in this iteration")
     metrics: ShapeMetrics | None = None
+    depth: DepthModel | None = Field(
+        None, description="the simulated camera's depth model (None: a real camera)"
+    )
     object_pose: Pose = Field(
         default_factory=Pose,
         description="T_r: the canonical frame in the world at this attempt (the world frame "

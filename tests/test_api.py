@@ -109,6 +109,29 @@ def test_bad_run_requests_get_422_naming_the_field(client, body, field, words):
     assert client.get("/runs").json() == []
 
 
+LOOK_AT = {"eye": [-0.5, 0.0, 0.3], "target": [0.0, 0.0, 0.05], "fov_deg": 42}
+SIZE = {"width": 640, "height": 480}
+
+
+@pytest.mark.parametrize(
+    ("extra", "field", "words"),
+    [
+        ({"camera": {**LOOK_AT, **SIZE, "target": [-0.5, 0.0, 0.3]}}, "camera", "same point"),
+        ({"camera": {**LOOK_AT, **SIZE}, "camera_aim": [0.1, 0.0]}, "camera_aim", "not both"),
+        ({"camera": {**LOOK_AT, "width": 640}}, "height", "required"),
+        ({"depth": "lidar"}, "depth", "perfect"),
+    ],
+)
+def test_a_run_with_a_camera_that_is_not_one_gets_422_naming_it(client, box, extra, field, words):
+    response = client.post("/runs", json={"object": str(box), **extra})
+    assert response.status_code == 422
+    detail = response.json()["detail"]
+    assert any((field in d["loc"] or field in d["msg"]) and words in d["msg"] for d in detail), (
+        detail
+    )
+    assert client.get("/runs").json() == []
+
+
 def test_nan_in_the_body_is_a_422(client, box):
     body = f'{{"object": "{box}", "object_position": [NaN, 0.0]}}'
     response = client.post("/runs", content=body, headers={"content-type": "application/json"})

@@ -29,6 +29,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
 from shapegrasp import __version__
+from shapegrasp.geometry.camera_file import camera_view
 from shapegrasp.geometry.meshes import object_file_problem
 from shapegrasp.platform import keys
 from shapegrasp.platform.errors import (
@@ -117,25 +118,28 @@ class RunCreated(BaseModel):
     state: RunState
 
 
-def checked_object_path(request: RunRequest) -> RunRequest:
-    """The request with `object` made absolute, or a 422 naming the field."""
+def checked_request(request: RunRequest) -> RunRequest:
+    """The request with `object` made absolute, or a 422 naming the field: a missing object
+    file, or a camera that is not one."""
     try:  # a name the file system cannot encode, too long for it, or of no user's home
         path = Path(request.object).expanduser().resolve()
         problem = object_file_problem(path)
     except (OSError, ValueError, RuntimeError) as error:
         problem = f"object path {request.object!r} cannot be looked up: {error}"
     if problem:
-        raise RequestValidationError(
-            [
-                {
-                    "type": "value_error",
-                    "loc": ("body", "object"),
-                    "msg": problem,
-                    "input": request.object,
-                }
-            ]
-        )
+        raise _unprocessable("object", problem, request.object)
+    if request.camera is not None:
+        try:
+            camera_view(request.camera)
+        except InvalidRequest as error:
+            raise _unprocessable("camera", error.message, request.camera.model_dump()) from None
     return request.model_copy(update={"object": str(path)})
+
+
+def _unprocessable(field: str, problem: str, value: object) -> RequestValidationError:
+    return RequestValidationError(
+        [{"type": "value_error", "loc": ("body", field), "msg": problem, "input": value}]
+    )
 
 
 router = APIRouter()
@@ -201,7 +205,7 @@ def create_run(
         raise TooManyRequests(
             f"{settings.max_queued} runs are waiting already; try again when one has started"
         )
-    status = runs.create(checked_object_path(body))
+    status = runs.create(checked_request(body))
     tasks.add_task(hand_over, node, runs, settings, status.run_id, status.request)
     return RunCreated(run_id=status.run_id, state=status.state)
 

@@ -278,6 +278,7 @@ class RunLoop:
                 executed=executed,
                 metrics=metrics,
                 object_pose=pose or Pose(),
+                depth=self.run.request.depth,
             )
         )
         self.run.journal.event(EventKind.shape, f"O_{r} from {', '.join(sources)}", iteration=r)

@@ -14,6 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
+from shapegrasp.geometry.camera_file import camera_view
 from shapegrasp.platform.errors import Conflict, Infeasible
 from shapegrasp.schemas import (
     MOTION,
@@ -116,7 +117,9 @@ class SimulatedRobot:
             request.friction,
             request.scale,
         )
-        if request.camera_aim is not None:
+        if request.camera is not None:
+            self.world.place_camera(camera_view(request.camera, "scene camera"))
+        elif request.camera_aim is not None:
             self.world.point_camera(request.camera_aim)
         self.gripper = SimGripper(self.world.client, resolved, self.world.TIME_STEP)
         self.arm = None

@@ -148,6 +148,7 @@ def _describe(update: ShapeUpdate) -> str:
     lines = [
         f"**run {update.run_id}, O_{update.iteration}**" + (" (restart)" * update.restart),
         f"sources: {', '.join(update.sources)}",
+        *([f"camera: {update.depth.value} depth"] if update.depth else []),
     ]
     if update.metrics is not None:
         m = update.metrics

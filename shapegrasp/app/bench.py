@@ -29,7 +29,8 @@ from shapegrasp.evaluation.tables import (
     result_of,
 )
 from shapegrasp.platform.errors import InvalidRequest
-from shapegrasp.schemas import ArmName, RunRequest, RunStatus, Source
+from shapegrasp.schemas import ArmName, CameraPlacement, RunRequest, RunStatus, Source
+from shapegrasp.schemas.robot import DepthModel
 from shapegrasp.services.completion import household
 from shapegrasp.services.completion.dataset import RANDOM_URDFS
 
@@ -67,6 +68,13 @@ class BenchConfig:
     out: Path
     planner_samples: int = 60
     arm: ArmName = ArmName.none
+    depth: DepthModel = DepthModel.perfect
+    camera: CameraPlacement | None = None
+
+    def sensing(self) -> str:
+        """What the runs' cameras were, for the summary."""
+        camera = "the default table camera" if self.camera is None else "the given table camera"
+        return f"{self.depth.value} depth, {camera}"
 
 
 @dataclass(frozen=True)
@@ -95,6 +103,8 @@ def planned_runs(config: BenchConfig) -> list[Planned]:
                 "seed": seed,
                 "object_yaw": yaw,
                 "planner_samples": config.planner_samples,
+                "depth": config.depth,
+                "camera": config.camera,
             }
             try:
                 run = RunRequest(
@@ -154,10 +164,12 @@ def grasp_report(config: BenchConfig, results: list[Result], command: str) -> Be
     """The bench's headline row and per-object and per-attempt tables, for the documents."""
     hand = Path(config.gripper).stem.lower()
     details = f"{grasp_table(results)}\n\n{outcome_table(results, notes=False)}"
+    plain = config.depth is DepthModel.perfect and config.camera is None
+    row = f"{hand}, arm {config.arm}, R = {config.max_iters}"
     return BenchReport(
         area="grasp",
-        name=f"{hand}-{config.arm}",
-        rows={f"{hand}, arm {config.arm}, R = {config.max_iters}": headline(results)},
+        name=f"{hand}-{config.arm}" + ("" if plain else f"-{config.depth.value}"),
+        rows={row + ("" if plain else f", {config.sensing()}"): headline(results)},
         details=details,
         command=command,
     )

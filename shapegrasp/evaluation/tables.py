@@ -390,9 +390,11 @@ def write_summary(
     command: str,
     machine: str | None = None,
     earlier: tuple[Path, list[Result]] | None = None,
+    sensing: str | None = None,
 ) -> list[Path]:
     """summary.md and the three plots in `out`; returns the paths written. `machine` says
-    where the runs ran; `earlier`, another bench's folder and runs, to compare run for run."""
+    where the runs ran; `earlier`, another bench's folder and runs, to compare run for run;
+    `sensing`, what the cameras were."""
     plots = [
         plot_metrics(results, out / "metrics_by_variant.png"),
         plot_by_object(results, out / "chamfer_by_object.png"),
@@ -405,6 +407,7 @@ def write_summary(
                 "# ShapeGrasp bench",
                 f"`{command}`",
                 *([f"Ran on {machine}."] if machine else []),
+                *([f"Cameras: {sensing}."] if sensing else []),
                 "## Shape quality at the last iteration (mean ± std across objects)",
                 shape_table(results),
                 "## Grasp success per object",

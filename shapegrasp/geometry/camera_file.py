@@ -18,11 +18,11 @@ import json
 from pathlib import Path
 
 import numpy as np
-from pydantic import Field, ValidationError
+from pydantic import ValidationError
 
 from shapegrasp.platform.errors import InvalidRequest
-from shapegrasp.schemas import CameraIntrinsics, CameraView, Message, Pose
-from shapegrasp.schemas.base import Vector3
+from shapegrasp.schemas import CameraIntrinsics, CameraView, Pose
+from shapegrasp.schemas.camera import CameraPlacement, LookAtCamera, Matrix, MatrixCamera
 from shapegrasp.schemas.geometry import optical_pose
 
 ROTATION_TOLERANCE = 1e-3
@@ -32,33 +32,20 @@ EXACT = 1e-9
 LOOK_AT = ("eye", "target", "fov_deg")
 MATRICES = ("K", "pose")
 
-Matrix = list[list[float]]
-Size = Field(gt=0, le=4096, description="pixels")
-
-
-class LookAtCamera(Message):
-    """A camera at `eye` looking at `target`, up = +z."""
-
-    eye: Vector3
-    target: Vector3
-    fov_deg: float = Field(gt=0.0, lt=180.0, description="vertical field of view, degrees")
-    width: int = Size
-    height: int = Size
-
-
-class MatrixCamera(Message):
-    """Intrinsics K and the optical frame's pose (camera to the cloud's frame) as matrices."""
-
-    K: Matrix = Field(description="3×3: [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]")
-    pose: Matrix = Field(
-        description="4×4 rigid transform of the OpenCV optical frame into the cloud's frame"
-    )
-    width: int = Size
-    height: int = Size
-
 
 def read_camera(path: Path) -> CameraView:
     """The camera of a camera file; InvalidRequest naming the problem for a bad one."""
+    return camera_view(*_placement_of(path))
+
+
+def read_placement(path: Path) -> CameraPlacement:
+    """A camera file's content, checked to be a camera (for a request that carries it)."""
+    placement, what = _placement_of(path)
+    camera_view(placement, what)
+    return placement
+
+
+def _placement_of(path: Path) -> tuple[CameraPlacement, str]:
     what = f"camera file {str(path)!r}"
     if not path.is_file():
         raise InvalidRequest(f"{what} does not exist")
@@ -66,11 +53,16 @@ def read_camera(path: Path) -> CameraView:
         data = json.loads(path.read_text(), parse_constant=_not_json)
     except (OSError, UnicodeDecodeError, ValueError) as error:
         raise InvalidRequest(f"{what} is not readable JSON: {error}") from None
-    return parse_camera(data, what)
+    return parse_placement(data, what), what
 
 
 def parse_camera(data: object, what: str = "camera") -> CameraView:
     """The camera of a look-at or matrix camera object (see the module's docstring)."""
+    return camera_view(parse_placement(data, what), what)
+
+
+def parse_placement(data: object, what: str = "camera") -> CameraPlacement:
+    """The look-at or matrix form that `data` holds, not yet checked to be a camera."""
     if not isinstance(data, dict):
         raise InvalidRequest(f"{what} must hold a JSON object, not {type(data).__name__}")
     look_at = [k for k in LOOK_AT if k in data]
@@ -86,11 +78,17 @@ def parse_camera(data: object, what: str = "camera") -> CameraView:
             "matrices (K, pose, width, height)"
         )
     try:
-        if look_at:
-            return _look_at(LookAtCamera.model_validate(data), what)
-        return _matrices(MatrixCamera.model_validate(data), what)
+        return (LookAtCamera if look_at else MatrixCamera).model_validate(data)
     except ValidationError as error:
         raise InvalidRequest.from_validation(error, what) from None
+
+
+def camera_view(placement: CameraPlacement, what: str = "camera") -> CameraView:
+    """The camera a look-at or matrix placement describes; InvalidRequest naming what is not
+    a camera (eye on target, looking straight down, K with skew, a pose that is not rigid)."""
+    if isinstance(placement, LookAtCamera):
+        return _look_at(placement, what)
+    return _matrices(placement, what)
 
 
 def camera_matrices(view: CameraView) -> MatrixCamera:

@@ -18,7 +18,7 @@ from pybullet_utils.bullet_client import BulletClient
 from scipy.spatial.transform import Rotation
 
 from shapegrasp.geometry.meshes import load_mesh
-from shapegrasp.schemas import CameraIntrinsics, Pose, RGBDFrame
+from shapegrasp.schemas import CameraIntrinsics, CameraView, Pose, RGBDFrame
 from shapegrasp.schemas.geometry import optical_pose
 from shapegrasp.sim.collision import convex_parts
 from shapegrasp.sim.depth_model import ActiveStereo, active_stereo_depth
@@ -54,6 +54,21 @@ class CameraSpec:
         azimuth = math.radians(self.azimuth_deg)
         eye = target + np.array([run * math.cos(azimuth), run * math.sin(azimuth), rise])
         return eye, target
+
+
+def projection(intrinsics: CameraIntrinsics, near: float, far: float) -> list[float]:
+    """The OpenGL projection (column-major, as PyBullet takes it) of pinhole `intrinsics`,
+    whose pixel (0, 0) is the centre of the top-left pixel."""
+    k, w, h = intrinsics, intrinsics.width, intrinsics.height
+    rows = np.array(
+        [
+            [2 * k.fx / w, 0.0, 1 - (2 * k.cx + 1) / w, 0.0],
+            [0.0, 2 * k.fy / h, (2 * k.cy + 1) / h - 1, 0.0],
+            [0.0, 0.0, -(far + near) / (far - near), -2 * far * near / (far - near)],
+            [0.0, 0.0, -1.0, 0.0],
+        ]
+    )
+    return rows.T.reshape(-1).tolist()
 
 
 @dataclass(frozen=True)
@@ -98,6 +113,8 @@ class SimWorld:
         self.object_xy = (0.0, 0.0)
         self.camera_eye, self.camera_target = np.zeros(3), np.zeros(3)
         """where the table camera is and the point it looks at, world (`point_camera`)"""
+        self.placed_camera: CameraView | None = None
+        """a camera placed by its pose and intrinsics (`place_camera`) instead"""
         self.point_camera(self.object_xy)
         self.placement = np.eye(4)
         """the file's frame in the object frame: the mesh is re-centred on loading"""
@@ -170,12 +187,15 @@ class SimWorld:
         near: float = 0.05,
         far: float = 3.0,
         up: tuple[float, float, float] = (0.0, 0.0, 1.0),
+        projection: list[float] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(RGB uint8 H×W×3, depth buffer H×W in [0, 1]) from TinyRenderer, which is headless."""
+        """(RGB uint8 H×W×3, depth buffer H×W in [0, 1]) from TinyRenderer, which is headless;
+        `projection` (OpenGL, column-major) replaces the one of the field of view."""
         view = self.client.computeViewMatrix(list(eye), list(target), list(up))
-        projection = self.client.computeProjectionMatrixFOV(
-            vertical_fov_deg, width / height, near, far
-        )
+        if projection is None:
+            projection = self.client.computeProjectionMatrixFOV(
+                vertical_fov_deg, width / height, near, far
+            )
         _, _, rgba, depth_buffer, _ = self.client.getCameraImage(
             width,
             height,
@@ -202,42 +222,63 @@ class SimWorld:
 
     def point_camera(self, target_xy: tuple[float, float]) -> None:
         """Place the table camera as `CameraSpec` says for an object at `target_xy`."""
+        self.placed_camera = None
         self.camera_eye, self.camera_target = self.camera.eye(target_xy)
+
+    def place_camera(self, view: CameraView) -> None:
+        """Stand the table camera at `view`'s pose, projecting with its intrinsics."""
+        self.placed_camera = view
+        self.camera_eye = np.array(view.pose.position)
+        self.camera_target = self.camera_eye + view.pose.matrix()[:3, 2]
 
     def aim_camera(self, target: np.ndarray) -> None:
         """Turn the table camera where it stands (a pan-tilt head) to look at `target`."""
         self.camera_target = np.asarray(target, dtype=float)
+        if self.placed_camera is not None:
+            pose = optical_pose(self.camera_eye, self.camera_target)
+            self.placed_camera = self.placed_camera.model_copy(update={"pose": pose})
 
     def capture(self) -> RGBDFrame:
         """An RGB-D frame of the table camera: depth in metres along the optical axis."""
+        if self.placed_camera is not None:
+            view = self.placed_camera
+            return self.capture_from(view.pose.matrix(), view.intrinsics)
         return self.capture_from(optical_pose(self.camera_eye, self.camera_target).matrix())
 
-    def capture_from(self, optical: np.ndarray) -> RGBDFrame:
-        """An RGB-D frame of a camera with the table camera's intrinsics and depth model at
-        `optical`.
+    def capture_from(
+        self, optical: np.ndarray, intrinsics: CameraIntrinsics | None = None
+    ) -> RGBDFrame:
+        """An RGB-D frame of a camera with the table camera's depth model at `optical`, with
+        `intrinsics` (default: the table camera's).
 
         `optical` is the OpenCV optical frame in the world (x right, y down, z forward).
         """
         spec = self.camera
         eye, forward, down = optical[:3, 3], optical[:3, 2], optical[:3, 1]
+        size = (
+            (spec.width, spec.height)
+            if intrinsics is None
+            else (intrinsics.width, intrinsics.height)
+        )
         color, buffer = self.render(
             eye,
             eye + forward,
-            spec.width,
-            spec.height,
+            *size,
             spec.vertical_fov_deg,
             spec.near,
             spec.far,
             up=tuple(-down),
+            projection=None if intrinsics is None else projection(intrinsics, spec.near, spec.far),
         )
+        intrinsics = intrinsics or spec.intrinsics()
         depth = spec.far * spec.near / (spec.far - (spec.far - spec.near) * buffer)
         depth[depth >= FAR_FRACTION * spec.far] = np.nan  # nothing within range
         if spec.depth_model is not None:
-            depth = active_stereo_depth(depth, spec.intrinsics(), self.rng, spec.depth_model)
+            depth = active_stereo_depth(depth, intrinsics, self.rng, spec.depth_model)
         return RGBDFrame(
             color=color,
             depth=depth.astype(np.float32),
-            intrinsics=spec.intrinsics(),
+            intrinsics=intrinsics,
             camera_pose=Pose.from_matrix(optical),
         )
 
