@@ -16,6 +16,8 @@ perfect depth and with the active-stereo model (shapegrasp/sim/depth_model.py). 
 segmented cloud:
 - hull: the convex hull of the observed points and their table projection (the baseline);
 - prior: the learned completion from the points alone;
+- viewpoint: the learned completion from the bare cloud, bounded by the space before it as
+  seen from the viewpoint its normals imply (`shapegrasp complete --cloud` without a camera);
 - camera: the learned completion with the camera that saw them (`shapegrasp complete --camera`).
 Prints per object and per set the Chamfer distance and Jaccard similarity, the evidence-fit
 figures (observed points within 2 mm of the mesh; the camera's seen-empty samples inside it)
@@ -57,12 +59,14 @@ from shapegrasp.services.completion.complete import complete
 from shapegrasp.services.completion.dataset import shape_mesh, upright_mesh, urdf_mesh
 from shapegrasp.services.completion.infer import Completer
 from shapegrasp.services.completion.shapes import random_shape
+from shapegrasp.services.completion.viewpoint import implied_viewpoint
 from shapegrasp.services.perception.deproject import deproject
 from shapegrasp.services.perception.segment import segment
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 
-METHODS = ("hull", "prior", "camera")
+METHODS = ("hull", "prior", "viewpoint", "camera")
 SETS = ("household", "procedural", "urdfs")
+QUALITIES = ("chamfer_mm", "jaccard", "hausdorff_mm")
 FIT_RADIUS = 0.002
 SEEN_EMPTY_GAP = 0.006
 """Seen-empty samples stop this far before the observed depth (the depth noise), m."""
@@ -143,6 +147,11 @@ def evaluate(
         requests = {
             "hull": CompletionRequest(cloud=cloud, method="convex_hull"),
             "prior": CompletionRequest(cloud=cloud, seed=seed),
+            "viewpoint": CompletionRequest(
+                cloud=cloud,
+                viewpoint=tuple(implied_viewpoint(seen.points, seen.normals)),
+                seed=seed,
+            ),
             "camera": CompletionRequest(cloud=cloud, camera=frame.view(), seed=seed),
         }
         row = {
@@ -176,7 +185,7 @@ def report(rows: list[dict]) -> tuple[str, dict[str, dict[str, str]]]:
     """The table per set and depth model as Markdown, with what was left out and the
     completion time; and the headline rows."""
     header = [
-        "set", "depth", "n", *(f"{m} {q}" for m in METHODS for q in ("CD mm", "JS")),
+        "set", "depth", "n", *(f"{m} {q}" for m in METHODS for q in ("CD mm", "JS", "HD mm")),
         "fit 2 mm", "truth", "empty in", "closed",
     ]  # fmt: skip
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
@@ -193,16 +202,16 @@ def report(rows: list[dict]) -> tuple[str, dict[str, dict[str, str]]]:
             means = {
                 (method, metric): np.mean([r[method][metric] for r in group])
                 for method in METHODS
-                for metric in ("chamfer_mm", "jaccard")
+                for metric in QUALITIES
             }
             fit = np.mean([r["camera"]["observed_within_2mm"] for r in group])
             truth = np.mean([r["truth_fit"]["observed_within_2mm"] for r in group])
             inside = np.mean([r["camera"]["seen_empty_inside"] for r in group])
             closed = sum(r["camera"]["watertight"] and not r["camera"]["warnings"] for r in group)
             cells = [
-                f"{means[m, q]:.1f}" if q == "chamfer_mm" else f"{means[m, q]:.3f}"
+                f"{means[m, q]:.3f}" if q == "jaccard" else f"{means[m, q]:.1f}"
                 for m in METHODS
-                for q in ("chamfer_mm", "jaccard")
+                for q in QUALITIES
             ]
             lines.append(
                 f"| {name} | {depth} | {len(group)} | "
@@ -212,6 +221,7 @@ def report(rows: list[dict]) -> tuple[str, dict[str, dict[str, str]]]:
             headline[f"{name}, {depth} depth ({len(group)} objects)"] = {
                 **{f"{m} CD mm": f"{means[m, 'chamfer_mm']:.1f}" for m in METHODS},
                 **{f"{m} JS": f"{means[m, 'jaccard']:.2f}" for m in METHODS},
+                **{f"{m} HD mm": f"{means[m, 'hausdorff_mm']:.1f}" for m in ("hull", "viewpoint")},
             }
     lines += [
         "",
@@ -269,6 +279,8 @@ def main() -> None:
             bar.write(
                 f"{name:<11}{path.stem:<22}{depth!s:<14}"
                 f"hull {row['hull']['chamfer_mm']:5.1f} mm {row['hull']['jaccard']:.2f}  "
+                f"viewpoint {row['viewpoint']['chamfer_mm']:5.1f} mm "
+                f"{row['viewpoint']['jaccard']:.2f}  "
                 f"camera {row['camera']['chamfer_mm']:5.1f} mm {row['camera']['jaccard']:.2f}"
                 f"  fit {row['camera']['observed_within_2mm']:.0%}"
                 f"  empty in {row['camera']['seen_empty_inside']:.1%}"

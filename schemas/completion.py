@@ -8,7 +8,7 @@ import numpy as np
 from pydantic import Field
 
 from .arrays import ArraySpec
-from .base import Message, Timing
+from .base import Message, Timing, Vector3
 from .camera import CameraView
 from .geometry import PointCloud, TriangleMesh
 from .sensing import FreeSpace, TactileReading
@@ -24,6 +24,12 @@ class CompletionRequest(Message):
         None,
         description="the camera that saw `cloud`: the space it saw empty (outside the cloud's "
         "silhouette, or in front of it) bounds the shape",
+    )
+    viewpoint: Vector3 | None = Field(
+        None,
+        description="where the sensor that saw `cloud` stood, in its frame, when no `camera` "
+        "is given (a bare cloud): a camera there bounds the shape by the space before the "
+        "seen surface and beside its silhouette",
     )
     views: list[PointCloud] = Field(
         default_factory=list,

@@ -21,6 +21,7 @@ from shapegrasp.services.completion.baselines import convex_hull, mirror
 from shapegrasp.services.completion.camera_space import CameraSpace, CameraSpaceConfig
 from shapegrasp.services.completion.infer import Completer
 from shapegrasp.services.completion.smoothing import onto_local_planes
+from shapegrasp.services.completion.viewpoint import viewpoint_camera
 
 MIN_POINTS = 50
 MAX_EXTENT = 0.6
@@ -124,10 +125,11 @@ def complete(
         if completer is None:
             raise InvalidRequest("this completion service has no trained prior loaded")
         seen = points[: len(request.cloud.points)]  # what `camera` saw
+        view = request.camera
+        if view is None and request.viewpoint is not None:
+            view = viewpoint_camera(seen, np.array(request.viewpoint))
         camera = (
-            None
-            if request.camera is None
-            else CameraSpace(seen, request.camera, camera_space or CameraSpaceConfig())
+            None if view is None else CameraSpace(seen, view, camera_space or CameraSpaceConfig())
         )
         touched, contradicted = touched_support(request.tactile, camera)
         result = completer.complete(

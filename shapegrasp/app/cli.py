@@ -12,7 +12,13 @@ from shapegrasp import __version__
 from shapegrasp.platform.errors import ShapeGraspError
 from shapegrasp.platform.runtime import SERVICES
 from shapegrasp.platform.transport import DEFAULT_ENDPOINT, NetworkConfig
-from shapegrasp.schemas import DEFAULT_SOURCES, ArmName, CameraView, PointCloud
+from shapegrasp.schemas import (
+    DEFAULT_SOURCES,
+    ArmName,
+    CameraPlacement,
+    CameraView,
+    PointCloud,
+)
 
 ARMS = [arm.value for arm in ArmName]
 
@@ -121,6 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--yaw", type=float, default=0.0, help="object yaw on the table, rad", metavar="RAD"
     )
     run.add_argument("--samples", type=int, default=60, help="planner surface samples", metavar="N")
+    _sensing_arguments(run)
     run.add_argument("--json", type=Path, help="the run's final status as JSON", metavar="OUT")
     run.add_argument(
         "--api", help="the API of a running cluster (default: start one here)", metavar="URL"
@@ -146,6 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--samples", type=int, default=60, help="planner surface samples", metavar="N"
     )
+    _sensing_arguments(bench)
     bench.add_argument("--out", type=Path, required=True, help="results, summary.md, plots")
     bench.add_argument(
         "--api", help="the API of a running cluster (default: start one here)", metavar="URL"
@@ -209,6 +217,19 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="CAMERA.json",
         help="the camera that saw the cloud (look-at or K and pose, in the cloud's frame): its "
         "free space bounds the shape, as in a run",
+    )
+    complete.add_argument(
+        "--viewpoint",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        help="with --cloud and no --camera: where the sensor stood (default: the PLY's "
+        "`comment viewpoint`, else where the normals face)",
+    )
+    complete.add_argument(
+        "--no-viewpoint",
+        action="store_true",
+        help="with --cloud: complete from the points alone, without the space before them",
     )
     complete.add_argument(
         "--depth-topic", help="with --bag: sensor_msgs/Image, 16UC1 or 32FC1", metavar="TOPIC"
@@ -357,6 +378,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _sensing_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--depth",
+        default="perfect",
+        choices=["perfect", "active_stereo"],
+        help="the simulated cameras' depth (active_stereo: RealSense D435-like)",
+    )
+    parser.add_argument(
+        "--camera",
+        type=Path,
+        metavar="CAMERA.json",
+        help="where the simulated table camera stands (a camera file: look-at or K and pose; "
+        "default: 0.6 m from the object, 0.3 m up)",
+    )
+
+
+def _placement(args: argparse.Namespace) -> CameraPlacement | None:
+    from shapegrasp.geometry.camera_file import read_placement
+
+    return read_placement(args.camera) if args.camera else None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -484,6 +527,8 @@ def _run(args: argparse.Namespace) -> int:
             seed=args.seed,
             object_yaw=args.yaw,
             planner_samples=args.samples,
+            depth=args.depth,
+            camera=_placement(args),
         )
     except ValidationError as error:
         raise InvalidRequest.from_validation(error, "run request") from None
@@ -523,6 +568,7 @@ def _bench(args: argparse.Namespace) -> int:
     from shapegrasp.geometry.meshes import object_file_problem
     from shapegrasp.platform.errors import InvalidRequest
     from shapegrasp.platform.logs import configure_logging
+    from shapegrasp.schemas.robot import DepthModel
 
     objects = objects_of(args.objects)
     for path in objects:
@@ -530,7 +576,15 @@ def _bench(args: argparse.Namespace) -> int:
             raise InvalidRequest(problem)
     earlier = (args.against, finished_runs(args.against)) if args.against else None
     config = BenchConfig(
-        objects, args.gripper, args.runs, args.max_iters, args.out, args.samples, args.arm
+        objects,
+        args.gripper,
+        args.runs,
+        args.max_iters,
+        args.out,
+        args.samples,
+        args.arm,
+        DepthModel(args.depth),
+        _placement(args),
     )
     planned_runs(config)  # refuses a bad gripper or count before a cluster starts
     services = with_planners(args.planners)
@@ -547,7 +601,7 @@ def _bench(args: argparse.Namespace) -> int:
             done = run_bench(config, f"http://{cluster.api_host}:{cluster.api_port}")
     results = [result_of(status) for _, status in done]
     command = "shapegrasp " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    written = write_summary(results, args.out, command, machine(), earlier)
+    written = write_summary(results, args.out, command, machine(), earlier, config.sensing())
     if args.report:
         written.append(save(grasp_report(config, results, command), args.report))
     print(
@@ -607,9 +661,13 @@ def _complete(args: argparse.Namespace) -> int:
             raise InvalidRequest("--depth-topic and --info-topic go with --bag, not --cloud")
         cloud, seen = read_cloud(args.cloud), {}
         camera = read_camera(args.camera) if args.camera else None
+    if camera is not None and args.viewpoint is not None:
+        raise InvalidRequest("--viewpoint goes with a bare cloud: the camera says where it stood")
+    viewpoint = None if camera is not None else _viewpoint(args, cloud, seen)
     request = CompletionRequest(
         cloud=cloud,
         camera=camera,
+        viewpoint=viewpoint,
         free_space=[FreeSpace(source="camera", cloud=read_cloud(p)) for p in args.free_space],
         method=args.method,
     )
@@ -630,6 +688,33 @@ def _complete(args: argparse.Namespace) -> int:
         args.json.write_text(json.dumps(summary, indent=2) + "\n")
     print(f"wrote {args.out} ({result.method}, {result.timing.total_s:.2f} s)")
     return 0
+
+
+def _viewpoint(
+    args: argparse.Namespace, cloud: PointCloud, said: dict[str, object]
+) -> tuple[float, float, float] | None:
+    """Where the bare cloud's sensor stood, and what said so (into `said`)."""
+    from shapegrasp.geometry.files import read_viewpoint
+    from shapegrasp.platform.errors import InvalidRequest
+    from shapegrasp.services.completion.viewpoint import implied_viewpoint
+
+    if args.viewpoint is not None and args.no_viewpoint:
+        raise InvalidRequest("--viewpoint and --no-viewpoint contradict each other")
+    if args.no_viewpoint:
+        return None
+    found, source = args.viewpoint, "--viewpoint"
+    if found is None and (found := read_viewpoint(args.cloud)) is not None:
+        source = "the cloud file"
+    if found is None and cloud.normals is not None:
+        found, source = implied_viewpoint(cloud.points, cloud.normals), "the normals"
+    if found is None:
+        said.setdefault("warnings", []).append(
+            "no viewpoint (no normals, none in the file, no --viewpoint): completed from the "
+            "points alone"
+        )
+        return None
+    said["viewpoint"], said["viewpoint_from"] = [float(v) for v in found], source
+    return tuple(float(v) for v in found)
 
 
 def _bag_view(args: argparse.Namespace) -> tuple[PointCloud, CameraView, dict[str, object]]:
