@@ -108,9 +108,13 @@ class MatrixCamera(Message):
     height: int = ImageSize
 
 
-def _placement_form(value: object) -> str:
-    fields = value if isinstance(value, dict) else vars(value)
-    return "matrices" if "K" in fields or "pose" in fields else "look_at"
+def _placement_form(value: object) -> str | None:
+    """The form a placement is in; None (a validation error) for what is neither."""
+    if isinstance(value, MatrixCamera | LookAtCamera):
+        return "matrices" if isinstance(value, MatrixCamera) else "look_at"
+    if not isinstance(value, dict):
+        return None
+    return "matrices" if "K" in value or "pose" in value else "look_at"
 
 
 CameraPlacement = Annotated[

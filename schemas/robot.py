@@ -103,6 +103,12 @@ class SceneRequest(Message):
     failing_lifts: int = Field(
         0, ge=0, le=20, description="test hook: each of the first N lifts loses the grip"
     )
+    toppling_grasps: int = Field(
+        0,
+        ge=0,
+        le=20,
+        description="test hook: each of the first N grasps' approach knocks the object over",
+    )
 
 
 class SceneReady(Message):

@@ -85,7 +85,11 @@ class RunRequest(Message):
 
     object: ObjectFile
     gripper: GripperRef = "robotiq_2f85"
-    arm: ArmName = Field(ArmName.none, description="the simulated arm that carries the hand")
+    arm: ArmName = Field(
+        ArmName.kuka_iiwa,
+        description="the simulated arm that carries the hand, as on a real robot (none: the "
+        "hand alone, for studies of the hand)",
+    )
     max_iters: int = Field(5, ge=1, le=20, description="R, the most grasp attempts")
     sources: list[Source] = Field(
         default_factory=lambda: list(DEFAULT_SOURCES),
@@ -132,6 +136,12 @@ class RunRequest(Message):
     )
     failing_lifts: int = Field(
         0, ge=0, le=20, description="simulation test hook: the first N lifts lose the grip"
+    )
+    toppling_grasps: int = Field(
+        0,
+        ge=0,
+        le=20,
+        description="simulation test hook: the first N grasps' approach knocks the object over",
     )
     object_position: tuple[float, float] = Field((0.0, 0.0), description="x, y on the table, m")
     object_yaw: float = Field(0.0, ge=-6.2832, le=6.2832, description="rad about z")
@@ -200,6 +210,7 @@ class RunRequest(Message):
             camera=self.camera,
             depth=self.depth,
             failing_lifts=self.failing_lifts,
+            toppling_grasps=self.toppling_grasps,
         )
 
 

@@ -35,7 +35,7 @@ from shapegrasp.ros2.names import (
     parse_attachment,
     parse_token,
 )
-from shapegrasp.schemas import Empty, Pose, RunCheckpoint, RunStatus
+from shapegrasp.schemas import ArmName, Empty, Pose, RunCheckpoint, RunStatus
 from shapegrasp.services.orchestrator.choice import repeats
 from shapegrasp.services.planner.robustness import most_robust
 
@@ -87,6 +87,18 @@ def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box)
         "lift",
         "complete",
     ]
+
+
+def test_a_tall_box_the_first_approach_knocks_over_is_found_again_and_held(api, tmp_path_factory):
+    tall = tmp_path_factory.mktemp("tall") / "tall.obj"
+    trimesh.creation.box((0.045, 0.06, 0.18)).export(tall)
+    body = {"object": str(tall), "object_yaw": 0.3, "toppling_grasps": 1, **SMALL}
+    status = finished(api, start_run(api, body))
+    assert status.state == "succeeded" and status.success, status.error
+    knocked, *later = status.iterations
+    assert not knocked.grasp_success and knocked.grasp_shift_m > 0.1  # it fell over
+    assert later[0].relocated or later[0].resegmented  # its first view no longer fits
+    assert later[-1].grasp_success and later[-1].metrics.chamfer_mm < 10
 
 
 KEEP_EVIDENCE = {
@@ -246,7 +258,12 @@ def wide_can(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-FEW_SAMPLES = {"planner_samples": 6, "planner_min_candidates": 0, "planner_first_k": 2}
+FEW_SAMPLES = {
+    "arm": "none",
+    "planner_samples": 6,
+    "planner_min_candidates": 0,
+    "planner_first_k": 2,
+}
 
 
 def test_a_plan_without_a_feasible_grasp_is_followed_by_a_different_one_that_says_why(
@@ -283,9 +300,10 @@ def test_a_plan_on_the_true_mesh_without_a_feasible_grasp_plans_once_more_wider(
 
 def tiny_plan(box: Path, samples: int, robust_trials: int) -> dict:
     """A request of one attempt on the box's true mesh whose plan samples `samples` surface
-    points and waits for one good grasp."""
+    points and waits for one good grasp (the hand alone)."""
     return {
         "object": str(box),
+        "arm": "none",
         "max_iters": 1,
         "planner_samples": samples,
         "planner_min_candidates": 0,
@@ -491,7 +509,13 @@ def test_bench_writes_its_tables_and_plots_and_resumes_without_rerunning(
     cluster, api, box, tmp_path
 ):
     config = BenchConfig(
-        [box], "robotiq_2f85", runs=1, max_iters=1, out=tmp_path / "bench", planner_samples=30
+        [box],
+        "robotiq_2f85",
+        runs=1,
+        max_iters=1,
+        out=tmp_path / "bench",
+        planner_samples=30,
+        arm=ArmName.none,
     )
     base = f"http://127.0.0.1:{cluster.api_port}"
     done = run_bench(config, base)

@@ -93,6 +93,7 @@ class SimulatedRobot:
         self._tactile = TactileReading()
         self._free_space = np.zeros((0, 3))
         self._failing_lifts = 0
+        self._toppling_grasps = 0
 
     def close(self) -> None:
         self.world.close()
@@ -130,6 +131,7 @@ class SimulatedRobot:
         self.gripper.park()
         self.workspace = request.workspace
         self._failing_lifts = request.failing_lifts
+        self._toppling_grasps = request.toppling_grasps
         self._forget_grasp()
         self.world.settle(0.5)
         return SceneReady(
@@ -170,6 +172,10 @@ class SimulatedRobot:
             raise Infeasible(f"grasp refused: {reason}")
         self._forget_grasp()
         palm = request.pose.matrix()
+        if self._toppling_grasps > 0:  # the test hook: this approach knocks the object over
+            self._toppling_grasps -= 1
+            approach = palm[:3, 2]
+            self.world.knock_over(approach if np.linalg.norm(approach[:2]) > 0.1 else palm[:3, 0])
         if self.arm is not None:  # in the configuration the check found, not another IK branch
             self.arm.place(self.arm.approach)
         self.gripper.teleport(backed_off(palm, request.pre_grasp_distance))

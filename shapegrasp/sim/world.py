@@ -173,6 +173,25 @@ class SimWorld:
         self.client.resetBasePositionAndOrientation(self.object, com[:3], pose.orientation)
         self.client.resetBaseVelocity(self.object, [0, 0, 0], [0, 0, 0])
 
+    def knock_over(self, direction: np.ndarray) -> None:
+        """Tip the object over onto its side, its top falling along the horizontal
+        `direction`, and let it come to rest (a test hook's clumsy approach)."""
+        heading = np.array([direction[0], direction[1], 0.0])
+        heading /= np.linalg.norm(heading)
+        tip = Rotation.from_rotvec(np.cross([0.0, 0.0, 1.0], heading) * np.pi / 2)
+        now = self.ground_truth_pose().matrix()
+        turned = tip.as_matrix() @ now[:3, :3]
+        corners = self.object_mesh.vertices @ turned.T
+        height = self.object_mesh.extents[2]
+        centre = now[:3, 3] + heading * height / 2
+        position = np.array([*centre[:2], 0.0]) - [
+            *corners[:, :2].mean(axis=0),
+            corners[:, 2].min(),
+        ]
+        quaternion = Rotation.from_matrix(turned).as_quat()
+        self.set_object_pose(Pose(position=tuple(position), orientation=tuple(quaternion)))
+        self.settle(1.0)
+
     def settle(self, seconds: float = 1.0) -> None:
         for _ in range(int(seconds / self.TIME_STEP)):
             self.client.stepSimulation()
