@@ -107,14 +107,15 @@ def box(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 SMALL = {
+    "arm": "none",
     "max_iters": 3,
     "planner_samples": 30,
     "planner_min_candidates": 30,
     "planner_first_k": 4,
     "planner_robust_trials": 2,
 }
-"""small settings: a box is held within a few seconds of planning (the floor of candidates
-has its own tests in test_planner.py)"""
+"""small settings: a box is held by the hand alone within a few seconds of planning (the
+floor of candidates has its own tests in test_planner.py, the arm in test_arm.py)"""
 
 
 @pytest.fixture(scope="module")

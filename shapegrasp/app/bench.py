@@ -67,7 +67,7 @@ class BenchConfig:
     max_iters: int
     out: Path
     planner_samples: int = 60
-    arm: ArmName = ArmName.none
+    arm: ArmName = ArmName.kuka_iiwa
     depth: DepthModel = DepthModel.perfect
     camera: CameraPlacement | None = None
 

@@ -110,7 +110,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec", metavar="G"
     )
-    run.add_argument("--arm", default="none", choices=ARMS, help="the arm under the hand")
+    run.add_argument(
+        "--arm",
+        default="kuka_iiwa",
+        choices=ARMS,
+        help="the arm under the hand (none: the hand alone)",
+    )
     run.add_argument(
         "--max-iters", type=int, default=5, help="R, the most grasp attempts", metavar="R"
     )
@@ -145,7 +150,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec", metavar="G"
     )
-    bench.add_argument("--arm", default="none", choices=ARMS, help="the arm under the hand")
+    bench.add_argument(
+        "--arm",
+        default="kuka_iiwa",
+        choices=ARMS,
+        help="the arm under the hand (none: the hand alone)",
+    )
     bench.add_argument(
         "--runs", type=int, default=2, help="runs per object (seeds 0..N-1)", metavar="N"
     )
