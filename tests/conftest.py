@@ -17,7 +17,8 @@ import trimesh
 from shapegrasp.cluster import forked
 from shapegrasp.cluster.supervisor import Cluster, free_port, running, wait_for_services
 from shapegrasp.platform.transport import NetworkConfig, Node
-from shapegrasp.schemas import RunStatus
+from shapegrasp.schemas import RGBDFrame, RunStatus
+from shapegrasp.sim.world import SimWorld
 
 __all__ = ["SMALL", "event_messages", "finished", "free_port", "start_run", "wait_until"]
 
@@ -104,6 +105,19 @@ def box(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("objects") / "box.obj"
     trimesh.creation.box((0.05, 0.06, 0.10)).export(path)
     return path
+
+
+@pytest.fixture(scope="module")
+def box_view(tmp_path_factory: pytest.TempPathFactory) -> RGBDFrame:
+    """A 6 × 8 × 12 cm box at yaw 0.3, as the simulated table camera sees it."""
+    path = tmp_path_factory.mktemp("seen") / "box.obj"
+    trimesh.creation.box((0.06, 0.08, 0.12)).export(path)
+    world = SimWorld()
+    try:
+        world.load_object(path, yaw=0.3)
+        return world.capture()
+    finally:
+        world.close()
 
 
 SMALL = {

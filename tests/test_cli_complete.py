@@ -12,25 +12,17 @@ from shapegrasp.geometry.camera_file import write_camera
 from shapegrasp.geometry.files import write_cloud
 from shapegrasp.schemas import PointCloud
 from shapegrasp.services.perception.segment import segment
-from shapegrasp.sim.world import SimWorld
 
 
 @pytest.fixture(scope="module")
-def partial(tmp_path_factory):
+def partial(box_view, tmp_path_factory):
     """(partial.ply, camera.json) of a box seen by the simulated table camera."""
     folder = tmp_path_factory.mktemp("partial")
-    trimesh.creation.box((0.06, 0.08, 0.12)).export(folder / "box.obj")
-    world = SimWorld()
-    try:
-        world.load_object(folder / "box.obj", yaw=0.3)
-        frame = world.capture()
-    finally:
-        world.close()
-    seen = segment(frame)
+    seen = segment(box_view)
     cloud = write_cloud(
         PointCloud(points=seen.points, normals=seen.normals), folder / "partial.ply"
     )
-    return cloud, write_camera(frame.view(), folder / "camera.json")
+    return cloud, write_camera(box_view.view(), folder / "camera.json")
 
 
 @pytest.mark.parametrize("method", ["igr", "convex_hull"])

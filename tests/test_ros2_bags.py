@@ -20,7 +20,6 @@ from shapegrasp.ros2.messages import header, transform
 from shapegrasp.ros2.names import typestore
 from shapegrasp.schemas import PointCloud, Pose, RGBDFrame
 from shapegrasp.services.perception.segment import segment
-from shapegrasp.sim.world import SimWorld
 
 DEPTH, INFO = "/camera/depth/image_rect_raw", "/camera/depth/camera_info"
 OPTICAL = "camera_depth_optical_frame"
@@ -82,28 +81,14 @@ def write_bag(path: Path, frame: RGBDFrame, links: list[tuple[str, str, Pose]]) 
     return path
 
 
-@pytest.fixture(scope="module")
-def seen(tmp_path_factory) -> tuple[Path, RGBDFrame]:
-    """A box on the table, as the simulated table camera sees it."""
-    folder = tmp_path_factory.mktemp("bag")
-    trimesh.creation.box((0.06, 0.08, 0.12)).export(folder / "box.obj")
-    world = SimWorld()
-    try:
-        world.load_object(folder / "box.obj", yaw=0.3)
-        frame = world.capture()
-    finally:
-        world.close()
-    return folder, frame
-
-
 def completed(argv: list[str], out: Path) -> dict:
     summary = out.with_suffix(".json")
     assert main(["complete", *argv, "--out", str(out), "--json", str(summary)]) == 0
     return json.loads(summary.read_text())
 
 
-def test_a_bag_of_a_depth_frame_completes_to_the_mesh_of_its_cloud_and_camera(seen, tmp_path):
-    _, frame = seen
+def test_a_bag_of_a_depth_frame_completes_to_the_mesh_of_its_cloud_and_camera(box_view, tmp_path):
+    frame = box_view
     bag = write_bag(tmp_path / "seen", frame, [("world", OPTICAL, frame.camera_pose)])
     found = segment(frame)
     cloud = write_cloud(PointCloud(points=found.points, normals=found.normals), tmp_path / "c.ply")
@@ -117,8 +102,8 @@ def test_a_bag_of_a_depth_frame_completes_to_the_mesh_of_its_cloud_and_camera(se
     assert chamfer(surface_points(a), surface_points(b)) * 1e3 <= 0.5
 
 
-def test_the_camera_pose_is_the_chain_of_the_bags_transforms_from_the_world(seen, tmp_path):
-    _, frame = seen
+def test_the_camera_pose_is_the_chain_of_the_bags_transforms_from_the_world(box_view, tmp_path):
+    frame = box_view
     link = Pose(position=(0.1, -0.2, 0.3), orientation=(0.0, 0.0, 0.3826834, 0.9238795))
     optical = Pose.from_matrix(np.linalg.inv(link.matrix()) @ frame.camera_pose.matrix())
     links = [("camera_link", OPTICAL, optical), ("world", "camera_link", link)]
@@ -130,8 +115,8 @@ def test_the_camera_pose_is_the_chain_of_the_bags_transforms_from_the_world(seen
     assert found.intrinsics == frame.intrinsics and found.warnings == []
 
 
-def test_a_bag_without_transforms_completes_in_the_frame_of_the_table_it_sees(seen, tmp_path):
-    _, frame = seen
+def test_a_bag_without_transforms_completes_in_the_frame_of_the_table_it_sees(box_view, tmp_path):
+    frame = box_view
     bag = write_bag(tmp_path / "bare", frame, [])
     argv = ["--bag", str(bag), "--depth-topic", DEPTH, "--info-topic", INFO]
     summary = completed([*argv, "--method", "convex_hull"], tmp_path / "hull.obj")
@@ -151,8 +136,8 @@ def test_a_16UC1_depth_image_reads_in_metres_and_a_zero_as_no_measurement():
     assert metres[1, 0] == pytest.approx(1.25) and np.isnan(metres[0, 1]) and np.isnan(metres[1, 1])
 
 
-def test_a_bag_without_the_named_topic_says_which_topics_it_has(seen, tmp_path, capsys):
-    _, frame = seen
+def test_a_bag_without_the_named_topic_says_which_topics_it_has(box_view, tmp_path, capsys):
+    frame = box_view
     bag = write_bag(tmp_path / "seen", frame, [])
     argv = ["complete", "--bag", str(bag), "--depth-topic", "/depth", "--info-topic", INFO]
     assert main([*argv, "--out", str(tmp_path / "x.obj")]) == 2

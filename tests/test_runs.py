@@ -130,17 +130,6 @@ SUBSCRIBER = """
 import sys, threading
 from shapegrasp.platform import keys
 from shapegrasp.platform.transport import NetworkConfig, Node
-from shapegrasp.ros2.messages import cloud_points, from_cdr
-from shapegrasp.ros2.names import (
-    ADMIN_SPACE,
-    CLOUD,
-    EVENTS,
-    ROS_TOPICS,
-    SHAPE,
-    gid,
-    parse_attachment,
-    parse_token,
-)
 out = open(sys.argv[2], "w", buffering=1)
 with Node(NetworkConfig(connect=[sys.argv[1]])) as node:
     node.subscribe(keys.RUN_SHAPE, lambda u, _key: out.write(
