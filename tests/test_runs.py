@@ -438,7 +438,7 @@ def test_a_subscriber_in_another_process_receives_every_shape_update(failed_lift
     assert updates[0][2] == "visual,camera_free_space" and "tactile" in updates[1][2]
 
 
-def test_ros2_nodes_see_every_shape_cloud_and_grasps_on_rmw_zenohs_keys(failed_lift_run):
+def test_a_zenoh_subscriber_decodes_every_ros2_topic_of_a_run_on_rmw_zenohs_keys(failed_lift_run):
     status, samples = failed_lift_run.status, failed_lift_run.ros_samples
     tokens = {key: parse_token(key) for key in failed_lift_run.ros_tokens}
     [node] = [t for t in tokens.values() if t.kind == "NN"]

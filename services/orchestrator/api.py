@@ -332,14 +332,17 @@ MCAP = "application/x-mcap"
     responses={200: {"content": {MCAP: {}}}, **errors(404, 409)},
 )
 def run_recording(run_id: str, runs: Store) -> Response:
-    """The run's ROS 2 messages as an MCAP file (Foxglove, `ros2 bag play`), once it ended."""
+    """The run's ROS 2 messages as an MCAP file (Foxglove, `ros2 bag play`), once it ended:
+    of a resumed run, the part its last orchestrator wrote."""
     status = runs.get(run_id)
     if not status.state.terminal:
         raise Conflict(f"run {run_id} is {status.state.value}: its recording ends with it")
     if status.started_at is None:
         raise Conflict(f"run {run_id} was {status.state.value} before it ran: nothing was recorded")
-    path = Artifacts(runs.artifacts_dir(run_id)).recording()
-    if not path.is_file():
+    path, writing = Artifacts(runs.artifacts_dir(run_id)).last_recording()
+    if writing:
+        raise Conflict(f"run {run_id} has ended and its recording is being finished")
+    if path is None:
         raise NotFound(f"run {run_id} has no recording: the orchestrator's ros.record is off")
     return FileResponse(path, media_type=MCAP, filename=f"{run_id}.mcap")
 

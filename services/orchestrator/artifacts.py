@@ -14,6 +14,7 @@ from pathlib import Path
 
 from shapegrasp.geometry.camera_file import write_camera
 from shapegrasp.geometry.files import write_cloud, write_mesh
+from shapegrasp.ros2.recording import unfinished
 from shapegrasp.schemas import CameraView, PointCloud, TriangleMesh
 
 
@@ -49,11 +50,21 @@ class Artifacts:
         return self.folder / ("run.mcap" if part == 0 else f"run-{part}.mcap")
 
     def new_recording(self) -> Path:
-        """The first recording part not yet written."""
+        """The first recording part neither written nor being written."""
         part = 0
-        while self.recording(part).exists():
+        while self.recording(part).exists() or unfinished(self.recording(part)).exists():
             part += 1
         return self.recording(part)
+
+    def last_recording(self) -> tuple[Path | None, bool]:
+        """The last finished recording part, and whether a later one is still being written."""
+        part, finished = 0, None
+        while self.recording(part).exists() or unfinished(self.recording(part)).exists():
+            if self.recording(part).exists():
+                finished = self.recording(part)
+            part += 1
+        writing = part > 0 and not self.recording(part - 1).exists()
+        return finished, writing
 
     def write_gripper_free_space(self, r: int, cloud: PointCloud) -> None:
         write_cloud(cloud, self.folder / f"gripper_free_space_{r:02d}.ply")

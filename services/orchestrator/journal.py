@@ -6,18 +6,21 @@ messages on rmw_zenoh's keys (`RosPublisher`) and into the run's MCAP file (`Mca
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 from shapegrasp.platform import keys
 from shapegrasp.platform.transport import Node
-from shapegrasp.ros2.messages import RosMessage, event_message, shape_messages
+from shapegrasp.ros2.messages import RosMessage, cdr, event_message, shape_messages
 from shapegrasp.ros2.names import RosTopic
 from shapegrasp.ros2.publisher import RosPublisher
 from shapegrasp.ros2.recording import McapRecording
 from shapegrasp.schemas import EventKind, ShapeUpdate, Stage, Timing
 from shapegrasp.services.orchestrator.store import RunStore
+
+log = logging.getLogger(__name__)
 
 
 class Journal:
@@ -47,19 +50,30 @@ class Journal:
     def event(self, kind: EventKind, message: str, **fields: object) -> None:
         event = self.store.append_event(self.run_id, kind, message, **fields)
         self.node.publish(keys.RUN_EVENTS, event, run_id=self.run_id)
-        self._ros([event_message(event)], round(event.time * 1e9))
+        if self.ros is not None or self.recording is not None:
+            self._ros([event_message(event)], round(event.time * 1e9))
 
     def shape(self, update: ShapeUpdate) -> None:
         self.node.publish(keys.RUN_SHAPE, update, run_id=self.run_id)
-        stamp_ns = time.time_ns()
-        self._ros(shape_messages(update, stamp_ns), stamp_ns)
+        if self.ros is not None or self.recording is not None:
+            stamp_ns = time.time_ns()
+            self._ros(shape_messages(update, stamp_ns), stamp_ns)
 
     def _ros(self, messages: list[tuple[RosTopic, RosMessage]], stamp_ns: int) -> None:
-        for topic, message in messages:
-            if self.ros is not None:
-                self.ros.publish(topic, message, stamp_ns)
-            if self.recording is not None:
-                self.recording.write(topic, message, stamp_ns)
+        """Each message to the ROS 2 publisher and the recording. Best effort: a failure is
+        logged, and the run goes on without ROS 2 output."""
+        try:
+            for topic, message in messages:
+                data = cdr(message)
+                if self.ros is not None:
+                    self.ros.publish(topic, data, stamp_ns)
+                if self.recording is not None:
+                    self.recording.write(topic, data, stamp_ns)
+        except Exception:
+            log.exception(
+                "ROS 2 output failed; the run goes on without it", extra={"run_id": self.run_id}
+            )
+            self.ros = self.recording = None
 
     @contextmanager
     def stage(self, stage: Stage, iteration: int) -> Iterator[None]:

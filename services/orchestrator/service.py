@@ -58,7 +58,7 @@ class RosSettings(BaseModel):
     def domain(self) -> int:
         if self.domain_id is not None:
             return self.domain_id
-        value = os.environ.get("ROS_DOMAIN_ID", "0")
+        value = os.environ.get("ROS_DOMAIN_ID", "").strip() or "0"  # unset or empty: 0, as ROS
         if not value.isdigit() or int(value) > 232:
             raise InvalidRequest(f"ROS_DOMAIN_ID={value!r} is not a domain id (0 to 232)")
         return int(value)
@@ -116,10 +116,15 @@ class OrchestratorService(Service):
         return Journal(self.store, self.context.node, run_id, self.ros, recording)
 
     def recording(self, run_id: str) -> McapRecording | None:
-        """A new MCAP file for this process's part of the run (`Artifacts.new_recording`)."""
+        """A new MCAP file for this process's part of the run (`Artifacts.new_recording`);
+        None when recording is off or the file cannot be made (the run goes on without)."""
         if not self.ros_settings.record:
             return None
-        return McapRecording(Artifacts(self.store.artifacts_dir(run_id)).new_recording())
+        try:
+            return McapRecording(Artifacts(self.store.artifacts_dir(run_id)).new_recording())
+        except OSError:
+            log.exception("no recording", extra={"run_id": run_id})
+            return None
 
     def submit(self, submission: RunSubmission) -> RunAccepted:
         me = self.context.instance_id

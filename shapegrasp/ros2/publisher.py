@@ -5,7 +5,7 @@ announced by its liveliness token, so `ros2 topic list`, RViz 2 and Foxglove fin
 rmw_zenoh's router; each sample is the message's CDR with the rmw attachment::
 
     with RosPublisher(node.session, domain_id=0) as ros:
-        ros.publish(EVENTS, std_msgs_string, time.time_ns())
+        ros.publish(EVENTS, cdr(std_msgs_string), time.time_ns())
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ import threading
 
 import zenoh
 
-from shapegrasp.ros2.messages import RosMessage, cdr
 from shapegrasp.ros2.names import (
     ROS_TOPICS,
     RosTopic,
@@ -41,17 +40,21 @@ class RosPublisher:
         zid = str(session.info.zid())
         self.domain_id = domain_id
         self._lock = threading.Lock()
-        self._tokens = [
-            session.liveliness().declare_token(node_token(domain_id, zid, NODE_ID, node_name))
-        ]
+        self._tokens: list[zenoh.LivelinessToken] = []
         self._publishers: dict[str, tuple[zenoh.Publisher, bytes]] = {}
         self._sequence: dict[str, int] = {}
-        for entity_id, topic in enumerate(topics, start=NODE_ID + 1):
-            token = publisher_token(domain_id, zid, NODE_ID, entity_id, node_name, topic)
-            self._tokens.append(session.liveliness().declare_token(token))
-            publisher = session.declare_publisher(topic.key(domain_id))
-            self._publishers[topic.name] = (publisher, gid(token))
-            self._sequence[topic.name] = 0
+        try:
+            node = node_token(domain_id, zid, NODE_ID, node_name)
+            self._tokens.append(session.liveliness().declare_token(node))
+            for entity_id, topic in enumerate(topics, start=NODE_ID + 1):
+                token = publisher_token(domain_id, zid, NODE_ID, entity_id, node_name, topic)
+                self._tokens.append(session.liveliness().declare_token(token))
+                publisher = session.declare_publisher(topic.key(domain_id))
+                self._publishers[topic.name] = (publisher, gid(token))
+                self._sequence[topic.name] = 0
+        except zenoh.ZError:
+            self.close()
+            raise
 
     def __enter__(self) -> RosPublisher:
         return self
@@ -59,14 +62,15 @@ class RosPublisher:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def publish(self, topic: RosTopic, message: RosMessage, stamp_ns: int) -> None:
-        if message.__msgtype__ != topic.msgtype:
-            raise TypeError(f"{topic.name} carries {topic.msgtype}, not {message.__msgtype__}")
-        publisher, publisher_gid = self._publishers[topic.name]
+    def publish(self, topic: RosTopic, data: bytes, stamp_ns: int) -> None:
+        """Put one message, its CDR `data`, with the rmw attachment; nothing once closed."""
         with self._lock:
+            if topic.name not in self._publishers:
+                return
+            publisher, publisher_gid = self._publishers[topic.name]
             self._sequence[topic.name] += 1
             sequence = self._sequence[topic.name]
-            publisher.put(cdr(message), attachment=attachment(sequence, stamp_ns, publisher_gid))
+            publisher.put(data, attachment=attachment(sequence, stamp_ns, publisher_gid))
 
     def close(self) -> None:
         with self._lock:
