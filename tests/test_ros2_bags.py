@@ -9,7 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
 
 from shapegrasp.app.cli import main
 from shapegrasp.evaluation.metrics import chamfer, surface_points
@@ -145,3 +147,43 @@ def test_a_bag_without_the_named_topic_says_which_topics_it_has(box_view, tmp_pa
     assert "no topic '/depth'" in said and DEPTH in said and INFO in said
     assert main(["complete", "--bag", str(bag), "--out", str(tmp_path / "x.obj")]) == 2
     assert "--bag needs --depth-topic and --info-topic" in capsys.readouterr().err
+
+
+def test_a_ros1_bag_reads_its_camera_infos_ros1_field_names(box_view, tmp_path):
+    store = get_typestore(Stores.ROS1_NOETIC)
+    types, k, frame = store.types, box_view.intrinsics, box_view
+    time = types["builtin_interfaces/msg/Time"](sec=STAMP_NS // 10**9, nanosec=0)
+    header = types["std_msgs/msg/Header"](seq=0, stamp=time, frame_id=OPTICAL)
+    pixels = frame.depth.astype("<f4")
+    depth = types["sensor_msgs/msg/Image"](
+        header=header,
+        height=k.height,
+        width=k.width,
+        encoding="32FC1",
+        is_bigendian=0,
+        step=k.width * 4,
+        data=pixels.view(np.uint8).reshape(-1),
+    )
+    info = types["sensor_msgs/msg/CameraInfo"](
+        header=header,
+        height=k.height,
+        width=k.width,
+        distortion_model="plumb_bob",
+        D=np.zeros(5),
+        K=np.array([k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1], float),
+        R=np.eye(3).reshape(-1),
+        P=np.zeros(12),
+        binning_x=0,
+        binning_y=0,
+        roi=types["sensor_msgs/msg/RegionOfInterest"](
+            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+        ),
+    )
+    bag = tmp_path / "seen.bag"
+    with Writer1(bag) as writer:
+        for topic, message in ((DEPTH, depth), (INFO, info)):
+            connection = writer.add_connection(topic, message.__msgtype__, typestore=store)
+            writer.write(connection, STAMP_NS, store.serialize_ros1(message, message.__msgtype__))
+    found = read_depth_frame(bag, DEPTH, INFO)
+    assert found.intrinsics == k and found.camera_pose is None
+    assert np.array_equal(np.isnan(found.depth), np.isnan(frame.depth))

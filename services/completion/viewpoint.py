@@ -32,6 +32,9 @@ MARGIN_DEG = 10.0
 """field of view beyond the cloud's widest angle, degrees"""
 MIN_FACING = 0.8
 """the least share of normals that must face the viewpoint found"""
+VOTERS = 4000
+"""points whose normals choose the viewpoint, at most (a seeded sample of a larger cloud)"""
+MAX_FOV_DEG = 150.0
 
 
 def sphere_directions(count: int = DIRECTIONS) -> np.ndarray:
@@ -49,12 +52,16 @@ def implied_viewpoint(
     """The point `distance` from the cloud's centre that the most normals face (ties: the
     one nearest the normals' mean direction); InvalidRequest when too few face any."""
     centre = points.mean(axis=0)
-    candidates = centre + distance * sphere_directions()
+    if len(points) > VOTERS:
+        chosen = np.random.default_rng(0).choice(len(points), VOTERS, replace=False)
+        points, normals = points[chosen], normals[chosen]
+    directions = sphere_directions()
+    candidates = centre + distance * directions
     facing = np.einsum("nk,nk->n", normals, points)[None, :]
     margin = candidates @ normals.T - facing  # n · (c − p) for every candidate and point
     share = (margin > 0).mean(axis=1)
     mean_normal = normals.mean(axis=0)
-    agreement = sphere_directions() @ (mean_normal / max(np.linalg.norm(mean_normal), 1e-12))
+    agreement = directions @ (mean_normal / max(np.linalg.norm(mean_normal), 1e-12))
     best = int(np.lexsort((-agreement, -share))[0])
     if share[best] < MIN_FACING:
         raise InvalidRequest(
@@ -71,15 +78,19 @@ def viewpoint_camera(points: np.ndarray, viewpoint: np.ndarray) -> CameraView:
     axis = centre - viewpoint
     length = float(np.linalg.norm(axis))
     rays = points - viewpoint
-    ahead = rays @ axis / length
-    if length < 1e-6 or np.any(ahead <= 0):
+    if length < 1e-6 or np.any(rays @ axis <= 0):
         raise InvalidRequest(
             "the viewpoint lies among the cloud's points: a sensor sees its points ahead",
             ["viewpoint"],
         )
-    cosines = np.clip(ahead / np.linalg.norm(rays, axis=1), -1.0, 1.0)
-    widest = math.degrees(float(np.arccos(cosines.min())))
-    fov = min(2.0 * widest + MARGIN_DEG, 150.0)
+    cosines = np.clip(rays @ axis / length / np.linalg.norm(rays, axis=1), -1.0, 1.0)
+    fov = 2.0 * math.degrees(float(np.arccos(cosines.min()))) + MARGIN_DEG
+    if fov > MAX_FOV_DEG:
+        raise InvalidRequest(
+            f"from the viewpoint the cloud spans {fov - MARGIN_DEG:.0f}°, wider than a camera "
+            f"sees ({MAX_FOV_DEG - MARGIN_DEG:.0f}°): the viewpoint is too close to it",
+            ["viewpoint"],
+        )
     target = centre
     if np.linalg.norm(np.cross(axis / length, [0.0, 0.0, 1.0])) < 1e-3:
         target = centre + np.array([1e-3 * length, 0.0, 0.0])  # no image "up" straight down

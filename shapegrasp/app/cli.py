@@ -671,8 +671,10 @@ def _complete(args: argparse.Namespace) -> int:
             raise InvalidRequest("--depth-topic and --info-topic go with --bag, not --cloud")
         cloud, seen = read_cloud(args.cloud), {}
         camera = read_camera(args.camera) if args.camera else None
-    if camera is not None and args.viewpoint is not None:
-        raise InvalidRequest("--viewpoint goes with a bare cloud: the camera says where it stood")
+    if camera is not None and (args.viewpoint is not None or args.no_viewpoint):
+        raise InvalidRequest(
+            "--viewpoint and --no-viewpoint go with a bare cloud: the camera says where it stood"
+        )
     viewpoint = None if camera is not None else _viewpoint(args, cloud, seen)
     request = CompletionRequest(
         cloud=cloud,

@@ -1,8 +1,9 @@
 """Depth frames from a recorded bag: ROS 2 (MCAP or SQLite) or ROS 1, read with rosbags.
 
 A frame is one `sensor_msgs/msg/Image` (16UC1 in millimetres or 32FC1 in metres) with the
-`sensor_msgs/msg/CameraInfo` nearest it in time. Where the bag's `/tf_static` and `/tf` link
-the image's frame (its optical frame) to `world_frame`, the frame also has the camera's pose::
+`sensor_msgs/msg/CameraInfo` whose header stamp is nearest its own. Where the bag's
+`/tf_static` and `/tf` (up to the image's stamp) link the image's frame (its optical frame) to
+`world_frame`, the frame also has the camera's pose::
 
     frame = read_depth_frame(Path("kitchen"), "/camera/depth/image_rect_raw",
                              "/camera/depth/camera_info")
@@ -11,6 +12,7 @@ the image's frame (its optical frame) to `world_frame`, the frame also has the c
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,6 +44,7 @@ class BagFrame:
     intrinsics: CameraIntrinsics
     frame_id: str
     stamp_ns: int
+    """the image's header stamp, ns since the epoch"""
     camera_pose: Pose | None
     """the optical frame in `world_frame`, when the bag's transforms link them"""
     warnings: list[str] = field(default_factory=list)
@@ -62,34 +65,39 @@ def read_depth_frame(
     try:
         depth = _topic(reader, depth_topic, IMAGE, what)
         info = _topic(reader, info_topic, CAMERA_INFO, what)
-        images = list(reader.messages(connections=depth))
-        if not 0 <= index < len(images):
-            raise InvalidRequest(
-                f"{what}: {depth_topic} holds {len(images)} images, no image {index}"
-            )
-        connection, stamp_ns, raw = images[index]
+        found = next(itertools.islice(reader.messages(connections=depth), index, None), None)
+        if found is None:
+            count = sum(c.msgcount for c in depth)
+            raise InvalidRequest(f"{what}: {depth_topic} holds {count} images, no image {index}")
+        connection, _, raw = found
         image = reader.deserialize(raw, connection.msgtype)
-        infos = [(t, reader.deserialize(r, c.msgtype)) for c, t, r in reader.messages(info)]
+        stamp_ns = _stamp_ns(image.header)
+        infos = [reader.deserialize(r, c.msgtype) for c, _, r in reader.messages(info)]
         if not infos:
             raise InvalidRequest(f"{what}: {info_topic} holds no CameraInfo")
-        _, camera_info = min(infos, key=lambda item: abs(item[0] - stamp_ns))
+        camera_info = min(infos, key=lambda m: abs(_stamp_ns(m.header) - stamp_ns))
         transforms = [c for c in reader.connections if c.topic in TF_TOPICS]
-        tf = [
-            reader.deserialize(r, c.msgtype)
-            for c, t, r in (reader.messages(transforms) if transforms else [])  # [] reads all
-            if c.topic == "/tf_static" or t <= stamp_ns
+        links = [
+            (stamped, c.topic == "/tf_static")
+            for c, _, r in (reader.messages(transforms) if transforms else [])  # [] reads all
+            for stamped in reader.deserialize(r, c.msgtype).transforms
         ]
     finally:
         reader.close()
     intrinsics, warnings = _intrinsics(camera_info, image, what)
+    known = [t for t, static in links if static or _stamp_ns(t.header) <= stamp_ns]
     return BagFrame(
         depth=depth_metres(image, what),
         intrinsics=intrinsics,
         frame_id=image.header.frame_id,
         stamp_ns=stamp_ns,
-        camera_pose=_pose_in(world_frame, image.header.frame_id, tf),
+        camera_pose=_pose_in(world_frame, image.header.frame_id, known),
         warnings=warnings,
     )
+
+
+def _stamp_ns(header: RosMessage) -> int:
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
 
 def depth_metres(image: RosMessage, what: str = "image") -> np.ndarray:
@@ -123,6 +131,11 @@ def _topic(reader: AnyReader, topic: str, msgtype: str, what: str) -> list[Conne
     return found
 
 
+def _field(info: RosMessage, name: str) -> object:
+    """A CameraInfo field by its ROS 2 name, or by its ROS 1 one (`K`, `D`)."""
+    return getattr(info, name) if hasattr(info, name) else getattr(info, name.upper())
+
+
 def _intrinsics(
     info: RosMessage, image: RosMessage, what: str
 ) -> tuple[CameraIntrinsics, list[str]]:
@@ -131,9 +144,9 @@ def _intrinsics(
             f"{what}: the camera info is for {info.width}×{info.height} pixels, the depth "
             f"image is {image.width}×{image.height}"
         )
-    k = np.asarray(info.k, dtype=float).reshape(3, 3)
+    k = np.asarray(_field(info, "k"), dtype=float).reshape(3, 3)
     warnings = []
-    if np.any(np.abs(np.asarray(info.d, dtype=float)) > 1e-9):
+    if np.any(np.abs(np.asarray(_field(info, "d"), dtype=float)) > 1e-9):
         warnings.append(
             f"the camera's {info.distortion_model} distortion is ignored: give a rectified "
             "depth image for exact free space"
@@ -147,15 +160,14 @@ def _intrinsics(
     return intrinsics, warnings
 
 
-def _pose_in(world: str, frame: str, messages: list[RosMessage]) -> Pose | None:
-    """`frame` in `world` through the latest transform of each link, or None if unlinked.
-    A single link is returned as recorded, not rounded through a matrix."""
+def _pose_in(world: str, frame: str, transforms: list[RosMessage]) -> Pose | None:
+    """`frame` in `world` through the latest of `transforms` on each link (by header stamp),
+    or None if unlinked. A single link is returned as recorded, not rounded through a matrix."""
     parents: dict[str, tuple[str, Pose]] = {}
-    for message in messages:
-        for stamped in message.transforms:
-            t, q = stamped.transform.translation, stamped.transform.rotation
-            pose = Pose(position=(t.x, t.y, t.z), orientation=(q.x, q.y, q.z, q.w))
-            parents[stamped.child_frame_id.strip("/")] = (stamped.header.frame_id.strip("/"), pose)
+    for stamped in sorted(transforms, key=lambda t: _stamp_ns(t.header)):
+        t, q = stamped.transform.translation, stamped.transform.rotation
+        pose = Pose(position=(t.x, t.y, t.z), orientation=(q.x, q.y, q.z, q.w))
+        parents[stamped.child_frame_id.strip("/")] = (stamped.header.frame_id.strip("/"), pose)
     links: list[Pose] = []
     current = frame.strip("/")
     while current != world.strip("/"):

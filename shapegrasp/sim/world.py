@@ -18,6 +18,7 @@ from pybullet_utils.bullet_client import BulletClient
 from scipy.spatial.transform import Rotation
 
 from shapegrasp.geometry.meshes import load_mesh
+from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import CameraIntrinsics, CameraView, Pose, RGBDFrame
 from shapegrasp.schemas.geometry import optical_pose
 from shapegrasp.sim.collision import convex_parts
@@ -182,7 +183,7 @@ class SimWorld:
         now = self.ground_truth_pose().matrix()
         turned = tip.as_matrix() @ now[:3, :3]
         corners = self.object_mesh.vertices @ turned.T
-        height = self.object_mesh.extents[2]
+        height = float(np.ptp(self.object_mesh.vertices @ now[2, :3]))  # as it stands now
         centre = now[:3, 3] + heading * height / 2
         position = np.array([*centre[:2], 0.0]) - [
             *corners[:, :2].mean(axis=0),
@@ -252,6 +253,9 @@ class SimWorld:
 
     def aim_camera(self, target: np.ndarray) -> None:
         """Turn the table camera where it stands (a pan-tilt head) to look at `target`."""
+        forward = np.asarray(target, dtype=float) - self.camera_eye
+        if np.linalg.norm(np.cross(forward, [0.0, 0.0, 1.0])) < 1e-6 * np.linalg.norm(forward):
+            raise InvalidRequest("the table camera cannot turn to look straight up or down")
         self.camera_target = np.asarray(target, dtype=float)
         if self.placed_camera is not None:
             pose = optical_pose(self.camera_eye, self.camera_target)
