@@ -6,6 +6,7 @@ The paper's pipeline takes about 5 s to complete and 5.6–7 s to plan on a 20-c
 workstation with a GPU; the goal here is under 10 s on this machine.
 
     .venv/bin/python bench/first_grasp.py [--seeds 3] [--gripper robotiq_2f85]
+        [--depth perfect|active_stereo]
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from shapegrasp.app.client import events, submit
 from shapegrasp.app.demo import DEMO_OBJECT
 from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services
 from shapegrasp.schemas import EventKind, RunRequest
+from shapegrasp.schemas.robot import DepthModel
 
 OBJECTS = {"bottle": DEMO_OBJECT, "mug": DEMO_OBJECT.with_name("mug.obj")}
 BEFORE_GRASP = ("scene", "capture", "segment", "complete", "metrics", "plan", "check", "verify")
@@ -49,6 +51,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--gripper", default="robotiq_2f85")
+    parser.add_argument("--depth", type=DepthModel, default=DepthModel.perfect)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as scratch:
         cluster = Cluster.on_free_ports(Path(scratch), log_dir=Path(scratch) / "logs")
@@ -64,10 +67,12 @@ def main() -> None:
                         max_iters=1,
                         seed=seed,
                         object_yaw=0.4 * seed,
+                        depth=args.depth,
                     )
                     rows.append((name, seed, time_to_first_grasp(api, request)))
     print(
-        f"\nPOST /runs → first grasp attempt, {args.gripper}, default settings (planner "
+        f"\nPOST /runs → first grasp attempt, {args.gripper} on the "
+        f"{RunRequest.model_fields['arm'].default}, {args.depth} depth, default settings (planner "
         f"samples {RunRequest.model_fields['planner_samples'].default}, first_k "
         f"{RunRequest.model_fields['planner_first_k'].default})"
     )

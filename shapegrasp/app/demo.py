@@ -74,7 +74,10 @@ def report(status: RunStatus, codes: dict[str, int], folder: Path) -> bool:
         print(f"error: {status.error}")
     stopped = all(code == 0 for code in codes.values())
     print(f"services stopped: {'clean' if stopped else codes}")
-    print(f"artifacts: {folder}/ (meshes OBJ, clouds PLY, run.json, snapshot.png, recording.viser)")
+    print(
+        f"artifacts: {folder}/ (meshes OBJ, clouds PLY, run.json, snapshot.png, "
+        "recording.viser, run.mcap)"
+    )
     print(f"service logs: {folder.parent / 'logs'}/")
     return stopped and status.state is RunState.succeeded
 
