@@ -92,7 +92,7 @@ def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box)
 def test_a_tall_box_the_first_approach_knocks_over_is_found_again_and_held(api, tmp_path_factory):
     tall = tmp_path_factory.mktemp("tall") / "tall.obj"
     trimesh.creation.box((0.045, 0.06, 0.18)).export(tall)
-    body = {"object": str(tall), "object_yaw": 0.3, "toppling_grasps": 1, **SMALL}
+    body = {"object": str(tall), "object_yaw": 0.3, "toppling_grasps": 1, **SMALL, "max_iters": 2}
     status = finished(api, start_run(api, body))
     assert status.state == "succeeded" and status.success, status.error
     knocked, *later = status.iterations

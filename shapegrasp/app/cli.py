@@ -107,15 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = commands.add_parser("run", help="one grasp-and-complete run, as POST /runs does")
     run.add_argument("--object", required=True, help="mesh (OBJ/STL/PLY) or URDF", metavar="PATH")
-    run.add_argument(
-        "--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec", metavar="G"
-    )
-    run.add_argument(
-        "--arm",
-        default="kuka_iiwa",
-        choices=ARMS,
-        help="the arm under the hand (none: the hand alone)",
-    )
+    _simulated_robot_arguments(run)
     run.add_argument(
         "--max-iters", type=int, default=5, help="R, the most grasp attempts", metavar="R"
     )
@@ -132,7 +124,6 @@ def build_parser() -> argparse.ArgumentParser:
         "--yaw", type=float, default=0.0, help="object yaw on the table, rad", metavar="RAD"
     )
     run.add_argument("--samples", type=int, default=60, help="planner surface samples", metavar="N")
-    _sensing_arguments(run)
     run.add_argument("--json", type=Path, help="the run's final status as JSON", metavar="OUT")
     run.add_argument(
         "--api", help="the API of a running cluster (default: start one here)", metavar="URL"
@@ -147,15 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="OBJECT",
         help="OBJ/STL/PLY/URDF files, or sets: household-test, household-train, urdfs-test",
     )
-    bench.add_argument(
-        "--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec", metavar="G"
-    )
-    bench.add_argument(
-        "--arm",
-        default="kuka_iiwa",
-        choices=ARMS,
-        help="the arm under the hand (none: the hand alone)",
-    )
+    _simulated_robot_arguments(bench)
     bench.add_argument(
         "--runs", type=int, default=2, help="runs per object (seeds 0..N-1)", metavar="N"
     )
@@ -163,7 +146,6 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--samples", type=int, default=60, help="planner surface samples", metavar="N"
     )
-    _sensing_arguments(bench)
     bench.add_argument("--out", type=Path, required=True, help="results, summary.md, plots")
     bench.add_argument(
         "--api", help="the API of a running cluster (default: start one here)", metavar="URL"
@@ -388,7 +370,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _sensing_arguments(parser: argparse.ArgumentParser) -> None:
+def _simulated_robot_arguments(parser: argparse.ArgumentParser) -> None:
+    """The hand, the arm under it and the cameras of a simulated run (`run`, `bench`)."""
+    parser.add_argument(
+        "--gripper", default="robotiq_2f85", help="robotiq_2f85, barrett or a spec", metavar="G"
+    )
+    parser.add_argument(
+        "--arm",
+        default="kuka_iiwa",
+        choices=ARMS,
+        help="the arm under the hand (none: the hand alone)",
+    )
     parser.add_argument(
         "--depth",
         default="perfect",
