@@ -61,6 +61,13 @@ class Pose(Message):
         return Pose.from_matrix(backed_off(self.matrix(), distance))
 
 
+def vertical(direction: np.ndarray, tolerance: float = 1e-6) -> bool:
+    """Whether `direction` points straight up or down (within `tolerance`, the sine of its
+    angle to z), where `optical_pose` has no image "up"."""
+    unit = direction / np.linalg.norm(direction)
+    return bool(np.linalg.norm(np.cross(unit, [0.0, 0.0, 1.0])) < tolerance)
+
+
 def optical_pose(eye: np.ndarray, target: np.ndarray) -> Pose:
     """The OpenCV optical frame (x right, y down, z forward) at `eye` looking at `target`,
     its image upright (the world's +z up in it)."""

@@ -20,7 +20,7 @@ import numpy as np
 
 from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import CameraIntrinsics, CameraView
-from shapegrasp.schemas.geometry import optical_pose
+from shapegrasp.schemas.geometry import optical_pose, vertical
 
 SENSOR_DISTANCE = 0.6
 """m from the cloud's centre: a table camera's distance (where the normals cannot say)"""
@@ -92,7 +92,7 @@ def viewpoint_camera(points: np.ndarray, viewpoint: np.ndarray) -> CameraView:
             ["viewpoint"],
         )
     target = centre
-    if np.linalg.norm(np.cross(axis / length, [0.0, 0.0, 1.0])) < 1e-3:
+    if vertical(axis, tolerance=1e-3):
         target = centre + np.array([1e-3 * length, 0.0, 0.0])  # no image "up" straight down
     return CameraView(
         intrinsics=CameraIntrinsics.from_field_of_view(IMAGE_PIXELS, IMAGE_PIXELS, fov),

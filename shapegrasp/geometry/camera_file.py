@@ -23,7 +23,7 @@ from pydantic import ValidationError
 from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import CameraIntrinsics, CameraView, Pose
 from shapegrasp.schemas.camera import CameraPlacement, LookAtCamera, Matrix, MatrixCamera
-from shapegrasp.schemas.geometry import optical_pose
+from shapegrasp.schemas.geometry import optical_pose, vertical
 
 ROTATION_TOLERANCE = 1e-3
 """how far from orthonormal (‖RᵀR − I‖) the rotation of a `pose` may be"""
@@ -117,7 +117,7 @@ def _look_at(camera: LookAtCamera, what: str) -> CameraView:
     forward = target - eye
     if np.linalg.norm(forward) < 1e-6:
         raise InvalidRequest(f"{what}: eye and target are the same point", ["eye", "target"])
-    if np.linalg.norm(np.cross(forward / np.linalg.norm(forward), [0.0, 0.0, 1.0])) < 1e-6:
+    if vertical(forward):
         raise InvalidRequest(
             f"{what}: the camera looks straight up or down, where up = +z leaves its image axes "
             "undefined; give K and pose instead",

@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from shapegrasp.geometry.meshes import load_mesh
 from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import CameraIntrinsics, CameraView, Pose, RGBDFrame
-from shapegrasp.schemas.geometry import optical_pose
+from shapegrasp.schemas.geometry import optical_pose, vertical
 from shapegrasp.sim.collision import convex_parts
 from shapegrasp.sim.depth_model import ActiveStereo, active_stereo_depth
 
@@ -253,8 +253,7 @@ class SimWorld:
 
     def aim_camera(self, target: np.ndarray) -> None:
         """Turn the table camera where it stands (a pan-tilt head) to look at `target`."""
-        forward = np.asarray(target, dtype=float) - self.camera_eye
-        if np.linalg.norm(np.cross(forward, [0.0, 0.0, 1.0])) < 1e-6 * np.linalg.norm(forward):
+        if vertical(np.asarray(target, dtype=float) - self.camera_eye):
             raise InvalidRequest("the table camera cannot turn to look straight up or down")
         self.camera_target = np.asarray(target, dtype=float)
         if self.placed_camera is not None:
