@@ -6,7 +6,7 @@ The paper's pipeline takes about 5 s to complete and 5.6–7 s to plan on a 20-c
 workstation with a GPU; the goal here is under 10 s on this machine.
 
     .venv/bin/python bench/first_grasp.py [--seeds 3] [--gripper robotiq_2f85]
-        [--depth perfect|active_stereo]
+        [--depth perfect|active_stereo] [--planners 1]
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import httpx
 
 from shapegrasp.app.client import events, submit
 from shapegrasp.app.demo import DEMO_OBJECT
-from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services
+from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services, with_planners
 from shapegrasp.schemas import EventKind, RunRequest
 from shapegrasp.schemas.robot import DepthModel
 
@@ -52,9 +52,12 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--gripper", default="robotiq_2f85")
     parser.add_argument("--depth", type=DepthModel, default=DepthModel.perfect)
+    parser.add_argument("--planners", type=int, default=1, help="planner worker processes")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as scratch:
-        cluster = Cluster.on_free_ports(Path(scratch), log_dir=Path(scratch) / "logs")
+        cluster = Cluster.on_free_ports(
+            Path(scratch), log_dir=Path(scratch) / "logs", services=with_planners(args.planners)
+        )
         with running(cluster) as (node, _):
             wait_for_services(node, cluster.announced(), 120)
             api = f"http://127.0.0.1:{cluster.api_port}"
@@ -72,7 +75,8 @@ def main() -> None:
                     rows.append((name, seed, time_to_first_grasp(api, request)))
     print(
         f"\nPOST /runs → first grasp attempt, {args.gripper} on the "
-        f"{RunRequest.model_fields['arm'].default}, {args.depth} depth, default settings (planner "
+        f"{RunRequest.model_fields['arm'].default}, {args.depth} depth, {args.planners} planner "
+        f"workers, default settings (planner "
         f"samples {RunRequest.model_fields['planner_samples'].default}, first_k "
         f"{RunRequest.model_fields['planner_first_k'].default})"
     )

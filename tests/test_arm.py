@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
@@ -30,6 +31,28 @@ def test_a_grasp_beyond_the_arms_reach_is_refused_with_its_reason(tmp_path):
         assert check.reason.startswith("the arm cannot reach the pre-grasp pose"), check.reason
         robot.scene(box_scene(tmp_path).model_copy(update={"arm": ArmName.none}))
         assert robot.check_grasp(far_corner).feasible  # the free hand would go there
+    finally:
+        robot.close()
+
+
+def test_the_span_check_passes_every_pose_the_arm_takes_and_refuses_one_past_it(tmp_path):
+    """The wrist-to-shoulder span check skips IK only where IK could not succeed: every flange
+    pose of a joint configuration within the limits passes it, and the same pose moved 5 cm
+    past the span along the shoulder-to-wrist line does not."""
+    robot = SimulatedRobot()
+    try:
+        robot.scene(box_scene(tmp_path))
+        arm = robot.arm
+        rng = np.random.default_rng(3)
+        for _ in range(200):
+            arm.place(rng.uniform(arm.lower, arm.upper))
+            flange = arm.flange_pose()
+            assert arm.beyond_reach(flange) <= 1e-6
+        arm.place(np.zeros(7))  # straight up: the wrist as far from the shoulder as it goes
+        flange = arm.flange_pose()
+        assert arm.beyond_reach(flange) > -1e-6
+        flange[2, 3] += 0.05
+        assert arm.beyond_reach(flange) == pytest.approx(0.05, abs=1e-4)
     finally:
         robot.close()
 

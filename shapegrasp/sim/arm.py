@@ -58,6 +58,13 @@ IK_SEEDS = (
 EXTRA_SEEDS = 12
 """more starts, drawn within the joint limits (fixed): a 7-DoF arm reaches most poses in many
 ways, and the first way found may put the elbow or the wrist on the table"""
+STALLED = 1e-5
+"""m: a refinement that brings the flange less than this much closer than the one before has
+converged (to a pose it cannot reach from this start); IK from this start stops there"""
+SHOULDER, ELBOW, WRIST = 1, 3, 5
+"""links whose origins are the iiwa's shoulder, elbow and wrist points: the shoulder stays put,
+the wrist lies on the flange's axis, and no pose puts it farther from the shoulder than the
+upper arm and the forearm together"""
 
 
 @dataclass(frozen=True)
@@ -86,11 +93,32 @@ class Arm:
         self.link_names = {info[0]: info[12].decode() for info in infos}
         drawn = np.random.default_rng(0).uniform(self.lower, self.upper, (EXTRA_SEEDS, 7))
         self.seeds = [np.array(seed) for seed in IK_SEEDS] + list(drawn)
+        self.shoulder, self.wrist_offset, self.span = self._measure_links()
         self.approach: np.ndarray | None = None
         """the joints at pre-grasp of the last path `refusal` accepted: where execution starts"""
         self.lowest_clearance = np.inf
         """the smallest distance of any moving link to the table while carrying, m"""
         self.ready()
+
+    def _measure_links(self) -> tuple[np.ndarray, float, float]:
+        """The shoulder point (world), the wrist point's offset along the flange's z axis, and
+        the longest the shoulder-to-wrist distance can be (m), read off the URDF by FK."""
+
+        def origin(link: int) -> np.ndarray:
+            state = self.client.getLinkState(self.body, link, computeForwardKinematics=True)
+            return np.array(state[4])
+
+        shoulder, elbow, wrist = origin(SHOULDER), origin(ELBOW), origin(WRIST)
+        flange = self.flange_pose()
+        offset = float((wrist - flange[:3, 3]) @ flange[:3, 2])
+        span = float(np.linalg.norm(elbow - shoulder) + np.linalg.norm(wrist - elbow))
+        return shoulder, offset, span
+
+    def beyond_reach(self, flange: np.ndarray) -> float:
+        """How far (m) the wrist point of the flange pose `flange` lies beyond the arm's span
+        from the shoulder; no more than 0 where the pose may be reachable."""
+        wrist = flange[:3, 3] + self.wrist_offset * flange[:3, 2]
+        return float(np.linalg.norm(wrist - self.shoulder) - self.span)
 
     def mount(self, hand: int) -> None:
         """Carry `hand` (a body): the two never collide, as a hand bolted to the flange."""
@@ -128,7 +156,7 @@ class Arm:
         limits; the arm is left at the solution."""
         position, orientation = flange[:3, 3].tolist(), Rotation.from_matrix(flange[:3, :3])
         quaternion = orientation.as_quat().tolist()
-        joints = start
+        joints, closest = start, np.inf
         self.place(joints)
         for _ in range(IK_ROUNDS):
             solved = self.client.calculateInverseKinematics(
@@ -146,14 +174,18 @@ class Arm:
             joints = np.clip(solved, self.lower, self.upper)
             self.place(joints)
             reach = self._error(joints, flange)
-            if reach.reached:
+            stalled = closest - reach.position_error < STALLED
+            if reach.reached or (stalled and reach.position_error > REACH_POSITION):
                 break
+            closest = reach.position_error
         return reach
 
     def reach(self, flange: np.ndarray, avoid: dict[str, int] | None = None) -> Reach:
         """An IK solution for `flange` over the seeds: the first that reaches and touches none
         of the bodies in `avoid`, else the first that reaches, else the closest. The arm is
-        left at it."""
+        left at it. A pose beyond the arm's span is not tried: the arm stays where it is."""
+        if (beyond := self.beyond_reach(flange)) > 0.0:
+            return Reach(self.configuration(), beyond, 0.0)
         best: Reach | None = None
         touching: Reach | None = None
         for seed in self.seeds:
@@ -170,7 +202,8 @@ class Arm:
 
     def _error(self, joints: np.ndarray, flange: np.ndarray) -> Reach:
         at = self.flange_pose()
-        turn = Rotation.from_matrix(at[:3, :3] @ flange[:3, :3].T).magnitude()
+        cosine = (np.trace(at[:3, :3] @ flange[:3, :3].T) - 1.0) / 2.0
+        turn = np.arccos(np.clip(cosine, -1.0, 1.0))
         return Reach(joints, float(np.linalg.norm(at[:3, 3] - flange[:3, 3])), float(turn))
 
     # -- checks ------------------------------------------------------------------------------
@@ -216,6 +249,11 @@ class Arm:
             poses.append(("pressed grasp", pressed))
         start = None
         for name, pose in poses:
+            if (beyond := self.beyond_reach(pose)) > 0.0:
+                return (
+                    f"the arm cannot reach the {name} pose: its wrist would stand "
+                    f"{beyond * 1e3:.0f} mm beyond the arm's {self.span:.2f} m from the shoulder"
+                )
             found = self.reach(pose, bodies)
             if not found.reached:
                 return (
