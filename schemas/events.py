@@ -40,6 +40,7 @@ class Stage(StrEnum):
     sense = "sense"
     retrack = "retrack"
     lift = "lift"
+    place = "place"
     release = "release"
     complete = "complete"
     metrics = "metrics"

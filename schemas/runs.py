@@ -91,6 +91,14 @@ class RunRequest(Message):
         "hand alone, for studies of the hand)",
     )
     max_iters: int = Field(5, ge=1, le=20, description="R, the most grasp attempts")
+    explore: int = Field(
+        0,
+        ge=0,
+        le=10,
+        description="touches after the hold, for the best shape: the object is set down, and "
+        "each touch closes the hand where the shape is least certain, senses, opens and "
+        "backs away (0: the run ends once the object is held)",
+    )
     sources: list[Source] = Field(
         default_factory=lambda: list(DEFAULT_SOURCES),
         min_length=1,
@@ -251,6 +259,11 @@ class IterationRecord(Message):
     """Attempt r of a run, recorded as it happens."""
 
     iteration: int = Field(ge=1)
+    touch: bool = Field(
+        False,
+        description="a touch after the hold (`RunRequest.explore`): a grasp chosen for what its "
+        "contacts would teach about the shape, never lifted; it is not an attempt",
+    )
     grasp_success: bool | None = None
     grasp: GraspCandidate | None = None
     planned: list[GraspCandidate] = Field(default_factory=list, max_length=20)

@@ -123,6 +123,22 @@ def test_a_good_top_grasp_on_a_box_holds_after_lift_and_senses_it(robot, tmp_pat
     assert robot.world.ground_truth_mesh().bounds[0, 2] < 0.005  # dropped back on the table
 
 
+def test_a_lifted_box_is_placed_back_upright_where_it_stood_and_let_go(robot, tmp_path):
+    robot.scene(SceneRequest(object=box(tmp_path, (0.05, 0.06, 0.10)), gripper="robotiq_2f85"))
+    before = robot.world.ground_truth_pose().matrix()
+    robot.execute_grasp(top_grasp(0.10))
+    assert robot.lift(LiftRequest(height=0.10)).held
+    lifted = robot.world.ground_truth_pose().matrix()
+    robot.place(LiftRequest(height=0.10))
+    after = robot.world.ground_truth_pose().matrix()
+    assert np.linalg.norm(after[:2, 3] - lifted[:2, 3]) < 0.005  # straight down
+    assert abs(after[2, 3] - before[2, 3]) < 0.002  # on the table again
+    assert after[:3, 2] @ before[:3, 2] > np.cos(np.radians(5))  # still upright
+    assert not robot.gripper.sensing.touches(robot.world.object)  # the hand let go
+    with pytest.raises(Conflict):
+        robot.place(LiftRequest(height=0.10))  # nothing is held now
+
+
 def test_a_side_grasp_across_a_can_holds_it_and_both_pads_feel_its_curve(robot, tmp_path):
     path = tmp_path / "can.obj"
     can = trimesh.creation.cylinder(radius=0.029, height=0.12, sections=64)

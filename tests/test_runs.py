@@ -3,6 +3,7 @@ and what runs leave for people: the bench's tables and plots, the viewer's page 
 
 from __future__ import annotations
 
+import itertools
 import json
 import shutil
 import signal
@@ -99,6 +100,34 @@ def test_a_tall_box_the_first_approach_knocks_over_is_found_again_and_held(api, 
     assert not knocked.grasp_success and knocked.grasp_shift_m > 0.1  # it fell over
     assert later[0].relocated or later[0].resegmented  # its first view no longer fits
     assert later[-1].grasp_success and later[-1].metrics.chamfer_mm < 10
+
+
+def test_a_run_with_explore_sets_the_held_box_down_and_touches_where_it_is_least_certain(api, box):
+    """`explore: 2`: once held, the box is set down, and each touch closes where the shape is
+    least certain, senses, opens without a lift, and completes the shape again; the run
+    stays a success, the touches count as no attempt, and every shape is published."""
+    body = {"object": str(box), "object_yaw": 0.3, **SMALL, "explore": 2}
+    run_id = start_run(api, body)
+    status = finished(api, run_id)
+    assert status.state == "succeeded" and status.success, status.error
+    held, *touches = status.iterations
+    assert held.grasp_success and not held.touch
+    assert [t.touch for t in touches] == [True, True]
+    for touch in touches:
+        assert touch.grasp is not None and touch.grasp_success is None
+        assert touch.metrics is not None and touch.free_space_points > 0
+    grasps = [np.array(it.grasp.pose.position) for it in status.iterations]
+    assert min(np.linalg.norm(a - b) for a, b in itertools.combinations(grasps, 2)) > 0.005
+    events = event_messages(api, run_id)
+    infos = [e["message"] for e in events if e["kind"] == "info"]
+    said = [m for m in infos if m.startswith("touch")]
+    assert len(said) == 2 and all("unobserved" in m for m in said), said
+    stages = [(e["iteration"], e["stage"]) for e in events if e["kind"] == "stage_started"]
+    first_touch = [s for i, s in stages if i == touches[0].iteration and s != "metrics"]
+    assert first_touch[:3] == ["place", "capture", "track"]
+    assert first_touch[-4:] == ["sense", "retrack", "release", "complete"]
+    assert "lift" not in first_touch
+    assert sum(e["kind"] == "shape" for e in events) == 1 + len(status.iterations)
 
 
 KEEP_EVIDENCE = {

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from itertools import islice
 
 import numpy as np
+import trimesh
 
 from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import (
@@ -28,6 +29,7 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.services.orchestrator.control import RunControl
 from shapegrasp.services.orchestrator.evidence import in_canonical, moved
+from shapegrasp.services.orchestrator.probing import probe_values
 from shapegrasp.services.planner.robustness import most_robust
 
 PLANNED_KEPT = 20
@@ -139,7 +141,6 @@ def plan_once(
     the record's note; and whether a plan after this one would differ. An early answer waits for
     `first_k` grasps that are good and feasible, so a robot that refuses the first good ones
     (out of its arm's reach) lets the plan go on."""
-    q = run.request
     checks = RobotChecks(run)
 
     def fresh(grasp: GraspCandidate) -> bool:
@@ -153,18 +154,7 @@ def plan_once(
         if plan.change:
             record.plan_change = plan.change
             run.info(f"attempt {r} plans differently: {plan.change}", iteration=r)
-        job = PlanJob(
-            job_id=f"{run.run_id}-{r}" + (f"-{index + 1}" if index else ""),
-            mesh=moved(plan.mesh, pose),
-            gripper=q.gripper,
-            params=PlannerParams(
-                samples=plan.samples,
-                min_candidates=q.planner_min_candidates,
-                rotations=q.planner_rotations,
-                seed=q.seed * 1000 + r + REPLAN_SEED * index,
-            ),
-            first_k=plan.first_k,
-        )
+        job = plan_job(run, r, plan, pose, index)
         planned = run.services.plan(job, usable)
     record.planned = planned.grasps[:PLANNED_KEPT]
     good = [g for g in planned.grasps if g.quality > 0]
@@ -190,6 +180,72 @@ def plan_once(
     )
     run.info(record.note, iteration=r)
     return None, plan.widens
+
+
+def plan_job(run: RunControl, r: int, plan: Planning, pose: Pose, index: int = 0) -> PlanJob:
+    """The planner job of attempt r's plan `index` (0 for its first) on `plan`'s mesh at the
+    object's pose `pose`."""
+    q = run.request
+    return PlanJob(
+        job_id=f"{run.run_id}-{r}" + (f"-{index + 1}" if index else ""),
+        mesh=moved(plan.mesh, pose),
+        gripper=q.gripper,
+        params=PlannerParams(
+            samples=plan.samples,
+            min_candidates=q.planner_min_candidates,
+            rotations=q.planner_rotations,
+            seed=q.seed * 1000 + r + REPLAN_SEED * index,
+        ),
+        first_k=plan.first_k,
+    )
+
+
+def plan_touch(
+    run: RunControl, r: int, gathered: RunCheckpoint, pose: Pose, record: IterationRecord
+) -> GraspCandidate | None:
+    """The grasp of touch r (`RunRequest.explore`): of the planned grasps that close on the
+    shape (q > 0) and that the robot finds feasible, the one whose fingers would touch the
+    least certain part of it (`probing`); the plan simulates every candidate, since the
+    touch is chosen by what it would teach, not by its rank. None, with why in the record's
+    note, when the robot can do none."""
+    checks = RobotChecks(run)
+    with run.stage(Stage.plan, r):
+        plan = planning(run, gathered, [])
+        job = plan_job(run, r, plan, pose).model_copy(update={"first_k": None})
+        planned = run.services.plan(job)
+    record.planned = planned.grasps[:PLANNED_KEPT]
+    good = [g for g in planned.grasps if g.quality > 0]
+    observed = observed_points(gathered)
+    shape = trimesh.Trimesh(gathered.mesh.vertices, gathered.mesh.faces, process=False)
+    canonical = [in_canonical(g.pose, pose) for g in good]
+    values = probe_values(
+        shape, observed, canonical, [g.approach_distance for g in good], run.request.seed
+    )
+    ranked = sorted(zip(values, good, strict=True), key=lambda vg: -vg[0])
+    with run.stage(Stage.check, r):
+        chosen = next(((v, g) for v, g in ranked if checks.feasible(g)), None)
+    if chosen is None:
+        refused = "; ".join(f"{n} × {kind}" for kind, n in checks.refusals().most_common())
+        record.note = f"touch {r}: no feasible grasp of {len(good)} that close on the shape" + (
+            f", the robot refused each: {refused}" if refused else ""
+        )
+        run.info(record.note, iteration=r)
+        return None
+    value, grasp = chosen
+    run.info(
+        f"touch {r} closes where {value:.0%} of what its fingers reach is unobserved (the "
+        f"least certain of {len(good)} grasps that close on the shape; the best-ranked "
+        f"reaches {values[0]:.0%})",
+        iteration=r,
+    )
+    return grasp
+
+
+def observed_points(gathered: RunCheckpoint) -> np.ndarray:
+    """Every point that observed the object's surface, canonical frame: the camera's and the
+    tactile contacts'."""
+    patches = [p.patch.points for p in gathered.tactile.patches]
+    return np.vstack([gathered.visual.points, *patches]) if patches else gathered.visual.points
 
 
 def most_robust_of(

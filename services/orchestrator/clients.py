@@ -153,6 +153,9 @@ class Services:
     def release(self) -> None:
         self._robot(keys.ROBOT_RELEASE, Empty())
 
+    def place(self, height: float) -> None:
+        self._robot(keys.ROBOT_PLACE, LiftRequest(height=height))
+
     def tactile(self) -> TactileReading:
         return self._robot(keys.ROBOT_TACTILE, Empty())
 

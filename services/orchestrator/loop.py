@@ -48,7 +48,7 @@ from shapegrasp.schemas import (
     TriangleMesh,
 )
 from shapegrasp.services.orchestrator.artifacts import view_tag
-from shapegrasp.services.orchestrator.choice import PLANNED_KEPT, plan_and_choose
+from shapegrasp.services.orchestrator.choice import PLANNED_KEPT, plan_and_choose, plan_touch
 from shapegrasp.services.orchestrator.control import Cancelled, Interrupted, RunControl
 from shapegrasp.services.orchestrator.evidence import (
     CANONICAL,
@@ -90,18 +90,30 @@ class RunLoop:
         self.run.began(initial, gathered)
         return gathered
 
-    def iteration(self, r: int, gathered: RunCheckpoint, track: bool) -> tuple[RunCheckpoint, bool]:
-        """Attempt r: returns what was gathered after it and whether the object is held."""
-        run, record = self.run, IterationRecord(iteration=r)
+    def iteration(
+        self, r: int, gathered: RunCheckpoint, track: bool, touch: bool = False
+    ) -> tuple[RunCheckpoint, bool]:
+        """Attempt r: returns what was gathered after it and whether the object is held. A
+        `touch` (after the hold, `RunRequest.explore`) sets a held object down first, closes
+        where the shape is least certain and opens again without a lift: it returns whether
+        a grasp was executed."""
+        run, record = self.run, IterationRecord(iteration=r, touch=touch)
+        if touch and run.grasping:
+            with run.stage(Stage.place, r):
+                self.services.place(MOTION.lift_height)
+            run.grasping = False
         tracked = None  # what gave T_r; None while T_r is exact
         if track:
             gathered, tracked = self._found_again(r, gathered, record)
         pose = Pose() if tracked is None else tracked.pose
-        grasp, taught_nothing = plan_and_choose(run, r, gathered, pose, record)
+        if touch:
+            grasp, taught_nothing = plan_touch(run, r, gathered, pose, record), []
+        else:
+            grasp, taught_nothing = plan_and_choose(run, r, gathered, pose, record)
         fruitless = [*gathered.fruitless, *taught_nothing]
         if grasp is None:
             gathered = gathered.model_copy(update={"iteration": r, "fruitless": fruitless})
-            record.grasp_success = False
+            record.grasp_success = None if touch else False
             run.finished(record, gathered)
             return gathered, False
         wrist = wrist_view(run, r, grasp, pose) if Source.wrist in self.sources else []
@@ -133,11 +145,16 @@ class RunLoop:
             run.journal.event(
                 EventKind.evidence_left_out, f"attempt {r}: {what} left out: {why}", iteration=r
             )
-        with run.stage(Stage.lift, r):
-            held = record.grasp_success = self.services.lift(MOTION.lift_height).held
-        said = f"attempt {r}: {'held' if held else 'not held'} (contact {outcome.contact}, "
+        if touch:
+            held, said = False, f"touch {r}: "
+        else:
+            with run.stage(Stage.lift, r):
+                held = record.grasp_success = self.services.lift(MOTION.lift_height).held
+            said = f"attempt {r}: {'held' if held else 'not held'} "
         run.journal.event(
-            EventKind.grasp_outcome, f"{said}{len(patches)} tactile patches)", iteration=r
+            EventKind.grasp_outcome,
+            f"{said}(contact {outcome.contact}, {len(patches)} tactile patches)",
+            iteration=r,
         )
         if not held:
             with run.stage(Stage.release, r):
@@ -145,9 +162,10 @@ class RunLoop:
             run.grasping = False
         run.artifacts.write_gripper_free_space(r, placed[0])
         nothing = f"attempt {r}: the hand closed without touching the object"
-        fruitless = [] if outcome.contact else [*fruitless, nothing]
+        if not touch:
+            fruitless = [] if outcome.contact else [*fruitless, nothing]
         executed = in_canonical(grasp.pose, pose)
-        failed = gathered.failed_grasps + ([] if held else [executed])
+        failed = gathered.failed_grasps + ([] if held or touch else [executed])
         before = gathered
         gathered = with_grasp(gathered, placed[0], patches, wrist, left_out).model_copy(
             update={"fruitless": fruitless, "failed_grasps": failed}
@@ -170,7 +188,7 @@ class RunLoop:
         record.variants = self._variants(gathered, r)
         record.input_points = input_points(request)
         run.finished(record, gathered)
-        return gathered, held
+        return gathered, touch or held
 
     def _found_again(
         self, r: int, gathered: RunCheckpoint, record: IterationRecord
@@ -314,9 +332,16 @@ def execute(run: RunControl, resume: bool = False) -> RunStatus:
         run.services.require(run.request.ready_wait_s)
         gathered = run.store.checkpoint(run.run_id) if resume else None
         gathered = loop.begin() if gathered is None else run.recover(gathered)
-        for r in range(gathered.iteration + 1, run.request.max_iters + 1):
+        success = any(it.grasp_success for it in run.status.iterations)
+        r = gathered.iteration
+        while not success and r < run.request.max_iters:
+            r += 1
             gathered, success = loop.iteration(r, gathered, track=r > 1 or resume)
-            if success:
+        touched = sum(it.touch for it in run.status.iterations)
+        for _ in range(touched, run.request.explore if success else 0):
+            r += 1
+            gathered, grasped = loop.iteration(r, gathered, track=True, touch=True)
+            if not grasped:  # the next plan, on the same shape, would find none either
                 break
         state, error = RunState.succeeded, None
     except Cancelled:

@@ -49,6 +49,9 @@ from shapegrasp.sim.gripper import SimGripper
 from shapegrasp.sim.gripper_spec import resolve_gripper
 from shapegrasp.sim.world import SimWorld
 
+PLACE_CLEARANCE = 0.003
+"""m above where it was lifted from that `place` lowers a held object to before it lets go"""
+
 
 class RobotBackend(Protocol):
     """The operations Algorithm 2 needs from a robot with a table camera and a gripper."""
@@ -68,6 +71,9 @@ class RobotBackend(Protocol):
 
     def release(self, request: Empty) -> Empty:
         """Open the hand and retreat along the approach axis."""
+
+    def place(self, request: LiftRequest) -> Empty:
+        """Lower the held object `request.height` onto the table, then release it."""
 
     def tactile(self, request: Empty) -> TactileReading:
         """The tactile patches of the last grasp, in the world frame."""
@@ -214,6 +220,20 @@ class SimulatedRobot:
         self.world.settle(1.0)
         self._grasp = None
         return Empty()
+
+    def place(self, request: LiftRequest) -> Empty:
+        """Lower the held object `request.height` straight down, to just above where it was
+        lifted from (`PLACE_CLEARANCE`), stopping should it touch the table, then release."""
+        self._need_grasp()
+        target = self.gripper.palm_pose()
+        target[2, 3] -= max(request.height - PLACE_CLEARANCE, 0.0)
+        table = self.world.table
+        self.gripper.move(
+            target,
+            MOTION.lift_speed,
+            until=lambda: bool(self.world.client.getContactPoints(self.world.object, table)),
+        )
+        return self.release(Empty())
 
     def tactile(self, _: Empty) -> TactileReading:
         self._need_scene()

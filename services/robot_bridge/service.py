@@ -31,6 +31,7 @@ class RobotBridgeService(Service):
             keys.ROBOT_EXECUTE_GRASP: robot.execute_grasp,
             keys.ROBOT_LIFT: robot.lift,
             keys.ROBOT_RELEASE: robot.release,
+            keys.ROBOT_PLACE: robot.place,
             keys.ROBOT_TACTILE: robot.tactile,
             keys.ROBOT_FREE_SPACE: robot.free_space,
             keys.ROBOT_SCENE: robot.scene,

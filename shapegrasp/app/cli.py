@@ -112,6 +112,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-iters", type=int, default=5, help="R, the most grasp attempts", metavar="R"
     )
     run.add_argument(
+        "--explore",
+        type=int,
+        default=0,
+        help="touches after the hold where the shape is least certain, for a better shape",
+        metavar="N",
+    )
+    run.add_argument(
         "--sources",
         nargs="+",
         default=[s.value for s in DEFAULT_SOURCES],
@@ -525,6 +532,7 @@ def _run(args: argparse.Namespace) -> int:
             gripper=args.gripper,
             arm=args.arm,
             max_iters=args.max_iters,
+            explore=args.explore,
             sources=args.sources,
             seed=args.seed,
             object_yaw=args.yaw,

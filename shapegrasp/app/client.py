@@ -82,12 +82,13 @@ def events(http: httpx.Client, run_id: str) -> Iterator[RunEvent]:
 
 
 def follow(api: str, request: RunRequest, progress: bool = True) -> RunStatus:
-    """Submit a run, show its progress (one step per grasp attempt), return its final status."""
+    """Submit a run, show its progress (one step per grasp attempt or touch), return its final
+    status."""
     with httpx.Client(base_url=api, timeout=30.0) as http:
         run_id = submit(http, request)
         with tqdm(
-            total=request.max_iters,
-            unit="attempt",
+            total=request.max_iters + request.explore,
+            unit="grasp",
             desc=f"run {run_id}",
             disable=not progress,
             dynamic_ncols=True,
@@ -141,6 +142,8 @@ def iteration_table(status: RunStatus) -> str:
         rows.append(["0", "(view)", *_metric_cells(status.initial.metrics), "", "", "", ""])
     for it in status.iterations:
         outcome = "no grasp" if it.grasp is None else "held" if it.grasp_success else "not held"
+        if it.touch and it.grasp:
+            outcome = "touch" if it.contact else "touch, no contact"
         stages = it.timing.model_dump()
         grasp_s = sum(stages.get(k, 0.0) for k in GRASP_STAGES)
         times = [

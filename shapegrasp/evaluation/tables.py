@@ -135,7 +135,7 @@ def _grasp_row(name: str, results: list[Result], bold: bool = False) -> str:
     runs = [r.status for r in _runs(results)]
     bounds = [r.status for r in results if r.bound]
     first, within = _held(runs)
-    attempts = [sum(it.grasp is not None for it in s.iterations) for s in runs]
+    attempts = [sum(it.grasp is not None and not it.touch for it in s.iterations) for s in runs]
     plan = [it.timing.model_dump().get("plan_s", 0.0) for s in runs for it in s.iterations]
     bound_first, bound_within = _held(bounds)
     cells = [
@@ -156,7 +156,7 @@ def headline(results: list[Result]) -> dict[str, str]:
     runs = [r.status for r in _runs(results)]
     first, within = _held(runs)
     bound_first, bound_within = _held([r.status for r in results if r.bound])
-    attempts = [sum(it.grasp is not None for it in s.iterations) for s in runs]
+    attempts = [sum(it.grasp is not None and not it.touch for it in s.iterations) for s in runs]
     shapes = [
         (s.initial.metrics.chamfer_mm, last.metrics.chamfer_mm if last else None)
         for s in runs
@@ -203,7 +203,9 @@ def outcome_table(results: list[Result], notes: bool = True) -> str:
         "|---|---|" + "---|" * (len(OUTCOMES) + 2),
     ]
     for bound in (False, True):
-        iterations = [it for r in results if r.bound == bound for it in r.status.iterations]
+        iterations = [
+            it for r in results if r.bound == bound for it in r.status.iterations if not it.touch
+        ]
         attempts = [outcome(it) for it in iterations]
         counts = [str(attempts.count(o)) for o in OUTCOMES]
         twice = sum(it.replanned is not None for it in iterations)

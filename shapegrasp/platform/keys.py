@@ -265,6 +265,9 @@ ROBOT_CHECK_GRASP = _robot("check_grasp", GraspRequest, GraspCheck, "can the rob
 ROBOT_EXECUTE_GRASP = _robot("execute_grasp", GraspRequest, GraspOutcome, "approach and close")
 ROBOT_LIFT = _robot("lift", LiftRequest, LiftOutcome, "lift and say whether it holds")
 ROBOT_RELEASE = _robot("release", Empty, Empty, "open the hand and back away")
+ROBOT_PLACE = _robot(
+    "place", LiftRequest, Empty, "lower the held object this far, open the hand, back away"
+)
 ROBOT_TACTILE = _robot("tactile", Empty, TactileReading, "the contacts of the closed hand")
 ROBOT_FREE_SPACE = _robot("free_space", Empty, FreeSpace, "the space the hand swept")
 
@@ -313,6 +316,7 @@ OPERATIONS: tuple[Operation, ...] = (
     ROBOT_EXECUTE_GRASP,
     ROBOT_LIFT,
     ROBOT_RELEASE,
+    ROBOT_PLACE,
     ROBOT_TACTILE,
     ROBOT_FREE_SPACE,
     VIEWER_STATE,
