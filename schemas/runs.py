@@ -409,3 +409,8 @@ class RunCheckpoint(Message):
         description="the palm poses of the grasps that did not hold, since the object was last "
         "seen anew: later plans pass over grasps that repeat them",
     )
+    touched: list[Pose] = Field(
+        default_factory=list,
+        description="the palm poses of the touches after the hold, since the object was last "
+        "seen anew: later touches pass over grasps that repeat them",
+    )

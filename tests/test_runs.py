@@ -120,8 +120,8 @@ def test_a_run_with_explore_sets_the_held_box_down_and_touches_where_it_is_least
     assert min(np.linalg.norm(a - b) for a, b in itertools.combinations(grasps, 2)) > 0.005
     events = event_messages(api, run_id)
     infos = [e["message"] for e in events if e["kind"] == "info"]
-    said = [m for m in infos if m.startswith("touch")]
-    assert len(said) == 2 and all("unobserved" in m for m in said), said
+    said = [m for m in infos if "is unobserved" in m]
+    assert [m.split(" closes")[0] for m in said] == [f"touch {t.iteration}" for t in touches]
     stages = [(e["iteration"], e["stage"]) for e in events if e["kind"] == "stage_started"]
     first_touch = [s for i, s in stages if i == touches[0].iteration and s != "metrics"]
     assert first_touch[:3] == ["place", "capture", "track"]

@@ -171,7 +171,7 @@ def plan_once(
     if feasible:
         record.note = None
         return most_robust_of(run, r, job, feasible, usable, record), plan.widens
-    refused = "; ".join(f"{n} × {kind}" for kind, n in checks.refusals().most_common())
+    refused = checks.said()
     record.note = planned.reason or (
         f"no feasible grasp: {len(good)} of {planned.candidates_simulated} simulated "
         "candidates held the object"
@@ -214,7 +214,11 @@ def plan_touch(
         job = plan_job(run, r, plan, pose).model_copy(update={"first_k": None})
         planned = run.services.plan(job)
     record.planned = planned.grasps[:PLANNED_KEPT]
-    good = [g for g in planned.grasps if g.quality > 0]
+    good = [
+        g
+        for g in planned.grasps
+        if g.quality > 0 and not repeats(in_canonical(g.pose, pose), gathered.touched)
+    ]
     observed = observed_points(gathered)
     shape = trimesh.Trimesh(gathered.mesh.vertices, gathered.mesh.faces, process=False)
     canonical = [in_canonical(g.pose, pose) for g in good]
@@ -225,9 +229,10 @@ def plan_touch(
     with run.stage(Stage.check, r):
         chosen = next(((v, g) for v, g in ranked if checks.feasible(g)), None)
     if chosen is None:
-        refused = "; ".join(f"{n} × {kind}" for kind, n in checks.refusals().most_common())
-        record.note = f"touch {r}: no feasible grasp of {len(good)} that close on the shape" + (
-            f", the robot refused each: {refused}" if refused else ""
+        refused = checks.said()
+        record.note = planned.reason or (
+            f"touch {r}: no feasible grasp of {len(good)} that close on the shape and repeat "
+            "no earlier touch" + (f", the robot refused each: {refused}" if refused else "")
         )
         run.info(record.note, iteration=r)
         return None
@@ -353,6 +358,10 @@ class RobotChecks:
     def refusals(self) -> Counter[str]:
         """How many grasps were refused, by kind of refusal."""
         return Counter(refusal_kind(why) for why in self.reasons.values() if why is not None)
+
+    def said(self) -> str:
+        """The refusals as a note says them: 'N × kind; ...', most frequent first."""
+        return "; ".join(f"{n} × {kind}" for kind, n in self.refusals().most_common())
 
 
 def refusal_kind(reason: str) -> str:

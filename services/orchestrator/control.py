@@ -14,6 +14,7 @@ from contextlib import AbstractContextManager
 
 from shapegrasp.platform.errors import ShapeGraspError, Timeout
 from shapegrasp.schemas import (
+    MOTION,
     CompletionRecord,
     EventKind,
     IterationRecord,
@@ -56,6 +57,8 @@ class RunControl:
         self.evaluator = Evaluator(self.services, self.request)
         self.grasping = False
         """whether the hand may be closed on the object (then a way out opens it)"""
+        self.aloft = False
+        """whether the hand holds the object lifted (then a way out sets it down first)"""
 
     def stage(self, stage: Stage, iteration: int) -> AbstractContextManager[None]:
         """Enter `stage` (journaled and timed), after checking that the run may go on."""
@@ -92,17 +95,22 @@ class RunControl:
         self.save(iterations=kept)
         self.info(f"resuming after iteration {gathered.iteration}")
         self.grasping = True
+        self.aloft = bool(kept and kept[-1].grasp_success)  # held after its lift
         self.leave_robot_open()
         return gathered
 
     def leave_robot_open(self) -> None:
-        """Open and retract the hand if a grasp may be in progress."""
+        """Open and retract the hand if a grasp may be in progress; an object held aloft is
+        set down first, where it was lifted from."""
         if self.grasping:
             try:
-                self.services.release()
+                if self.aloft:
+                    self.services.place(MOTION.lift_height)
+                else:
+                    self.services.release()
             except ShapeGraspError as error:
                 log.info("release", extra={"run_id": self.run_id, "error": error.message})
-            self.grasping = False
+            self.grasping = self.aloft = False
 
     def save(self, **changes: object) -> None:
         self.status = self.store.save(self.status.model_copy(update=changes))

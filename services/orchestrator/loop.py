@@ -98,10 +98,11 @@ class RunLoop:
         where the shape is least certain and opens again without a lift: it returns whether
         a grasp was executed."""
         run, record = self.run, IterationRecord(iteration=r, touch=touch)
-        if touch and run.grasping:
+        name = f"touch {r}" if touch else f"attempt {r}"
+        if touch and run.aloft:
             with run.stage(Stage.place, r):
                 self.services.place(MOTION.lift_height)
-            run.grasping = False
+            run.grasping = run.aloft = False
         tracked = None  # what gave T_r; None while T_r is exact
         if track:
             gathered, tracked = self._found_again(r, gathered, record)
@@ -143,17 +144,17 @@ class RunLoop:
         if left_out is not None:
             what, why = ", ".join(left_out.sources), "; ".join(left_out.reasons)
             run.journal.event(
-                EventKind.evidence_left_out, f"attempt {r}: {what} left out: {why}", iteration=r
+                EventKind.evidence_left_out, f"{name}: {what} left out: {why}", iteration=r
             )
-        if touch:
-            held, said = False, f"touch {r}: "
-        else:
+        held, said = False, ""
+        if not touch:
             with run.stage(Stage.lift, r):
                 held = record.grasp_success = self.services.lift(MOTION.lift_height).held
-            said = f"attempt {r}: {'held' if held else 'not held'} "
+            said = "held " if held else "not held "
+        run.aloft = held
         run.journal.event(
             EventKind.grasp_outcome,
-            f"{said}(contact {outcome.contact}, {len(patches)} tactile patches)",
+            f"{name}: {said}(contact {outcome.contact}, {len(patches)} tactile patches)",
             iteration=r,
         )
         if not held:
@@ -161,14 +162,18 @@ class RunLoop:
                 self.services.release()
             run.grasping = False
         run.artifacts.write_gripper_free_space(r, placed[0])
-        nothing = f"attempt {r}: the hand closed without touching the object"
-        if not touch:
-            fruitless = [] if outcome.contact else [*fruitless, nothing]
         executed = in_canonical(grasp.pose, pose)
-        failed = gathered.failed_grasps + ([] if held or touch else [executed])
+        if touch:
+            update = {"touched": [*gathered.touched, executed]}
+        else:
+            nothing = f"{name}: the hand closed without touching the object"
+            update = {
+                "fruitless": [] if outcome.contact else [*fruitless, nothing],
+                "failed_grasps": gathered.failed_grasps + ([] if held else [executed]),
+            }
         before = gathered
         gathered = with_grasp(gathered, placed[0], patches, wrist, left_out).model_copy(
-            update={"fruitless": fruitless, "failed_grasps": failed}
+            update=update
         )
         planned = [in_canonical(g.pose, pose) for g in record.planned if g.quality > 0]
         request = completion_request(gathered, self.sources, run.request.seed)
@@ -180,7 +185,7 @@ class RunLoop:
                 if added
                 else "added nothing to complete from"
             )
-            run.info(f"attempt {r} {what}: O_{r} is the last shape", iteration=r)
+            run.info(f"{name} {what}: O_{r} is the last shape", iteration=r)
         gathered, record.metrics = self._complete(
             gathered, self.sources, request, r, view_tag(r), planned, executed, kept, pose
         )
@@ -340,7 +345,15 @@ def execute(run: RunControl, resume: bool = False) -> RunStatus:
         touched = sum(it.touch for it in run.status.iterations)
         for _ in range(touched, run.request.explore if success else 0):
             r += 1
-            gathered, grasped = loop.iteration(r, gathered, track=True, touch=True)
+            try:
+                gathered, grasped = loop.iteration(r, gathered, track=True, touch=True)
+            except ShapeGraspError as failure:  # the object was held: the run succeeded
+                run.leave_robot_open()
+                run.info(
+                    f"touch {r} ended at {run.journal.current}: {failure.message}; no more touches",
+                    iteration=r,
+                )
+                break
             if not grasped:  # the next plan, on the same shape, would find none either
                 break
         state, error = RunState.succeeded, None

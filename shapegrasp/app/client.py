@@ -119,7 +119,15 @@ COLUMNS = (
 )
 GRASP_STAGES = [
     s.timing_key
-    for s in (Stage.check, Stage.grasp, Stage.sense, Stage.retrack, Stage.lift, Stage.release)
+    for s in (
+        Stage.check,
+        Stage.grasp,
+        Stage.sense,
+        Stage.retrack,
+        Stage.lift,
+        Stage.place,
+        Stage.release,
+    )
 ]
 
 

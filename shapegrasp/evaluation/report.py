@@ -22,11 +22,12 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-Area = Literal["completion", "planner", "grasp", "startup"]
+Area = Literal["completion", "planner", "grasp", "touch", "startup"]
 AREAS: dict[Area, str] = {
     "completion": "Shape completion",
     "planner": "The planner against the authors' planner",
     "grasp": "Grasp success with the arm",
+    "touch": "Touches after the hold",
     "startup": "Start-up",
 }
 RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"

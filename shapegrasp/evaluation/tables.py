@@ -136,7 +136,12 @@ def _grasp_row(name: str, results: list[Result], bold: bool = False) -> str:
     bounds = [r.status for r in results if r.bound]
     first, within = _held(runs)
     attempts = [sum(it.grasp is not None and not it.touch for it in s.iterations) for s in runs]
-    plan = [it.timing.model_dump().get("plan_s", 0.0) for s in runs for it in s.iterations]
+    plan = [
+        it.timing.model_dump().get("plan_s", 0.0)
+        for s in runs
+        for it in s.iterations
+        if not it.touch
+    ]
     bound_first, bound_within = _held(bounds)
     cells = [
         f"{np.mean(first):.2f}",

@@ -59,8 +59,8 @@ EXTRA_SEEDS = 12
 """more starts, drawn within the joint limits (fixed): a 7-DoF arm reaches most poses in many
 ways, and the first way found may put the elbow or the wrist on the table"""
 STALLED = 1e-5
-"""m: a refinement that brings the flange less than this much closer than the one before has
-converged (to a pose it cannot reach from this start); IK from this start stops there"""
+"""m: a refinement that brings the flange closer, but by less than this, than the one before
+has converged (to a pose it cannot reach from this start); IK from this start stops there"""
 SHOULDER, ELBOW, WRIST = 1, 3, 5
 """links whose origins are the iiwa's shoulder, elbow and wrist points: the shoulder stays put,
 the wrist lies on the flange's axis, and no pose puts it farther from the shoulder than the
@@ -115,10 +115,12 @@ class Arm:
         return shoulder, offset, span
 
     def beyond_reach(self, flange: np.ndarray) -> float:
-        """How far (m) the wrist point of the flange pose `flange` lies beyond the arm's span
-        from the shoulder; no more than 0 where the pose may be reachable."""
+        """How far (m) the wrist point of the flange pose `flange` lies beyond the farthest a
+        reached pose's can (the span, and what `Reach.reached` tolerates); no more than 0
+        where the pose may be reachable."""
         wrist = flange[:3, 3] + self.wrist_offset * flange[:3, 2]
-        return float(np.linalg.norm(wrist - self.shoulder) - self.span)
+        tolerance = REACH_POSITION + abs(self.wrist_offset) * REACH_ANGLE
+        return float(np.linalg.norm(wrist - self.shoulder) - self.span - tolerance)
 
     def mount(self, hand: int) -> None:
         """Carry `hand` (a body): the two never collide, as a hand bolted to the flange."""
@@ -156,7 +158,7 @@ class Arm:
         limits; the arm is left at the solution."""
         position, orientation = flange[:3, 3].tolist(), Rotation.from_matrix(flange[:3, :3])
         quaternion = orientation.as_quat().tolist()
-        joints, closest = start, np.inf
+        joints, previous = start, np.inf
         self.place(joints)
         for _ in range(IK_ROUNDS):
             solved = self.client.calculateInverseKinematics(
@@ -174,18 +176,18 @@ class Arm:
             joints = np.clip(solved, self.lower, self.upper)
             self.place(joints)
             reach = self._error(joints, flange)
-            stalled = closest - reach.position_error < STALLED
+            stalled = 0.0 <= previous - reach.position_error < STALLED
             if reach.reached or (stalled and reach.position_error > REACH_POSITION):
                 break
-            closest = reach.position_error
+            previous = reach.position_error
         return reach
 
     def reach(self, flange: np.ndarray, avoid: dict[str, int] | None = None) -> Reach:
         """An IK solution for `flange` over the seeds: the first that reaches and touches none
         of the bodies in `avoid`, else the first that reaches, else the closest. The arm is
         left at it. A pose beyond the arm's span is not tried: the arm stays where it is."""
-        if (beyond := self.beyond_reach(flange)) > 0.0:
-            return Reach(self.configuration(), beyond, 0.0)
+        if self.beyond_reach(flange) > 0.0:
+            return Reach(self.configuration(), np.inf, np.inf)
         best: Reach | None = None
         touching: Reach | None = None
         for seed in self.seeds:
@@ -249,12 +251,12 @@ class Arm:
             poses.append(("pressed grasp", pressed))
         start = None
         for name, pose in poses:
+            found = self.reach(pose, bodies)
             if (beyond := self.beyond_reach(pose)) > 0.0:
                 return (
                     f"the arm cannot reach the {name} pose: its wrist would stand "
                     f"{beyond * 1e3:.0f} mm beyond the arm's {self.span:.2f} m from the shoulder"
                 )
-            found = self.reach(pose, bodies)
             if not found.reached:
                 return (
                     f"the arm cannot reach the {name} pose: IK ends "
