@@ -7,8 +7,9 @@
 Starts every service on this host (as `shapegrasp up`) and runs each object with the arm,
 R = 3 and `explore` touches after the hold, writing each run's status to OUT/ (an interrupted
 bench resumes). Prints per run the Chamfer distance of O_0, of the shape once the attempts are
-over (held, or R failed), and after the touches, and over all runs the means and their ratios
-to O_0: over every run, and over the runs whose first attempt failed.
+over (held, or R failed), and after the touches; and the means, their ratios to O_0 and the
+median run's ratio: over every run, the runs that held, and the runs whose first attempt
+failed.
 """
 
 from __future__ import annotations
@@ -78,6 +79,8 @@ def summary(rows: list[tuple[str, RunStatus]]) -> tuple[dict[str, dict[str, str]
             "O_0 CD mm": f"{start:.2f}",
             "after the attempts CD mm": f"{held:.2f} ({held / start:.2f} × O_0)",
             "after the touches CD mm": f"{touched:.2f} ({touched / start:.2f} × O_0)",
+            "median run after the touches": f"{statistics.median(c[2] / c[0] for c in chosen):.2f}"
+            " × its O_0",
         }
     return headline, "\n".join(lines)
 
@@ -131,7 +134,10 @@ def main() -> None:
         report = BenchReport(
             area="touch",
             name=name.replace("_", "-"),
-            rows={f"{label}, {args.gripper}": row for label, row in headline.items()},
+            rows={
+                f"{args.gripper}, {args.depth.value} depth: {label}": row
+                for label, row in headline.items()
+            },
             details=table,
             command="python bench/touch.py " + " ".join(sys.argv[1:]),
         )
