@@ -26,6 +26,8 @@ from shapegrasp.services.orchestrator.evidence import (
     completion_request,
     confirms,
     grasp_doubts,
+    moved,
+    pressed_onto_table,
     with_grasp,
 )
 
@@ -206,3 +208,18 @@ def test_free_space_wholly_outside_the_last_shape_confirms_it_and_a_point_inside
     assert not confirms(shape, only_free, into)
     assert not confirms(shape, [Source.gripper_free_space, Source.tactile], free)
     assert not confirms(gathered(), only_free, free), "no shape yet: nothing to confirm"
+
+
+def test_a_tipped_completion_is_pressed_onto_the_table_where_it_reached_into_it():
+    """A completion tipped 30° by the tracked pose reaches 2 cm into the table; pressed onto
+    it, the part above keeps its place and nothing is below z = 0."""
+    box = trimesh.creation.box((0.05, 0.07, 0.09))
+    box.apply_translation((0.0, 0.0, 0.045))
+    tipped = trimesh.transformations.rotation_matrix(np.radians(30), (0, 1, 0))
+    tipped[2, 3] = -0.01
+    placed = moved(TriangleMesh(vertices=box.vertices, faces=box.faces), Pose.from_matrix(tipped))
+    assert placed.vertices[:, 2].min() < -0.015
+    pressed = pressed_onto_table(placed)
+    above = placed.vertices[:, 2] >= 0
+    assert np.array_equal(pressed.vertices[above], placed.vertices[above])
+    assert pressed.vertices[:, 2].min() == 0.0 and np.array_equal(pressed.faces, placed.faces)

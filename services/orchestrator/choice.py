@@ -28,7 +28,7 @@ from shapegrasp.schemas import (
     TriangleMesh,
 )
 from shapegrasp.services.orchestrator.control import RunControl
-from shapegrasp.services.orchestrator.evidence import in_canonical, moved
+from shapegrasp.services.orchestrator.evidence import in_canonical, moved, pressed_onto_table
 from shapegrasp.services.orchestrator.probing import probe_values
 from shapegrasp.services.planner.robustness import most_robust
 
@@ -188,7 +188,7 @@ def plan_job(run: RunControl, r: int, plan: Planning, pose: Pose, index: int = 0
     q = run.request
     return PlanJob(
         job_id=f"{run.run_id}-{r}" + (f"-{index + 1}" if index else ""),
-        mesh=moved(plan.mesh, pose),
+        mesh=pressed_onto_table(moved(plan.mesh, pose)),
         gripper=q.gripper,
         params=PlannerParams(
             samples=plan.samples,

@@ -195,6 +195,16 @@ def moved(mesh: TriangleMesh, pose: Pose, frame: str = "world") -> TriangleMesh:
     return TriangleMesh(frame=frame, vertices=vertices, faces=mesh.faces)
 
 
+def pressed_onto_table(mesh: TriangleMesh) -> TriangleMesh:
+    """The mesh (world frame) with every vertex below the table (z < 0) pressed up onto it. A
+    completion's bottom is a guess (flat, on the table it stood on); once the object tipped,
+    the pose that places its seen surface puts that bottom into the table, where no object can
+    be, and a planner world would push the object out of it at every trial."""
+    vertices = mesh.vertices.copy()
+    vertices[:, 2] = np.maximum(vertices[:, 2], 0.0)
+    return mesh.model_copy(update={"vertices": vertices})
+
+
 def in_canonical(world: Pose, pose: Pose) -> Pose:
     """A world pose in the canonical frame: T_r^-1 · world."""
     return Pose.from_matrix(np.linalg.inv(pose.matrix()) @ world.matrix())
