@@ -28,7 +28,12 @@ from shapegrasp.schemas import (
     TriangleMesh,
 )
 from shapegrasp.services.orchestrator.control import RunControl
-from shapegrasp.services.orchestrator.evidence import in_canonical, moved, pressed_onto_table
+from shapegrasp.services.orchestrator.evidence import (
+    in_canonical,
+    merged,
+    moved,
+    pressed_onto_table,
+)
 from shapegrasp.services.orchestrator.probing import probe_values
 from shapegrasp.services.planner.robustness import most_robust
 
@@ -214,17 +219,13 @@ def plan_touch(
         job = plan_job(run, r, plan, pose).model_copy(update={"first_k": None})
         planned = run.services.plan(job)
     record.planned = planned.grasps[:PLANNED_KEPT]
-    good = [
-        g
-        for g in planned.grasps
-        if g.quality > 0 and not repeats(in_canonical(g.pose, pose), gathered.touched)
-    ]
-    observed = observed_points(gathered)
+    closing = [(g, in_canonical(g.pose, pose)) for g in planned.grasps if g.quality > 0]
+    fresh = [(g, palm) for g, palm in closing if not repeats(palm, gathered.touched)]
+    good, palms = [g for g, _ in fresh], [palm for _, palm in fresh]
+    observed = merged([gathered.visual, *(p.patch for p in gathered.tactile.patches)]).points
     shape = trimesh.Trimesh(gathered.mesh.vertices, gathered.mesh.faces, process=False)
-    canonical = [in_canonical(g.pose, pose) for g in good]
-    values = probe_values(
-        shape, observed, canonical, [g.approach_distance for g in good], run.request.seed
-    )
+    distances = [g.approach_distance for g in good]
+    values = probe_values(shape, observed, palms, distances, run.request.seed)
     ranked = sorted(zip(values, good, strict=True), key=lambda vg: -vg[0])
     with run.stage(Stage.check, r):
         chosen = next(((v, g) for v, g in ranked if checks.feasible(g)), None)
@@ -244,13 +245,6 @@ def plan_touch(
         iteration=r,
     )
     return grasp
-
-
-def observed_points(gathered: RunCheckpoint) -> np.ndarray:
-    """Every point that observed the object's surface, canonical frame: the camera's and the
-    tactile contacts'."""
-    patches = [p.patch.points for p in gathered.tactile.patches]
-    return np.vstack([gathered.visual.points, *patches]) if patches else gathered.visual.points
 
 
 def most_robust_of(
