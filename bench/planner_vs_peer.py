@@ -49,8 +49,8 @@ from shapegrasp.cluster.supervisor import Cluster, running
 from shapegrasp.evaluation.report import BenchReport, save
 from shapegrasp.platform.transport import Node
 from shapegrasp.schemas import (
-    Empty,
     GraspRequest,
+    GroundTruthRequest,
     LiftRequest,
     PlanJob,
     PlannerParams,
@@ -102,7 +102,7 @@ def objects(folder: Path) -> dict[str, Path]:
 def world_mesh(robot: SimulatedRobot, scene: SceneRequest) -> trimesh.Trimesh:
     """The object set on the bridge's table: its true mesh in world coordinates."""
     robot.scene(scene)
-    truth = robot.ground_truth(Empty()).mesh
+    truth = robot.ground_truth(GroundTruthRequest()).mesh
     return trimesh.Trimesh(truth.vertices, truth.faces)
 
 

@@ -31,6 +31,12 @@ class CompletionRequest(Message):
         "is given (a bare cloud): a camera there bounds the shape by the space before the "
         "seen surface and beside its silhouette",
     )
+    neighbours: PointCloud | None = Field(
+        None,
+        description="what the same camera saw of the other objects on the table, in the "
+        "cloud's frame: the camera's free space stops at their surfaces too (what they hide is "
+        "unknown, not empty), and the shape keeps out of them",
+    )
     views: list[PointCloud] = Field(
         default_factory=list,
         max_length=16,

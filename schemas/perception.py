@@ -29,17 +29,37 @@ class WorkspaceBox(Message):
 class SegmentRequest(Message):
     frame: RGBDFrame
     workspace: WorkspaceBox = Field(default_factory=WorkspaceBox)
-    target_points: int = Field(3000, ge=50, le=200_000)
+    target_points: int = Field(3000, ge=50, le=200_000, description="per object")
+    all_objects: bool = Field(
+        False, description="segment every object on the table (`SegmentResult.objects`)"
+    )
+
+
+class SegmentedObject(Message):
+    """One object found on the table."""
+
+    cloud: PointCloud = Field(description="its points with normals towards the camera, world")
+    object_pixels: int = Field(ge=0)
+    reaches_image_border: bool = False
 
 
 class SegmentResult(Message):
-    cloud: PointCloud = Field(description="object points with normals towards the camera, world")
+    cloud: PointCloud = Field(
+        description="object points with normals towards the camera, world (with "
+        "`all_objects`, of the first object; none when nothing stands on the table)"
+    )
     table_plane: tuple[float, float, float, float] | None = Field(
         None, description="a, b, c, d of a·x + b·y + c·z + d = 0, normal up; None with a mask"
     )
     object_pixels: int = Field(ge=0)
     reaches_image_border: bool = Field(
         False, description="the object's pixels reach the image's edge: part of it may lie outside"
+    )
+    objects: list[SegmentedObject] = Field(
+        default_factory=list,
+        max_length=64,
+        description="with `all_objects`: every object, nearest the workspace's centre first "
+        "(the first is `cloud`'s)",
     )
     timing: Timing
 

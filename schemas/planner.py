@@ -54,10 +54,27 @@ class PlannerParams(Message):
     seed: int = Field(0, ge=0)
 
 
+class Obstacle(Message):
+    """Another object on the table, a neighbour the grasp must leave where it stands."""
+
+    name: str = Field(min_length=1, max_length=64, description="how a rejection names it")
+    mesh: TriangleMesh = Field(description="its shape, in the frame of the job's mesh")
+
+
+NEIGHBOUR_SHIFT = 0.01
+"""m: a trial that moves a neighbour farther than this fails"""
+
+
 class PlanJob(Message):
     job_id: str = Field(min_length=1, max_length=64)
     mesh: TriangleMesh
     gripper: GripperRef
+    obstacles: list[Obstacle] = Field(
+        default_factory=list,
+        max_length=16,
+        description="the other objects on the table: a candidate whose hand would reach into "
+        "one is rejected, and a trial that moves one more than `NEIGHBOUR_SHIFT` fails",
+    )
     params: PlannerParams = Field(default_factory=PlannerParams)
     chunk_size: int = Field(4, ge=1, le=1024, description="candidates per lease")
     first_k: int | None = Field(None, ge=1, description="answer once k good grasps are known")

@@ -65,12 +65,37 @@ ObjectFile = Annotated[
 for the host that reads it to say)."""
 
 
+PLACEMENT_REGION = ((-0.15, -0.18), (0.15, 0.18))
+"""x, y on the table, m, inside which objects without a position are placed"""
+PLACEMENT_GAP = 0.03
+"""m between the footprints of objects placed by the seeded rule"""
+MAX_OBJECTS = 8
+"""objects on the table of one scene"""
+
+
+class PlacedObject(Message):
+    """One more object on the table: where it stands, or None for the seeded rule (inside
+    `PLACEMENT_REGION`, `PLACEMENT_GAP` clear of every other object)."""
+
+    object: ObjectFile
+    position: tuple[float, float] | None = Field(None, description="x, y on the table, m")
+    yaw: float | None = Field(
+        None, ge=-6.2832, le=6.2832, description="rad about z (None: drawn by the seed)"
+    )
+
+
 class SceneRequest(Message):
-    """Put one object upright on the table of the simulated world (replaces any other)."""
+    """Put objects upright on the table of the simulated world (replacing what was there):
+    `object` at `position`, then each of `others`."""
 
     object: ObjectFile
     position: tuple[float, float] = (0.0, 0.0)
     yaw: float = Field(0.0, ge=-6.2832, le=6.2832)
+    others: list[PlacedObject] = Field(
+        default_factory=list,
+        max_length=MAX_OBJECTS - 1,
+        description="more objects on the table, with the same scale, mass and friction",
+    )
     scale: float = Field(1.0, gt=0.0, le=100.0)
     mass: float = Field(0.2, gt=0.0, le=50.0, description="kg")
     friction: float = Field(1.0, gt=0.0, le=10.0)
@@ -115,6 +140,11 @@ class SceneReady(Message):
     object: str
     extents: tuple[float, float, float] = Field(description="bounding box of the object, m")
     gripper: str
+    positions: list[tuple[float, float]] = Field(
+        default_factory=list,
+        max_length=MAX_OBJECTS,
+        description="x, y of every object on the table, `object` first, m",
+    )
 
 
 class CameraName(StrEnum):
@@ -174,13 +204,34 @@ class LiftRequest(Message):
     height: float = Field(MOTION.lift_height, gt=0.0, le=0.5, description="m, straight up")
 
 
+class PlaceRequest(Message):
+    """Set the held object down: lowered `height` straight down where it was lifted, or first
+    carried at its height over `at` (x, y on the table, m: a drop zone)."""
+
+    height: float = Field(MOTION.lift_height, gt=0.0, le=0.5, description="m, straight down")
+    at: tuple[float, float] | None = None
+
+
 class LiftOutcome(Message):
     held: bool = Field(description="the object is still in the hand, off the table")
     timing: Timing
 
 
+class GroundTruthRequest(Message):
+    near: Vector3 | None = Field(
+        None,
+        description="the object whose true surface lies nearest this point (None: the "
+        "target, the one last grasped or `object`), world, m",
+    )
+
+
 class GroundTruth(Message):
-    """Simulation only, for evaluation: the object's mesh and pose in the world now."""
+    """Simulation only, for evaluation: an object's mesh and pose in the world now, and where
+    every object stands."""
 
     mesh: TriangleMesh
     pose: Pose
+    index: int = Field(0, ge=0, description="which object: 0 for `object`, k for `others[k-1]`")
+    poses: list[Pose] = Field(
+        default_factory=list, max_length=MAX_OBJECTS, description="every object's, in order"
+    )

@@ -22,7 +22,9 @@ from shapegrasp.schemas import (
     Empty,
     GraspCheck,
     GraspRequest,
+    GroundTruthRequest,
     LiftRequest,
+    PlaceRequest,
     Pose,
     SceneRequest,
 )
@@ -129,14 +131,14 @@ def test_a_lifted_box_is_placed_back_upright_where_it_stood_and_let_go(robot, tm
     robot.execute_grasp(top_grasp(0.10))
     assert robot.lift(LiftRequest(height=0.10)).held
     lifted = robot.world.ground_truth_pose().matrix()
-    robot.place(LiftRequest(height=0.10))
+    robot.place(PlaceRequest(height=0.10))
     after = robot.world.ground_truth_pose().matrix()
     assert np.linalg.norm(after[:2, 3] - lifted[:2, 3]) < 0.005  # straight down
     assert abs(after[2, 3] - before[2, 3]) < 0.002  # on the table again
     assert after[:3, 2] @ before[:3, 2] > np.cos(np.radians(5))  # still upright
     assert not robot.gripper.sensing.touches(robot.world.object)  # the hand let go
     with pytest.raises(Conflict):
-        robot.place(LiftRequest(height=0.10))  # nothing is held now
+        robot.place(PlaceRequest(height=0.10))  # nothing is held now
 
 
 def test_a_side_grasp_across_a_can_holds_it_and_both_pads_feel_its_curve(robot, tmp_path):
@@ -290,7 +292,7 @@ def test_the_service_runs_a_grasp_over_zenoh(hub, endpoint, spawn, tmp_path):
     assert len(call(keys.ROBOT_TACTILE, Empty(), 10).patches) == 18
     assert len(call(keys.ROBOT_FREE_SPACE, Empty(), 10).cloud.points) == 2000
     call(keys.ROBOT_RELEASE, Empty(), 30)
-    truth = call(keys.ROBOT_GROUND_TRUTH, Empty(), 10)
+    truth = call(keys.ROBOT_GROUND_TRUTH, GroundTruthRequest(), 10)
     assert truth.mesh.vertices[:, 2].min() == pytest.approx(0.0, abs=0.005)
     wrist = CaptureRequest(camera="wrist", palm=grasp.pose)
     assert call(keys.ROBOT_CAPTURE, wrist, 10).depth.shape == (480, 640)

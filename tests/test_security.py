@@ -14,7 +14,7 @@ from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services
 from shapegrasp.platform import keys
 from shapegrasp.platform.errors import Unreachable
 from shapegrasp.platform.transport import NetworkConfig, Node
-from shapegrasp.schemas import Empty, Lease, LeaseRequest, SceneRequest
+from shapegrasp.schemas import GroundTruthRequest, Lease, LeaseRequest, SceneRequest
 from shapegrasp.services.robot_bridge.picture import top_grasp
 
 from .conftest import SMALL, answers, finished, start_run, wait_until
@@ -82,13 +82,13 @@ def test_planner_credentials_cannot_command_the_robot(
     ):
         scene = SceneRequest(object=str(box))
         ready = orchestrator.call(keys.ROBOT_SCENE, scene, robot_id=ROBOT)
-        before = orchestrator.call(keys.ROBOT_GROUND_TRUTH, Empty(), robot_id=ROBOT)
+        before = orchestrator.call(keys.ROBOT_GROUND_TRUTH, GroundTruthRequest(), robot_id=ROBOT)
         grasp = top_grasp(ready.extents[2])
         with pytest.raises(Unreachable):
             planner.call(keys.ROBOT_EXECUTE_GRASP, grasp, 5, robot_id=ROBOT)
         wildcard = planner.session.get(f"{keys.PREFIX}/**", timeout=3.0)
         assert list(wildcard) == [], "a wildcard query reached queryables the planner may not"
-        after = orchestrator.call(keys.ROBOT_GROUND_TRUTH, Empty(), robot_id=ROBOT)
+        after = orchestrator.call(keys.ROBOT_GROUND_TRUTH, GroundTruthRequest(), robot_id=ROBOT)
         assert after.pose == before.pose
 
 

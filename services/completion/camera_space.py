@@ -37,13 +37,16 @@ class CameraSpaceConfig:
 
 
 class CameraSpace:
-    """The free-space field of one camera view of one object cloud (in the cloud's frame)."""
+    """The free-space field of one camera view of one object cloud (in the cloud's frame);
+    `occluders`, what the camera saw of other objects, stop its free space as the object does
+    (behind them it is unknown)."""
 
     def __init__(
         self,
         points: np.ndarray,
         camera: CameraView,
         config: CameraSpaceConfig = CameraSpaceConfig(),
+        occluders: np.ndarray | None = None,
     ) -> None:
         self.config = config
         k = camera.intrinsics
@@ -58,6 +61,10 @@ class CameraSpace:
         self.pixel = max(1.0, SPLAT_COVERAGE * spacing)
         """side of one splat pixel, in camera pixels"""
         self.shape = (int(np.ceil(k.height / self.pixel)), int(np.ceil(k.width / self.pixel)))
+        if occluders is not None and len(occluders):
+            others, other_depth = self._project(occluders)
+            pixels = np.concatenate([pixels, others[other_depth > 0]])
+            depth = np.concatenate([depth, other_depth[other_depth > 0]])
         cols, rows = np.floor(pixels / self.pixel).astype(np.int64).T
         inside = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
         cells = np.ravel_multi_index((rows[inside], cols[inside]), self.shape)

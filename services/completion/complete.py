@@ -79,6 +79,8 @@ def evidence(
                 ]
             )
     free = [space.cloud.points.astype(np.float64) for space in request.free_space]
+    if request.neighbours is not None:  # another object's surface is not this one's
+        free.append(request.neighbours.points.astype(np.float64))
     return points, normals, np.concatenate(free) if free else np.zeros((0, 3))
 
 
@@ -128,8 +130,11 @@ def complete(
         view = request.camera
         if view is None and request.viewpoint is not None:
             view = viewpoint_camera(seen, np.array(request.viewpoint))
+        occluders = None if request.neighbours is None else request.neighbours.points
         camera = (
-            None if view is None else CameraSpace(seen, view, camera_space or CameraSpaceConfig())
+            None
+            if view is None
+            else CameraSpace(seen, view, camera_space or CameraSpaceConfig(), occluders)
         )
         touched, contradicted = touched_support(request.tactile, camera)
         result = completer.complete(

@@ -1,13 +1,15 @@
-"""Segment the object from one RGB-D frame, with no model of the object.
+"""Segment the objects on the table from one RGB-D frame, with no model of them.
 
 Deproject the depth into the world, crop to the workspace, remove the table plane (RANSAC),
-leave out what lies near points of other bodies (the closed hand, when given), keep the
-object's clusters (DBSCAN): those where the object is expected, when that is given (the arm
-that carries a closed hand is in view too, and nearer the workspace centre than the object
-under it), else the one nearest the workspace centre among the sizeable ones; downsample to a
-point count and estimate normals oriented towards the camera. An external mask
-replaces plane removal and clustering, so that any segmenter (SAM2, GroundingDINO, ...)
-can be plugged in.
+leave out what lies near points of other bodies (the closed hand, when given), cluster what
+is left by position and colour (DBSCAN whose links join points of like colour only, so that
+touching objects of different colours part), keep the object's clusters: those where the
+object is expected, when that is given (the arm that carries a closed hand is in view too,
+and nearer the workspace centre than the object under it), else the one nearest the
+workspace centre among the sizeable ones (or every sizeable one, `segment_all`, nearest
+first); downsample to a point count and estimate normals oriented towards the camera. An
+external mask replaces plane removal and clustering, so that any segmenter (SAM2,
+GroundingDINO, ...) can be plugged in.
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import open3d as o3d
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from shapegrasp.platform.errors import InvalidRequest
@@ -39,6 +43,12 @@ class SegmentConfig:
     cluster_eps: float = 0.012
     min_cluster_share: float = 0.2
     """clusters smaller than this share of the largest (specks, table edges) are not objects"""
+    colour_step: float | None = 0.1
+    """neighbouring points whose chromaticities (r, g, b over their sum) differ by more than
+    this in any channel belong to different objects (None: geometry alone, for objects whose
+    print has many colours)"""
+    min_piece: int = 40
+    """a piece of fewer coarse points than this (a highlight) is part of what it touches"""
     normal_radius: float = 0.012
     normal_neighbours: int = 30
     expected_radius: float = 0.02
@@ -122,10 +132,85 @@ def camera_pose_on_table(
     return Pose.from_matrix(pose)
 
 
-def object_clusters(
-    points: np.ndarray, config: SegmentConfig, expected: np.ndarray | None = None
+def clusters(
+    points: np.ndarray, colours: np.ndarray, config: SegmentConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """(coarse points, their labels, −1 for noise): DBSCAN (`cluster_eps`, 3 points) over the
+    points downsampled to `cluster_voxel`, whose neighbours are linked only where their
+    chromaticities differ by at most `colour_step` (touching objects of different colours
+    part); a piece smaller than `min_piece` points (a highlight, a label) joins the cluster
+    it touches most."""
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    cloud.colors = o3d.utility.Vector3dVector(colours)
+    cloud = cloud.voxel_down_sample(config.cluster_voxel)
+    coarse, colour = np.asarray(cloud.points), np.asarray(cloud.colors)
+    pairs = cKDTree(coarse).query_pairs(config.cluster_eps, output_type="ndarray")
+    counts = np.bincount(pairs.reshape(-1), minlength=len(coarse)) + 1
+    core = counts >= 3
+    linked = pairs[core[pairs[:, 0]] & core[pairs[:, 1]]]
+    if config.colour_step is not None:
+        chroma = colour / np.maximum(colour.sum(axis=1, keepdims=True), 1e-6)
+        alike = np.abs(chroma[linked[:, 0]] - chroma[linked[:, 1]]).max(axis=1)
+        linked = linked[alike <= config.colour_step]
+    labels = _components(len(coarse), linked)
+    labels[~core] = -1
+    labels = _joined(labels, pairs, core, config.min_piece)
+    return coarse, labels
+
+
+def _components(count: int, pairs: np.ndarray) -> np.ndarray:
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(count, count))
+    return connected_components(graph, directed=False)[1]
+
+
+def _joined(labels: np.ndarray, pairs: np.ndarray, core: np.ndarray, min_piece: int) -> np.ndarray:
+    """Pieces under `min_piece` points merged into the piece they share most neighbour pairs
+    with, and each border point (not core) given the label of a core neighbour."""
+    labels = labels.copy()
+    sizes = np.bincount(labels[labels >= 0], minlength=labels.max(initial=-1) + 1)
+    a, b = labels[pairs[:, 0]], labels[pairs[:, 1]]
+    across = (a >= 0) & (b >= 0) & (a != b)
+    for small in np.flatnonzero((sizes > 0) & (sizes < min_piece)):
+        touching = np.concatenate([b[across & (a == small)], a[across & (b == small)]])
+        touching = touching[sizes[touching] >= min_piece]
+        if len(touching):
+            labels[labels == small] = np.bincount(touching).argmax()
+    border = ~core & (labels < 0)
+    for i, j in pairs:
+        if border[i] and labels[j] >= 0 and core[j]:
+            labels[i], border[i] = labels[j], False
+        elif border[j] and labels[i] >= 0 and core[i]:
+            labels[j], border[j] = labels[i], False
+    return labels
+
+
+def _substantial(labels: np.ndarray, config: SegmentConfig) -> np.ndarray:
+    """The labels of clusters at least `min_cluster_share` of the largest's size."""
+    if labels.max(initial=-1) < 0:
+        raise InvalidRequest("no object left after table removal (no cluster found)", ["depth"])
+    sizes = np.bincount(labels[labels >= 0])
+    return np.flatnonzero(sizes >= config.min_cluster_share * sizes.max())
+
+
+def _by_distance_from_centre(
+    coarse: np.ndarray, labels: np.ndarray, chosen: np.ndarray, config: SegmentConfig
 ) -> np.ndarray:
-    """Boolean selection of `points` in the object's DBSCAN clusters.
+    """`chosen` labels ordered by how far their clusters' centres lie from the workspace's
+    centre (x, y), nearest first."""
+    workspace = config.workspace
+    centre = (np.array(workspace.minimum[:2]) + np.array(workspace.maximum[:2])) / 2
+    distances = [np.linalg.norm(coarse[labels == k, :2].mean(axis=0) - centre) for k in chosen]
+    return chosen[np.argsort(distances, kind="stable")]
+
+
+def object_clusters(
+    points: np.ndarray,
+    colours: np.ndarray,
+    config: SegmentConfig,
+    expected: np.ndarray | None = None,
+) -> np.ndarray:
+    """Boolean selection of `points` (with their RGB `colours` in [0, 1]) in the object's
+    clusters (`clusters`).
 
     With `expected` (N×3 world points where the object is expected: its first view at its
     last known pose): the clusters that overlap it with at least `min_cluster_share` of
@@ -133,15 +218,8 @@ def object_clusters(
     where nothing overlaps (the object was knocked away): the cluster nearest the workspace
     centre among the clusters of a substantial size.
     """
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    coarse = np.asarray(cloud.voxel_down_sample(config.cluster_voxel).points)
-    labels = np.asarray(
-        o3d.geometry.PointCloud(o3d.utility.Vector3dVector(coarse)).cluster_dbscan(
-            config.cluster_eps, min_points=3
-        )
-    )
-    if labels.max(initial=-1) < 0:
-        raise InvalidRequest("no object left after table removal (no cluster found)", ["depth"])
+    coarse, labels = clusters(points, colours, config)
+    substantial = _substantial(labels, config)
     chosen = None
     if expected is not None and len(expected):
         near, _ = cKDTree(expected).query(coarse, distance_upper_bound=config.expected_radius)
@@ -149,16 +227,55 @@ def object_clusters(
         if overlap.max(initial=0) > 0:
             chosen = np.flatnonzero(overlap >= config.min_cluster_share * overlap.max())
     if chosen is None:
-        workspace = config.workspace
-        centre = (np.array(workspace.minimum[:2]) + np.array(workspace.maximum[:2])) / 2
-        sizes = np.bincount(labels[labels >= 0])
-        substantial = np.flatnonzero(sizes >= config.min_cluster_share * sizes.max())
-        distances = [
-            np.linalg.norm(coarse[labels == k, :2].mean(axis=0) - centre) for k in substantial
-        ]
-        chosen = substantial[[np.argmin(distances)]]
+        chosen = _by_distance_from_centre(coarse, labels, substantial, config)[:1]
     _, nearest = cKDTree(coarse).query(points)
     return np.isin(labels[nearest], chosen)
+
+
+def every_object(
+    points: np.ndarray, colours: np.ndarray, config: SegmentConfig
+) -> list[np.ndarray]:
+    """A boolean selection of `points` per object on the table: each substantial cluster
+    (`clusters`), nearest the workspace's centre first."""
+    coarse, labels = clusters(points, colours, config)
+    if labels.max(initial=-1) < 0:
+        return []
+    ordered = _by_distance_from_centre(coarse, labels, _substantial(labels, config), config)
+    _, nearest = cKDTree(coarse).query(points)
+    return [labels[nearest] == k for k in ordered]
+
+
+def _above_table(
+    frame: RGBDFrame,
+    config: SegmentConfig,
+    exclude: np.ndarray | None = None,
+    exclude_radius: float = 0.01,
+    empty_ok: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(world points H×W×3, the pixels that may be objects, the table plane): the frame's
+    mask where it has one, else what stands above the table's plane in the workspace and
+    not within `exclude_radius` of `exclude`; raises when that is nothing, unless `empty_ok`."""
+    valid = valid_depth(frame)
+    world = deproject(frame.depth, frame.intrinsics, frame.camera_pose)
+    if frame.mask is not None:
+        selected = valid & frame.mask.astype(bool)
+        if not selected.any():
+            raise InvalidRequest("the mask selects no pixel with a valid depth", ["mask"])
+        return world, selected, None
+    inside = valid & in_workspace(config.workspace, np.nan_to_num(world, nan=np.inf))
+    plane = table_plane(world[inside], config)
+    height = world @ plane[:3] + plane[3]
+    selected = inside & (height > config.above_plane)
+    if exclude is not None and len(exclude):
+        near, _ = cKDTree(exclude).query(world[selected], distance_upper_bound=exclude_radius)
+        selected[selected] = ~np.isfinite(near)
+    if not selected.any() and not empty_ok:
+        raise InvalidRequest("no object left after table removal", ["depth"])
+    return world, selected, plane
+
+
+def _colours(frame: RGBDFrame, selected: np.ndarray) -> np.ndarray:
+    return frame.color[selected].astype(float) / 255.0
 
 
 def segment(
@@ -172,25 +289,41 @@ def segment(
     `exclude` (N×3 world points of another body in view, the closed hand) is left out;
     `expected` says where the object should be (`object_clusters`)."""
     config = config or SegmentConfig()
-    valid = valid_depth(frame)
-    world = deproject(frame.depth, frame.intrinsics, frame.camera_pose)
-    eye = np.array(frame.camera_pose.position)
-    plane = None
+    world, selected, plane = _above_table(frame, config, exclude, exclude_radius)
+    if frame.mask is None:
+        colours = _colours(frame, selected)
+        selected[selected] = object_clusters(world[selected], colours, config, expected)
+    return _segmentation(frame, world, selected, plane, config)
+
+
+def segment_all(frame: RGBDFrame, config: SegmentConfig | None = None) -> list[Segmentation]:
+    """Every object's cloud in `frame` (`every_object`), nearest the workspace's centre first
+    (none when nothing stands on the table); with a mask, the one object it selects."""
+    config = config or SegmentConfig()
+    world, selected, plane = _above_table(frame, config, empty_ok=True)
     if frame.mask is not None:
-        selected = valid & frame.mask.astype(bool)
-        if not selected.any():
-            raise InvalidRequest("the mask selects no pixel with a valid depth", ["mask"])
-    else:
-        inside = valid & in_workspace(config.workspace, np.nan_to_num(world, nan=np.inf))
-        plane = table_plane(world[inside], config)
-        height = world @ plane[:3] + plane[3]
-        selected = inside & (height > config.above_plane)
-        if exclude is not None and len(exclude):
-            near, _ = cKDTree(exclude).query(world[selected], distance_upper_bound=exclude_radius)
-            selected[selected] = ~np.isfinite(near)
-        if not selected.any():
-            raise InvalidRequest("no object left after table removal", ["depth"])
-        selected[selected] = object_clusters(world[selected], config, expected)
+        return [_segmentation(frame, world, selected, plane, config)]
+    if not selected.any():
+        return []
+    out = []
+    for part in every_object(world[selected], _colours(frame, selected), config):
+        mask = np.zeros_like(selected)
+        mask[selected] = part
+        if mask.sum() >= config.min_points:
+            out.append(_segmentation(frame, world, mask, plane, config))
+    return out
+
+
+def _segmentation(
+    frame: RGBDFrame,
+    world: np.ndarray,
+    selected: np.ndarray,
+    plane: np.ndarray | None,
+    config: SegmentConfig,
+) -> Segmentation:
+    """The selected pixels' cloud, checked, downsampled to `target_points`, with normals
+    towards the camera."""
+    eye = np.array(frame.camera_pose.position)
     points = world[selected]
     if len(points) < config.min_points:
         raise InvalidRequest(

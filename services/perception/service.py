@@ -18,6 +18,7 @@ from shapegrasp.platform.settings import ServiceSettings
 from shapegrasp.schemas import (
     PointCloud,
     Pose,
+    SegmentedObject,
     SegmentRequest,
     SegmentResult,
     Timing,
@@ -27,7 +28,7 @@ from shapegrasp.schemas import (
     TransformResult,
 )
 from shapegrasp.schemas.geometry import transformed
-from shapegrasp.services.perception.segment import SegmentConfig, segment
+from shapegrasp.services.perception.segment import SegmentConfig, segment, segment_all
 from shapegrasp.services.perception.tracking import (
     SHAPE_FIT,
     TrackConfig,
@@ -84,13 +85,26 @@ class PerceptionService(Service):
             workspace=request.workspace,
             target_points=request.target_points,
         )
-        found = segment(request.frame, config)
+        if request.all_objects:
+            every = segment_all(request.frame, config)
+            found = every[0] if every else None
+        else:
+            every, found = [], segment(request.frame, config)
         done = time.perf_counter()
+        none = PointCloud(points=np.zeros((0, 3)))
         return SegmentResult(
-            cloud=PointCloud(points=found.points, normals=found.normals),
-            table_plane=None if found.plane is None else tuple(found.plane),
-            object_pixels=int(found.mask.sum()),
-            reaches_image_border=found.reaches_border,
+            cloud=none if found is None else PointCloud(points=found.points, normals=found.normals),
+            table_plane=None if found is None or found.plane is None else tuple(found.plane),
+            object_pixels=0 if found is None else int(found.mask.sum()),
+            reaches_image_border=found is not None and found.reaches_border,
+            objects=[
+                SegmentedObject(
+                    cloud=PointCloud(points=f.points, normals=f.normals),
+                    object_pixels=int(f.mask.sum()),
+                    reaches_image_border=f.reaches_border,
+                )
+                for f in every
+            ],
             timing=Timing(total_s=done - start, segment_s=done - start),
         )
 

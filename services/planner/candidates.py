@@ -5,7 +5,8 @@ palm sits at p = s + d·n with its +z (the approach axis) along −n, turned abo
 each of `rotations` angles in [0, π). A grasp from above that would reach below the table
 stops a few mm over it instead. Before any physics, a candidate is rejected when the
 open hand's body, at the start pose (pre-grasp, further out) or at the grasp pose, reaches below
-the table, or at the start pose reaches into the object.
+the table, at the start pose reaches into the object, or at either reaches into a neighbour
+(another object on the table).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import open3d as o3d
 import trimesh
 from scipy.spatial.transform import Rotation
 
@@ -89,6 +91,17 @@ def generate(
     return Candidates(poses, points[index], normals[index], distance)
 
 
+def depth_inside(
+    scene: o3d.t.geometry.RaycastingScene, bounds: np.ndarray, points: np.ndarray
+) -> np.ndarray:
+    """How deep each point is inside the mesh of `scene` and `bounds` (negative outside); only
+    points within its bounding box are queried, since no point outside the box can be inside."""
+    depth = np.full(len(points), -np.inf)
+    boxed = np.all((points > bounds[0]) & (points < bounds[1]), axis=1)
+    depth[boxed] = -signed_distance(scene, points[boxed])
+    return depth
+
+
 def start_poses(poses: np.ndarray) -> np.ndarray:
     """The poses moved back along their approach axes to where the hand starts."""
     out = poses.copy()
@@ -97,24 +110,28 @@ def start_poses(poses: np.ndarray) -> np.ndarray:
 
 
 class Rejector:
-    """Vectorised collision tests of the open hand against table (its exact lowest point) and
-    mesh (its sampled points)."""
+    """Vectorised collision tests of the open hand against table (its exact lowest point),
+    mesh and neighbours (its sampled points)."""
 
-    def __init__(self, mesh: trimesh.Trimesh, hand: OpenHand) -> None:
+    def __init__(
+        self,
+        mesh: trimesh.Trimesh,
+        hand: OpenHand,
+        neighbours: dict[str, trimesh.Trimesh] | None = None,
+    ) -> None:
         self.scene = raycasting_scene(mesh)
         self.bounds = mesh.bounds
+        self.neighbours = {
+            name: (raycasting_scene(n), n.bounds) for name, n in (neighbours or {}).items()
+        }
+        """each neighbour's raycasting scene and bounds, by name"""
         self.hand = hand.surface
         """hand surface points in the palm frame, open"""
         self.hull = hand.hull
         """the open hand's convex-hull vertices in the palm frame: its lowest point is one"""
 
     def _depth(self, points: np.ndarray) -> np.ndarray:
-        """How deep each point is inside the mesh (negative outside); only points within its
-        bounding box are queried, since no point outside the box can be inside."""
-        depth = np.full(len(points), -np.inf)
-        boxed = np.all((points > self.bounds[0]) & (points < self.bounds[1]), axis=1)
-        depth[boxed] = -signed_distance(self.scene, points[boxed])
-        return depth
+        return depth_inside(self.scene, self.bounds, points)
 
     def _in_world(self, poses: np.ndarray) -> np.ndarray:
         return np.einsum("nij,kj->nki", poses[:, :3, :3], self.hand) + poses[:, None, :3, 3]
@@ -179,12 +196,25 @@ class Rejector:
         table_start = self.lowest(at_start) < TABLE_CLEARANCE
         depth = self._depth(starts.reshape(-1, 3))
         inside = depth.reshape(len(poses), -1).max(axis=1) > OBJECT_CLEARANCE
+        at_grasp = self._in_world(poses).reshape(-1, 3)
+        neighbour: list[str | None] = [None] * len(poses)
+        for name, (scene, bounds) in self.neighbours.items():
+            deepest = np.maximum(
+                depth_inside(scene, bounds, starts.reshape(-1, 3)),
+                depth_inside(scene, bounds, at_grasp),
+            )
+            for i in np.flatnonzero(deepest.reshape(len(poses), -1).max(axis=1) > OBJECT_CLEARANCE):
+                neighbour[i] = neighbour[i] or name
         out: list[str | None] = []
-        for below, below_start, hits in zip(table, table_start, inside, strict=True):
+        for below, below_start, hits, other in zip(
+            table, table_start, inside, neighbour, strict=True
+        ):
             if below or below_start:
                 out.append("hand hits the table")
             elif hits:
                 out.append("hand hits the object at the start pose")
+            elif other is not None:
+                out.append(f"hand hits the neighbour {other}")
             else:
                 out.append(None)
         return out

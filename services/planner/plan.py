@@ -21,6 +21,7 @@ from shapegrasp.geometry.meshes import closed_mesh
 from shapegrasp.schemas import (
     OPEN,
     GraspCandidate,
+    Obstacle,
     PlanJob,
     PlannerParams,
     PlanResult,
@@ -95,16 +96,19 @@ class ToSimulate:
 
 
 def candidates_to_simulate(
-    mesh: trimesh.Trimesh, params: PlannerParams, gripper: str
+    mesh: trimesh.Trimesh,
+    params: PlannerParams,
+    gripper: str,
+    neighbours: dict[str, trimesh.Trimesh] | None = None,
 ) -> ToSimulate:
     """The candidates of each of the gripper's pre-shapes (`open` with
     `params.approach_distances`, then each of `GripperSpec.preshapes` with its own),
-    interleaved so that the best of each come first. An unknown gripper fails first, before
-    any candidate is made."""
+    interleaved so that the best of each come first; none reaches into a neighbour. An
+    unknown gripper fails first, before any candidate is made."""
     spec = resolve_gripper(gripper).spec
     shapes = [(OPEN, params.approach_distances)]
     shapes += [(p.name, p.approach_distances) for p in spec.preshapes]
-    parts = [_one_preshape(mesh, params, gripper, *shape) for shape in shapes]
+    parts = [_one_preshape(mesh, params, gripper, *shape, neighbours) for shape in shapes]
     order = [(rank, n) for n, part in enumerate(parts) for rank in range(len(part.poses))]
     order.sort()
     rejected: Counter = Counter()
@@ -125,6 +129,7 @@ def _one_preshape(
     gripper: str,
     preshape: str,
     distances: list[float],
+    neighbours: dict[str, trimesh.Trimesh] | None = None,
 ) -> ToSimulate:
     """Generate and reject with the fingers in `preshape`, in rounds of `params.samples`
     surface points until `params.min_candidates` survive (at most `SAMPLING_ROUNDS`); keep the
@@ -132,7 +137,7 @@ def _one_preshape(
     `Rejector.closing_scores`, order all survivors best first by that score (so that chunks
     are simulated, and a `first_k` answer drawn, in that order) and leave out those close to
     a better one (`thinned`, never below the floor)."""
-    rejector = Rejector(mesh, open_hand(gripper, preshape))
+    rejector = Rejector(mesh, open_hand(gripper, preshape), neighbours)
     poses, kept_distances, points, scores = [], [], [], []
     rejected: Counter = Counter()
     generated = 0
@@ -222,24 +227,38 @@ def prepare(job: PlanJob) -> PreparedJob:
     (`shapegrasp.services.planner.jobs`)."""
     started = time.perf_counter()
     mesh = closed_mesh(trimesh.Trimesh(job.mesh.vertices, job.mesh.faces))
-    kept = candidates_to_simulate(mesh, job.params, job.gripper)
+    kept = candidates_to_simulate(mesh, job.params, job.gripper, neighbours(job.obstacles))
     return kept.prepared(job.job_id, time.perf_counter() - started)
 
 
+def neighbours(obstacles: list[Obstacle]) -> dict[str, trimesh.Trimesh]:
+    """A job's obstacles as closed meshes, by name."""
+    return {o.name: closed_mesh(trimesh.Trimesh(o.mesh.vertices, o.mesh.faces)) for o in obstacles}
+
+
 def plan_locally(
-    mesh: trimesh.Trimesh, gripper: str, params: PlannerParams, worker: str = "local"
+    mesh: trimesh.Trimesh,
+    gripper: str,
+    params: PlannerParams,
+    worker: str = "local",
+    obstacles: list[Obstacle] | None = None,
 ) -> PlanResult:
     """Every candidate of Algorithm 1 scored in this process, best first."""
     started = time.perf_counter()
     mesh = closed_mesh(mesh)
     resolved = resolve_gripper(gripper)
+    others = neighbours(obstacles or [])
     with tempfile.TemporaryDirectory() as scratch:
         world = PlannerWorld(
-            mesh_file(mesh, Path(scratch)), resolved, params.object_mass, params.object_friction
+            mesh_file(mesh, Path(scratch)),
+            resolved,
+            params.object_mass,
+            params.object_friction,
+            others,
         )
         try:
             built = time.perf_counter()
-            to_simulate = candidates_to_simulate(mesh, params, gripper)
+            to_simulate = candidates_to_simulate(mesh, params, gripper, others)
             generated = time.perf_counter()
             simulated = score_chunk(
                 world,

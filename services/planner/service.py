@@ -32,7 +32,7 @@ from shapegrasp.schemas import (
     LeaseRequest,
     PlanJob,
 )
-from shapegrasp.services.planner.plan import prepare, score_chunk
+from shapegrasp.services.planner.plan import neighbours, prepare, score_chunk
 from shapegrasp.services.planner.simulate import PlannerWorld, mesh_file
 from shapegrasp.sim.collision import mesh_digest
 from shapegrasp.sim.gripper_spec import resolve_gripper
@@ -55,9 +55,9 @@ class PlannerService(Service):
         self._scratch = tempfile.TemporaryDirectory(prefix="planner-")
         self._stopping = threading.Event()
         self._worker = threading.Thread(target=self._work, name="planner-worker", daemon=True)
-        self._world: tuple[tuple[str, str, float, float], PlannerWorld] | None = None
+        self._world: tuple[WorldKey, PlannerWorld] | None = None
         self._job: PlanJob | None = None
-        self._job_world: tuple[str, str, float, float] | None = None
+        self._job_world: WorldKey | None = None
         """`world_key` of `_job`, worked out once when the job is fetched"""
 
     def operations(self) -> dict[keys.Operation, Handler]:
@@ -74,7 +74,7 @@ class PlannerService(Service):
             self._world[1].close()
         self._scratch.cleanup()
 
-    def _world_for(self, job: PlanJob, key: tuple[str, str, float, float]) -> PlannerWorld:
+    def _world_for(self, job: PlanJob, key: WorldKey) -> PlannerWorld:
         """The world of `job`: the last one when the job plans on the same mesh with the same
         hand (a run's next attempt, the robustness trials of its plan), since every candidate
         starts from the world's saved state; otherwise a new one."""
@@ -88,6 +88,7 @@ class PlannerService(Service):
             resolve_gripper(job.gripper),
             job.params.object_mass,
             job.params.object_friction,
+            neighbours(job.obstacles),
         )
         self._world = (key, world)
         return world
@@ -140,7 +141,21 @@ class PlannerService(Service):
                 self._stopping.wait(poll_s)
 
 
-def world_key(job: PlanJob) -> tuple[str, str, float, float]:
-    """What a planner world is built from: the mesh, the hand, the object's mass and friction."""
+WorldKey = tuple[str, str, float, float, tuple[str, ...]]
+
+
+def world_key(job: PlanJob) -> WorldKey:
+    """What a planner world is built from: the mesh, the hand, the object's mass and friction,
+    the neighbours."""
+    digests = tuple(
+        f"{o.name}:{mesh_digest(trimesh.Trimesh(o.mesh.vertices, o.mesh.faces, process=False))}"
+        for o in job.obstacles
+    )
     mesh = trimesh.Trimesh(job.mesh.vertices, job.mesh.faces, process=False)
-    return (mesh_digest(mesh), job.gripper, job.params.object_mass, job.params.object_friction)
+    return (
+        mesh_digest(mesh),
+        job.gripper,
+        job.params.object_mass,
+        job.params.object_friction,
+        digests,
+    )

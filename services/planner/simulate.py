@@ -1,7 +1,9 @@
 """Physics of Algorithm 1 for one candidate, and the quality q that scores it.
 
-One world per worker: the table, the object (the mesh to plan on, at rest) and the hand are
-built once; every candidate starts from the same saved state. A candidate: start at pre-grasp
+One world per worker: the table, the object (the mesh to plan on, at rest), its neighbours
+(other objects on the table, each its convex hull) and the hand are built once; every
+candidate starts from the same saved state. A trial fails at once when it moves a neighbour
+farther than `NEIGHBOUR_SHIFT`. A candidate: start at pre-grasp
 out along the normal, move in to the palm pose, close, lift and hold, all as the robot bridge
 executes a grasp (`schemas.motion` and `shapegrasp.sim.execution`: its distances, speeds and
 test of a held object), then turn +90° and −90° about the approach axis; a trial ends as
@@ -23,10 +25,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pybullet
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from shapegrasp.schemas import MOTION, OPEN, QualityTerms
+from shapegrasp.schemas import MOTION, NEIGHBOUR_SHIFT, OPEN, QualityTerms
 from shapegrasp.schemas.geometry import backed_off
 from shapegrasp.sim.collision import mesh_digest
 from shapegrasp.sim.execution import held, lift_and_hold
@@ -72,17 +75,56 @@ class PlannerWorld:
         gripper: ResolvedGripper,
         mass: float,
         friction: float,
+        neighbours: dict[str, trimesh.Trimesh] | None = None,
     ) -> None:
         self.world = SimWorld()
         self.world.load_object(mesh_file, mass=mass, friction=friction)
         self.world.settle(0.3)
         self.object_frame = self.world.ground_truth_pose().matrix() @ self.world.placement
         """the mesh's own frame in this world"""
+        self.neighbours: dict[str, int] = {}
+        """each neighbour's body, by name: its convex hull, free to be pushed (it collides with
+        the table and the hand only, so that a completion grown into it pushes nothing)"""
+        for name, mesh in (neighbours or {}).items():
+            self.neighbours[name] = self._neighbour(mesh, mass, friction)
+        if self.neighbours:
+            self.world.settle(0.2)
         self.hand = SimGripper(self.world.client, gripper, self.world.TIME_STEP)
         self.rest = self.world.client.saveState()
+        self.neighbours_at_rest = self._neighbour_positions()
 
     def close(self) -> None:
         self.world.close()
+
+    def _neighbour(self, mesh: trimesh.Trimesh, mass: float, friction: float) -> int:
+        """A neighbour's body: `mesh` (the job's frame) placed in this world as its convex
+        hull, colliding with nothing but the table and the hand."""
+        client, world = self.world.client, self.world
+        vertices = trimesh.transform_points(mesh.convex_hull.vertices, self.object_frame)
+        centre = vertices.mean(axis=0)
+        shape = client.createCollisionShape(
+            pybullet.GEOM_MESH, vertices=(vertices - centre).tolist()
+        )
+        body = client.createMultiBody(mass, shape, basePosition=centre.tolist())
+        client.changeDynamics(body, -1, lateralFriction=friction)
+        for other in [world.object, *self.neighbours.values()]:
+            client.setCollisionFilterPair(body, other, -1, -1, 0)
+        return body
+
+    def _neighbour_positions(self) -> dict[str, np.ndarray]:
+        client = self.world.client
+        return {
+            name: np.array(client.getBasePositionAndOrientation(body)[0])
+            for name, body in self.neighbours.items()
+        }
+
+    def _disturbed(self) -> str | None:
+        """Why the trial fails for a neighbour it moved farther than `NEIGHBOUR_SHIFT`."""
+        now = self._neighbour_positions()
+        for name, rest in self.neighbours_at_rest.items():
+            if np.linalg.norm(now[name] - rest) > NEIGHBOUR_SHIFT:
+                return f"moves the neighbour {name} more than {NEIGHBOUR_SHIFT * 100:.0f} cm"
+        return None
 
     def _restore(self) -> None:
         """Back to the saved state, with no contact caches left over from the last candidate.
@@ -104,11 +146,9 @@ class PlannerWorld:
         the object and the table: a move through free space changes nothing in the world, so
         the trial is the one that starts at the start pose, for fewer steps."""
         hand, backoff = self.hand, MOTION.pre_grasp_distance
+        bodies = [self.world.object, self.world.table, *self.neighbours.values()]
         for _ in range(FREE_ADVANCES):
-            gap = min(
-                hand.sensing.clearance(self.world.object, MOTION.pre_grasp_distance),
-                hand.sensing.clearance(self.world.table, MOTION.pre_grasp_distance),
-            )
+            gap = min(hand.sensing.clearance(b, MOTION.pre_grasp_distance) for b in bodies)
             advance = min(gap - FREE_CLEARANCE, backoff)
             if advance <= 0.0:
                 break
@@ -132,10 +172,15 @@ class PlannerWorld:
         hand.teleport(backed_off(palm, MOTION.pre_grasp_distance))
         if hand.sensing.collides(target) or hand.sensing.collides(self.world.table):
             return Scored(0.0, None, "hand collides at the start pose")
+        for name, body in self.neighbours.items():
+            if hand.sensing.collides(body):
+                return Scored(0.0, None, f"hand hits the neighbour {name} at the start pose")
         self._free_approach(palm)
         hand.move(palm, MOTION.approach_speed)
         before_close = self._object()
         hand.close()
+        if (disturbed := self._disturbed()) is not None:
+            return Scored(0.0, None, disturbed)
         if not hand.sensing.touches(target):
             return Scored(0.0, None, "no contact after closing")
         after_close = self._object()
@@ -148,6 +193,8 @@ class PlannerWorld:
         dh_r = (object_after[2, 3] - after_close[2, 3]) - (hand_after[2, 3] - hand_before[2, 3])
         if not lifted or not held(hand, self.world):
             return Scored(0.0, None, "dropped on the lift")
+        if (disturbed := self._disturbed()) is not None:
+            return Scored(0.0, None, disturbed)
         in_hand = np.linalg.inv(hand_after) @ object_after
         if turns:
             for angle in (TURN, -TURN):

@@ -7,15 +7,18 @@ schema messages of `shapegrasp.schemas.robot` and raises `shapegrasp.platform.er
 
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
+import trimesh
 
 from shapegrasp.geometry.camera_file import camera_view
-from shapegrasp.platform.errors import Conflict, Infeasible
+from shapegrasp.geometry.meshes import load_mesh
+from shapegrasp.platform.errors import Conflict, Infeasible, InvalidRequest
 from shapegrasp.schemas import (
     MOTION,
     ArmName,
@@ -28,8 +31,10 @@ from shapegrasp.schemas import (
     GraspOutcome,
     GraspRequest,
     GroundTruth,
+    GroundTruthRequest,
     LiftOutcome,
     LiftRequest,
+    PlaceRequest,
     PointCloud,
     Pose,
     RGBDFrame,
@@ -41,7 +46,7 @@ from shapegrasp.schemas import (
     WorkspaceBox,
 )
 from shapegrasp.schemas.geometry import backed_off
-from shapegrasp.schemas.robot import DepthModel
+from shapegrasp.schemas.robot import PLACEMENT_GAP, PLACEMENT_REGION, DepthModel
 from shapegrasp.sim.arm import Arm
 from shapegrasp.sim.depth_model import D435
 from shapegrasp.sim.execution import held, lift_and_hold
@@ -51,6 +56,16 @@ from shapegrasp.sim.world import SimWorld
 
 PLACE_CLEARANCE = 0.003
 """m above where it was lifted from that `place` lowers a held object to before it lets go"""
+PLACEMENT_DRAWS = 400
+CARRY_STEPS = 5
+"""speeds a carry's ramps step through"""
+GRASP_REACH = 0.05
+"""m along the approach from the palm: the object nearest there is the one a grasp is for"""
+
+
+def _footprint_radius(mesh: trimesh.Trimesh) -> float:
+    """The radius of the circle about the mesh's centre (x, y) that holds its footprint."""
+    return float(np.linalg.norm(mesh.vertices[:, :2], axis=1).max())
 
 
 class RobotBackend(Protocol):
@@ -72,8 +87,9 @@ class RobotBackend(Protocol):
     def release(self, request: Empty) -> Empty:
         """Open the hand and retreat along the approach axis."""
 
-    def place(self, request: LiftRequest) -> Empty:
-        """Lower the held object `request.height` onto the table, then release it."""
+    def place(self, request: PlaceRequest) -> Empty:
+        """Set the held object down `request.height` lower, where it was lifted or over
+        `request.at` (a drop zone), then release it."""
 
     def tactile(self, request: Empty) -> TactileReading:
         """The tactile patches of the last grasp, in the world frame."""
@@ -124,6 +140,15 @@ class SimulatedRobot:
             request.friction,
             request.scale,
         )
+        rng = np.random.default_rng(request.seed)
+        for other in request.others:
+            path = Path(other.object)
+            yaw = rng.uniform(-np.pi, np.pi) if other.yaw is None else other.yaw
+            position = other.position or self._free_spot(path, yaw, request.scale, rng)
+            self.world.load_object(
+                path, position, yaw, request.mass, request.friction, request.scale, keep=True
+            )
+        self.world.select(0)
         if request.camera is not None:
             self.world.place_camera(camera_view(request.camera, "scene camera"))
         elif request.camera_aim is not None:
@@ -140,18 +165,44 @@ class SimulatedRobot:
         self._toppling_grasps = request.toppling_grasps
         self._forget_grasp()
         self.world.settle(0.5)
+        poses = [self.world.ground_truth_pose(i) for i in range(len(self.world.bodies))]
         return SceneReady(
             object=request.object,
             extents=tuple(self.world.object_mesh.extents),
             gripper=resolved.spec.name,
+            positions=[tuple(p.position[:2]) for p in poses],
         )
 
-    def ground_truth(self, _: Empty) -> GroundTruth:
+    def _free_spot(
+        self, path: Path, yaw: float, scale: float, rng: np.random.Generator
+    ) -> tuple[float, float]:
+        """Where an object of `path` stands clear of every object on the table by
+        `PLACEMENT_GAP`: the first of seeded draws inside `PLACEMENT_REGION`."""
+        radius = _footprint_radius(load_mesh(path, scale))
+        taken = [
+            (np.array(self.world.ground_truth_pose(i).position[:2]), _footprint_radius(b.mesh))
+            for i, b in enumerate(self.world.bodies)
+        ]
+        low, high = np.array(PLACEMENT_REGION[0]), np.array(PLACEMENT_REGION[1])
+        for _ in range(PLACEMENT_DRAWS):
+            spot = rng.uniform(low, high)
+            if all(np.linalg.norm(spot - c) >= r + radius + PLACEMENT_GAP for c, r in taken):
+                return (float(spot[0]), float(spot[1]))
+        raise InvalidRequest(
+            f"no room on the table for {path.name}: {PLACEMENT_DRAWS} places drawn inside "
+            f"{PLACEMENT_REGION} all lie within {PLACEMENT_GAP * 100:.0f} cm of another object"
+        )
+
+    def ground_truth(self, request: GroundTruthRequest) -> GroundTruth:
         self._need_scene()
-        mesh = self.world.ground_truth_mesh()
+        near = request.near
+        index = self.world.target if near is None else self.world.nearest_body(np.array(near))
+        mesh = self.world.ground_truth_mesh(index)
         return GroundTruth(
             mesh=TriangleMesh(vertices=mesh.vertices, faces=mesh.faces),
-            pose=self.world.ground_truth_pose(),
+            pose=self.world.ground_truth_pose(index),
+            index=index,
+            poses=[self.world.ground_truth_pose(i) for i in range(len(self.world.bodies))],
         )
 
     # -- the backend interface -------------------------------------------------------------
@@ -178,6 +229,7 @@ class SimulatedRobot:
             raise Infeasible(f"grasp refused: {reason}")
         self._forget_grasp()
         palm = request.pose.matrix()
+        self.world.select(self._aimed_at(palm))
         if self._toppling_grasps > 0:  # the test hook: this approach knocks the object over
             self._toppling_grasps -= 1
             approach = palm[:3, 2]
@@ -190,6 +242,9 @@ class SimulatedRobot:
         self.gripper.close()
         closed = time.perf_counter()
         self._grasp = request
+        touched = [self.gripper.sensing.touches(b.body) for b in self.world.bodies]
+        if any(touched) and not touched[self.world.target]:  # closed on a neighbour instead
+            self.world.select(touched.index(True))
         self._tactile = self.gripper.sensing.tactile(
             self.world.object, self.world.ground_truth_mesh()
         )
@@ -221,10 +276,15 @@ class SimulatedRobot:
         self._grasp = None
         return Empty()
 
-    def place(self, request: LiftRequest) -> Empty:
+    def place(self, request: PlaceRequest) -> Empty:
         """Lower the held object `request.height` straight down, to just above where it was
-        lifted from (`PLACE_CLEARANCE`), stopping should it touch the table, then release."""
+        lifted from (`PLACE_CLEARANCE`), stopping should it touch the table, then release;
+        with `request.at`, first carry it at its height until its centre is over that point.
+        An object let go of beside the table falls into the bin there (`SimWorld.into_bin`)."""
         self._need_grasp()
+        if request.at is not None:
+            centre = self.world.ground_truth_mesh().bounds.mean(axis=0)
+            self._carry(np.array(request.at) - centre[:2])
         target = self.gripper.palm_pose()
         target[2, 3] -= max(request.height - PLACE_CLEARANCE, 0.0)
         table = self.world.table
@@ -233,7 +293,24 @@ class SimulatedRobot:
             MOTION.lift_speed,
             until=lambda: bool(self.world.client.getContactPoints(self.world.object, table)),
         )
-        return self.release(Empty())
+        self.release(Empty())
+        if not self.world.on_table():  # let go of beside the table: into the bin there
+            self.world.into_bin()
+        return Empty()
+
+    def _carry(self, shift: np.ndarray) -> None:
+        """Carry the palm `shift` (x, y) sideways: speeding up over `MOTION.carry_ramp` to
+        `MOTION.carry_speed`, and slowing down over the last."""
+        start, distance = self.gripper.palm_pose(), float(np.linalg.norm(shift))
+        ramp = min(MOTION.carry_ramp, distance / 2)
+        marks = [0.0, *(ramp * k / CARRY_STEPS for k in range(1, CARRY_STEPS + 1))]
+        marks += [distance - m for m in reversed(marks[:-1])]
+        for before, after in itertools.pairwise(marks):
+            middle = (before + after) / 2
+            speed = MOTION.carry_speed * max(min(middle, distance - middle) / ramp, 0.1)
+            target = start.copy()
+            target[:2, 3] += shift * after / max(distance, 1e-9)
+            self.gripper.move(target, min(speed, MOTION.carry_speed))
 
     def tactile(self, _: Empty) -> TactileReading:
         self._need_scene()
@@ -255,15 +332,20 @@ class SimulatedRobot:
         if position[2] < 0.0:
             return "palm position is below the table"
         self.gripper.use_preshape(request.preshape)
+        aimed_at = self.world.bodies[self._aimed_at(palm)].body
         with self.gripper.trial():
             self.gripper.teleport(palm)
             if self.gripper.sensing.collides(self.world.table):
                 return f"the hand, {request.preshape}, at the grasp pose would hit the table"
+            for name, body in self._objects().items():
+                if body != aimed_at and self.gripper.sensing.collides(body):
+                    return f"the hand, {request.preshape}, at the grasp pose would hit the {name}"
             self.gripper.teleport(backed_off(palm, request.pre_grasp_distance))
             if self.gripper.sensing.collides(self.world.table):
                 return "the hand at pre-grasp would hit the table"
-            if self.gripper.sensing.collides(self.world.object):
-                return "the hand at pre-grasp would hit the object"
+            for name, body in self._objects().items():
+                if self.gripper.sensing.collides(body):
+                    return f"the hand at pre-grasp would hit the {name}"
         if self.arm is None:
             return None
         root = self.gripper.root_in_palm
@@ -271,9 +353,21 @@ class SimulatedRobot:
         return self.arm.refusal(
             backed_off(palm, request.pre_grasp_distance) @ root,
             palm @ root,
-            {"table": self.world.table, "object": self.world.object},
+            {"table": self.world.table, **self._objects()},
             backed_off(palm, -depth) @ root if depth > 0.0 else None,
         )
+
+    def _aimed_at(self, palm: np.ndarray) -> int:
+        """The index of the object a grasp at `palm` is for: the nearest to where it aims."""
+        return self.world.nearest_body(palm[:3, 3] + GRASP_REACH * palm[:3, 2])
+
+    def _objects(self) -> dict[str, int]:
+        """Every object's body by the name a refusal gives it: 'object' when alone, else
+        'object NAME' (its file's stem)."""
+        bodies = self.world.bodies
+        if len(bodies) == 1:
+            return {"object": bodies[0].body}
+        return {f"object {b.name}": b.body for b in bodies}
 
     def _forget_grasp(self) -> None:
         self._grasp = None

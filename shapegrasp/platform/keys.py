@@ -31,12 +31,14 @@ from shapegrasp.schemas import (
     GraspOutcome,
     GraspRequest,
     GroundTruth,
+    GroundTruthRequest,
     JobOpen,
     Lease,
     LeaseRequest,
     LiftOutcome,
     LiftRequest,
     Message,
+    PlaceRequest,
     PlanJob,
     PreparedJob,
     RGBDFrame,
@@ -259,14 +261,16 @@ PLANNER_JOB_RESULT = _op(
 )
 
 ROBOT_SCENE = _robot("scene", SceneRequest, SceneReady, "set up a simulated scene")
-ROBOT_GROUND_TRUTH = _robot("ground_truth", Empty, GroundTruth, "simulation only: the true mesh")
+ROBOT_GROUND_TRUTH = _robot(
+    "ground_truth", GroundTruthRequest, GroundTruth, "simulation only: a true mesh, every pose"
+)
 ROBOT_CAPTURE = _robot("capture", CaptureRequest, RGBDFrame, "an RGB-D frame, table or wrist")
 ROBOT_CHECK_GRASP = _robot("check_grasp", GraspRequest, GraspCheck, "can the robot do it")
 ROBOT_EXECUTE_GRASP = _robot("execute_grasp", GraspRequest, GraspOutcome, "approach and close")
 ROBOT_LIFT = _robot("lift", LiftRequest, LiftOutcome, "lift and say whether it holds")
 ROBOT_RELEASE = _robot("release", Empty, Empty, "open the hand and back away")
 ROBOT_PLACE = _robot(
-    "place", LiftRequest, Empty, "lower the held object this far, open the hand, back away"
+    "place", PlaceRequest, Empty, "set the held object down (here or at a drop zone), let go"
 )
 ROBOT_TACTILE = _robot("tactile", Empty, TactileReading, "the contacts of the closed hand")
 ROBOT_FREE_SPACE = _robot("free_space", Empty, FreeSpace, "the space the hand swept")
@@ -321,7 +325,15 @@ OPERATIONS: tuple[Operation, ...] = (
     ROBOT_FREE_SPACE,
     VIEWER_STATE,
 )
-TOPICS: tuple[Topic, ...] = (RUN_EVENTS, RUN_SHAPE)
+RUN_OBJECT_SHAPE = Topic(
+    f"{PREFIX}/runs/{{run_id}}/objects/{{object_id}}/shape",
+    "one object's shape after every completion (a run with several objects)",
+    ShapeUpdate,
+    "orchestrator",
+    ("viewer", "operator"),
+)
+
+TOPICS: tuple[Topic, ...] = (RUN_EVENTS, RUN_SHAPE, RUN_OBJECT_SHAPE)
 
 ALIVE = f"{PREFIX}/alive/{{service}}/{{instance_id}}"
 """Liveliness tokens: one per process while it lives (not a queryable, not a topic)."""

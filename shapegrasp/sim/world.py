@@ -1,14 +1,14 @@
-"""The simulated world (PyBullet, DIRECT mode): a table, one object, a table camera.
+"""The simulated world (PyBullet, DIRECT mode): a table, its objects, a table camera.
 
-World frame z up with the table top at z = 0. The object is placed upright on the table at
-(x, y) with a yaw; its ground truth (mesh and pose) is available through `ground_truth_*`
-for evaluation only.
+World frame z up with the table top at z = 0. Each object is placed upright on the table at
+(x, y) with a yaw; one of them is the target (`select`), which `object` and the
+`ground_truth_*` (evaluation only) speak of.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +25,8 @@ from shapegrasp.sim.collision import convex_parts
 from shapegrasp.sim.depth_model import ActiveStereo, active_stereo_depth
 
 TABLE_SIZE = (1.2, 0.8, 0.05)
+BIN_DEPTH = -1.0
+"""m: where an object let go of beside the table rests, in the bin there"""
 FAR_FRACTION = 0.999
 
 
@@ -83,8 +85,34 @@ class View:
     vertical_fov_deg: float = 40.0
 
 
+OBJECT_COLOURS = (
+    (0.2, 0.5, 0.9),
+    (0.9, 0.35, 0.2),
+    (0.25, 0.75, 0.3),
+    (0.85, 0.75, 0.2),
+    (0.6, 0.3, 0.8),
+    (0.2, 0.75, 0.75),
+    (0.9, 0.45, 0.65),
+    (0.5, 0.5, 0.5),
+)
+"""each object's colour, in the order they are loaded: neighbours differ, as real ones mostly
+do (the first is the colour a lone object always had)"""
+
+
+@dataclass
+class Body:
+    """One object in the world: its PyBullet body and its mesh in the object frame."""
+
+    body: int
+    name: str
+    mesh: trimesh.Trimesh
+    placement: np.ndarray
+    """the file's frame in the object frame: the mesh is re-centred on loading"""
+    centre_of_mass: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
 class SimWorld:
-    """One PyBullet world with a table, at most one object, and a table camera.
+    """One PyBullet world with a table, its objects, and a table camera.
 
     The object frame is the mesh frame after placement (origin at the bottom centre of its
     bounding box); PyBullet tracks the centre of mass, so poses are converted both ways.
@@ -109,20 +137,35 @@ class SimWorld:
         self.table = self.client.createMultiBody(
             0, table_shape, table_visual, basePosition=[0, 0, -half[2]]
         )
-        self.object: int | None = None
-        self.object_mesh: trimesh.Trimesh | None = None
+        self.bodies: list[Body] = []
+        self.target = 0
+        """which of `bodies` `object` and the ground truth speak of"""
         self.object_xy = (0.0, 0.0)
         self.camera_eye, self.camera_target = np.zeros(3), np.zeros(3)
         """where the table camera is and the point it looks at, world (`point_camera`)"""
         self.placed_camera: CameraView | None = None
         """a camera placed by its pose and intrinsics (`place_camera`) instead"""
         self.point_camera(self.object_xy)
-        self.placement = np.eye(4)
-        """the file's frame in the object frame: the mesh is re-centred on loading"""
-        self._centre_of_mass = np.zeros(3)
 
     def close(self) -> None:
         self.client.disconnect()
+
+    @property
+    def object(self) -> int | None:
+        """The target's PyBullet body; None before any object is loaded."""
+        return self.bodies[self.target].body if self.bodies else None
+
+    @property
+    def object_mesh(self) -> trimesh.Trimesh:
+        return self.bodies[self.target].mesh
+
+    @property
+    def placement(self) -> np.ndarray:
+        return self.bodies[self.target].placement
+
+    def select(self, index: int) -> None:
+        """Make `bodies[index]` the target."""
+        self.target = index
 
     def load_object(
         self,
@@ -132,21 +175,25 @@ class SimWorld:
         mass: float = 0.2,
         friction: float = 1.0,
         scale: float = 1.0,
+        keep: bool = False,
     ) -> int:
-        """Place a mesh upright on the table: its lowest point on z = 0, centred at `position`.
+        """Place a mesh upright on the table: its lowest point on z = 0, centred at `position`,
+        and make it the target; every object before it is removed unless `keep`.
 
         Collision is the mesh's cached convex decomposition; the centre of mass is the
         centroid of the solid when the mesh is watertight, else of its bounding box.
         """
         mesh = load_mesh(Path(path), scale)
         centre = mesh.bounds.mean(axis=0)
-        self.placement = np.eye(4)
-        self.placement[:3, 3] = [-centre[0], -centre[1], -mesh.bounds[0, 2]]
-        mesh.apply_transform(self.placement)
-        if self.object is not None:
-            self.client.removeBody(self.object)
-        self._centre_of_mass = mesh.center_mass if mesh.is_watertight else mesh.bounds.mean(0)
-        offset = (-self._centre_of_mass).tolist()
+        placement = np.eye(4)
+        placement[:3, 3] = [-centre[0], -centre[1], -mesh.bounds[0, 2]]
+        mesh.apply_transform(placement)
+        if not keep:
+            for body in self.bodies:
+                self.client.removeBody(body.body)
+            self.bodies = []
+        com = mesh.center_mass if mesh.is_watertight else mesh.bounds.mean(0)
+        offset = (-com).tolist()
         collision = self.client.createCollisionShape(
             pybullet.GEOM_MESH, fileName=str(convex_parts(mesh)), collisionFramePosition=offset
         )
@@ -154,25 +201,31 @@ class SimWorld:
             pybullet.GEOM_MESH,
             vertices=mesh.vertices.tolist(),
             indices=mesh.faces.reshape(-1).tolist(),
-            rgbaColor=[0.2, 0.5, 0.9, 1],
+            rgbaColor=[*OBJECT_COLOURS[len(self.bodies) % len(OBJECT_COLOURS)], 1],
             visualFramePosition=offset,
         )
-        self.object = self.client.createMultiBody(mass, collision, visual)
+        body = self.client.createMultiBody(mass, collision, visual)
         self.client.changeDynamics(
-            self.object, -1, lateralFriction=friction, rollingFriction=1e-4, spinningFriction=1e-3
+            body, -1, lateralFriction=friction, rollingFriction=1e-4, spinningFriction=1e-3
         )
-        self.object_mesh = mesh
-        self.object_xy = position
-        self.point_camera(position)
+        names = [b.name for b in self.bodies]
+        name = Path(path).stem
+        name = f"{name} #{names.count(name) + 1}" if name in names else name
+        self.bodies.append(Body(body, name, mesh, placement, com))
+        self.select(len(self.bodies) - 1)
+        if not keep:
+            self.object_xy = position
+            self.point_camera(position)
         orientation = Rotation.from_euler("z", yaw).as_quat()
         self.set_object_pose(Pose(position=(*position, 0.0), orientation=tuple(orientation)))
-        return self.object
+        return body
 
-    def set_object_pose(self, pose: Pose) -> None:
-        """Teleport the object so that its frame is at `pose` (at rest)."""
-        com = pose.matrix() @ np.append(self._centre_of_mass, 1.0)
-        self.client.resetBasePositionAndOrientation(self.object, com[:3], pose.orientation)
-        self.client.resetBaseVelocity(self.object, [0, 0, 0], [0, 0, 0])
+    def set_object_pose(self, pose: Pose, index: int | None = None) -> None:
+        """Teleport the target (or `bodies[index]`) so that its frame is at `pose` (at rest)."""
+        body = self.bodies[self.target if index is None else index]
+        com = pose.matrix() @ np.append(body.centre_of_mass, 1.0)
+        self.client.resetBasePositionAndOrientation(body.body, com[:3], pose.orientation)
+        self.client.resetBaseVelocity(body.body, [0, 0, 0], [0, 0, 0])
 
     def knock_over(self, direction: np.ndarray) -> None:
         """Tip the object over onto its side, its top falling along the horizontal
@@ -304,13 +357,38 @@ class SimWorld:
             camera_pose=Pose.from_matrix(optical),
         )
 
-    def ground_truth_pose(self) -> Pose:
-        """The object frame's pose in the world (evaluation only)."""
-        com, orientation = self.client.getBasePositionAndOrientation(self.object)
+    def ground_truth_pose(self, index: int | None = None) -> Pose:
+        """The target's (or `bodies[index]`'s) object frame in the world (evaluation only)."""
+        body = self.bodies[self.target if index is None else index]
+        com, orientation = self.client.getBasePositionAndOrientation(body.body)
         rotation = Rotation.from_quat(orientation)
-        origin = np.array(com) - rotation.apply(self._centre_of_mass)
+        origin = np.array(com) - rotation.apply(body.centre_of_mass)
         return Pose(position=tuple(origin), orientation=orientation)
 
-    def ground_truth_mesh(self) -> trimesh.Trimesh:
-        """The object's mesh in the world frame, as it stands now (evaluation only)."""
-        return self.object_mesh.copy().apply_transform(self.ground_truth_pose().matrix())
+    def ground_truth_mesh(self, index: int | None = None) -> trimesh.Trimesh:
+        """The target's (or `bodies[index]`'s) mesh in the world frame, as it stands now
+        (evaluation only)."""
+        mesh = self.bodies[self.target if index is None else index].mesh
+        return mesh.copy().apply_transform(self.ground_truth_pose(index).matrix())
+
+    def on_table(self, index: int | None = None) -> bool:
+        """Whether the target's (or `bodies[index]`'s) centre stands over the table."""
+        centre = self.ground_truth_mesh(index).bounds.mean(axis=0)
+        return bool(np.all(np.abs(centre[:2]) <= np.array(TABLE_SIZE[:2]) / 2))
+
+    def into_bin(self, index: int | None = None) -> None:
+        """The target (or `bodies[index]`), let go of beside the table, is in the bin there:
+        held still below the table top, out of every camera's view."""
+        body = self.bodies[self.target if index is None else index]
+        position, orientation = self.client.getBasePositionAndOrientation(body.body)
+        self.client.changeDynamics(body.body, -1, mass=0.0)
+        bin_position = [position[0], position[1], BIN_DEPTH]
+        self.client.resetBasePositionAndOrientation(body.body, bin_position, orientation)
+
+    def nearest_body(self, point: np.ndarray) -> int:
+        """The index of the object whose true surface lies nearest `point`, world."""
+        distances = [
+            float(self.ground_truth_mesh(i).nearest.on_surface([point])[1][0])
+            for i in range(len(self.bodies))
+        ]
+        return int(np.argmin(distances))
