@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Self
+from typing import Literal, Self
 
 from pydantic import Field, field_validator, model_validator
 
@@ -12,7 +12,7 @@ from .camera import CameraPlacement, CameraView
 from .completion import Latent
 from .geometry import PointCloud, Pose, TriangleMesh
 from .grasp import GraspCandidate, GripperRef
-from .robot import ArmName, DepthModel, ObjectFile, SceneRequest
+from .robot import MAX_OBJECTS, ArmName, DepthModel, ObjectFile, PlacedObject, SceneRequest
 from .sensing import FreeSpace, TactileReading
 
 
@@ -153,6 +153,25 @@ class RunRequest(Message):
     )
     object_position: tuple[float, float] = Field((0.0, 0.0), description="x, y on the table, m")
     object_yaw: float = Field(0.0, ge=-6.2832, le=6.2832, description="rad about z")
+    others: list[PlacedObject] = Field(
+        default_factory=list,
+        max_length=MAX_OBJECTS - 1,
+        description="more objects on the simulated table: each where its position says, or "
+        "placed apart from the rest by a seeded rule",
+    )
+    target: int | Literal["all"] = Field(
+        1,
+        description="which object to grasp, by the id perception gives it at the first view "
+        "(1 is the object nearest the workspace's centre, 2 the next, ...; the run's status "
+        "lists them), or all: clear the table, one object after another, each set down in "
+        "the drop zone",
+    )
+    drop_zone: tuple[float, float] = Field(
+        (0.15, -0.50),
+        description="x, y, m, where a run that clears the table sets each object down: by "
+        "default a bin beside the table's edge (objects seen there later are not on the "
+        "table to clear)",
+    )
     camera_aim: tuple[float, float] | None = Field(
         None,
         description="x, y on the table that the simulated table camera looks at first, m "
@@ -205,12 +224,27 @@ class RunRequest(Message):
             raise ValueError("give camera or camera_aim, not both: the camera says where it looks")
         return self
 
+    @model_validator(mode="after")
+    def _target_on_the_table(self) -> Self:
+        if isinstance(self.target, int) and not 1 <= self.target <= MAX_OBJECTS:
+            raise ValueError(f"target must be an object id from 1 to {MAX_OBJECTS}, or 'all'")
+        if self.explore and self.several:
+            raise ValueError("explore touches a lone object: a run with several has none")
+        return self
+
+    @property
+    def several(self) -> bool:
+        """Whether the run deals with several objects: it sees every one, tracks each by its
+        id, and plans around the others."""
+        return bool(self.others) or self.target != 1
+
     def scene(self) -> SceneRequest:
         """The simulated scene this run starts from."""
         return SceneRequest(
             object=self.object,
             position=self.object_position,
             yaw=self.object_yaw,
+            others=self.others,
             gripper=self.gripper,
             arm=self.arm,
             seed=self.seed,
@@ -259,6 +293,7 @@ class IterationRecord(Message):
     """Attempt r of a run, recorded as it happens."""
 
     iteration: int = Field(ge=1)
+    object_id: int = Field(1, ge=1, description="the object it grasps (`ObjectRecord`)")
     touch: bool = Field(
         False,
         description="a touch after the hold (`RunRequest.explore`): a grasp chosen for what its "
@@ -320,6 +355,27 @@ class IterationRecord(Message):
     timing: Timing = Field(default_factory=lambda: Timing(total_s=0.0))
 
 
+class ObjectRecord(Message):
+    """One object a run with several (`RunRequest.several`) found on the table."""
+
+    object_id: int = Field(ge=1, description="perception's id, kept across views")
+    centre: tuple[float, float, float] = Field(
+        description="the centre of its points at the last view that saw it, world, m"
+    )
+    points: int = Field(ge=0, description="of its cloud at that view")
+    success: bool | None = Field(
+        None,
+        description="held (and, clearing the table, set down in the drop zone); None "
+        "before its turn",
+    )
+    attempts: int = Field(0, ge=0)
+    mesh: str | None = Field(None, description="path of its latest shape (OBJ)")
+    metrics: ShapeMetrics | None = Field(None, description="of that shape, in simulation")
+    initial: ShapeMetrics | None = Field(None, description="of O_0, its view's completion")
+    hull: ShapeMetrics | None = Field(None, description="of its view's convex hull")
+    note: str | None = Field(None, max_length=1024, description="what became of it, when not held")
+
+
 class RunStatus(Message):
     """Everything known about a run (`GET /runs/{id}`)."""
 
@@ -332,6 +388,9 @@ class RunStatus(Message):
     started_at: float | None = Field(None, description="when an orchestrator began it")
     initial: CompletionRecord | None = None
     iterations: list[IterationRecord] = Field(default_factory=list)
+    objects: list[ObjectRecord] = Field(
+        default_factory=list, description="with several objects: each one found, by id"
+    )
     error: str | None = None
     timing: Timing = Field(default_factory=lambda: Timing(total_s=0.0))
     viewer: str | None = Field(None, description="URL of the live 3D view, when a viewer runs")
@@ -355,9 +414,11 @@ class RunRef(Message):
 
 
 class ShapeUpdate(Message):
-    """Published on `shapegrasp/runs/{run_id}/shape` after every completion."""
+    """Published on `shapegrasp/runs/{run_id}/shape` after every completion (and, for a run
+    with several objects, on `shapegrasp/runs/{run_id}/objects/{object_id}/shape`)."""
 
     run_id: str
+    object_id: int = Field(1, ge=1, description="which object's shape")
     iteration: int = Field(ge=0, description="0 for the visual-only O_0")
     restart: bool = Field(
         False, description="seen anew after tracking failed: O_iteration in a new canonical frame"
@@ -387,6 +448,10 @@ class RunCheckpoint(Message):
 
     run_id: str
     iteration: int = Field(ge=0, description="the last finished iteration (0: O_0 is done)")
+    object_id: int = Field(1, ge=1, description="the object it gathers about")
+    neighbours: PointCloud | None = Field(
+        None, description="what the first capture saw of the other objects, canonical frame"
+    )
     visual: PointCloud = Field(description="v_init, the canonical cloud of the first capture")
     camera: CameraView | None = Field(
         None, description="the camera of that capture (its optical frame in the canonical frame)"

@@ -49,6 +49,7 @@ from shapegrasp.schemas import (
     ErrorReply,
     EventKind,
     Health,
+    ObjectRecord,
     RunRef,
     RunRequest,
     RunState,
@@ -119,21 +120,31 @@ class RunCreated(BaseModel):
 
 
 def checked_request(request: RunRequest) -> RunRequest:
-    """The request with `object` made absolute, or a 422 naming the field: a missing object
-    file, or a camera that is not one."""
-    try:  # a name the file system cannot encode, too long for it, or of no user's home
-        path = Path(request.object).expanduser().resolve()
-        problem = object_file_problem(path)
-    except (OSError, ValueError, RuntimeError) as error:
-        problem = f"object path {request.object!r} cannot be looked up: {error}"
-    if problem:
-        raise _unprocessable("object", problem, request.object)
+    """The request with its object files made absolute, or a 422 naming the field: a missing
+    object file, or a camera that is not one."""
+    path = _object_path(request.object, "object")
+    others = [
+        o.model_copy(update={"object": str(_object_path(o.object, f"others.{k}.object"))})
+        for k, o in enumerate(request.others)
+    ]
     if request.camera is not None:
         try:
             camera_view(request.camera)
         except InvalidRequest as error:
             raise _unprocessable("camera", error.message, request.camera.model_dump()) from None
-    return request.model_copy(update={"object": str(path)})
+    return request.model_copy(update={"object": str(path), "others": others})
+
+
+def _object_path(given: str, field: str) -> Path:
+    """`given` made absolute, or a 422 naming `field` when it is no object file."""
+    try:  # a name the file system cannot encode, too long for it, or of no user's home
+        path = Path(given).expanduser().resolve()
+        problem = object_file_problem(path)
+    except (OSError, ValueError, RuntimeError) as error:
+        problem = f"object path {given!r} cannot be looked up: {error}"
+    if problem:
+        raise _unprocessable(field, problem, given)
+    return path
 
 
 def _unprocessable(field: str, problem: str, value: object) -> RequestValidationError:
@@ -316,9 +327,42 @@ def iteration_mesh(
         path = found[0] if found else None
     if path is None or not Path(path).is_file():
         raise NotFound(f"run {run_id} has no mesh for iteration {iteration}")
+    return _mesh_file(Path(path), format, f"{run_id}_{iteration}")
+
+
+@router.get("/runs/{run_id}/objects", response_model=list[ObjectRecord], responses=errors(404))
+def run_objects(run_id: str, runs: Store) -> list[ObjectRecord]:
+    """The objects a run with several found on the table, by id: whether each was held, in
+    how many attempts, its latest shape and, in simulation, its metrics and its hull's."""
+    return runs.get(run_id).objects
+
+
+@router.get(
+    "/runs/{run_id}/objects/{object_id}/mesh",
+    response_class=Response,
+    responses={
+        200: {"content": {"model/obj": {}, "application/ply": {}}},
+        **errors(404),
+    },
+)
+def object_mesh(
+    run_id: str,
+    object_id: int,
+    runs: Store,
+    format: Annotated[str, Query(pattern="^(obj|ply)$")] = "obj",
+) -> Response:
+    """The latest completed mesh of one object of a run with several, as OBJ or PLY."""
+    found = [o.mesh for o in runs.get(run_id).objects if o.object_id == object_id]
+    if not found or found[0] is None or not Path(found[0]).is_file():
+        raise NotFound(f"run {run_id} has no mesh for object {object_id}")
+    return _mesh_file(Path(found[0]), format, f"{run_id}_object{object_id}")
+
+
+def _mesh_file(path: Path, format: str, name: str) -> Response:
+    """The mesh file at `path` as `format` (obj or ply), converted where it is the other."""
     media = {"obj": "model/obj", "ply": "application/ply"}[format]
-    if Path(path).suffix.lower() == f".{format}":
-        return FileResponse(path, media_type=media, filename=f"{run_id}_{iteration}.{format}")
+    if path.suffix.lower() == f".{format}":
+        return FileResponse(path, media_type=media, filename=f"{name}.{format}")
     data = trimesh.load(path, force="mesh").export(file_type=format)
     return Response(data if isinstance(data, bytes) else data.encode(), media_type=media)
 

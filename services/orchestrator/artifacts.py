@@ -1,6 +1,7 @@
 """The files of one run, named in one place.
 
-Each view of the object (`00`, or `restart_02` when the run saw it anew before attempt 2) has
+Each view of the object (`00`, or `restart_02` when the run saw it anew before attempt 2; with
+several objects, `object2_00` and so on for each) has
 its camera cloud, camera (`camera_TAG.json`) and, in simulation, the true mesh; each
 completion its mesh (`mesh_TAG.obj`) and sampled cloud; each attempt the hand's free space
 and, when used, the wrist view. All in the run's folder, in the canonical frame; beside them
@@ -18,9 +19,11 @@ from shapegrasp.ros2.recording import unfinished
 from shapegrasp.schemas import CameraView, PointCloud, TriangleMesh
 
 
-def view_tag(iteration: int, restart: bool = False) -> str:
-    """`02`, or `restart_03` for a view taken anew before attempt 3."""
-    return f"restart_{iteration + 1:02d}" if restart else f"{iteration:02d}"
+def view_tag(iteration: int, restart: bool = False, object_id: int | None = None) -> str:
+    """`02`, or `restart_03` for a view taken anew before attempt 3; `object2_02` and so on
+    for one of several objects."""
+    tag = f"restart_{iteration + 1:02d}" if restart else f"{iteration:02d}"
+    return tag if object_id is None else f"object{object_id}_{tag}"
 
 
 @dataclass(frozen=True)

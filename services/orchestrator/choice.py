@@ -195,6 +195,7 @@ def plan_job(run: RunControl, r: int, plan: Planning, pose: Pose, index: int = 0
         job_id=f"{run.run_id}-{r}" + (f"-{index + 1}" if index else ""),
         mesh=pressed_onto_table(moved(plan.mesh, pose)),
         gripper=q.gripper,
+        obstacles=run.obstacles(),
         params=PlannerParams(
             samples=plan.samples,
             min_candidates=q.planner_min_candidates,

@@ -26,9 +26,11 @@ from shapegrasp.schemas import (
     GraspOutcome,
     GraspRequest,
     GroundTruth,
+    GroundTruthRequest,
     LiftOutcome,
     LiftRequest,
     Message,
+    PlaceRequest,
     PlanJob,
     PlanResult,
     PointCloud,
@@ -128,9 +130,10 @@ class Services:
     def scene(self, request: SceneRequest) -> SceneReady:
         return self._robot(keys.ROBOT_SCENE, request)
 
-    def ground_truth(self) -> GroundTruth:
-        """Simulation only: a robot without it is Unreachable."""
-        return self._robot(keys.ROBOT_GROUND_TRUTH, Empty())
+    def ground_truth(self, near: tuple[float, float, float] | None = None) -> GroundTruth:
+        """Simulation only (a robot without it is Unreachable): the target's truth, or that
+        of the object nearest `near`."""
+        return self._robot(keys.ROBOT_GROUND_TRUTH, GroundTruthRequest(near=near))
 
     def capture(
         self, palm: Pose | None = None, look_at: tuple[float, float, float] | None = None
@@ -153,8 +156,8 @@ class Services:
     def release(self) -> None:
         self._robot(keys.ROBOT_RELEASE, Empty())
 
-    def place(self, height: float) -> None:
-        self._robot(keys.ROBOT_PLACE, LiftRequest(height=height))
+    def place(self, height: float, at: tuple[float, float] | None = None) -> None:
+        self._robot(keys.ROBOT_PLACE, PlaceRequest(height=height, at=at))
 
     def tactile(self) -> TactileReading:
         return self._robot(keys.ROBOT_TACTILE, Empty())
@@ -164,8 +167,9 @@ class Services:
 
     # -- perception ----------------------------------------------------------------------
 
-    def segment(self, frame: RGBDFrame) -> SegmentResult:
-        return self._call(keys.PERCEPTION_SEGMENT, SegmentRequest(frame=frame))
+    def segment(self, frame: RGBDFrame, all_objects: bool = False) -> SegmentResult:
+        request = SegmentRequest(frame=frame, all_objects=all_objects)
+        return self._call(keys.PERCEPTION_SEGMENT, request)
 
     def track(
         self,

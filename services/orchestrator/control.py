@@ -12,19 +12,23 @@ import threading
 import time
 from contextlib import AbstractContextManager
 
-from shapegrasp.platform.errors import ShapeGraspError, Timeout
+from shapegrasp.platform.errors import NotFound, ShapeGraspError, Timeout
 from shapegrasp.schemas import (
     MOTION,
     CompletionRecord,
     EventKind,
     IterationRecord,
+    Obstacle,
+    RGBDFrame,
     RunCheckpoint,
+    SegmentResult,
     Stage,
 )
 from shapegrasp.services.orchestrator.artifacts import Artifacts
 from shapegrasp.services.orchestrator.clients import Services
 from shapegrasp.services.orchestrator.evaluation import Evaluator
 from shapegrasp.services.orchestrator.journal import Journal
+from shapegrasp.services.orchestrator.scene import Table
 from shapegrasp.services.orchestrator.store import RunStore
 
 log = logging.getLogger(__name__)
@@ -59,6 +63,10 @@ class RunControl:
         """whether the hand may be closed on the object (then a way out opens it)"""
         self.aloft = False
         """whether the hand holds the object lifted (then a way out sets it down first)"""
+        self.table = Table(self.request.drop_zone) if self.request.several else None
+        """with several objects: every object on the table, by id"""
+        self.object_id = 1
+        """the object the run grasps now"""
 
     def stage(self, stage: Stage, iteration: int) -> AbstractContextManager[None]:
         """Enter `stage` (journaled and timed), after checking that the run may go on."""
@@ -72,6 +80,38 @@ class RunControl:
             raise Cancelled
         if time.time() - (self.status.started_at or time.time()) > self.request.time_limit_s:
             raise Timeout(f"the run's time limit of {self.request.time_limit_s:g} s is spent")
+
+    def look(self, frame: RGBDFrame, target: int | None = None) -> SegmentResult:
+        """Every object in `frame`, matched to the table's ids (`Table.look`; `target`, the
+        object the run grasps, keeps its id should it have moved)."""
+        found = self.services.segment(frame, all_objects=True)
+        self.table.look(found, frame.view(), target)
+        return found
+
+    def segment(self, frame: RGBDFrame) -> SegmentResult:
+        """The object in `frame`: with several, every object seen (`look`), and the one the
+        run grasps now; raises NotFound when it is no longer on the table."""
+        if self.table is None:
+            return self.services.segment(frame)
+        return self.targeted(self.look(frame, self.object_id))
+
+    def targeted(self, found: SegmentResult) -> SegmentResult:
+        """`found` with the object the run grasps now as its object (`SegmentResult.cloud`)."""
+        target = self.table.objects.get(self.object_id)
+        if target is None:
+            seen = ", ".join(str(i) for i in self.table.objects) or "none"
+            raise NotFound(f"object {self.object_id} is not on the table (objects seen: {seen})")
+        seen = target.seen
+        update = {
+            "cloud": seen.cloud,
+            "object_pixels": seen.object_pixels,
+            "reaches_image_border": seen.reaches_image_border,
+        }
+        return found.model_copy(update=update)
+
+    def obstacles(self) -> list[Obstacle]:
+        """The other objects' completed shapes (world frame), for the planner to keep clear."""
+        return [] if self.table is None else self.table.obstacles(self.object_id)
 
     def info(self, message: str, **fields: object) -> None:
         self.journal.event(EventKind.info, message, **fields)

@@ -8,7 +8,14 @@ import trimesh
 
 from shapegrasp.evaluation.metrics import shape_metrics
 from shapegrasp.platform.errors import InvalidRequest, Unreachable
-from shapegrasp.schemas import RunCheckpoint, RunRequest, ShapeMetrics, Source, TriangleMesh
+from shapegrasp.schemas import (
+    CompletionRequest,
+    RunCheckpoint,
+    RunRequest,
+    ShapeMetrics,
+    Source,
+    TriangleMesh,
+)
 from shapegrasp.services.orchestrator.clients import Services
 from shapegrasp.services.orchestrator.evidence import (
     CANONICAL,
@@ -33,12 +40,25 @@ class Evaluator:
         so a variant whose evidence is unchanged since an earlier iteration (visual only, and
         with the camera's free space, while the run keeps its frame) is not completed again"""
 
-    def truth(self) -> TriangleMesh | None:
+    def truth(self, near: tuple[float, float, float] | None = None) -> TriangleMesh | None:
+        """The target's true mesh, or that of the object nearest `near` (world, m)."""
         try:
-            mesh = self.services.ground_truth().mesh
+            mesh = self.services.ground_truth(near).mesh
         except Unreachable:
             return None
         return mesh.model_copy(update={"frame": CANONICAL})
+
+    def hull(self, gathered: RunCheckpoint) -> ShapeMetrics | None:
+        """The convex hull of the view against the truth: the baseline a completion beats."""
+        if gathered.ground_truth is None:
+            return None
+        hull = self.services.complete(
+            CompletionRequest(cloud=gathered.visual, method="convex_hull")
+        )
+        try:
+            return shape_metrics(_solid(hull.mesh), _solid(gathered.ground_truth))
+        except InvalidRequest:
+            return None
 
     def metrics(self, gathered: RunCheckpoint) -> tuple[ShapeMetrics | None, str | None]:
         """O_r against the truth, or None and why not (no truth: no reason)."""

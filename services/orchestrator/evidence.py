@@ -110,6 +110,7 @@ def completion_request(
         camera=camera,
         tactile=tactile,
         free_space=free_space,
+        neighbours=gathered.neighbours,
         latent_init=gathered.latent if warm_start else None,
         offset_init=gathered.offset if warm_start else None,
         method=method,

@@ -26,9 +26,10 @@ log = logging.getLogger(__name__)
 class Journal:
     """The events and shape updates of one run, and the time of each stage it goes through.
 
-    Every event is appended to the store first (the REST plane's event stream reads it back)
-    and then published on `keys.RUN_EVENTS`; shapes go out on `keys.RUN_SHAPE`. With `ros`
-    and `recording`, both also go out as ROS 2 messages and into the MCAP file.
+        Every event is appended to the store first (the REST plane's event stream reads it back)
+        and then published on `keys.RUN_EVENTS`; shapes go out on `keys.RUN_SHAPE` (and each
+    object's on `keys.RUN_OBJECT_SHAPE`, with several). With `ros`
+        and `recording`, both also go out as ROS 2 messages and into the MCAP file.
     """
 
     def __init__(
@@ -53,8 +54,14 @@ class Journal:
         if self.ros is not None or self.recording is not None:
             self._ros([event_message(event)], round(event.time * 1e9))
 
-    def shape(self, update: ShapeUpdate) -> None:
+    def shape(self, update: ShapeUpdate, several: bool = False) -> None:
+        """Publish `update`; with `several` objects, on its object's key as well."""
         self.node.publish(keys.RUN_SHAPE, update, run_id=self.run_id)
+        if several:
+            object_id = str(update.object_id)
+            self.node.publish(
+                keys.RUN_OBJECT_SHAPE, update, run_id=self.run_id, object_id=object_id
+            )
         if self.ros is not None or self.recording is not None:
             stamp_ns = time.time_ns()
             self._ros(shape_messages(update, stamp_ns), stamp_ns)

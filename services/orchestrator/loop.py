@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from shapegrasp.platform.errors import ShapeGraspError
+from shapegrasp.platform.errors import NotFound, ShapeGraspError
 from shapegrasp.schemas import (
     MOTION,
     CompletionRecord,
@@ -62,6 +62,7 @@ from shapegrasp.services.orchestrator.evidence import (
     new_evidence,
     with_grasp,
 )
+from shapegrasp.services.orchestrator.scene import Table
 from shapegrasp.services.orchestrator.viewing import relocate, seen_whole, track_closed, wrist_view
 
 log = logging.getLogger(__name__)
@@ -79,11 +80,11 @@ class RunLoop:
         """The object on the table, seen once, completed from the view alone: O_0."""
         with self.run.stage(Stage.scene, 0):
             self.services.scene(self.run.request.scene())
-        gathered, metrics = self._first_view(0)
+        gathered, metrics = self.first_view(0)
         initial = CompletionRecord(
             mesh=str(self.run.artifacts.mesh(view_tag(0))),
             cloud=str(self.run.artifacts.mesh_cloud(view_tag(0))),
-            sources=self._initial_sources(),
+            sources=self.initial_sources(),
             metrics=metrics,
             variants=self._variants(gathered, 0),
         )
@@ -97,7 +98,8 @@ class RunLoop:
         `touch` (after the hold, `RunRequest.explore`) sets a held object down first, closes
         where the shape is least certain and opens again without a lift: it returns whether
         a grasp was executed."""
-        run, record = self.run, IterationRecord(iteration=r, touch=touch)
+        run = self.run
+        record = IterationRecord(iteration=r, object_id=run.object_id, touch=touch)
         name = f"touch {r}" if touch else f"attempt {r}"
         if touch and run.aloft:
             with run.stage(Stage.place, r):
@@ -187,9 +189,9 @@ class RunLoop:
             )
             run.info(f"{name} {what}: O_{r} is the last shape", iteration=r)
         gathered, record.metrics = self._complete(
-            gathered, self.sources, request, r, view_tag(r), planned, executed, kept, pose
+            gathered, self.sources, request, r, self.tag(r), planned, executed, kept, pose
         )
-        record.mesh = str(run.artifacts.mesh(view_tag(r)))
+        record.mesh = str(run.artifacts.mesh(self.tag(r)))
         record.variants = self._variants(gathered, r)
         record.input_points = input_points(request)
         run.finished(record, gathered)
@@ -206,55 +208,93 @@ class RunLoop:
         run = self.run
         with run.stage(Stage.capture, r):
             frame = self.services.capture()
+        start = Pose() if run.table is not None else None  # among several: where it was seen
         with run.stage(Stage.track, r):
-            tracked = self.services.track(gathered.visual, frame)
+            tracked = self.services.track(gathered.visual, frame, start)
         record.track_fitness = tracked.fitness
         if tracked.ok:
             return gathered, tracked
         with run.stage(Stage.segment, r):
-            found = self.services.segment(frame)
+            found = run.segment(frame)
         turned, found = seen_whole(run, r, frame, found)
         if turned is not frame:
             frame = turned
             with run.stage(Stage.track, r):
-                tracked = self.services.track(gathered.visual, frame)
+                tracked = self.services.track(gathered.visual, frame, start)
             record.track_fitness = tracked.fitness
         if not tracked.ok and (shaped := relocate(run, r, gathered, frame, tracked)):
             tracked, record.relocated = shaped, True
         if tracked.ok:
             return gathered, tracked
         run.info(f"tracking failed ({tracked.reason}); seeing the object anew", iteration=r)
-        gathered, _ = self._first_view(r - 1, (frame, found))
+        gathered, _ = self.first_view(r - 1, (frame, found))
         record.resegmented = True
         return gathered, None
 
-    def _first_view(
-        self, iteration: int, seen: tuple[RGBDFrame, SegmentResult] | None = None
+    def first_view(
+        self,
+        iteration: int,
+        seen: tuple[RGBDFrame, SegmentResult] | None = None,
+        restart: bool | None = None,
     ) -> tuple[RunCheckpoint, ShapeMetrics | None]:
         """Capture and segment (unless `seen` gives both), with the object whole in view
         (`seen_whole`), fix the canonical frame as the world now, and complete from scratch:
-        O_iteration (a restart view when `seen`)."""
-        restart = seen is not None
+        O_iteration (a restart view when `seen`, unless `restart` says otherwise). Among
+        several objects, the others completed first where they have no shape yet or moved
+        (`complete_neighbours`): the planner keeps clear of them."""
+        run = self.run
+        restart = seen is not None if restart is None else restart
         if seen is None:
-            with self.run.stage(Stage.capture, iteration):
+            with run.stage(Stage.capture, iteration):
                 frame = self.services.capture()
-            with self.run.stage(Stage.segment, iteration):
-                found = self.services.segment(frame)
-            seen = seen_whole(self.run, iteration, frame, found)
+            with run.stage(Stage.segment, iteration):
+                found = run.segment(frame)
+            seen = seen_whole(run, iteration, frame, found)
         frame, found = seen
+        centre = tuple(float(c) for c in found.cloud.points.mean(axis=0))
+        neighbours = None
+        if run.table is not None:
+            self.complete_neighbours(iteration)
+            neighbours = run.table.neighbour_points(run.object_id)
         gathered = RunCheckpoint(
-            run_id=self.run.run_id,
+            run_id=run.run_id,
             iteration=iteration,
+            object_id=run.object_id,
+            neighbours=None
+            if neighbours is None
+            else neighbours.model_copy(update={"frame": CANONICAL}),
             visual=found.cloud.model_copy(update={"frame": CANONICAL}),
             camera=frame.view(),
             mesh=TriangleMesh(vertices=np.zeros((0, 3)), faces=np.zeros((0, 3), np.int64)),
-            ground_truth=self.run.evaluator.truth(),
+            ground_truth=run.evaluator.truth(centre if run.table is not None else None),
         )
-        tag = view_tag(iteration, restart)
+        tag = self.tag(iteration, restart)
         self.run.artifacts.write_view(tag, gathered.visual, frame.view(), gathered.ground_truth)
-        sources = self._initial_sources()
+        sources = self.initial_sources()
         request = completion_request(gathered, sources, self.run.request.seed, warm_start=False)
         return self._complete(gathered, sources, request, iteration, tag)
+
+    def complete_neighbours(self, r: int) -> None:
+        """Complete each object but the target that has no shape yet or moved since its last
+        (world frame, from the view that last saw it, the objects around it occupied): the
+        shapes the planner keeps clear of."""
+        run = self.run
+        for other in run.table.neighbours(run.object_id):
+            if not other.stale:
+                continue
+            around = run.table.neighbour_points(other.object_id)
+            request = CompletionRequest(
+                cloud=other.seen.cloud,
+                camera=other.camera,
+                neighbours=around,
+                seed=run.request.seed,
+            )
+            with run.stage(Stage.complete, r):
+                other.mesh = self.services.complete(request).mesh
+            other.completed_from = other.centre
+
+    def tag(self, iteration: int, restart: bool = False) -> str:
+        return view_tag(iteration, restart, self.run.object_id if self.run.table else None)
 
     def _complete(
         self,
@@ -289,6 +329,7 @@ class RunLoop:
         self.run.journal.shape(
             ShapeUpdate(
                 run_id=self.run.run_id,
+                object_id=self.run.object_id,
                 iteration=r,
                 restart=tag.startswith("restart"),
                 sources=sources,
@@ -302,9 +343,13 @@ class RunLoop:
                 metrics=metrics,
                 object_pose=pose or Pose(),
                 depth=self.run.request.depth,
-            )
+            ),
+            several=self.run.table is not None,
         )
-        self.run.journal.event(EventKind.shape, f"O_{r} from {', '.join(sources)}", iteration=r)
+        what = f"object {self.run.object_id}: " if self.run.table is not None else ""
+        self.run.journal.event(
+            EventKind.shape, f"{what}O_{r} from {', '.join(sources)}", iteration=r
+        )
         return gathered, metrics
 
     def _variants(self, gathered: RunCheckpoint, r: int) -> dict[str, ShapeMetrics]:
@@ -320,8 +365,115 @@ class RunLoop:
             )
         return measured
 
-    def _initial_sources(self) -> list[Source]:
+    def initial_sources(self) -> list[Source]:
         return [s for s in (Source.visual, Source.camera_free_space) if s in self.sources]
+
+
+def alone(run: RunControl, loop: RunLoop, resume: bool) -> bool:
+    """One object: O_0 (or the checkpoint), attempts until it is held, then the touches
+    (`RunRequest.explore`). Returns whether it was held."""
+    gathered = run.store.checkpoint(run.run_id) if resume else None
+    gathered = loop.begin() if gathered is None else run.recover(gathered)
+    success = any(it.grasp_success for it in run.status.iterations)
+    r = gathered.iteration
+    while not success and r < run.request.max_iters:
+        r += 1
+        gathered, success = loop.iteration(r, gathered, track=r > 1 or resume)
+    touched = sum(it.touch for it in run.status.iterations)
+    for _ in range(touched, run.request.explore if success else 0):
+        r += 1
+        try:
+            gathered, grasped = loop.iteration(r, gathered, track=True, touch=True)
+        except ShapeGraspError as failure:  # the object was held: the run succeeded
+            run.leave_robot_open()
+            run.info(
+                f"touch {r} ended at {run.journal.current}: {failure.message}; no more touches",
+                iteration=r,
+            )
+            break
+        if not grasped:  # the next plan, on the same shape, would find none either
+            break
+    return success
+
+
+def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
+    """Several objects (`RunRequest.several`): look at the table; grasp the target, or each
+    object in turn (`target: all`, by id), each with up to `max_iters` attempts of its own
+    that plan around the others; set each held object down in the drop zone, look again, go
+    on. Returns whether every target was held. A resumed run finds its objects again where
+    they stood, and begins its current object anew with the attempts it has left."""
+    request, table = run.request, run.table
+    records = {o.object_id: o for o in run.status.objects}
+    checkpoint = run.store.checkpoint(run.run_id) if resume else None
+    if checkpoint is None:
+        with run.stage(Stage.scene, 0):
+            run.services.scene(request.scene())
+    else:
+        run.table = table = Table(request.drop_zone, list(records.values()))
+        run.recover(checkpoint)
+    r = max((it.iteration for it in run.status.iterations), default=0)
+    while True:
+        with run.stage(Stage.capture, r):
+            frame = run.services.capture()
+        with run.stage(Stage.segment, r):
+            found = run.look(frame)
+        for object_id, on_table in table.objects.items():
+            kept = records.get(object_id)
+            seen = on_table.record()
+            records[object_id] = (
+                seen
+                if kept is None
+                else kept.model_copy(update={"centre": seen.centre, "points": seen.points})
+            )
+        run.save(objects=list(records.values()))
+        wanted = list(records) if request.target == "all" else [request.target]
+        waiting = [i for i in wanted if i not in records or records[i].success is None]
+        if not waiting:
+            break
+        run.object_id = object_id = waiting[0]
+        if object_id not in table.objects:
+            seen = ", ".join(str(i) for i in table.objects) or "none"
+            raise NotFound(f"object {object_id} is not on the table (objects seen: {seen})")
+        seen = seen_whole(run, r, frame, run.targeted(found))
+        gathered, metrics = loop.first_view(r, seen, restart=False)
+        record = records[object_id].model_copy(
+            update={
+                "initial": metrics,
+                "hull": run.evaluator.hull(gathered),
+                "mesh": str(run.artifacts.mesh(loop.tag(r))),
+                "metrics": metrics,
+            }
+        )
+        if r == 0:
+            initial = CompletionRecord(
+                mesh=record.mesh, sources=loop.initial_sources(), metrics=metrics
+            )
+            run.began(initial, gathered)
+        else:
+            run.store.save_checkpoint(gathered)
+        held = False
+        while not held and record.attempts < request.max_iters:
+            r += 1
+            gathered, held = loop.iteration(r, gathered, track=record.attempts > 0)
+            last = run.status.iterations[-1]
+            update = {
+                "attempts": record.attempts + 1,
+                "mesh": last.mesh or record.mesh,
+                "metrics": last.metrics or record.metrics,
+            }
+            record = record.model_copy(update=update)
+            records[object_id] = record
+            run.save(objects=list(records.values()))
+        if held:
+            with run.stage(Stage.place, r):
+                run.services.place(MOTION.lift_height, at=request.drop_zone)
+            run.grasping = run.aloft = False
+            run.info(f"object {object_id} held and set down in the drop zone", iteration=r)
+        else:
+            record = record.model_copy(update={"note": f"not held in {record.attempts} attempts"})
+        records[object_id] = record.model_copy(update={"success": held})
+        run.save(objects=list(records.values()))
+    return all(records[i].success for i in wanted)
 
 
 def execute(run: RunControl, resume: bool = False) -> RunStatus:
@@ -335,27 +487,7 @@ def execute(run: RunControl, resume: bool = False) -> RunStatus:
     loop = RunLoop(run)
     try:
         run.services.require(run.request.ready_wait_s)
-        gathered = run.store.checkpoint(run.run_id) if resume else None
-        gathered = loop.begin() if gathered is None else run.recover(gathered)
-        success = any(it.grasp_success for it in run.status.iterations)
-        r = gathered.iteration
-        while not success and r < run.request.max_iters:
-            r += 1
-            gathered, success = loop.iteration(r, gathered, track=r > 1 or resume)
-        touched = sum(it.touch for it in run.status.iterations)
-        for _ in range(touched, run.request.explore if success else 0):
-            r += 1
-            try:
-                gathered, grasped = loop.iteration(r, gathered, track=True, touch=True)
-            except ShapeGraspError as failure:  # the object was held: the run succeeded
-                run.leave_robot_open()
-                run.info(
-                    f"touch {r} ended at {run.journal.current}: {failure.message}; no more touches",
-                    iteration=r,
-                )
-                break
-            if not grasped:  # the next plan, on the same shape, would find none either
-                break
+        success = clear(run, loop, resume) if run.request.several else alone(run, loop, resume)
         state, error = RunState.succeeded, None
     except Cancelled:
         run.leave_robot_open()

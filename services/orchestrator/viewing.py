@@ -68,7 +68,7 @@ def seen_whole(
             iteration=r,
         )
         with run.stage(Stage.segment, r):
-            found = run.services.segment(frame)
+            found = run.segment(frame)
     return frame, found
 
 

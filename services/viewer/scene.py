@@ -3,7 +3,9 @@
 Each shape update adds `/runs/{run}/iteration_{r}` with the completed mesh, its cloud, the
 camera's view, the tactile patches, the gripper's free space, the top planned grasps and the
 executed one (all in the run's canonical frame). A run picker and an iteration slider show one
-iteration of one run at a time, with its metrics beside it.
+iteration of one run at a time, with its metrics beside it; in a run with several objects,
+the latest mesh of every other object so far stands beside it (each completed where the view
+that fixed its frame saw it).
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ class RunScenes:
         self.iterations: dict[str, list[str]] = {}
         """run id → the names of its iteration groups, in arrival order"""
         self.metrics: dict[str, str] = {}
+        self.object_of: dict[str, int] = {}
+        """each iteration group's object id"""
         self._handles: dict[str, list] = {}
         self._lock = threading.Lock()
         server.initial_camera.position = CAMERA_POSITION
@@ -125,6 +129,7 @@ class RunScenes:
             )
         with self._lock:
             self._handles[group] = handles
+            self.object_of[group] = update.object_id
             self.iterations.setdefault(update.run_id, []).append(group)
             self.metrics[group] = _describe(update)
         self.run_picker.options = tuple(self.iterations)
@@ -136,17 +141,21 @@ class RunScenes:
     def _show_selected(self) -> None:
         with self._lock:
             groups = self.iterations.get(self.run_picker.value, [])
-            chosen = groups[min(int(self.slider.value), len(groups) - 1)] if groups else None
+            index = min(int(self.slider.value), len(groups) - 1)
+            chosen = groups[index] if groups else None
+            latest = {self.object_of[g]: g for g in groups[: index + 1]}
+            beside = {g for o, g in latest.items() if chosen and o != self.object_of[chosen]}
             for group, handles in self._handles.items():
-                for _, handle in handles:
-                    handle.visible = group == chosen
+                for name, handle in handles:
+                    handle.visible = group == chosen or (group in beside and name.endswith("/mesh"))
             if chosen is not None:
                 self.text.content = self.metrics[chosen]
 
 
 def _describe(update: ShapeUpdate) -> str:
     lines = [
-        f"**run {update.run_id}, O_{update.iteration}**" + (" (restart)" * update.restart),
+        f"**run {update.run_id}, object {update.object_id}, O_{update.iteration}**"
+        + (" (restart)" * update.restart),
         f"sources: {', '.join(update.sources)}",
         *([f"camera: {update.depth.value} depth"] if update.depth else []),
     ]

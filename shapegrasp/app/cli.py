@@ -106,7 +106,20 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--data-dir", type=Path, default=Path("runs"), metavar="DIR")
 
     run = commands.add_parser("run", help="one grasp-and-complete run, as POST /runs does")
-    run.add_argument("--object", required=True, help="mesh (OBJ/STL/PLY) or URDF", metavar="PATH")
+    run.add_argument(
+        "--object",
+        required=True,
+        action="append",
+        help="mesh (OBJ/STL/PLY) or URDF; again for more objects on the table, placed apart",
+        metavar="PATH",
+    )
+    run.add_argument(
+        "--target",
+        default="1",
+        help="the object to grasp by its id (1: nearest the workspace's centre), or all: "
+        "clear the table",
+        metavar="ID|all",
+    )
     _simulated_robot_arguments(run)
     run.add_argument(
         "--max-iters", type=int, default=5, help="R, the most grasp attempts", metavar="R"
@@ -515,20 +528,32 @@ def _schemas(args: argparse.Namespace) -> int:
     return 0
 
 
+def _object_id(text: str) -> int:
+    from shapegrasp.platform.errors import InvalidRequest
+
+    try:
+        return int(text)
+    except ValueError:
+        raise InvalidRequest(f"--target must be an object id or all, got {text!r}") from None
+
+
 def _run(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
-    from shapegrasp.app.client import follow, iteration_table
+    from shapegrasp.app.client import follow, iteration_table, object_table
     from shapegrasp.app.demo import local_run
     from shapegrasp.cluster.supervisor import Cluster
     from shapegrasp.geometry.meshes import object_file_problem
     from shapegrasp.platform.errors import InvalidRequest
     from shapegrasp.platform.logs import configure_logging
-    from shapegrasp.schemas import RunRequest, RunState
+    from shapegrasp.schemas import PlacedObject, RunRequest, RunState
 
+    first, *more = (str(Path(path).expanduser().resolve()) for path in args.object)
     try:
         request = RunRequest(
-            object=str(Path(args.object).expanduser().resolve()),
+            object=first,
+            others=[PlacedObject(object=path) for path in more],
+            target=args.target if args.target == "all" else _object_id(args.target),
             gripper=args.gripper,
             arm=args.arm,
             max_iters=args.max_iters,
@@ -542,8 +567,9 @@ def _run(args: argparse.Namespace) -> int:
         )
     except ValidationError as error:
         raise InvalidRequest.from_validation(error, "run request") from None
-    if problem := object_file_problem(Path(request.object)):
-        raise InvalidRequest(problem)
+    for path in [request.object, *(o.object for o in request.others)]:
+        if problem := object_file_problem(Path(path)):
+            raise InvalidRequest(problem)
     if args.api:
         status = follow(args.api, request)
     else:
@@ -551,6 +577,8 @@ def _run(args: argparse.Namespace) -> int:
         cluster = Cluster.on_free_ports(args.data_dir, log_dir=args.data_dir / "logs")
         status, _, _ = local_run(cluster, request)
     print(iteration_table(status))
+    if status.objects:
+        print(object_table(status))
     if args.json:
         args.json.write_text(status.model_dump_json(indent=2) + "\n")
     print(f"run {status.run_id}: {status.state.value}, {'held' if status.success else 'not held'}")

@@ -160,10 +160,28 @@ def iteration_table(status: RunStatus) -> str:
             stages.get(Stage.complete.timing_key, 0.0),
             it.timing.total_s,
         ]
-        rows.append(
-            [str(it.iteration), outcome, *_metric_cells(it.metrics), *(f"{t:.1f}" for t in times)]
-        )
-    widths = [max(len(row[i]) for row in rows) for i in range(len(COLUMNS))]
+        iteration = f"{it.object_id}:{it.iteration}" if status.objects else str(it.iteration)
+        rows.append([iteration, outcome, *_metric_cells(it.metrics), *(f"{t:.1f}" for t in times)])
+    return _aligned(rows)
+
+
+OBJECT_COLUMNS = ("object", "outcome", "attempts", "O_0 CD mm", "last CD mm", "hull CD mm")
+
+
+def object_table(status: RunStatus) -> str:
+    """One row per object of a run with several: whether it was held, in how many attempts,
+    and the Chamfer distance of its first and last shape and of its view's convex hull."""
+    rows = [list(OBJECT_COLUMNS)]
+    for o in status.objects:
+        outcome = "waiting" if o.success is None else "held" if o.success else "not held"
+        cells = [_metric_cells(m)[0] for m in (o.initial, o.metrics, o.hull)]
+        rows.append([str(o.object_id), outcome, str(o.attempts), *cells])
+    return _aligned(rows)
+
+
+def _aligned(rows: list[list[str]]) -> str:
+    """The rows as text columns, the second left-aligned, the others right-aligned."""
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     lines = []
     for row in rows:
         cells = [

@@ -1,0 +1,148 @@
+"""Several objects on the table: each segmented, planned around its neighbours and grasped in
+turn, every service a real process on one Zenoh network."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from shapegrasp.platform import keys
+from shapegrasp.platform.transport import NetworkConfig, Node
+from shapegrasp.schemas import (
+    CaptureRequest,
+    GraspRequest,
+    GroundTruthRequest,
+    Obstacle,
+    PlacedObject,
+    PlanJob,
+    PlannerParams,
+    Pose,
+    SceneRequest,
+    SegmentRequest,
+    TriangleMesh,
+)
+
+from .conftest import SMALL, finished, start_run
+
+BOX = (0.05, 0.06, 0.10)
+
+
+@pytest.fixture(scope="module")
+def boxes(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    """Three 5 × 6 × 10 cm boxes, each its own file (a refusal names the file)."""
+    folder = tmp_path_factory.mktemp("boxes")
+    paths = [folder / f"box_{name}.obj" for name in "abc"]
+    for path in paths:
+        trimesh.creation.box(BOX).export(path)
+    return paths
+
+
+@pytest.fixture(scope="module")
+def member(cluster) -> Iterator[Node]:
+    """A node on the cluster's network, to call the robot, perception and the planner."""
+    with Node(NetworkConfig(connect=[cluster.zenoh_endpoint])) as node:
+        yield node
+
+
+def robot(node: Node, op: keys.Operation, request, timeout: float = 30.0):
+    return node.call(op, request, timeout, robot_id="sim")
+
+
+def test_two_touching_boxes_of_different_colours_are_segmented_as_two_objects(member, boxes):
+    scene = SceneRequest(
+        object=str(boxes[0]),
+        position=(0.0, -0.03),
+        others=[PlacedObject(object=str(boxes[1]), position=(0.0, 0.03), yaw=0.0)],
+        depth="active_stereo",
+    )
+    robot(member, keys.ROBOT_SCENE, scene)
+    frame = robot(member, keys.ROBOT_CAPTURE, CaptureRequest())
+    found = member.call(keys.PERCEPTION_SEGMENT, SegmentRequest(frame=frame, all_objects=True))
+    assert len(found.objects) == 2
+    truth = robot(member, keys.ROBOT_GROUND_TRUTH, GroundTruthRequest())
+    gap = (truth.poses[0].position[1] + truth.poses[1].position[1]) / 2  # where they touch
+    sides = [np.sign(o.cloud.points[:, 1] - gap) for o in found.objects]
+    for side in sides:  # each object's points lie on one side of the faces they share
+        assert abs(side.mean()) > 0.99
+    assert sides[0].mean() * sides[1].mean() < 0
+    assert abs(truth.poses[0].position[1] - truth.poses[1].position[1]) < BOX[1] + 0.005
+
+
+def test_a_grasp_between_two_neighbours_that_would_hit_one_is_rejected_naming_it(member, boxes):
+    middle = trimesh.creation.box(BOX).apply_translation((0.0, 0.0, BOX[2] / 2))
+    beside = {
+        name: trimesh.creation.box(BOX).apply_translation((0.0, y, BOX[2] / 2))
+        for name, y in (("object 2", 0.075), ("object 3", -0.075))
+    }
+    job = PlanJob(
+        job_id="between-neighbours",
+        mesh=TriangleMesh(vertices=middle.vertices, faces=middle.faces),
+        gripper="robotiq_2f85",
+        params=PlannerParams(samples=40, rotations=4),
+        obstacles=[
+            Obstacle(name=name, mesh=TriangleMesh(vertices=m.vertices, faces=m.faces))
+            for name, m in beside.items()
+        ],
+    )
+    prepared = member.call(keys.PLANNER_PREPARE, job, 60.0)
+    for name in beside:
+        assert prepared.rejected_by_reason[f"hand hits the neighbour {name}"] > 0
+    assert prepared.poses  # grasps that keep clear of both are left
+    scene = SceneRequest(
+        object=str(boxes[0]),
+        others=[
+            PlacedObject(object=str(boxes[1]), position=(0.0, 0.075), yaw=0.0),
+            PlacedObject(object=str(boxes[2]), position=(0.0, -0.075), yaw=0.0),
+        ],
+    )
+    robot(member, keys.ROBOT_SCENE, scene)
+    across = np.eye(4)  # a side grasp from −x, closing along y: its fingers reach the others
+    across[:3, :3] = [[0, 0, 1], [0, 1, 0], [-1, 0, 0]]
+    across[:3, 3] = (-0.12, 0.0, 0.05)
+    check = robot(member, keys.ROBOT_CHECK_GRASP, GraspRequest(pose=Pose.from_matrix(across)))
+    assert not check.feasible
+    assert "box_b" in check.reason or "box_c" in check.reason, check.reason
+
+
+def test_a_run_with_target_all_clears_three_objects_from_the_table(api, member, boxes):
+    body = {
+        "object": str(boxes[0]),
+        "others": [{"object": str(path)} for path in boxes[1:]],
+        "target": "all",
+        "depth": "active_stereo",
+        **SMALL,
+    }
+    status = finished(api, start_run(api, body))
+    assert status.state == "succeeded" and status.success, status.error
+    assert [o.object_id for o in status.objects] == [1, 2, 3]
+    for record in status.objects:
+        assert record.success and 1 <= record.attempts <= SMALL["max_iters"]
+        assert record.metrics is not None and record.hull is not None
+        assert record.metrics.chamfer_mm < 2 * record.hull.chamfer_mm
+    assert {it.object_id for it in status.iterations} == {1, 2, 3}
+    truth = robot(member, keys.ROBOT_GROUND_TRUTH, GroundTruthRequest())
+    assert all(pose.position[2] < -0.5 for pose in truth.poses)  # in the bin beside the table
+    listed = api.get(f"/runs/{status.run_id}/objects").json()
+    assert [o["success"] for o in listed] == [True, True, True]
+    mesh = api.get(f"/runs/{status.run_id}/objects/2/mesh")
+    assert mesh.status_code == 200 and mesh.text.startswith(("v ", "#"))
+    assert api.get(f"/runs/{status.run_id}/objects/9/mesh").status_code == 404
+
+
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        ({"target": 0}, "object id from 1"),
+        ({"target": "none"}, "all"),
+        ({"target": "all", "explore": 2}, "explore touches a lone object"),
+        ({"others": [{"object": "/no/such/box.obj"}]}, "does not exist"),
+    ],
+)
+def test_a_scene_request_that_cannot_be_gets_422_saying_why(api, boxes, extra, words):
+    response = api.post("/runs", json={"object": str(boxes[0]), **extra})
+    assert response.status_code == 422
+    assert any(words in d["msg"] for d in response.json()["detail"]), response.json()
