@@ -65,7 +65,7 @@ ObjectFile = Annotated[
 for the host that reads it to say)."""
 
 
-PLACEMENT_REGION = ((-0.15, -0.18), (0.15, 0.18))
+PLACEMENT_REGION = ((-0.18, -0.18), (0.18, 0.18))
 """x, y on the table, m, inside which objects without a position are placed"""
 PLACEMENT_GAP = 0.03
 """m between the footprints of objects placed by the seeded rule"""

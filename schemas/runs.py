@@ -344,6 +344,13 @@ class IterationRecord(Message):
         "hand sensed is placed with the latter)",
     )
     left_out: LeftOut | None = Field(None, description="this grasp's evidence not used, and why")
+    neighbours_moved_m: float | None = Field(
+        None,
+        ge=0.0,
+        description="simulation, with several objects: how far the grasp, its lift and, once "
+        "held, setting the object down in the drop zone moved the other objects, the most of "
+        "any, m",
+    )
     tactile_points: int = Field(0, ge=0)
     free_space_points: int = Field(0, ge=0)
     input_points: int = Field(0, ge=0, description="points the re-completion was given")
@@ -374,6 +381,14 @@ class ObjectRecord(Message):
     initial: ShapeMetrics | None = Field(None, description="of O_0, its view's completion")
     hull: ShapeMetrics | None = Field(None, description="of its view's convex hull")
     note: str | None = Field(None, max_length=1024, description="what became of it, when not held")
+    truth_index: int | None = Field(
+        None, ge=0, description="simulation: which object of the scene it is (0: `object`)"
+    )
+    placed: bool | None = Field(
+        None,
+        description="simulation: once held, whether it came to rest in the drop zone (within "
+        "10 cm, or below the table top: in the bin beside it)",
+    )
 
 
 class RunStatus(Message):

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import hashlib
 
+import numpy as np
 import trimesh
 
 from shapegrasp.evaluation.metrics import shape_metrics
 from shapegrasp.platform.errors import InvalidRequest, Unreachable
 from shapegrasp.schemas import (
     CompletionRequest,
+    GroundTruth,
+    Pose,
     RunCheckpoint,
     RunRequest,
     ShapeMetrics,
@@ -47,6 +50,15 @@ class Evaluator:
         except Unreachable:
             return None
         return mesh.model_copy(update={"frame": CANONICAL})
+
+    def poses(self) -> GroundTruth | None:
+        """Where every object stands now, with several (simulation); None otherwise."""
+        if not self.request.several:
+            return None
+        try:
+            return self.services.ground_truth()
+        except Unreachable:
+            return None
 
     def hull(self, gathered: RunCheckpoint) -> ShapeMetrics | None:
         """The convex hull of the view against the truth: the baseline a completion beats."""
@@ -100,6 +112,32 @@ class Evaluator:
             if self._measured[key] is not None:
                 out[name] = self._measured[key]
         return out, earlier
+
+
+def neighbours_moved(before: GroundTruth | None, after: GroundTruth | None) -> float | None:
+    """How far the objects other than `after`'s (the one grasped) moved between the two, the
+    most of any, m; None without both."""
+    if before is None or after is None:
+        return None
+    return max(
+        (
+            float(np.linalg.norm(np.subtract(a.position, b.position)))
+            for k, (b, a) in enumerate(zip(before.poses, after.poses, strict=True))
+            if k != after.index
+        ),
+        default=0.0,
+    )
+
+
+DROPPED_WITHIN = 0.10
+"""m (x, y) of the drop zone an object set down there comes to rest within"""
+
+
+def in_drop_zone(pose: Pose, drop_zone: tuple[float, float]) -> bool:
+    """Whether an object at `pose` (world) rests in the drop zone: within `DROPPED_WITHIN`
+    of it, or below the table top (in the bin beside the table)."""
+    near = np.linalg.norm(np.subtract(pose.position[:2], drop_zone)) <= DROPPED_WITHIN
+    return bool(near or pose.position[2] < 0.0)
 
 
 def _solid(mesh: TriangleMesh) -> trimesh.Trimesh:

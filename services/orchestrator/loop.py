@@ -50,6 +50,7 @@ from shapegrasp.schemas import (
 from shapegrasp.services.orchestrator.artifacts import view_tag
 from shapegrasp.services.orchestrator.choice import PLANNED_KEPT, plan_and_choose, plan_touch
 from shapegrasp.services.orchestrator.control import Cancelled, Interrupted, RunControl
+from shapegrasp.services.orchestrator.evaluation import in_drop_zone, neighbours_moved
 from shapegrasp.services.orchestrator.evidence import (
     CANONICAL,
     completion_request,
@@ -433,7 +434,14 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
         run.object_id = object_id = waiting[0]
         if object_id not in table.objects:
             seen = ", ".join(str(i) for i in table.objects) or "none"
-            raise NotFound(f"object {object_id} is not on the table (objects seen: {seen})")
+            if request.target != "all":
+                raise NotFound(f"object {object_id} is not on the table (objects seen: {seen})")
+            note = f"no longer on the table (objects seen: {seen})"
+            records[object_id] = records[object_id].model_copy(
+                update={"success": False, "note": note}
+            )
+            run.info(f"object {object_id} is {note}")
+            continue
         seen = seen_whole(run, r, frame, run.targeted(found))
         gathered, metrics = loop.first_view(r, seen, restart=False)
         record = records[object_id].model_copy(
@@ -454,8 +462,20 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
         held = False
         while not held and record.attempts < request.max_iters:
             r += 1
+            standing = run.evaluator.poses()
             gathered, held = loop.iteration(r, gathered, track=record.attempts > 0)
-            last = run.status.iterations[-1]
+            if held:
+                with run.stage(Stage.place, r):
+                    run.services.place(MOTION.lift_height, at=request.drop_zone)
+                run.grasping = run.aloft = False
+                run.info(f"object {object_id} held and set down in the drop zone", iteration=r)
+            last, now = run.status.iterations[-1], run.evaluator.poses()
+            if (moved := neighbours_moved(standing, now)) is not None:
+                last = last.model_copy(update={"neighbours_moved_m": moved})
+                run.save(iterations=[*run.status.iterations[:-1], last])
+            if now is not None:
+                placed = held and in_drop_zone(now.poses[now.index], request.drop_zone)
+                record = record.model_copy(update={"truth_index": now.index, "placed": placed})
             update = {
                 "attempts": record.attempts + 1,
                 "mesh": last.mesh or record.mesh,
@@ -464,12 +484,7 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
             record = record.model_copy(update=update)
             records[object_id] = record
             run.save(objects=list(records.values()))
-        if held:
-            with run.stage(Stage.place, r):
-                run.services.place(MOTION.lift_height, at=request.drop_zone)
-            run.grasping = run.aloft = False
-            run.info(f"object {object_id} held and set down in the drop zone", iteration=r)
-        else:
+        if not held:
             record = record.model_copy(update={"note": f"not held in {record.attempts} attempts"})
         records[object_id] = record.model_copy(update={"success": held})
         run.save(objects=list(records.values()))

@@ -27,6 +27,9 @@ from shapegrasp.services.orchestrator.evidence import merged
 
 MATCH_DISTANCE = 0.06
 """m: an object of a new view whose centre lies this close to a known object's is that one"""
+PUSHED_DISTANCE = 0.20
+"""m: a known object not found within `MATCH_DISTANCE` is the nearest unmatched object of the
+new view within this (it was pushed, or knocked over)"""
 DROP_RADIUS = 0.10
 """m about the drop zone (x, y): what stands there was set aside, not left to clear"""
 MOVED = 0.01
@@ -80,8 +83,9 @@ class Table:
     def look(self, found: SegmentResult, camera: CameraView, target: int | None = None) -> None:
         """Take a new view's objects (`SegmentResult.objects`, in perception's order): each
         keeps the id of the known object it stands where (within `MATCH_DISTANCE`, paired one
-        to one by distance); the `target`, when no object stands where it stood, is the
-        nearest object that matches none (it was pushed or knocked over); the rest get new
+        to one by distance); the known objects left over are paired with the objects left
+        over within `PUSHED_DISTANCE` (they were pushed or knocked over), and the `target`,
+        when still unpaired, with the nearest left over at any distance; the rest get new
         ids. Known objects not seen again have left the table."""
         fresh = [o for o in found.objects if not self._set_aside(o)]
         centres = np.array([o.cloud.points.mean(axis=0) for o in fresh]).reshape(-1, 3)
@@ -96,6 +100,13 @@ class Table:
             for row, col in zip(*linear_sum_assignment(cost), strict=True):
                 if cost[row, col] <= MATCH_DISTANCE:
                     pairs[col] = ids[row]
+            rows = [k for k, i in enumerate(ids) if i not in pairs.values()]
+            cols = [j for j in range(len(fresh)) if j not in pairs]
+            if rows and cols:  # what moved farther: paired by distance, up to PUSHED_DISTANCE
+                rest = cost[np.ix_(rows, cols)]
+                for row, col in zip(*linear_sum_assignment(rest), strict=True):
+                    if rest[row, col] <= PUSHED_DISTANCE:
+                        pairs[cols[col]] = ids[rows[row]]
         if target in known and target not in pairs.values():
             unmatched = [j for j in range(len(fresh)) if j not in pairs]
             if unmatched:

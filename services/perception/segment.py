@@ -275,6 +275,10 @@ def _above_table(
 
 
 def _colours(frame: RGBDFrame, selected: np.ndarray) -> np.ndarray:
+    """The selected pixels' RGB in [0, 1]; one grey for a frame without colour (depth
+    alone), which then clusters by geometry alone."""
+    if frame.color is None:
+        return np.full((int(selected.sum()), 3), 0.5)
     return frame.color[selected].astype(float) / 255.0
 
 

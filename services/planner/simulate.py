@@ -49,6 +49,8 @@ OUT_OF_REACH = (0.0, 0.0, -10.0)
 FREE_CLEARANCE = 0.01
 """The simulated approach starts where the open hand comes this close to anything, m."""
 FREE_ADVANCES = 8
+NEIGHBOUR_HOLD = 2.0
+"""a neighbour gives way to a push of more than this many times its weight"""
 SUM_FLOOR = 1e-3
 """The denominator of q is at least this (q ≤ 1000 + 3), m."""
 
@@ -83,8 +85,7 @@ class PlannerWorld:
         self.object_frame = self.world.ground_truth_pose().matrix() @ self.world.placement
         """the mesh's own frame in this world"""
         self.neighbours: dict[str, int] = {}
-        """each neighbour's body, by name: its convex hull, free to be pushed (it collides with
-        the table and the hand only, so that a completion grown into it pushes nothing)"""
+        """each neighbour's body, by name (`_neighbour`)"""
         for name, mesh in (neighbours or {}).items():
             self.neighbours[name] = self._neighbour(mesh, mass, friction)
         if self.neighbours:
@@ -98,7 +99,9 @@ class PlannerWorld:
 
     def _neighbour(self, mesh: trimesh.Trimesh, mass: float, friction: float) -> int:
         """A neighbour's body: `mesh` (the job's frame) placed in this world as its convex
-        hull, colliding with nothing but the table and the hand."""
+        hull, colliding with nothing but the table and the hand, held where it stands by a
+        constraint as strong as its friction on the table (`NEIGHBOUR_HOLD` times its weight):
+        a hull that would roll on its own stays, and a hand that pushes it moves it."""
         client, world = self.world.client, self.world
         vertices = trimesh.transform_points(mesh.convex_hull.vertices, self.object_frame)
         centre = vertices.mean(axis=0)
@@ -109,6 +112,10 @@ class PlannerWorld:
         client.changeDynamics(body, -1, lateralFriction=friction)
         for other in [world.object, *self.neighbours.values()]:
             client.setCollisionFilterPair(body, other, -1, -1, 0)
+        hold = client.createConstraint(
+            body, -1, -1, -1, pybullet.JOINT_FIXED, [0, 0, 0], [0, 0, 0], centre.tolist()
+        )
+        client.changeConstraint(hold, maxForce=NEIGHBOUR_HOLD * mass * 9.81)
         return body
 
     def _neighbour_positions(self) -> dict[str, np.ndarray]:

@@ -279,14 +279,20 @@ class SimulatedRobot:
     def place(self, request: PlaceRequest) -> Empty:
         """Lower the held object `request.height` straight down, to just above where it was
         lifted from (`PLACE_CLEARANCE`), stopping should it touch the table, then release;
-        with `request.at`, first carry it at its height until its centre is over that point.
+        with `request.at`, first lift it `MOTION.carry_rise` higher and carry it until its
+        centre is over that point.
         An object let go of beside the table falls into the bin there (`SimWorld.into_bin`)."""
         self._need_grasp()
+        drop = max(request.height - PLACE_CLEARANCE, 0.0)
         if request.at is not None:
+            raised = self.gripper.palm_pose()
+            raised[2, 3] += MOTION.carry_rise
+            self.gripper.move(raised, MOTION.lift_speed)
+            drop += MOTION.carry_rise
             centre = self.world.ground_truth_mesh().bounds.mean(axis=0)
             self._carry(np.array(request.at) - centre[:2])
         target = self.gripper.palm_pose()
-        target[2, 3] -= max(request.height - PLACE_CLEARANCE, 0.0)
+        target[2, 3] -= drop
         table = self.world.table
         self.gripper.move(
             target,

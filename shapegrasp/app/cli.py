@@ -162,6 +162,17 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--runs", type=int, default=2, help="runs per object (seeds 0..N-1)", metavar="N"
     )
+    bench.add_argument(
+        "--scene-size",
+        type=int,
+        default=0,
+        help="scenes of N objects drawn from the set, each cleared from the table (target all) "
+        "instead of runs on one object",
+        metavar="N",
+    )
+    bench.add_argument(
+        "--scenes", type=int, default=10, help="scenes, with --scene-size", metavar="K"
+    )
     bench.add_argument("--max-iters", type=int, default=3, help="R, attempts per run", metavar="R")
     bench.add_argument(
         "--samples", type=int, default=60, help="planner surface samples", metavar="N"
@@ -612,6 +623,8 @@ def _bench(args: argparse.Namespace) -> int:
     for path in objects:
         if problem := object_file_problem(path.expanduser().resolve()):
             raise InvalidRequest(problem)
+    if args.scene_size:
+        return _scene_bench(args, objects)
     earlier = (args.against, finished_runs(args.against)) if args.against else None
     config = BenchConfig(
         objects,
@@ -645,6 +658,57 @@ def _bench(args: argparse.Namespace) -> int:
     print(
         f"bench: {len(done)} runs in {time.perf_counter() - started:.0f} s; wrote "
         f"{', '.join(str(p) for p in written)} and {args.out / 'results.json'}"
+    )
+    return 0
+
+
+def _scene_bench(args: argparse.Namespace, objects: list[Path]) -> int:
+    import shlex
+    import time
+
+    from shapegrasp.app.demo import START_TIMEOUT_S
+    from shapegrasp.app.scenes import SceneConfig, planned_scenes, run_scenes, scene_report
+    from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services, with_planners
+    from shapegrasp.evaluation.report import save
+    from shapegrasp.platform.logs import configure_logging
+    from shapegrasp.schemas.robot import DepthModel
+
+    config = SceneConfig(
+        objects,
+        args.scene_size,
+        args.scenes,
+        args.gripper,
+        args.max_iters,
+        args.out,
+        args.samples,
+        args.arm,
+        DepthModel(args.depth),
+    )
+    planned_scenes(config)  # refuses a bad size or gripper before a cluster starts
+    started = time.perf_counter()
+    if args.api:
+        done = run_scenes(config, args.api)
+    else:
+        configure_logging("bench", "supervisor", logging.WARNING)
+        cluster = Cluster.on_free_ports(
+            args.out / "store", log_dir=args.out / "logs", services=with_planners(args.planners)
+        )
+        with running(cluster) as (node, _):
+            wait_for_services(node, cluster.announced(), START_TIMEOUT_S)
+            done = run_scenes(config, f"http://{cluster.api_host}:{cluster.api_port}")
+    command = "shapegrasp " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    report = scene_report(config, done, command)
+    summary = args.out / "scenes.md"
+    summary.write_text(f"# {next(iter(report.rows))}\n\n`{command}`\n\n{report.details}\n")
+    for label, row in report.rows.items():
+        print(f"{label}: " + ", ".join(f"{k} {v}" for k, v in row.items()))
+    print(report.details)
+    written = [summary]
+    if args.report:
+        written.append(save(report, args.report))
+    print(
+        f"bench: {len(done)} scenes in {time.perf_counter() - started:.0f} s; wrote "
+        f"{', '.join(str(p) for p in written)}"
     )
     return 0
 

@@ -22,12 +22,13 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-Area = Literal["completion", "planner", "grasp", "touch", "startup"]
+Area = Literal["completion", "planner", "grasp", "touch", "scenes", "startup"]
 AREAS: dict[Area, str] = {
     "completion": "Shape completion",
     "planner": "The planner against the authors' planner",
     "grasp": "Grasp success with the arm",
     "touch": "Touches after the hold",
+    "scenes": "Several objects on the table",
     "startup": "Start-up",
 }
 RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
