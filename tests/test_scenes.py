@@ -13,6 +13,8 @@ import trimesh
 from shapegrasp.platform import keys
 from shapegrasp.platform.transport import NetworkConfig, Node
 from shapegrasp.schemas import (
+    CameraIntrinsics,
+    CameraView,
     CaptureRequest,
     GraspRequest,
     GroundTruthRequest,
@@ -20,11 +22,17 @@ from shapegrasp.schemas import (
     PlacedObject,
     PlanJob,
     PlannerParams,
+    PointCloud,
     Pose,
     SceneRequest,
+    SegmentedObject,
     SegmentRequest,
+    SegmentResult,
+    Timing,
     TriangleMesh,
 )
+from shapegrasp.services.completion.camera_space import CameraSpace
+from shapegrasp.services.orchestrator.scene import Table
 
 from .conftest import SMALL, finished, start_run
 
@@ -146,3 +154,48 @@ def test_a_scene_request_that_cannot_be_gets_422_saying_why(api, boxes, extra, w
     response = api.post("/runs", json={"object": str(boxes[0]), **extra})
     assert response.status_code == 422
     assert any(words in d["msg"] for d in response.json()["detail"]), response.json()
+
+
+def seen_at(*centres: tuple[float, float]) -> SegmentResult:
+    """A view of small square patches standing at `centres` (x, y), 5 cm up."""
+    grid = np.stack(np.meshgrid(np.linspace(-0.02, 0.02, 5), np.linspace(-0.02, 0.02, 5)), -1)
+    patches = [np.column_stack([grid.reshape(-1, 2) + c, np.full(25, 0.05)]) for c in centres]
+    objects = [SegmentedObject(cloud=PointCloud(points=p), object_pixels=len(p)) for p in patches]
+    empty = PointCloud(points=np.zeros((0, 3)))
+    return SegmentResult(cloud=empty, object_pixels=0, objects=objects, timing=Timing(total_s=0))
+
+
+def test_objects_keep_their_ids_where_they_stand_when_pushed_and_not_in_the_drop_zone():
+    camera = CameraView(
+        intrinsics=CameraIntrinsics(width=640, height=480, fx=600, fy=600, cx=319.5, cy=239.5),
+        pose=Pose(),
+    )
+    table = Table(drop_zone=(0.15, -0.5))
+    table.look(seen_at((0.0, 0.0), (0.1, 0.0), (0.0, 0.15)), camera)
+    assert list(table.objects) == [1, 2, 3]
+    # object 1 was cleared, object 2 pushed 10 cm, object 1 lies in the drop zone
+    table.look(seen_at((0.0, 0.15), (0.2, 0.0), (0.15, -0.5)), camera)
+    assert list(table.objects) == [2, 3]
+    assert table.objects[2].centre[0] == pytest.approx(0.2)
+    # object 3, being grasped, was knocked 40 cm away: still object 3; a new one is 4
+    table.look(seen_at((0.2, 0.0), (0.0, -0.25), (-0.3, -0.3)), camera, target=3)
+    assert list(table.objects) == [2, 3, 4]
+    assert table.objects[3].centre[1] == pytest.approx(-0.25)
+
+
+def test_what_a_neighbour_hides_from_the_camera_is_unknown_not_empty():
+    camera = CameraView(  # at the origin, looking along +z
+        intrinsics=CameraIntrinsics(width=640, height=480, fx=600, fy=600, cx=319.5, cy=239.5),
+        pose=Pose(),
+    )
+    square = np.stack(np.meshgrid(np.linspace(-1, 1, 41), np.linspace(-1, 1, 41)), -1)
+    square = square.reshape(-1, 2)
+    target = np.column_stack([0.1 * square, np.full(len(square), 1.0)])  # 1 m away
+    neighbour = np.column_stack([0.1 * square + (0.2, 0.0), np.full(len(square), 0.5)])
+    hidden = np.array([[0.32, 0.0, 0.8]])  # behind the neighbour, beside the target
+    before = np.array([[0.2, 0.0, 0.4]])  # in front of the neighbour
+    alone = CameraSpace(target, camera)
+    beside = CameraSpace(target, camera, occluders=neighbour)
+    assert alone.free(hidden)[0] > 0  # seen empty, were the neighbour not there
+    assert beside.free(hidden)[0] <= 0
+    assert alone.free(before)[0] > 0 and beside.free(before)[0] > 0

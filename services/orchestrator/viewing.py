@@ -99,8 +99,9 @@ def relocate(
         return None
     shape = trimesh.Trimesh(gathered.mesh.vertices, gathered.mesh.faces)
     points, _ = trimesh.sample.sample_surface_even(shape, SHAPE_SAMPLES, seed=run.request.seed)
+    start = Pose() if run.table is not None else None  # among several: where it was seen
     with run.stage(Stage.track, r):
-        found = run.services.track(PointCloud(points=points), frame, shape=True)
+        found = run.services.track(PointCloud(points=points), frame, start, shape=True)
     if not found.ok or found.seen_through > SHAPE_SEEN_THROUGH:
         why = found.reason or (
             f"the camera sees through {found.seen_through:.0%} of it so placed (at most "

@@ -119,21 +119,29 @@ def planned_runs(config: BenchConfig) -> list[Planned]:
     return out
 
 
-def run_bench(config: BenchConfig, api: str) -> list[tuple[Planned, RunStatus]]:
-    """Run what is not in OUT/runs/ yet; every run's final status, in the planned order."""
-    todo = planned_runs(config)
-    (config.out / "runs").mkdir(parents=True, exist_ok=True)
+def run_planned(
+    todo: list[Planned], api: str, unit: str = "run"
+) -> list[tuple[Planned, RunStatus]]:
+    """Each planned run's final status, in order: read from its file where an earlier bench
+    left it, else run now and written there at once (so an interrupted bench resumes)."""
     done = []
-    with tqdm(total=len(todo), unit="run", desc="bench", dynamic_ncols=True) as bar:
+    with tqdm(total=len(todo), unit=unit, desc="bench", dynamic_ncols=True) as bar:
         for planned in todo:
             if planned.path.is_file():
                 status = RunStatus.model_validate_json(planned.path.read_text())
             else:
                 bar.set_postfix_str(planned.path.stem)
+                planned.path.parent.mkdir(parents=True, exist_ok=True)
                 status = follow(api, planned.request, progress=False)
                 planned.path.write_text(status.model_dump_json(indent=1))
             done.append((planned, status))
             bar.update(1)
+    return done
+
+
+def run_bench(config: BenchConfig, api: str) -> list[tuple[Planned, RunStatus]]:
+    """Run what is not in OUT/runs/ yet; every run's final status, in the planned order."""
+    done = run_planned(planned_runs(config), api)
     (config.out / "results.json").write_text(
         json.dumps(
             [

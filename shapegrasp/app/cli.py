@@ -7,6 +7,7 @@ import logging
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 from shapegrasp import __version__
 from shapegrasp.platform.errors import ShapeGraspError
@@ -610,13 +611,10 @@ def _bench(args: argparse.Namespace) -> int:
         planned_runs,
         run_bench,
     )
-    from shapegrasp.app.demo import START_TIMEOUT_S
-    from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services, with_planners
     from shapegrasp.evaluation.report import machine, save
     from shapegrasp.evaluation.tables import result_of, write_summary
     from shapegrasp.geometry.meshes import object_file_problem
     from shapegrasp.platform.errors import InvalidRequest
-    from shapegrasp.platform.logs import configure_logging
     from shapegrasp.schemas.robot import DepthModel
 
     objects = objects_of(args.objects)
@@ -638,18 +636,8 @@ def _bench(args: argparse.Namespace) -> int:
         _placement(args),
     )
     planned_runs(config)  # refuses a bad gripper or count before a cluster starts
-    services = with_planners(args.planners)
     started = time.perf_counter()
-    if args.api:
-        done = run_bench(config, args.api)
-    else:
-        configure_logging("bench", "supervisor", logging.WARNING)
-        cluster = Cluster.on_free_ports(
-            args.out / "store", log_dir=args.out / "logs", services=services
-        )
-        with running(cluster) as (node, _):
-            wait_for_services(node, cluster.announced(), START_TIMEOUT_S)
-            done = run_bench(config, f"http://{cluster.api_host}:{cluster.api_port}")
+    done = _on_a_cluster(args, lambda api: run_bench(config, api))
     results = [result_of(status) for _, status in done]
     command = "shapegrasp " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     written = write_summary(results, args.out, command, machine(), earlier, config.sensing())
@@ -662,15 +650,33 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+T = TypeVar("T")
+
+
+def _on_a_cluster(args: argparse.Namespace, work: Callable[[str], T]) -> T:
+    """`work` on the API of `args.api`, or of a cluster started here for it (with
+    `args.planners` workers, its store and logs in `args.out`)."""
+    from shapegrasp.app.demo import START_TIMEOUT_S
+    from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services, with_planners
+    from shapegrasp.platform.logs import configure_logging
+
+    if args.api:
+        return work(args.api)
+    configure_logging("bench", "supervisor", logging.WARNING)
+    cluster = Cluster.on_free_ports(
+        args.out / "store", log_dir=args.out / "logs", services=with_planners(args.planners)
+    )
+    with running(cluster) as (node, _):
+        wait_for_services(node, cluster.announced(), START_TIMEOUT_S)
+        return work(f"http://{cluster.api_host}:{cluster.api_port}")
+
+
 def _scene_bench(args: argparse.Namespace, objects: list[Path]) -> int:
     import shlex
     import time
 
-    from shapegrasp.app.demo import START_TIMEOUT_S
     from shapegrasp.app.scenes import SceneConfig, planned_scenes, run_scenes, scene_report
-    from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services, with_planners
     from shapegrasp.evaluation.report import save
-    from shapegrasp.platform.logs import configure_logging
     from shapegrasp.schemas.robot import DepthModel
 
     config = SceneConfig(
@@ -686,16 +692,7 @@ def _scene_bench(args: argparse.Namespace, objects: list[Path]) -> int:
     )
     planned_scenes(config)  # refuses a bad size or gripper before a cluster starts
     started = time.perf_counter()
-    if args.api:
-        done = run_scenes(config, args.api)
-    else:
-        configure_logging("bench", "supervisor", logging.WARNING)
-        cluster = Cluster.on_free_ports(
-            args.out / "store", log_dir=args.out / "logs", services=with_planners(args.planners)
-        )
-        with running(cluster) as (node, _):
-            wait_for_services(node, cluster.announced(), START_TIMEOUT_S)
-            done = run_scenes(config, f"http://{cluster.api_host}:{cluster.api_port}")
+    done = _on_a_cluster(args, lambda api: run_scenes(config, api))
     command = "shapegrasp " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     report = scene_report(config, done, command)
     summary = args.out / "scenes.md"

@@ -82,12 +82,13 @@ def events(http: httpx.Client, run_id: str) -> Iterator[RunEvent]:
 
 
 def follow(api: str, request: RunRequest, progress: bool = True) -> RunStatus:
-    """Submit a run, show its progress (one step per grasp attempt or touch), return its final
-    status."""
+    """Submit a run, show its progress (one step per grasp attempt or touch, up to the most a
+    run may make: R per object), return its final status."""
+    objects = 1 + len(request.others) if request.target == "all" else 1
     with httpx.Client(base_url=api, timeout=30.0) as http:
         run_id = submit(http, request)
         with tqdm(
-            total=request.max_iters + request.explore,
+            total=request.max_iters * objects + request.explore,
             unit="grasp",
             desc=f"run {run_id}",
             disable=not progress,

@@ -21,9 +21,8 @@ from pathlib import Path
 
 import numpy as np
 from pydantic import ValidationError
-from tqdm import tqdm
 
-from shapegrasp.app.client import follow
+from shapegrasp.app.bench import Planned, run_planned
 from shapegrasp.evaluation.report import BenchReport
 from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import (
@@ -50,13 +49,7 @@ class SceneConfig:
     depth: DepthModel = DepthModel.active_stereo
 
 
-@dataclass(frozen=True)
-class PlannedScene:
-    path: Path
-    request: RunRequest
-
-
-def planned_scenes(config: SceneConfig) -> list[PlannedScene]:
+def planned_scenes(config: SceneConfig) -> list[Planned]:
     """Every scene of the bench, in order. Raises InvalidRequest when the config makes none
     (too few objects for a scene, too many objects for a table, an unknown gripper)."""
     if not 2 <= config.size <= min(MAX_OBJECTS, len(config.objects)):
@@ -86,26 +79,13 @@ def planned_scenes(config: SceneConfig) -> list[PlannedScene]:
         except ValidationError as error:
             raise InvalidRequest.from_validation(error, "scene run") from None
         name = f"scene{config.size}-{scene:02d}"
-        out.append(PlannedScene(config.out / "scenes" / f"{name}.json", request))
+        out.append(Planned(config.out / "scenes" / f"{name}.json", request))
     return out
 
 
-def run_scenes(config: SceneConfig, api: str) -> list[tuple[PlannedScene, RunStatus]]:
+def run_scenes(config: SceneConfig, api: str) -> list[tuple[Planned, RunStatus]]:
     """Run the scenes not in OUT/scenes/ yet; every scene's final status, in order."""
-    todo = planned_scenes(config)
-    (config.out / "scenes").mkdir(parents=True, exist_ok=True)
-    done = []
-    with tqdm(total=len(todo), unit="scene", desc="scenes", dynamic_ncols=True) as bar:
-        for planned in todo:
-            if planned.path.is_file():
-                status = RunStatus.model_validate_json(planned.path.read_text())
-            else:
-                bar.set_postfix_str(planned.path.stem)
-                status = follow(api, planned.request, progress=False)
-                planned.path.write_text(status.model_dump_json(indent=1))
-            done.append((planned, status))
-            bar.update(1)
-    return done
+    return run_planned(planned_scenes(config), api, unit="scene")
 
 
 def _mean(values: list[float]) -> str:
@@ -113,7 +93,7 @@ def _mean(values: list[float]) -> str:
 
 
 def scene_summary(
-    done: list[tuple[PlannedScene, RunStatus]], max_iters: int
+    done: list[tuple[Planned, RunStatus]], max_iters: int
 ) -> tuple[dict[str, str], str]:
     """The headline row and a table per scene: objects cleared within R attempts, cleared at
     the first, grasps that moved a neighbour, and O_0 against the hull (CD mm, JS)."""
