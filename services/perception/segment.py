@@ -47,6 +47,9 @@ class SegmentConfig:
     """neighbouring points whose chromaticities (r, g, b over their sum) differ by more than
     this in any channel belong to different objects (None: geometry alone, for objects whose
     print has many colours)"""
+    min_object_points: int = 40
+    """a cluster of fewer coarse points than this (6 cm² at 4 mm) is no object on its own,
+    when every object is segmented"""
     min_piece: int = 40
     """a piece of fewer coarse points than this (a highlight) is part of what it touches"""
     normal_radius: float = 0.012
@@ -235,12 +238,15 @@ def object_clusters(
 def every_object(
     points: np.ndarray, colours: np.ndarray, config: SegmentConfig
 ) -> list[np.ndarray]:
-    """A boolean selection of `points` per object on the table: each substantial cluster
-    (`clusters`), nearest the workspace's centre first."""
+    """A boolean selection of `points` per object on the table: each cluster (`clusters`) of
+    at least `min_object_points`, nearest the workspace's centre first (a share of the largest
+    would lose a small object beside a big one)."""
     coarse, labels = clusters(points, colours, config)
     if labels.max(initial=-1) < 0:
         return []
-    ordered = _by_distance_from_centre(coarse, labels, _substantial(labels, config), config)
+    sizes = np.bincount(labels[labels >= 0])
+    objects = np.flatnonzero(sizes >= config.min_object_points)
+    ordered = _by_distance_from_centre(coarse, labels, objects, config)
     _, nearest = cKDTree(coarse).query(points)
     return [labels[nearest] == k for k in ordered]
 

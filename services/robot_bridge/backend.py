@@ -7,8 +7,10 @@ schema messages of `shapegrasp.schemas.robot` and raises `shapegrasp.platform.er
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import time
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Protocol
@@ -284,25 +286,46 @@ class SimulatedRobot:
         An object let go of beside the table falls into the bin there (`SimWorld.into_bin`)."""
         self._need_grasp()
         drop = max(request.height - PLACE_CLEARANCE, 0.0)
-        if request.at is not None:
-            raised = self.gripper.palm_pose()
-            raised[2, 3] += MOTION.carry_rise
-            self.gripper.move(raised, MOTION.lift_speed)
-            drop += MOTION.carry_rise
-            centre = self.world.ground_truth_mesh().bounds.mean(axis=0)
-            self._carry(np.array(request.at) - centre[:2])
-        target = self.gripper.palm_pose()
-        target[2, 3] -= drop
-        table = self.world.table
-        self.gripper.move(
-            target,
-            MOTION.lift_speed,
-            until=lambda: bool(self.world.client.getContactPoints(self.world.object, table)),
-        )
+        with self._arm_while_it_reaches():
+            if request.at is not None:
+                raised = self.gripper.palm_pose()
+                raised[2, 3] += MOTION.carry_rise
+                self.gripper.move(raised, MOTION.lift_speed)
+                drop += MOTION.carry_rise
+                centre = self.world.ground_truth_mesh().bounds.mean(axis=0)
+                self._carry(np.array(request.at) - centre[:2])
+            target = self.gripper.palm_pose()
+            target[2, 3] -= drop
+            table = self.world.table
+            self.gripper.move(
+                target,
+                MOTION.lift_speed,
+                until=lambda: bool(self.world.client.getContactPoints(self.world.object, table)),
+            )
         self.release(Empty())
         if not self.world.on_table():  # let go of beside the table: into the bin there
             self.world.into_bin()
         return Empty()
+
+    @contextlib.contextmanager
+    def _arm_while_it_reaches(self) -> Iterator[None]:
+        """The arm follows the hand for as long as it can reach it; from the first pose it
+        cannot (a drop zone beyond its reach with this grasp's wrist), the simulated hand goes
+        on alone, where a real robot would plan the motion (MoveIt) or refuse it."""
+        carrier = self.gripper.carrier
+        if carrier is None:
+            yield
+            return
+
+        def follow(root: np.ndarray) -> None:
+            if not carrier(root):
+                self.gripper.carrier = None
+
+        self.gripper.carrier = follow
+        try:
+            yield
+        finally:
+            self.gripper.carrier = carrier
 
     def _carry(self, shift: np.ndarray) -> None:
         """Carry the palm `shift` (x, y) sideways: speeding up over `MOTION.carry_ramp` to
