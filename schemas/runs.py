@@ -167,7 +167,7 @@ class RunRequest(Message):
         "the drop zone",
     )
     drop_zone: tuple[float, float] = Field(
-        (0.15, -0.50),
+        (0.15, -0.55),
         description="x, y, m, where a run that clears the table sets each object down: by "
         "default a bin beside the table's edge (objects seen there later are not on the "
         "table to clear)",

@@ -282,8 +282,8 @@ class SimulatedRobot:
         """Lower the held object `request.height` straight down, to just above where it was
         lifted from (`PLACE_CLEARANCE`), stopping should it touch the table, then release;
         with `request.at`, first lift it `MOTION.carry_rise` higher and carry it until its
-        centre is over that point.
-        An object let go of beside the table falls into the bin there (`SimWorld.into_bin`)."""
+        centre is over that point. Beside the table, it is let go of from there and falls into
+        the bin (`SimWorld.into_bin`)."""
         self._need_grasp()
         drop = max(request.height - PLACE_CLEARANCE, 0.0)
         with self._arm_while_it_reaches():
@@ -297,11 +297,14 @@ class SimulatedRobot:
             target = self.gripper.palm_pose()
             target[2, 3] -= drop
             table = self.world.table
-            self.gripper.move(
-                target,
-                MOTION.lift_speed,
-                until=lambda: bool(self.world.client.getContactPoints(self.world.object, table)),
-            )
+            if request.at is None or self.world.over_table(np.array(request.at)):
+                self.gripper.move(
+                    target,
+                    MOTION.lift_speed,
+                    until=lambda: bool(
+                        self.world.client.getContactPoints(self.world.object, table)
+                    ),
+                )
         self.release(Empty())
         if not self.world.on_table():  # let go of beside the table: into the bin there
             self.world.into_bin()

@@ -371,10 +371,14 @@ class SimWorld:
         mesh = self.bodies[self.target if index is None else index].mesh
         return mesh.copy().apply_transform(self.ground_truth_pose(index).matrix())
 
+    @staticmethod
+    def over_table(xy: np.ndarray) -> bool:
+        """Whether the point (x, y) lies over the table top."""
+        return bool(np.all(np.abs(xy[:2]) <= np.array(TABLE_SIZE[:2]) / 2))
+
     def on_table(self, index: int | None = None) -> bool:
         """Whether the target's (or `bodies[index]`'s) centre stands over the table."""
-        centre = self.ground_truth_mesh(index).bounds.mean(axis=0)
-        return bool(np.all(np.abs(centre[:2]) <= np.array(TABLE_SIZE[:2]) / 2))
+        return self.over_table(self.ground_truth_mesh(index).bounds.mean(axis=0))
 
     def into_bin(self, index: int | None = None) -> None:
         """The target (or `bodies[index]`), let go of beside the table, is in the bin there:
