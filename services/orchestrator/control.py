@@ -67,6 +67,8 @@ class RunControl:
         """with several objects: every object on the table, by id"""
         self.object_id = 1
         """the object the run grasps now"""
+        self.camera_turned = False
+        """whether the table camera was turned away from where it first looked"""
 
     def stage(self, stage: Stage, iteration: int) -> AbstractContextManager[None]:
         """Enter `stage` (journaled and timed), after checking that the run may go on."""

@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from shapegrasp.platform.errors import NotFound, ShapeGraspError
+from shapegrasp.platform.errors import InvalidRequest, NotFound, ShapeGraspError
 from shapegrasp.schemas import (
     MOTION,
     CompletionRecord,
@@ -67,6 +67,11 @@ from shapegrasp.services.orchestrator.scene import Table
 from shapegrasp.services.orchestrator.viewing import relocate, seen_whole, track_closed, wrist_view
 
 log = logging.getLogger(__name__)
+
+TABLE_AIM_HEIGHT = 0.05
+"""m above the table where the table camera's optical axis first met it (`aim_of`)"""
+AIM_DISTANCE = 0.6
+"""m ahead of a table camera whose axis meets the table farther, or not at all"""
 
 
 class RunLoop:
@@ -397,6 +402,28 @@ def alone(run: RunControl, loop: RunLoop, resume: bool) -> bool:
     return success
 
 
+def aim_of(frame: RGBDFrame) -> tuple[float, float, float]:
+    """The point the camera of `frame` looks at: where its optical axis meets the table (5 cm
+    up), or 0.6 m ahead where it meets it farther or not at all."""
+    optical = frame.camera_pose.matrix()
+    eye, forward = optical[:3, 3], optical[:3, 2]
+    ahead = (TABLE_AIM_HEIGHT - eye[2]) / forward[2] if forward[2] < -1e-3 else np.inf
+    return tuple(float(v) for v in eye + min(ahead, AIM_DISTANCE) * forward)
+
+
+def look_at_the_table(run: RunControl, home: tuple[float, float, float] | None) -> RGBDFrame:
+    """A frame of the table camera, turned back first to `home` should it have turned to an
+    object since (a camera that cannot turn stays as it is)."""
+    if home is not None and run.camera_turned:
+        try:
+            frame = run.services.capture(look_at=home)
+            run.camera_turned = False
+            return frame
+        except InvalidRequest:
+            run.camera_turned = False
+    return run.services.capture()
+
+
 def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
     """Several objects (`RunRequest.several`): look at the table; grasp the target, or each
     object in turn (`target: all`, by id), each with up to `max_iters` attempts of its own
@@ -413,9 +440,11 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
         run.table = table = Table(request.drop_zone, list(records.values()))
         run.recover(checkpoint)
     r = max((it.iteration for it in run.status.iterations), default=0)
+    home = None  # where the table camera looked at the first view
     while True:
         with run.stage(Stage.capture, r):
-            frame = run.services.capture()
+            frame = look_at_the_table(run, home)
+        home = home or aim_of(frame)
         with run.stage(Stage.segment, r):
             found = run.look(frame)
         for object_id, on_table in table.objects.items():

@@ -62,6 +62,7 @@ def seen_whole(
         except InvalidRequest as error:
             run.info(f"the object reaches the image's edge: {error.message}", iteration=r)
             break
+        run.camera_turned = True
         run.info(
             "the object reached the image's edge: the table camera turned to look at "
             f"({centre[0]:.3f}, {centre[1]:.3f}, {centre[2]:.3f}) m",

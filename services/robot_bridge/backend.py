@@ -288,12 +288,10 @@ class SimulatedRobot:
         drop = max(request.height - PLACE_CLEARANCE, 0.0)
         with self._arm_while_it_reaches():
             if request.at is not None:
-                raised = self.gripper.palm_pose()
-                raised[2, 3] += MOTION.carry_rise
-                self.gripper.move(raised, MOTION.lift_speed)
+                self._carry(np.array([0.0, 0.0, MOTION.carry_rise]))
                 drop += MOTION.carry_rise
                 centre = self.world.ground_truth_mesh().bounds.mean(axis=0)
-                self._carry(np.array(request.at) - centre[:2])
+                self._carry(np.array([*(np.array(request.at) - centre[:2]), 0.0]))
             target = self.gripper.palm_pose()
             target[2, 3] -= drop
             table = self.world.table
@@ -331,8 +329,8 @@ class SimulatedRobot:
             self.gripper.carrier = carrier
 
     def _carry(self, shift: np.ndarray) -> None:
-        """Carry the palm `shift` (x, y) sideways: speeding up over `MOTION.carry_ramp` to
-        `MOTION.carry_speed`, and slowing down over the last."""
+        """Carry the palm `shift` (x, y, z) in a straight line: speeding up over
+        `MOTION.carry_ramp` to `MOTION.carry_speed`, and slowing down over the last."""
         start, distance = self.gripper.palm_pose(), float(np.linalg.norm(shift))
         ramp = min(MOTION.carry_ramp, distance / 2)
         marks = [0.0, *(ramp * k / CARRY_STEPS for k in range(1, CARRY_STEPS + 1))]
@@ -341,7 +339,7 @@ class SimulatedRobot:
             middle = (before + after) / 2
             speed = MOTION.carry_speed * max(min(middle, distance - middle) / ramp, 0.1)
             target = start.copy()
-            target[:2, 3] += shift * after / max(distance, 1e-9)
+            target[:3, 3] += shift * after / max(distance, 1e-9)
             self.gripper.move(target, min(speed, MOTION.carry_speed))
 
     def tactile(self, _: Empty) -> TactileReading:
