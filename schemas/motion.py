@@ -22,7 +22,7 @@ class GraspMotion:
     """m/s"""
     carry_rise: float = 0.15
     """m a held object is lifted further before it is carried sideways, over its neighbours"""
-    carry_speed: float = 0.05
+    carry_speed: float = 0.20
     """m/s, the most a held object is carried at (up, and over to a drop zone)"""
     carry_ramp: float = 0.10
     """m over which a carry speeds up from rest and slows down to it, so the object does not

@@ -286,7 +286,7 @@ class SimulatedRobot:
         the bin (`SimWorld.into_bin`)."""
         self._need_grasp()
         drop = max(request.height - PLACE_CLEARANCE, 0.0)
-        with self._arm_while_it_reaches():
+        with self._hand_alone() if request.at is not None else contextlib.nullcontext():
             if request.at is not None:
                 self._carry(np.array([0.0, 0.0, MOTION.carry_rise]))
                 drop += MOTION.carry_rise
@@ -309,20 +309,17 @@ class SimulatedRobot:
         return Empty()
 
     @contextlib.contextmanager
-    def _arm_while_it_reaches(self) -> Iterator[None]:
-        """The arm follows the hand for as long as it can reach it; from the first pose it
-        cannot (a drop zone beyond its reach with this grasp's wrist), the simulated hand goes
-        on alone, where a real robot would plan the motion (MoveIt) or refuse it."""
+    def _hand_alone(self) -> Iterator[None]:
+        """The hand moves without the arm inside the block, the arm waiting in its ready pose:
+        the simulated arm follows the hand pose by pose, and over a long carry its IK jumps
+        between branches, sweeping through what the hand holds (a real robot plans that
+        motion, MoveIt, with the objects in its planning scene)."""
         carrier = self.gripper.carrier
         if carrier is None:
             yield
             return
-
-        def follow(root: np.ndarray) -> None:
-            if not carrier(root):
-                self.gripper.carrier = None
-
-        self.gripper.carrier = follow
+        self.gripper.carrier = None
+        self.arm.ready()
         try:
             yield
         finally:
