@@ -115,20 +115,23 @@ class Evaluator:
 
 
 def neighbours_moved(before: GroundTruth | None, after: GroundTruth | None) -> float | None:
-    """How far the objects other than `after`'s (the one grasped) moved between the two, the
-    most of any, m; None without both."""
+    """How far the objects on the table other than `after`'s (the one grasped) moved between
+    the two, the most of any, m; None without both. Objects already below the table top (in
+    the bin beside it) are not neighbours."""
     if before is None or after is None:
         return None
     return max(
         (
             float(np.linalg.norm(np.subtract(a.position, b.position)))
             for k, (b, a) in enumerate(zip(before.poses, after.poses, strict=True))
-            if k != after.index
+            if k != after.index and b.position[2] > -BELOW_THE_TABLE
         ),
         default=0.0,
     )
 
 
+BELOW_THE_TABLE = 0.1
+"""m under the table top: an object this low is in the bin beside the table, off it"""
 DROPPED_WITHIN = 0.10
 """m (x, y) of the drop zone an object set down there comes to rest within"""
 
@@ -137,7 +140,7 @@ def in_drop_zone(pose: Pose, drop_zone: tuple[float, float]) -> bool:
     """Whether an object at `pose` (world) rests in the drop zone: within `DROPPED_WITHIN`
     of it, or below the table top (in the bin beside the table)."""
     near = np.linalg.norm(np.subtract(pose.position[:2], drop_zone)) <= DROPPED_WITHIN
-    return bool(near or pose.position[2] < 0.0)
+    return bool(near or pose.position[2] < -BELOW_THE_TABLE)
 
 
 def _solid(mesh: TriangleMesh) -> trimesh.Trimesh:

@@ -388,6 +388,7 @@ class SimWorld:
         self.client.changeDynamics(body.body, -1, mass=0.0)
         bin_position = [position[0], position[1], BIN_DEPTH]
         self.client.resetBasePositionAndOrientation(body.body, bin_position, orientation)
+        self.client.resetBaseVelocity(body.body, [0, 0, 0], [0, 0, 0])  # still, not drifting
 
     def nearest_body(self, point: np.ndarray) -> int:
         """The index of the object whose true surface lies nearest `point`, world."""
