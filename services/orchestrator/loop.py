@@ -492,7 +492,14 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
         while not held and record.attempts < request.max_iters:
             r += 1
             standing = run.evaluator.poses()
-            gathered, held = loop.iteration(r, gathered, track=record.attempts > 0)
+            try:
+                gathered, held = loop.iteration(r, gathered, track=record.attempts > 0)
+            except NotFound as lost:  # knocked off the table, or out of view, on its try
+                run.leave_robot_open()
+                update = {"attempts": record.attempts + 1, "note": lost.message}
+                record = record.model_copy(update=update)
+                run.info(f"object {object_id}: {lost.message}; on to the next", iteration=r)
+                break
             if held:
                 with run.stage(Stage.place, r):
                     run.services.place(MOTION.lift_height, at=request.drop_zone)
@@ -513,7 +520,7 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
             record = record.model_copy(update=update)
             records[object_id] = record
             run.save(objects=list(records.values()))
-        if not held:
+        if not held and record.note is None:
             record = record.model_copy(update={"note": f"not held in {record.attempts} attempts"})
         records[object_id] = record.model_copy(update={"success": held})
         run.save(objects=list(records.values()))
