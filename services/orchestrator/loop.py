@@ -33,6 +33,7 @@ from shapegrasp.schemas import (
     EventKind,
     GraspRequest,
     IterationRecord,
+    ObjectRecord,
     Pose,
     RGBDFrame,
     RunCheckpoint,
@@ -424,6 +425,51 @@ def look_at_the_table(run: RunControl, home: tuple[float, float, float] | None) 
     return run.services.capture()
 
 
+def _turn(
+    run: RunControl,
+    loop: RunLoop,
+    r: int,
+    gathered: RunCheckpoint,
+    record: ObjectRecord,
+    records: dict[int, ObjectRecord],
+) -> tuple[int, ObjectRecord, bool]:
+    """One object's turn of a run with several: attempts until it is held (then set down in
+    the drop zone) or `max_iters` are spent, each recorded in `records` as it ends. Returns
+    the last iteration, the object's record and whether it was held."""
+    request, object_id = run.request, record.object_id
+    held = False
+    while not held and record.attempts < request.max_iters:
+        r += 1
+        standing = run.evaluator.poses()
+        try:
+            gathered, held = loop.iteration(r, gathered, track=record.attempts > 0)
+        except NotFound as lost:  # knocked off the table, or out of view, on its try
+            run.leave_robot_open()
+            update = {"attempts": record.attempts + 1, "note": lost.message}
+            run.info(f"object {object_id}: {lost.message}; on to the next", iteration=r)
+            return r, record.model_copy(update=update), False
+        if held:
+            with run.stage(Stage.place, r):
+                run.services.place(MOTION.lift_height, at=request.drop_zone)
+            run.grasping = run.aloft = False
+            run.info(f"object {object_id} held and set down in the drop zone", iteration=r)
+        last, now = run.status.iterations[-1], run.evaluator.poses()
+        if (moved := neighbours_moved(standing, now)) is not None:
+            last = last.model_copy(update={"neighbours_moved_m": moved})
+            run.save(iterations=[*run.status.iterations[:-1], last])
+        update = {
+            "attempts": record.attempts + 1,
+            "mesh": last.mesh or record.mesh,
+            "metrics": last.metrics or record.metrics,
+        }
+        if now is not None:
+            update["truth_index"] = now.index
+            update["placed"] = held and in_drop_zone(now.poses[now.index], request.drop_zone)
+        record = records[object_id] = record.model_copy(update=update)
+        run.save(objects=list(records.values()))
+    return r, record, held
+
+
 def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
     """Several objects (`RunRequest.several`): look at the table; grasp the target, or each
     object in turn (`target: all`, by id), each with up to `max_iters` attempts of its own
@@ -488,38 +534,7 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
             run.began(initial, gathered)
         else:
             run.store.save_checkpoint(gathered)
-        held = False
-        while not held and record.attempts < request.max_iters:
-            r += 1
-            standing = run.evaluator.poses()
-            try:
-                gathered, held = loop.iteration(r, gathered, track=record.attempts > 0)
-            except NotFound as lost:  # knocked off the table, or out of view, on its try
-                run.leave_robot_open()
-                update = {"attempts": record.attempts + 1, "note": lost.message}
-                record = record.model_copy(update=update)
-                run.info(f"object {object_id}: {lost.message}; on to the next", iteration=r)
-                break
-            if held:
-                with run.stage(Stage.place, r):
-                    run.services.place(MOTION.lift_height, at=request.drop_zone)
-                run.grasping = run.aloft = False
-                run.info(f"object {object_id} held and set down in the drop zone", iteration=r)
-            last, now = run.status.iterations[-1], run.evaluator.poses()
-            if (moved := neighbours_moved(standing, now)) is not None:
-                last = last.model_copy(update={"neighbours_moved_m": moved})
-                run.save(iterations=[*run.status.iterations[:-1], last])
-            if now is not None:
-                placed = held and in_drop_zone(now.poses[now.index], request.drop_zone)
-                record = record.model_copy(update={"truth_index": now.index, "placed": placed})
-            update = {
-                "attempts": record.attempts + 1,
-                "mesh": last.mesh or record.mesh,
-                "metrics": last.metrics or record.metrics,
-            }
-            record = record.model_copy(update=update)
-            records[object_id] = record
-            run.save(objects=list(records.values()))
+        r, record, held = _turn(run, loop, r, gathered, record, records)
         if not held and record.note is None:
             record = record.model_copy(update={"note": f"not held in {record.attempts} attempts"})
         records[object_id] = record.model_copy(update={"success": held})
