@@ -134,6 +134,13 @@ class SceneRequest(Message):
         le=20,
         description="test hook: each of the first N grasps' approach knocks the object over",
     )
+    dropping_carries: int = Field(
+        0,
+        ge=0,
+        le=20,
+        description="test hook: each of the first N carries to a drop zone "
+        "loses the grip as it begins",
+    )
 
 
 class SceneReady(Message):
@@ -210,6 +217,13 @@ class PlaceRequest(Message):
 
     height: float = Field(MOTION.lift_height, gt=0.0, le=0.5, description="m, straight down")
     at: tuple[float, float] | None = None
+
+
+class PlaceOutcome(Message):
+    held: bool = Field(
+        description="the object was still in the hand when it let go (False: it was dropped "
+        "on the way, and lies wherever it fell)"
+    )
 
 
 class LiftOutcome(Message):

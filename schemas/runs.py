@@ -151,6 +151,12 @@ class RunRequest(Message):
         le=20,
         description="simulation test hook: the first N grasps' approach knocks the object over",
     )
+    dropping_carries: int = Field(
+        0,
+        ge=0,
+        le=20,
+        description="simulation test hook: the first N carries to the drop zone lose the grip",
+    )
     object_position: tuple[float, float] = Field((0.0, 0.0), description="x, y on the table, m")
     object_yaw: float = Field(0.0, ge=-6.2832, le=6.2832, description="rad about z")
     others: list[PlacedObject] = Field(
@@ -253,6 +259,7 @@ class RunRequest(Message):
             depth=self.depth,
             failing_lifts=self.failing_lifts,
             toppling_grasps=self.toppling_grasps,
+            dropping_carries=self.dropping_carries,
         )
 
 

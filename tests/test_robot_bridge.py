@@ -24,6 +24,7 @@ from shapegrasp.schemas import (
     GraspRequest,
     GroundTruthRequest,
     LiftRequest,
+    PlacedObject,
     PlaceRequest,
     Pose,
     SceneRequest,
@@ -190,6 +191,49 @@ def test_closing_on_a_box_wider_than_the_hand_opens_is_not_held(robot, tmp_path)
     robot.execute_grasp(grasp)
     assert not robot.lift(LiftRequest()).held
     assert robot.world.ground_truth_mesh().bounds[0, 2] < 0.005
+
+
+def test_a_grasp_is_checked_for_the_object_between_its_fingers_not_the_one_nearest_its_palm(
+    robot, tmp_path
+):
+    """A low box between the open pads of a top grasp (the 2F-85's pads lie 15 cm ahead of
+    its palm), a tall box beside the palm: the grasp is for the low box, which the pads may
+    touch, and the tall box is a neighbour the hand must clear."""
+    low, tall = tmp_path / "low_box.obj", tmp_path / "tall_box.obj"
+    trimesh.creation.box((0.04, 0.084, 0.02)).export(low)  # pads 8.3 cm apart: touched
+    trimesh.creation.box((0.04, 0.04, 0.25)).export(tall)
+    grasp = top_grasp(0.02, depth=0.15)
+    for beside, clear in [(0.07, True), (0.05, False)]:
+        others = [PlacedObject(object=str(tall), position=(beside, 0.0), yaw=0.0)]
+        robot.scene(SceneRequest(object=str(low), others=others))
+        check = robot.check_grasp(grasp)
+        assert check.feasible is clear, check.reason
+        if not clear:
+            assert "would hit the object tall_box" in check.reason
+
+
+def test_with_the_arm_a_flat_object_beside_a_tall_can_is_held_from_above(robot):
+    """A grasp of the scene bench's: the arm passes 1.3 cm from the can as the fingers close
+    on the correction-fluid pen lying beside it. Were the arm's links in contact with the can
+    in the physics, they would share its solver island with the fingers and stall them."""
+    robot.scene(
+        SceneRequest(
+            object=str(HOUSEHOLD / "correction_fluid.ply"),
+            position=(-0.161, 0.126),
+            yaw=0.833,
+            arm="kuka_iiwa",
+            others=[
+                PlacedObject(
+                    object=str(HOUSEHOLD / "potato_chip_2.ply"), position=(-0.045, 0.176), yaw=0.24
+                )
+            ],
+        )
+    )
+    pose = Pose(position=(-0.1843, 0.1318, 0.169), orientation=(-0.002, 0.9971, -0.0285, 0.0705))
+    outcome = robot.execute_grasp(GraspRequest(pose=pose))
+    assert outcome.contact
+    assert outcome.finger_positions[0] > 0.4  # closed on the pen, not stalled on the table
+    assert robot.lift(LiftRequest(height=0.10)).held
 
 
 def test_grasps_under_the_table_outside_the_workspace_or_blocked_are_refused(robot, tmp_path):

@@ -36,6 +36,7 @@ from shapegrasp.schemas import (
     GroundTruthRequest,
     LiftOutcome,
     LiftRequest,
+    PlaceOutcome,
     PlaceRequest,
     PointCloud,
     Pose,
@@ -47,7 +48,7 @@ from shapegrasp.schemas import (
     TriangleMesh,
     WorkspaceBox,
 )
-from shapegrasp.schemas.geometry import backed_off
+from shapegrasp.schemas.geometry import backed_off, transformed
 from shapegrasp.schemas.robot import PLACEMENT_GAP, PLACEMENT_REGION, DepthModel
 from shapegrasp.sim.arm import Arm
 from shapegrasp.sim.depth_model import D435
@@ -62,7 +63,7 @@ PLACEMENT_DRAWS = 400
 CARRY_STEPS = 5
 """speeds a carry's ramps step through"""
 GRASP_REACH = 0.05
-"""m along the approach from the palm: the object nearest there is the one a grasp is for"""
+"""m along the approach from the palm that a hand without tactile pads closes at"""
 
 
 def _footprint_radius(mesh: trimesh.Trimesh) -> float:
@@ -89,9 +90,9 @@ class RobotBackend(Protocol):
     def release(self, request: Empty) -> Empty:
         """Open the hand and retreat along the approach axis."""
 
-    def place(self, request: PlaceRequest) -> Empty:
+    def place(self, request: PlaceRequest) -> PlaceOutcome:
         """Set the held object down `request.height` lower, where it was lifted or over
-        `request.at` (a drop zone), then release it."""
+        `request.at` (a drop zone), then release it; say whether it was still held then."""
 
     def tactile(self, request: Empty) -> TactileReading:
         """The tactile patches of the last grasp, in the world frame."""
@@ -118,6 +119,8 @@ class SimulatedRobot:
         self._free_space = np.zeros((0, 3))
         self._failing_lifts = 0
         self._toppling_grasps = 0
+        self._dropping_carries = 0
+        self._closes_at = np.array([0.0, 0.0, GRASP_REACH])
 
     def close(self) -> None:
         self.world.close()
@@ -160,11 +163,17 @@ class SimulatedRobot:
         if request.arm is ArmName.kuka_iiwa:
             self.arm = Arm(self.world.client, self.world.table)
             self.arm.mount(self.gripper.body)
+            for placed in self.world.bodies:
+                self.arm.pass_through(placed.body)
             self.gripper.carrier = self.arm.carry
         self.gripper.park()
+        pads = self.gripper.sensing.pad_centre()
+        if pads is not None:
+            self._closes_at = transformed(pads, np.linalg.inv(self.gripper.palm_pose()))
         self.workspace = request.workspace
         self._failing_lifts = request.failing_lifts
         self._toppling_grasps = request.toppling_grasps
+        self._dropping_carries = request.dropping_carries
         self._forget_grasp()
         self.world.settle(0.5)
         poses = [self.world.ground_truth_pose(i) for i in range(len(self.world.bodies))]
@@ -278,16 +287,20 @@ class SimulatedRobot:
         self._grasp = None
         return Empty()
 
-    def place(self, request: PlaceRequest) -> Empty:
+    def place(self, request: PlaceRequest) -> PlaceOutcome:
         """Lower the held object `request.height` straight down, to just above where it was
         lifted from (`PLACE_CLEARANCE`), stopping should it touch the table, then release;
         with `request.at`, first lift it `MOTION.carry_rise` higher and carry it until its
         centre is over that point. Beside the table, it is let go of from there and falls into
-        the bin (`SimWorld.into_bin`)."""
+        the bin (`SimWorld.into_bin`). Held: whether the hand still touched it as it let go
+        (a real hand's fingers stop short of closed on what they hold)."""
         self._need_grasp()
         drop = max(request.height - PLACE_CLEARANCE, 0.0)
         with self._hand_alone() if request.at is not None else contextlib.nullcontext():
             if request.at is not None:
+                if self._dropping_carries > 0:  # the test hook: the grip is lost as it begins
+                    self._dropping_carries -= 1
+                    self.gripper.open()
                 self._carry(np.array([0.0, 0.0, MOTION.carry_rise]))
                 drop += MOTION.carry_rise
                 centre = self.world.ground_truth_mesh().bounds.mean(axis=0)
@@ -303,10 +316,11 @@ class SimulatedRobot:
                         self.world.client.getContactPoints(self.world.object, table)
                     ),
                 )
+        still = self.gripper.sensing.touches(self.world.object)
         self.release(Empty())
         if not self.world.on_table():  # let go of beside the table: into the bin there
             self.world.into_bin()
-        return Empty()
+        return PlaceOutcome(held=still)
 
     @contextlib.contextmanager
     def _hand_alone(self) -> Iterator[None]:
@@ -385,8 +399,9 @@ class SimulatedRobot:
         )
 
     def _aimed_at(self, palm: np.ndarray) -> int:
-        """The index of the object a grasp at `palm` is for: the nearest to where it aims."""
-        return self.world.nearest_body(palm[:3, 3] + GRASP_REACH * palm[:3, 2])
+        """The index of the object a grasp at `palm` is for: the nearest to where the hand
+        closes (its open pads' centre; `GRASP_REACH` ahead for a hand without pads)."""
+        return self.world.nearest_body(transformed(self._closes_at, palm))
 
     def _objects(self) -> dict[str, int]:
         """Every object's body by the name a refusal gives it: 'object' when alone, else

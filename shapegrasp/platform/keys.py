@@ -38,6 +38,7 @@ from shapegrasp.schemas import (
     LiftOutcome,
     LiftRequest,
     Message,
+    PlaceOutcome,
     PlaceRequest,
     PlanJob,
     PreparedJob,
@@ -270,7 +271,10 @@ ROBOT_EXECUTE_GRASP = _robot("execute_grasp", GraspRequest, GraspOutcome, "appro
 ROBOT_LIFT = _robot("lift", LiftRequest, LiftOutcome, "lift and say whether it holds")
 ROBOT_RELEASE = _robot("release", Empty, Empty, "open the hand and back away")
 ROBOT_PLACE = _robot(
-    "place", PlaceRequest, Empty, "set the held object down (here or at a drop zone), let go"
+    "place",
+    PlaceRequest,
+    PlaceOutcome,
+    "set the held object down (here or at a drop zone), let go; say if it was still held",
 )
 ROBOT_TACTILE = _robot("tactile", Empty, TactileReading, "the contacts of the closed hand")
 ROBOT_FREE_SPACE = _robot("free_space", Empty, FreeSpace, "the space the hand swept")

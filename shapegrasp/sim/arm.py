@@ -128,6 +128,15 @@ class Arm:
             for hand_link in range(-1, self.client.getNumJoints(hand)):
                 self.client.setCollisionFilterPair(self.body, hand, arm_link, hand_link, 0)
 
+    def pass_through(self, body: int) -> None:
+        """Let the arm's links and `body` never collide in the simulation. The arm is placed
+        joint by joint, not driven by forces, so its contacts push nothing as a real arm
+        would; near a body, they only share the solver with the hand's fingers and slow
+        them. What the arm would touch is found by its checks (`refusal`) instead."""
+        for arm_link in [-1, *self.joints]:
+            for link in range(-1, self.client.getNumJoints(body)):
+                self.client.setCollisionFilterPair(self.body, body, arm_link, link, 0)
+
     def ready(self) -> None:
         """Back to the waiting pose."""
         self.place(np.array(READY))

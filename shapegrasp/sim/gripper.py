@@ -33,6 +33,10 @@ STALL_TRAVEL = 0.003
 """Fingers that moved less than this (rad or m) over the last STALL_STEPS steps have stopped
 closing (their speed alone jitters against a contact)."""
 STALL_STEPS = 12
+PAD_TORSION = 0.005
+"""Spinning friction of every link of the hand, m: a pad touches over a patch, which resists
+turning about its normal (about 2/3 μ a for a patch of radius a = 7.5 mm), where PyBullet's
+point contacts resist none, and a held object would swing slowly round its grasp axis."""
 LINKAGE_FORCE = 100.0
 """Force limit with which mimic joints follow their leaders: a stiff linkage, N or N·m."""
 REST_BEFORE_CLOSING = 0.1
@@ -111,6 +115,8 @@ class SimGripper:
         self.com_in_root = inertial_offset(client, self.body, BASE)
         for joint in range(count):  # no default velocity motors: only the controls below act
             client.setJointMotorControl2(self.body, joint, pybullet.VELOCITY_CONTROL, force=0)
+        for link in [BASE, *range(count)]:
+            client.changeDynamics(self.body, link, spinningFriction=PAD_TORSION)
         self.wrist = client.createConstraint(
             self.body,
             BASE,

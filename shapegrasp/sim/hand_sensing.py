@@ -69,6 +69,16 @@ class HandSensing:
         """What the pads feel of `target`; on `surface`, its true mesh in the world, if given."""
         return tactile.read(self.client, self.body, target, self.pads, surface)
 
+    def pad_centre(self) -> np.ndarray | None:
+        """The middle of the box around every tactile element's centre as the hand stands now,
+        in the world frame: where the hand closes on what it grasps (None without pads)."""
+        if not self.pads:
+            return None
+        frames = link_frames(self.client, self.body, sorted({pad.link for pad in self.pads}))
+        centres = [transformed(pad.centres, frames[pad.link]) for pad in self.pads]
+        centres = np.concatenate(centres)
+        return (centres.min(axis=0) + centres.max(axis=0)) / 2
+
     @functools.cached_property
     def _hulls(self) -> dict[int, np.ndarray]:
         return {link: mesh.convex_hull.vertices for link, mesh in self.surfaces.items()}

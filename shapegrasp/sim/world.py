@@ -205,8 +205,13 @@ class SimWorld:
             visualFramePosition=offset,
         )
         body = self.client.createMultiBody(mass, collision, visual)
-        self.client.changeDynamics(
-            body, -1, lateralFriction=friction, rollingFriction=1e-4, spinningFriction=1e-3
+        self.client.changeDynamics(  # anchored friction: a still grip does not creep
+            body,
+            -1,
+            lateralFriction=friction,
+            rollingFriction=1e-4,
+            spinningFriction=1e-3,
+            frictionAnchor=1,
         )
         names = [b.name for b in self.bodies]
         name = Path(path).stem
