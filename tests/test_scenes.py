@@ -133,12 +133,35 @@ def test_a_run_with_target_all_clears_three_objects_from_the_table(api, member, 
         assert record.metrics.chamfer_mm < 2 * record.hull.chamfer_mm
     assert {it.object_id for it in status.iterations} == {1, 2, 3}
     truth = robot(member, keys.ROBOT_GROUND_TRUTH, GroundTruthRequest())
-    assert all(pose.position[2] < -0.5 for pose in truth.poses)  # in the bin beside the table
+    in_bin = [pose.position[2] < -0.5 for pose in truth.poses]  # in the bin beside the table
+    assert all(in_bin), (truth.poses, status.objects, status.iterations[-1])
     listed = api.get(f"/runs/{status.run_id}/objects").json()
     assert [o["success"] for o in listed] == [True, True, True]
     mesh = api.get(f"/runs/{status.run_id}/objects/2/mesh")
     assert mesh.status_code == 200 and mesh.text.startswith(("v ", "#"))
     assert api.get(f"/runs/{status.run_id}/objects/9/mesh").status_code == 404
+
+
+def test_an_object_dropped_on_the_way_to_the_drop_zone_is_grasped_again_where_it_fell(
+    api, member, boxes
+):
+    body = {
+        "object": str(boxes[0]),
+        "others": [{"object": str(boxes[1])}],
+        "target": "all",
+        "dropping_carries": 1,
+        **SMALL,
+    }
+    status = finished(api, start_run(api, body))
+    assert status.state == "succeeded" and status.success, status.error
+    first = [it for it in status.iterations if it.object_id == 1]
+    assert first[0].grasp_success and first[0].note == "dropped on the way to the drop zone"
+    assert first[-1].grasp_success and first[-1].note is None
+    dropped = next(o for o in status.objects if o.object_id == 1)
+    assert dropped.success and dropped.placed and dropped.attempts == len(first) >= 2
+    assert [o.object_id for o in status.objects] == [1, 2]  # found again under its own id
+    truth = robot(member, keys.ROBOT_GROUND_TRUTH, GroundTruthRequest())
+    assert all(pose.position[2] < -0.5 for pose in truth.poses)
 
 
 @pytest.mark.parametrize(
@@ -181,6 +204,10 @@ def test_objects_keep_their_ids_where_they_stand_when_pushed_and_not_in_the_drop
     table.look(seen_at((0.2, 0.0), (0.0, -0.25), (-0.3, -0.3)), camera, target=3)
     assert list(table.objects) == [2, 3, 4]
     assert table.objects[3].centre[1] == pytest.approx(-0.25)
+    # a wrist camera's view of object 3 with object 2 at its centre: object 3 is the nearer one
+    wrist = seen_at((0.19, 0.0), (0.01, -0.24))
+    assert table.nearest(wrist, 3).points.mean(axis=0)[:2] == pytest.approx((0.01, -0.24))
+    assert table.nearest(seen_at(), 3) is None
 
 
 def test_what_a_neighbour_hides_from_the_camera_is_unknown_not_empty():

@@ -156,8 +156,9 @@ class Services:
     def release(self) -> None:
         self._robot(keys.ROBOT_RELEASE, Empty())
 
-    def place(self, height: float, at: tuple[float, float] | None = None) -> None:
-        self._robot(keys.ROBOT_PLACE, PlaceRequest(height=height, at=at))
+    def place(self, height: float, at: tuple[float, float] | None = None) -> bool:
+        """Set the held object down (`PlaceRequest`); whether it was still held."""
+        return self._robot(keys.ROBOT_PLACE, PlaceRequest(height=height, at=at)).held
 
     def tactile(self) -> TactileReading:
         return self._robot(keys.ROBOT_TACTILE, Empty())

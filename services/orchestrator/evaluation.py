@@ -60,6 +60,16 @@ class Evaluator:
         except Unreachable:
             return None
 
+    def identify(self, centre: tuple[float, float, float]) -> int | None:
+        """Which object of the scene stands at `centre` (world, m), with several
+        (simulation, `GroundTruth.index`); None otherwise."""
+        if not self.request.several:
+            return None
+        try:
+            return self.services.ground_truth(centre).index
+        except Unreachable:
+            return None
+
     def hull(self, gathered: RunCheckpoint) -> ShapeMetrics | None:
         """The convex hull of the view against the truth: the baseline a completion beats."""
         if gathered.ground_truth is None:

@@ -73,6 +73,7 @@ TABLE_AIM_HEIGHT = 0.05
 """m above the table where the table camera's optical axis first met it (`aim_of`)"""
 AIM_DISTANCE = 0.6
 """m ahead of a table camera whose axis meets the table farther, or not at all"""
+DROPPED = "dropped on the way to the drop zone"
 
 
 class RunLoop:
@@ -434,9 +435,11 @@ def _turn(
     records: dict[int, ObjectRecord],
 ) -> tuple[int, ObjectRecord, bool]:
     """One object's turn of a run with several: attempts until it is held (then set down in
-    the drop zone) or `max_iters` are spent, each recorded in `records` as it ends. Returns
-    the last iteration, the object's record and whether it was held."""
+    the drop zone) or `max_iters` are spent, each recorded in `records` as it ends; an object
+    dropped on the way to the drop zone ends the turn, to be looked at anew. Returns the last
+    iteration, the object's record and whether it was set down in the drop zone."""
     request, object_id = run.request, record.object_id
+    truth = run.evaluator.identify(record.centre)  # which it is, before a grasp moves it
     held = False
     while not held and record.attempts < request.max_iters:
         r += 1
@@ -448,12 +451,17 @@ def _turn(
             update = {"attempts": record.attempts + 1, "note": lost.message}
             run.info(f"object {object_id}: {lost.message}; on to the next", iteration=r)
             return r, record.model_copy(update=update), False
+        dropped = False
         if held:
             with run.stage(Stage.place, r):
-                run.services.place(MOTION.lift_height, at=request.drop_zone)
+                dropped = not run.services.place(MOTION.lift_height, at=request.drop_zone)
             run.grasping = run.aloft = False
-            run.info(f"object {object_id} held and set down in the drop zone", iteration=r)
+            message = DROPPED if dropped else "held and set down in the drop zone"
+            run.info(f"object {object_id} {message}", iteration=r)
         last, now = run.status.iterations[-1], run.evaluator.poses()
+        if dropped:
+            last = last.model_copy(update={"note": DROPPED})
+            run.save(iterations=[*run.status.iterations[:-1], last])
         if (moved := neighbours_moved(standing, now)) is not None:
             last = last.model_copy(update={"neighbours_moved_m": moved})
             run.save(iterations=[*run.status.iterations[:-1], last])
@@ -462,11 +470,14 @@ def _turn(
             "mesh": last.mesh or record.mesh,
             "metrics": last.metrics or record.metrics,
         }
-        if now is not None:
-            update["truth_index"] = now.index
-            update["placed"] = held and in_drop_zone(now.poses[now.index], request.drop_zone)
+        if now is not None and truth is not None:
+            placed = held and not dropped
+            update["truth_index"] = truth
+            update["placed"] = placed and in_drop_zone(now.poses[truth], request.drop_zone)
         record = records[object_id] = record.model_copy(update=update)
         run.save(objects=list(records.values()))
+        if dropped:
+            return r, record.model_copy(update={"note": DROPPED}), False
     return r, record, held
 
 
@@ -474,8 +485,10 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
     """Several objects (`RunRequest.several`): look at the table; grasp the target, or each
     object in turn (`target: all`, by id), each with up to `max_iters` attempts of its own
     that plan around the others; set each held object down in the drop zone, look again, go
-    on. Returns whether every target was held. A resumed run finds its objects again where
-    they stood, and begins its current object anew with the attempts it has left."""
+    on (an object dropped on the way is found where it fell, and its turn goes on with the
+    attempts it has left). Returns whether every target was held. A resumed run finds its
+    objects again where they stood, and begins its current object anew with the attempts it
+    has left."""
     request, table = run.request, run.table
     records = {o.object_id: o for o in run.status.objects}
     checkpoint = run.store.checkpoint(run.run_id) if resume else None
@@ -487,12 +500,14 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
         run.recover(checkpoint)
     r = max((it.iteration for it in run.status.iterations), default=0)
     home = None  # where the table camera looked at the first view
+    fell = None  # the object dropped on the way to the drop zone, to be found where it fell
     while True:
         with run.stage(Stage.capture, r):
             frame = look_at_the_table(run, home)
         home = home or aim_of(frame)
         with run.stage(Stage.segment, r):
-            found = run.look(frame)
+            found = run.look(frame, fell)
+        fell = None
         for object_id, on_table in table.objects.items():
             kept = records.get(object_id)
             seen = on_table.record()
@@ -519,10 +534,11 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
             continue
         seen = seen_whole(run, r, frame, run.targeted(found))
         gathered, metrics = loop.first_view(r, seen, restart=False)
-        record = records[object_id].model_copy(
+        kept = records[object_id]
+        record = kept.model_copy(
             update={
-                "initial": metrics,
-                "hull": run.evaluator.hull(gathered),
+                "initial": kept.initial or metrics,
+                "hull": kept.hull or run.evaluator.hull(gathered),
                 "mesh": str(run.artifacts.mesh(loop.tag(r))),
                 "metrics": metrics,
             }
@@ -535,6 +551,10 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
         else:
             run.store.save_checkpoint(gathered)
         r, record, held = _turn(run, loop, r, gathered, record, records)
+        fell = object_id if record.note == DROPPED else None
+        if fell is not None and record.attempts < request.max_iters:
+            records[object_id] = record.model_copy(update={"note": None})  # on, from a new view
+            continue
         if not held and record.note is None:
             record = record.model_copy(update={"note": f"not held in {record.attempts} attempts"})
         records[object_id] = record.model_copy(update={"success": held})

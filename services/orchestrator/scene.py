@@ -131,6 +131,17 @@ class Table:
         centre = seen.cloud.points.mean(axis=0)[:2]
         return bool(np.linalg.norm(centre - self.drop_zone) < DROP_RADIUS)
 
+    def nearest(self, found: SegmentResult, object_id: int) -> PointCloud | None:
+        """The object of another view (`SegmentResult.objects`) whose centre lies nearest where
+        `object_id` was last seen; None when that view found none."""
+        if not found.objects:
+            return None
+        last = self.objects[object_id].centre
+        return min(
+            (o.cloud for o in found.objects),
+            key=lambda cloud: float(np.linalg.norm(cloud.points.mean(axis=0) - last)),
+        )
+
     def neighbours(self, object_id: int) -> list[OnTable]:
         return [o for i, o in self.objects.items() if i != object_id]
 

@@ -32,15 +32,21 @@ first turn centres the part it saw, the second the whole that this turn brought 
 
 
 def wrist_view(run: RunControl, r: int, grasp: GraspCandidate, pose: Pose) -> list[PointCloud]:
-    """The object seen by the wrist camera at pre-grasp, in the canonical frame."""
+    """The object seen by the wrist camera at pre-grasp, in the canonical frame; with several
+    on the table, the one seen nearest where the table camera last saw it."""
     with run.stage(Stage.wrist, r):
         frame = run.services.capture(grasp.pose.backed_off(MOTION.pre_grasp_distance))
+        several = run.table is not None
         try:
-            found = run.services.segment(frame)
+            found = run.services.segment(frame, all_objects=several)
         except ShapeGraspError as error:
             run.info(f"wrist view not used: {error.message}", iteration=r)
             return []
-        [cloud] = run.services.to_canonical([found.cloud], pose)
+        seen = run.table.nearest(found, run.object_id) if several else found.cloud
+        if seen is None:
+            run.info("wrist view not used: no object in it", iteration=r)
+            return []
+        [cloud] = run.services.to_canonical([seen], pose)
     run.artifacts.write_wrist_view(r, cloud)
     return [cloud]
 
