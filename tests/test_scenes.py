@@ -164,6 +164,41 @@ def test_an_object_dropped_on_the_way_to_the_drop_zone_is_grasped_again_where_it
     assert all(pose.position[2] < -0.5 for pose in truth.poses)
 
 
+def test_an_object_hidden_from_the_table_camera_is_found_from_above_and_cleared(
+    api, member, tmp_path
+):
+    """A block wider than the hand opens stands between the table camera (0.58 m along −x)
+    and a small box: once the block has had its attempts, the wrist camera surveys the table
+    from above, finds the box and it is cleared."""
+    block, small = tmp_path / "block.obj", tmp_path / "small_box.obj"
+    trimesh.creation.box((0.12, 0.12, 0.20)).export(block)
+    trimesh.creation.box((0.04, 0.04, 0.04)).export(small)
+    others = [PlacedObject(object=str(small), position=(0.06, 0.0), yaw=0.0)]
+    robot(
+        member,
+        keys.ROBOT_SCENE,
+        SceneRequest(object=str(block), position=(-0.08, 0.0), others=others),
+    )
+    frame = robot(member, keys.ROBOT_CAPTURE, CaptureRequest())
+    seen = member.call(keys.PERCEPTION_SEGMENT, SegmentRequest(frame=frame, all_objects=True))
+    assert len(seen.objects) == 1  # the table camera sees the block alone
+    body = {
+        "object": str(block),
+        "object_position": [-0.08, 0.0],
+        "others": [{"object": str(small), "position": [0.06, 0.0], "yaw": 0.0}],
+        "target": "all",
+        **SMALL,
+        "max_iters": 2,
+    }
+    status = finished(api, start_run(api, body))
+    assert status.state == "succeeded" and not status.success, status.error
+    block_record, box_record = status.objects
+    assert not block_record.success and box_record.success and box_record.placed
+    assert box_record.truth_index == 1
+    truth = robot(member, keys.ROBOT_GROUND_TRUTH, GroundTruthRequest())
+    assert truth.poses[1].position[2] < -0.5 and truth.poses[0].position[2] > -0.01
+
+
 @pytest.mark.parametrize(
     ("extra", "words"),
     [

@@ -37,6 +37,7 @@ from shapegrasp.schemas import (
     Pose,
     RGBDFrame,
     RunCheckpoint,
+    RunRequest,
     RunState,
     RunStatus,
     SegmentResult,
@@ -65,7 +66,13 @@ from shapegrasp.services.orchestrator.evidence import (
     with_grasp,
 )
 from shapegrasp.services.orchestrator.scene import Table
-from shapegrasp.services.orchestrator.viewing import relocate, seen_whole, track_closed, wrist_view
+from shapegrasp.services.orchestrator.viewing import (
+    relocate,
+    seen_whole,
+    survey,
+    track_closed,
+    wrist_view,
+)
 
 log = logging.getLogger(__name__)
 
@@ -481,6 +488,29 @@ def _turn(
     return r, record, held
 
 
+def _note_seen(run: RunControl, records: dict[int, ObjectRecord]) -> None:
+    """Record where the last view saw each object on the table (a new one gets its record)."""
+    for object_id, on_table in run.table.objects.items():
+        kept = records.get(object_id)
+        seen = on_table.record()
+        records[object_id] = (
+            seen
+            if kept is None
+            else kept.model_copy(update={"centre": seen.centre, "points": seen.points})
+        )
+    run.save(objects=list(records.values()))
+
+
+def _wanted(request: RunRequest, records: dict[int, ObjectRecord]) -> list[int]:
+    """The objects the run grasps: every one known (`target: all`), or the one."""
+    return list(records) if request.target == "all" else [request.target]
+
+
+def _waiting(request: RunRequest, records: dict[int, ObjectRecord]) -> list[int]:
+    """The objects to grasp that have no outcome yet."""
+    return [i for i in _wanted(request, records) if i not in records or records[i].success is None]
+
+
 def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
     """Several objects (`RunRequest.several`): look at the table; grasp the target, or each
     object in turn (`target: all`, by id), each with up to `max_iters` attempts of its own
@@ -501,24 +531,23 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
     r = max((it.iteration for it in run.status.iterations), default=0)
     home = None  # where the table camera looked at the first view
     fell = None  # the object dropped on the way to the drop zone, to be found where it fell
+    surveyed: set[int] | None = None  # the objects known at the last survey from above
     while True:
         with run.stage(Stage.capture, r):
             frame = look_at_the_table(run, home)
         home = home or aim_of(frame)
         with run.stage(Stage.segment, r):
             found = run.look(frame, fell)
-        fell = None
-        for object_id, on_table in table.objects.items():
-            kept = records.get(object_id)
-            seen = on_table.record()
-            records[object_id] = (
-                seen
-                if kept is None
-                else kept.model_copy(update={"centre": seen.centre, "points": seen.points})
-            )
-        run.save(objects=list(records.values()))
-        wanted = list(records) if request.target == "all" else [request.target]
-        waiting = [i for i in wanted if i not in records or records[i].success is None]
+        fell, from_above = None, False
+        _note_seen(run, records)
+        waiting = _waiting(request, records)
+        if not waiting and request.target == "all" and surveyed != set(records):
+            surveyed = set(records)
+            if (above := survey(run, r, home)) is not None:
+                with run.stage(Stage.segment, r):
+                    frame, found, from_above = above, run.look(above), True
+                _note_seen(run, records)
+                waiting = _waiting(request, records)
         if not waiting:
             break
         run.object_id = object_id = waiting[0]
@@ -532,7 +561,8 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
             )
             run.info(f"object {object_id} is {note}")
             continue
-        seen = seen_whole(run, r, frame, run.targeted(found))
+        targeted = run.targeted(found)
+        seen = (frame, targeted) if from_above else seen_whole(run, r, frame, targeted)
         gathered, metrics = loop.first_view(r, seen, restart=False)
         kept = records[object_id]
         record = kept.model_copy(
@@ -559,7 +589,7 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
             record = record.model_copy(update={"note": f"not held in {record.attempts} attempts"})
         records[object_id] = record.model_copy(update={"success": held})
         run.save(objects=list(records.values()))
-    return all(records[i].success for i in wanted)
+    return all(records[i].success for i in _wanted(request, records))
 
 
 def execute(run: RunControl, resume: bool = False) -> RunStatus:

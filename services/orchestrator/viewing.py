@@ -1,10 +1,13 @@
 """Keeping the object in view and knowing where it is: the table camera turned to an object at
-the image's edge, the wrist view at pre-grasp, tracking under the closed hand, and finding the
-object again from its shape when the first view no longer registers."""
+the image's edge, the wrist view at pre-grasp, the wrist camera's survey of the table from
+above, tracking under the closed hand, and finding the object again from its shape when the
+first view no longer registers."""
 
 from __future__ import annotations
 
+import numpy as np
 import trimesh
+from scipy.spatial.transform import Rotation
 
 from shapegrasp.platform.errors import InvalidRequest, ShapeGraspError
 from shapegrasp.schemas import (
@@ -26,6 +29,9 @@ SHAPE_SEEN_THROUGH = 0.10
 """at most this share of O_{r-1}'s points, placed by the pose found from it, may lie where the
 camera sees farther: a whole surface has more points at its silhouette than a view (5 % for
 a tipped shape at its true pose), a wrong pose puts many where the table shows"""
+SURVEY_HEIGHT = 0.6
+"""m above the table from which the wrist camera, looking straight down, surveys it: its view
+(42° high, 55° wide) spans 0.46 × 0.62 m there"""
 AIM_TRIES = 2
 """how often the table camera turns towards an object that reaches the image's edge: the
 first turn centres the part it saw, the second the whole that this turn brought into view"""
@@ -49,6 +55,20 @@ def wrist_view(run: RunControl, r: int, grasp: GraspCandidate, pose: Pose) -> li
         [cloud] = run.services.to_canonical([seen], pose)
     run.artifacts.write_wrist_view(r, cloud)
     return [cloud]
+
+
+def survey(run: RunControl, r: int, over: tuple[float, float, float]) -> RGBDFrame | None:
+    """A frame of the wrist camera looking straight down on the table from `SURVEY_HEIGHT`
+    above `over` (x, y): it sees what stands hidden behind other objects from the table
+    camera. None, with why, for a robot that cannot take it."""
+    down = Rotation.from_euler("x", np.pi).as_quat()
+    palm = Pose(position=(over[0], over[1], SURVEY_HEIGHT), orientation=tuple(down))
+    try:
+        with run.stage(Stage.capture, r):
+            return run.services.capture(palm)
+    except ShapeGraspError as error:
+        run.info(f"no survey of the table from above: {error.message}", iteration=r)
+        return None
 
 
 def seen_whole(
