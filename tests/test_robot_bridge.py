@@ -132,7 +132,7 @@ def test_a_lifted_box_is_placed_back_upright_where_it_stood_and_let_go(robot, tm
     robot.execute_grasp(top_grasp(0.10))
     assert robot.lift(LiftRequest(height=0.10)).held
     lifted = robot.world.ground_truth_pose().matrix()
-    robot.place(PlaceRequest(height=0.10))
+    assert robot.place(PlaceRequest(height=0.10)).held
     after = robot.world.ground_truth_pose().matrix()
     assert np.linalg.norm(after[:2, 3] - lifted[:2, 3]) < 0.005  # straight down
     assert abs(after[2, 3] - before[2, 3]) < 0.002  # on the table again
@@ -140,6 +140,19 @@ def test_a_lifted_box_is_placed_back_upright_where_it_stood_and_let_go(robot, tm
     assert not robot.gripper.sensing.touches(robot.world.object)  # the hand let go
     with pytest.raises(Conflict):
         robot.place(PlaceRequest(height=0.10))  # nothing is held now
+
+
+@pytest.mark.parametrize("drops", [0, 1])
+def test_a_carry_to_the_bin_says_whether_the_box_was_still_held(robot, tmp_path, drops):
+    path = box(tmp_path, (0.05, 0.06, 0.10))
+    robot.scene(SceneRequest(object=path, dropping_carries=drops))
+    robot.execute_grasp(top_grasp(0.10))
+    assert robot.lift(LiftRequest(height=0.10)).held
+    assert robot.place(PlaceRequest(height=0.10, at=(0.15, -0.55))).held is (drops == 0)
+    if drops:  # lost as the carry began: back on the table
+        assert robot.world.ground_truth_mesh().bounds[0, 2] < 0.005
+    else:  # let go of beside the table: in the bin
+        assert robot.world.ground_truth_pose().position[2] < -0.5
 
 
 def test_a_side_grasp_across_a_can_holds_it_and_both_pads_feel_its_curve(robot, tmp_path):

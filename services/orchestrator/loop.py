@@ -81,6 +81,8 @@ TABLE_AIM_HEIGHT = 0.05
 AIM_DISTANCE = 0.6
 """m ahead of a table camera whose axis meets the table farther, or not at all"""
 DROPPED = "dropped on the way to the drop zone"
+"""the note of an attempt, and of an object's record, whose object the robot's `place` found
+no longer in the hand"""
 
 
 class RunLoop:
@@ -440,11 +442,12 @@ def _turn(
     gathered: RunCheckpoint,
     record: ObjectRecord,
     records: dict[int, ObjectRecord],
-) -> tuple[int, ObjectRecord, bool]:
+) -> tuple[int, ObjectRecord, bool, bool]:
     """One object's turn of a run with several: attempts until it is held (then set down in
     the drop zone) or `max_iters` are spent, each recorded in `records` as it ends; an object
     dropped on the way to the drop zone ends the turn, to be looked at anew. Returns the last
-    iteration, the object's record and whether it was set down in the drop zone."""
+    iteration, the object's record, whether it was set down in the drop zone and whether it
+    was dropped on the way there."""
     request, object_id = run.request, record.object_id
     truth = run.evaluator.identify(record.centre)  # which it is, before a grasp moves it
     held = False
@@ -457,7 +460,7 @@ def _turn(
             run.leave_robot_open()
             update = {"attempts": record.attempts + 1, "note": lost.message}
             run.info(f"object {object_id}: {lost.message}; on to the next", iteration=r)
-            return r, record.model_copy(update=update), False
+            return r, record.model_copy(update=update), False, False
         dropped = False
         if held:
             with run.stage(Stage.place, r):
@@ -484,8 +487,8 @@ def _turn(
         record = records[object_id] = record.model_copy(update=update)
         run.save(objects=list(records.values()))
         if dropped:
-            return r, record.model_copy(update={"note": DROPPED}), False
-    return r, record, held
+            return r, record.model_copy(update={"note": DROPPED}), False, True
+    return r, record, held, False
 
 
 def _note_seen(run: RunControl, records: dict[int, ObjectRecord]) -> None:
@@ -499,6 +502,17 @@ def _note_seen(run: RunControl, records: dict[int, ObjectRecord]) -> None:
             else kept.model_copy(update={"centre": seen.centre, "points": seen.points})
         )
     run.save(objects=list(records.values()))
+
+
+def _survey_due(
+    request: RunRequest, records: dict[int, ObjectRecord], found: list[int] | None
+) -> bool:
+    """Whether to survey the table from above now that no object seen waits: with `target:
+    all`, first, and again only while every object the last survey found anew (`found`) was
+    cleared, so that one it finds but the hand cannot hold ends the run, not another survey."""
+    if request.target != "all":
+        return False
+    return found is None or (bool(found) and all(records[i].success for i in found))
 
 
 def _wanted(request: RunRequest, records: dict[int, ObjectRecord]) -> list[int]:
@@ -531,7 +545,7 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
     r = max((it.iteration for it in run.status.iterations), default=0)
     home = None  # where the table camera looked at the first view
     fell = None  # the object dropped on the way to the drop zone, to be found where it fell
-    surveyed: set[int] | None = None  # the objects known at the last survey from above
+    survey_found: list[int] | None = None  # the ids the last survey from above found anew
     while True:
         with run.stage(Stage.capture, r):
             frame = look_at_the_table(run, home)
@@ -541,12 +555,13 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
         fell, from_above = None, False
         _note_seen(run, records)
         waiting = _waiting(request, records)
-        if not waiting and request.target == "all" and surveyed != set(records):
-            surveyed = set(records)
+        if not waiting and _survey_due(request, records, survey_found):
+            known, survey_found = set(records), []
             if (above := survey(run, r, home)) is not None:
                 with run.stage(Stage.segment, r):
                     frame, found, from_above = above, run.look(above), True
                 _note_seen(run, records)
+                survey_found = [i for i in records if i not in known]
                 waiting = _waiting(request, records)
         if not waiting:
             break
@@ -563,8 +578,8 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
             continue
         targeted = run.targeted(found)
         seen = (frame, targeted) if from_above else seen_whole(run, r, frame, targeted)
-        gathered, metrics = loop.first_view(r, seen, restart=False)
         kept = records[object_id]
+        gathered, metrics = loop.first_view(r, seen, restart=kept.attempts > 0)
         record = kept.model_copy(
             update={
                 "initial": kept.initial or metrics,
@@ -580,10 +595,10 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
             run.began(initial, gathered)
         else:
             run.store.save_checkpoint(gathered)
-        r, record, held = _turn(run, loop, r, gathered, record, records)
-        fell = object_id if record.note == DROPPED else None
-        if fell is not None and record.attempts < request.max_iters:
+        r, record, held, dropped = _turn(run, loop, r, gathered, record, records)
+        if dropped and record.attempts < request.max_iters:
             records[object_id] = record.model_copy(update={"note": None})  # on, from a new view
+            fell = object_id
             continue
         if not held and record.note is None:
             record = record.model_copy(update={"note": f"not held in {record.attempts} attempts"})

@@ -132,14 +132,16 @@ class Table:
         return bool(np.linalg.norm(centre - self.drop_zone) < DROP_RADIUS)
 
     def nearest(self, found: SegmentResult, object_id: int) -> PointCloud | None:
-        """The object of another view (`SegmentResult.objects`) whose centre lies nearest where
-        `object_id` was last seen; None when that view found none."""
-        if not found.objects:
+        """The object of another view (`SegmentResult.objects`) whose centre lies nearest (x, y)
+        where `object_id` was last seen; None when that view found none, or the object is not
+        on the table."""
+        known = self.objects.get(object_id)
+        if not found.objects or known is None:
             return None
-        last = self.objects[object_id].centre
+        last = known.centre[:2]
         return min(
             (o.cloud for o in found.objects),
-            key=lambda cloud: float(np.linalg.norm(cloud.points.mean(axis=0) - last)),
+            key=lambda cloud: float(np.linalg.norm(cloud.points.mean(axis=0)[:2] - last)),
         )
 
     def neighbours(self, object_id: int) -> list[OnTable]:

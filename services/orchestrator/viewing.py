@@ -9,7 +9,7 @@ import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from shapegrasp.platform.errors import InvalidRequest, ShapeGraspError
+from shapegrasp.platform.errors import Infeasible, InvalidRequest, ShapeGraspError
 from shapegrasp.schemas import (
     MOTION,
     GraspCandidate,
@@ -59,16 +59,16 @@ def wrist_view(run: RunControl, r: int, grasp: GraspCandidate, pose: Pose) -> li
 
 def survey(run: RunControl, r: int, over: tuple[float, float, float]) -> RGBDFrame | None:
     """A frame of the wrist camera looking straight down on the table from `SURVEY_HEIGHT`
-    above `over` (x, y): it sees what stands hidden behind other objects from the table
-    camera. None, with why, for a robot that cannot take it."""
+    above `over` (its x and y): it sees what stands hidden behind other objects from the
+    table camera. None, with why, for a robot that refuses to take it."""
     down = Rotation.from_euler("x", np.pi).as_quat()
     palm = Pose(position=(over[0], over[1], SURVEY_HEIGHT), orientation=tuple(down))
-    try:
-        with run.stage(Stage.capture, r):
+    with run.stage(Stage.capture, r):
+        try:
             return run.services.capture(palm)
-    except ShapeGraspError as error:
-        run.info(f"no survey of the table from above: {error.message}", iteration=r)
-        return None
+        except (InvalidRequest, Infeasible) as error:
+            run.info(f"no survey of the table from above: {error.message}", iteration=r)
+            return None
 
 
 def seen_whole(

@@ -120,7 +120,8 @@ class SimulatedRobot:
         self._failing_lifts = 0
         self._toppling_grasps = 0
         self._dropping_carries = 0
-        self._closes_at = np.array([0.0, 0.0, GRASP_REACH])
+        self._closes_at = np.zeros(3)
+        """where the open hand closes, in the palm frame (`_aimed_at`; set by `scene`)"""
 
     def close(self) -> None:
         self.world.close()
@@ -167,9 +168,12 @@ class SimulatedRobot:
                 self.arm.pass_through(placed.body)
             self.gripper.carrier = self.arm.carry
         self.gripper.park()
-        pads = self.gripper.sensing.pad_centre()
-        if pads is not None:
-            self._closes_at = transformed(pads, np.linalg.inv(self.gripper.palm_pose()))
+        pads = self.gripper.sensing.pad_centre()  # open, in the `open` pre-shape
+        self._closes_at = (
+            np.array([0.0, 0.0, GRASP_REACH])
+            if pads is None
+            else transformed(pads, np.linalg.inv(self.gripper.palm_pose()))
+        )
         self.workspace = request.workspace
         self._failing_lifts = request.failing_lifts
         self._toppling_grasps = request.toppling_grasps
