@@ -31,7 +31,7 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.services.completion.household import HOUSEHOLD
 from shapegrasp.services.perception.deproject import deproject
-from shapegrasp.services.perception.segment import segment
+from shapegrasp.services.perception.segment import segment, segment_all
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
 from shapegrasp.sim.collision import cache_dir, convex_parts
 from shapegrasp.sim.gripper_spec import GRIPPERS, resolve_gripper
@@ -140,6 +140,17 @@ def test_a_lifted_box_is_placed_back_upright_where_it_stood_and_let_go(robot, tm
     assert not robot.gripper.sensing.touches(robot.world.object)  # the hand let go
     with pytest.raises(Conflict):
         robot.place(PlaceRequest(height=0.10))  # nothing is held now
+
+
+def test_the_wrist_camera_above_the_table_sees_the_box_at_its_centre(
+    robot, tmp_path
+):
+    robot.scene(SceneRequest(object=box(tmp_path, (0.05, 0.06, 0.10)), arm="kuka_iiwa"))
+    above = Pose(position=(0.0, 0.0, 0.6), orientation=DOWN)
+    frame = robot.capture(CaptureRequest(camera="wrist", palm=above))
+    [seen] = segment_all(frame)
+    assert np.linalg.norm(seen.points.mean(axis=0)[:2]) < 0.02  # the box, at the centre
+    assert robot.world.client.getBasePositionAndOrientation(robot.arm.body)[0][2] > -1.0
 
 
 @pytest.mark.parametrize("drops", [0, 1])

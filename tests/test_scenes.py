@@ -125,7 +125,8 @@ def test_a_run_with_target_all_clears_three_objects_from_the_table(api, member, 
         **SMALL,
     }
     status = finished(api, start_run(api, body))
-    assert status.state == "succeeded" and status.success, status.error
+    notes = [(o.object_id, o.success, o.note, o.centre) for o in status.objects]
+    assert status.state == "succeeded" and status.success, (status.error, notes)
     assert [o.object_id for o in status.objects] == [1, 2, 3]
     for record in status.objects:
         assert record.success and 1 <= record.attempts <= SMALL["max_iters"]

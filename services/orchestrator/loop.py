@@ -456,7 +456,7 @@ def _turn(
         standing = run.evaluator.poses()
         try:
             gathered, held = loop.iteration(r, gathered, track=record.attempts > 0)
-        except NotFound as lost:  # knocked off the table, or out of view, on its try
+        except (NotFound, InvalidRequest) as lost:  # knocked off, out of view, view unusable
             run.leave_robot_open()
             update = {"attempts": record.attempts + 1, "note": lost.message}
             run.info(f"object {object_id}: {lost.message}; on to the next", iteration=r)
@@ -576,10 +576,17 @@ def clear(run: RunControl, loop: RunLoop, resume: bool) -> bool:
             )
             run.info(f"object {object_id} is {note}")
             continue
-        targeted = run.targeted(found)
-        seen = (frame, targeted) if from_above else seen_whole(run, r, frame, targeted)
         kept = records[object_id]
-        gathered, metrics = loop.first_view(r, seen, restart=kept.attempts > 0)
+        try:
+            targeted = run.targeted(found)
+            seen = (frame, targeted) if from_above else seen_whole(run, r, frame, targeted)
+            gathered, metrics = loop.first_view(r, seen, restart=kept.attempts > 0)
+        except (NotFound, InvalidRequest) as unusable:  # e.g. too large to be one object
+            records[object_id] = kept.model_copy(
+                update={"success": False, "note": unusable.message}
+            )
+            run.info(f"object {object_id}: {unusable.message}; on to the next", iteration=r)
+            continue
         record = kept.model_copy(
             update={
                 "initial": kept.initial or metrics,

@@ -50,6 +50,9 @@ class SegmentConfig:
     min_object_points: int = 40
     """a cluster of fewer coarse points than this (6 cm² at 4 mm) is no object on its own,
     when every object is segmented"""
+    min_object_height: float = 0.01
+    """m: a cluster whose highest point stands less than this over the table plane is no object
+    when every object is segmented (depth noise on the table seen from above)"""
     min_piece: int = 40
     """a piece of fewer coarse points than this (a highlight) is part of what it touches"""
     normal_radius: float = 0.012
@@ -319,7 +322,8 @@ def segment_all(frame: RGBDFrame, config: SegmentConfig | None = None) -> list[S
     for part in every_object(world[selected], _colours(frame, selected), config):
         mask = np.zeros_like(selected)
         mask[selected] = part
-        if mask.sum() >= config.min_points:
+        tallest = float((world[mask] @ plane[:3] + plane[3]).max())  # plane: the frame has no mask
+        if mask.sum() >= config.min_points and tallest >= config.min_object_height:
             out.append(_segmentation(frame, world, mask, plane, config))
     return out
 

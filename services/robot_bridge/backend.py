@@ -228,8 +228,9 @@ class SimulatedRobot:
             if request.look_at is not None:
                 self.world.aim_camera(np.array(request.look_at))
             return self.world.capture()
-        with self.gripper.trial():
-            self.gripper.park()  # the simulated wrist camera does not see the hand
+        arm = self.arm.out_of_sight() if self.arm is not None else contextlib.nullcontext()
+        with self.gripper.trial(), arm:
+            self.gripper.park()  # the simulated wrist camera sees neither the hand nor the arm
             return self.world.capture_from(request.palm.matrix())
 
     def check_grasp(self, request: GraspRequest) -> GraspCheck:

@@ -17,7 +17,9 @@ arm's links are in the world as the hand moves.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +32,8 @@ from shapegrasp.sim.body import matrix
 
 URDF = f"{pybullet_data.getDataPath()}/kuka_iiwa/model.urdf"
 BASE = (0.55, 0.0, 0.0)
+OUT_OF_SIGHT = (0.0, 0.0, -20.0)
+"""where the arm's base stands while the wrist camera takes a frame (`Arm.out_of_sight`)"""
 """the arm's base on the table, m: across the table from the camera (which looks along +x)"""
 BASE_YAW = np.pi
 """the base faces the object at the table's centre"""
@@ -136,6 +140,18 @@ class Arm:
         for arm_link in [-1, *self.joints]:
             for link in range(-1, self.client.getNumJoints(body)):
                 self.client.setCollisionFilterPair(self.body, body, arm_link, link, 0)
+
+    @contextlib.contextmanager
+    def out_of_sight(self) -> Iterator[None]:
+        """The arm stands far below the table inside the block, for a frame of the camera on
+        its wrist: that camera sees the table from where the arm holds it, not the arm where
+        the simulated one waits."""
+        position, orientation = self.client.getBasePositionAndOrientation(self.body)
+        self.client.resetBasePositionAndOrientation(self.body, OUT_OF_SIGHT, orientation)
+        try:
+            yield
+        finally:
+            self.client.resetBasePositionAndOrientation(self.body, position, orientation)
 
     def ready(self) -> None:
         """Back to the waiting pose."""
