@@ -142,9 +142,7 @@ def test_a_lifted_box_is_placed_back_upright_where_it_stood_and_let_go(robot, tm
         robot.place(PlaceRequest(height=0.10))  # nothing is held now
 
 
-def test_the_wrist_camera_above_the_table_sees_the_box_at_its_centre(
-    robot, tmp_path
-):
+def test_the_wrist_camera_above_the_table_sees_the_box_at_its_centre(robot, tmp_path):
     robot.scene(SceneRequest(object=box(tmp_path, (0.05, 0.06, 0.10)), arm="kuka_iiwa"))
     above = Pose(position=(0.0, 0.0, 0.6), orientation=DOWN)
     frame = robot.capture(CaptureRequest(camera="wrist", palm=above))
