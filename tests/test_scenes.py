@@ -80,6 +80,25 @@ def test_two_touching_boxes_of_different_colours_are_segmented_as_two_objects(me
     assert abs(truth.poses[0].position[1] - truth.poses[1].position[1]) < BOX[1] + 0.005
 
 
+@pytest.mark.parametrize("depth", ["perfect", "active_stereo"])
+def test_a_bar_that_a_nearer_box_cuts_in_two_is_segmented_as_one_object(member, tmp_path, depth):
+    tall, bar = tmp_path / "tall.obj", tmp_path / "bar.obj"
+    trimesh.creation.box((0.05, 0.05, 0.15)).export(tall)
+    trimesh.creation.box((0.04, 0.20, 0.04)).export(bar)
+    scene = SceneRequest(  # the table camera looks along +x: the box hides the bar's middle
+        object=str(tall),
+        position=(0.0, 0.0),
+        others=[PlacedObject(object=str(bar), position=(0.08, 0.0), yaw=0.0)],
+        depth=depth,
+    )
+    robot(member, keys.ROBOT_SCENE, scene)
+    frame = robot(member, keys.ROBOT_CAPTURE, CaptureRequest())
+    found = member.call(keys.PERCEPTION_SEGMENT, SegmentRequest(frame=frame, all_objects=True))
+    assert len(found.objects) == 2
+    behind = max(found.objects, key=lambda o: o.cloud.points[:, 0].mean()).cloud.points
+    assert behind[:, 1].min() < -0.07 and behind[:, 1].max() > 0.07  # both of its ends
+
+
 def test_a_grasp_between_two_neighbours_that_would_hit_one_is_rejected_naming_it(member, boxes):
     middle = trimesh.creation.box(BOX).apply_translation((0.0, 0.0, BOX[2] / 2))
     beside = {
@@ -244,6 +263,23 @@ def test_objects_keep_their_ids_where_they_stand_when_pushed_and_not_in_the_drop
     wrist = seen_at((0.19, 0.0), (0.01, -0.24))
     assert table.nearest(wrist, 3).points.mean(axis=0)[:2] == pytest.approx((0.01, -0.24))
     assert table.nearest(seen_at(), 3) is None
+
+
+def test_a_view_of_part_of_the_table_forgets_no_object_and_adds_none():
+    camera = CameraView(
+        intrinsics=CameraIntrinsics(width=640, height=480, fx=600, fy=600, cx=319.5, cy=239.5),
+        pose=Pose(),
+    )
+    table = Table(drop_zone=(0.15, -0.5))
+    table.look(seen_at((0.0, 0.0), (0.2, 0.1), (-0.2, -0.15)), camera)
+    # the camera turned to object 3: objects 1 and 2 are out of view, a speck in view is new
+    table.look(seen_at((-0.21, -0.15), (-0.3, -0.3)), camera, target=3, whole=False)
+    assert list(table.objects) == [1, 2, 3]
+    assert table.objects[2].centre[:2] == pytest.approx((0.2, 0.1))
+    assert table.objects[3].centre[0] == pytest.approx(-0.21)
+    # back home, the whole table: object 2 keeps its id where it stands
+    table.look(seen_at((0.0, 0.0), (0.2, 0.1)), camera)
+    assert list(table.objects) == [1, 2]
 
 
 def test_what_a_neighbour_hides_from_the_camera_is_unknown_not_empty():

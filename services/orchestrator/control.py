@@ -83,19 +83,23 @@ class RunControl:
         if time.time() - (self.status.started_at or time.time()) > self.request.time_limit_s:
             raise Timeout(f"the run's time limit of {self.request.time_limit_s:g} s is spent")
 
-    def look(self, frame: RGBDFrame, target: int | None = None) -> SegmentResult:
+    def look(
+        self, frame: RGBDFrame, target: int | None = None, whole: bool = True
+    ) -> SegmentResult:
         """Every object in `frame`, matched to the table's ids (`Table.look`; `target`, the
-        object the run grasps, keeps its id should it have moved)."""
+        object the run grasps, keeps its id should it have moved; a view that is not `whole`
+        forgets and adds none)."""
         found = self.services.segment(frame, all_objects=True)
-        self.table.look(found, frame.view(), target)
+        self.table.look(found, frame.view(), target, whole)
         return found
 
     def segment(self, frame: RGBDFrame) -> SegmentResult:
-        """The object in `frame`: with several, every object seen (`look`), and the one the
-        run grasps now; raises NotFound when it is no longer on the table."""
+        """The object in `frame`: with several, every object seen (`look`, a view during the
+        object's turn, perhaps of part of the table), and the one the run grasps now; raises
+        NotFound when it is no longer on the table."""
         if self.table is None:
             return self.services.segment(frame)
-        return self.targeted(self.look(frame, self.object_id))
+        return self.targeted(self.look(frame, self.object_id, whole=False))
 
     def targeted(self, found: SegmentResult) -> SegmentResult:
         """`found` with the object the run grasps now as its object (`SegmentResult.cloud`)."""

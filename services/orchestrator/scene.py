@@ -80,13 +80,23 @@ class Table:
         """where each recorded object stood, until the first view"""
         self._next_id = max(self._remembered, default=0) + 1
 
-    def look(self, found: SegmentResult, camera: CameraView, target: int | None = None) -> None:
+    def look(
+        self,
+        found: SegmentResult,
+        camera: CameraView,
+        target: int | None = None,
+        whole: bool = True,
+    ) -> None:
         """Take a new view's objects (`SegmentResult.objects`, in perception's order): each
         keeps the id of the known object it stands where (within `MATCH_DISTANCE`, paired one
         to one by distance); the known objects left over are paired with the objects left
         over within `PUSHED_DISTANCE` (they were pushed or knocked over), and the `target`,
-        when still unpaired, with the nearest left over at any distance; the rest get new
-        ids. Known objects not seen again have left the table."""
+        when still unpaired, with the nearest left over at any distance.
+
+        A `whole` view (the table camera's between turns, the survey's) gives the rest new
+        ids, and known objects it does not see have left the table. A view during a turn
+        may hold part of the table only (the camera turned to the target, the hand in view):
+        the known objects it misses stay as last seen, and it adds none."""
         fresh = [o for o in found.objects if not self._set_aside(o)]
         centres = np.array([o.cloud.points.mean(axis=0) for o in fresh]).reshape(-1, 3)
         known = {i: o.centre for i, o in self.objects.items()} or self._remembered
@@ -112,10 +122,12 @@ class Table:
             if unmatched:
                 last = known[target]
                 pairs[min(unmatched, key=lambda j: np.linalg.norm(centres[j] - last))] = target
-        now: dict[int, OnTable] = {}
+        now = {} if whole else {i: o for i, o in self.objects.items() if i not in pairs.values()}
         for j, seen in enumerate(fresh):
             object_id = pairs.get(j)
             if object_id is None:
+                if not whole:
+                    continue
                 object_id, self._next_id = self._next_id, self._next_id + 1
                 now[object_id] = OnTable(object_id, seen, camera)
             elif object_id in self.objects:
