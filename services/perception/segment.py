@@ -7,9 +7,9 @@ touching objects of different colours part), keep the object's clusters: those w
 object is expected, when that is given (the arm that carries a closed hand is in view too,
 and nearer the workspace centre than the object under it), else the one nearest the
 workspace centre among the sizeable ones (or every sizeable one, `segment_all`, nearest
-first); downsample to a point count and estimate normals oriented towards the camera. An
-external mask replaces plane removal and clustering, so that any segmenter (SAM2,
-GroundingDINO, ...) can be plugged in.
+first, an object that a nearer one cuts in two joined again); downsample to a point count
+and estimate normals oriented towards the camera. An external mask replaces plane removal
+and clustering, so that any segmenter (SAM2, GroundingDINO, ...) can be plugged in.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from scipy.spatial import cKDTree
 
 from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import CameraIntrinsics, Pose, RGBDFrame, WorkspaceBox
+from shapegrasp.schemas.geometry import transformed
 from shapegrasp.services.perception.deproject import deproject
 
 
@@ -53,6 +54,12 @@ class SegmentConfig:
     min_object_height: float = 0.01
     """m: a cluster whose highest point stands less than this over the table plane is no object
     when every object is segmented (depth noise on the table seen from above)"""
+    hidden_gap: float | None = 0.08
+    """m: two clusters of like colour (`colour_step`) at most this far apart whose gap the
+    camera did not see (behind a nearer object, or no depth) are one object that the nearer
+    one cuts in two, when every object is segmented (None: never joined)"""
+    hidden_margin: float = 0.01
+    """m: how much nearer than the gap an object must be seen to hide it"""
     min_piece: int = 40
     """a piece of fewer coarse points than this (a highlight) is part of what it touches"""
     normal_radius: float = 0.012
@@ -318,14 +325,103 @@ def segment_all(frame: RGBDFrame, config: SegmentConfig | None = None) -> list[S
         return [_segmentation(frame, world, selected, plane, config)]
     if not selected.any():
         return []
-    out = []
-    for part in every_object(world[selected], _colours(frame, selected), config):
+    colours = _colours(frame, selected)
+    masks = []
+    for part in every_object(world[selected], colours, config):
         mask = np.zeros_like(selected)
         mask[selected] = part
+        masks.append(mask)
+    if config.hidden_gap is not None:
+        chroma = np.zeros((*selected.shape, 3))
+        chroma[selected] = colours / np.maximum(colours.sum(axis=1, keepdims=True), 1e-6)
+        masks = _joined_behind_others(frame, world, chroma, masks, config)
+    out = []
+    for mask in masks:
         tallest = float((world[mask] @ plane[:3] + plane[3]).max())  # plane: the frame has no mask
         if mask.sum() >= config.min_points and tallest >= config.min_object_height:
             out.append(_segmentation(frame, world, mask, plane, config))
     return out
+
+
+def _joined_behind_others(
+    frame: RGBDFrame,
+    world: np.ndarray,
+    chroma: np.ndarray,
+    masks: list[np.ndarray],
+    config: SegmentConfig,
+) -> list[np.ndarray]:
+    """`masks` (one per object) with the pieces of an object that a nearer one cuts in two
+    joined (`SegmentConfig.hidden_gap`), nearest the workspace's centre first."""
+    pieces = _Pieces(frame, world, chroma, masks, config)
+    pairs = [
+        (a, b)
+        for a in range(len(masks))
+        for b in range(a + 1, len(masks))
+        if pieces.may_be_one(a, b)
+    ]
+    if not pairs:
+        return masks
+    groups = _components(len(masks), np.array(pairs))
+    joined = [
+        np.any([m for m, g in zip(masks, groups, strict=True) if g == k], axis=0)
+        for k in np.unique(groups)
+    ]
+    workspace = config.workspace
+    centre = (np.array(workspace.minimum[:2]) + np.array(workspace.maximum[:2])) / 2
+    return sorted(
+        joined, key=lambda mask: float(np.linalg.norm(world[mask][:, :2].mean(axis=0) - centre))
+    )
+
+
+class _Pieces:
+    """The objects of one frame (pixel masks), to tell which may be one object cut in two."""
+
+    def __init__(
+        self,
+        frame: RGBDFrame,
+        world: np.ndarray,
+        chroma: np.ndarray,
+        masks: list[np.ndarray],
+        config: SegmentConfig,
+    ) -> None:
+        self.frame, self.world, self.config = frame, world, config
+        self.owner = np.full(world.shape[:2], -1)
+        """per pixel, the index of the object it shows (−1: none)"""
+        for k, mask in enumerate(masks):
+            self.owner[mask] = k
+        self.samples = [world[mask][:: max(1, int(mask.sum()) // 1500)] for mask in masks]
+        self.chroma = [np.median(chroma[mask], axis=0) for mask in masks]
+
+    def may_be_one(self, a: int, b: int) -> bool:
+        """Whether objects `a` and `b` may be one: alike in colour, and the line between their
+        nearest points, where it is not on them, unknown at every pixel: behind a third
+        object, or where the camera measured nothing (an active-stereo camera's shadow beside
+        a nearer edge); never where the table or anything behind the line is seen."""
+        config = self.config
+        gap, nearest = cKDTree(self.samples[a]).query(self.samples[b])
+        if gap.min() > config.hidden_gap:
+            return False
+        step = config.colour_step
+        if step is not None and np.abs(self.chroma[a] - self.chroma[b]).max() > step:
+            return False
+        j = int(np.argmin(gap))
+        start, end = self.samples[a][nearest[j]], self.samples[b][j]
+        line = start + np.linspace(0.0, 1.0, 12)[1:-1, None] * (end - start)
+        camera = transformed(line, np.linalg.inv(self.frame.camera_pose.matrix()))
+        k = self.frame.intrinsics
+        if (camera[:, 2] <= 0).any():
+            return False
+        u = np.round(k.fx * camera[:, 0] / camera[:, 2] + k.cx).astype(int)
+        v = np.round(k.fy * camera[:, 1] / camera[:, 2] + k.cy).astype(int)
+        if ((u < 0) | (u >= k.width) | (v < 0) | (v >= k.height)).any():
+            return False
+        eye = np.array(self.frame.camera_pose.position)
+        whose = self.owner[v, u]
+        seen = np.linalg.norm(self.world[v, u] - eye, axis=1)
+        behind = seen < np.linalg.norm(line - eye, axis=1) - config.hidden_margin
+        unknown = ((whose >= 0) & (whose != a) & (whose != b) & behind) | np.isnan(seen)
+        on_them = (whose == a) | (whose == b)
+        return bool(unknown.any() and (unknown | on_them).all())
 
 
 def _segmentation(
