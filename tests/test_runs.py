@@ -98,8 +98,10 @@ def test_a_tall_box_the_first_approach_knocks_over_is_found_again_and_held(api, 
     assert status.state == "succeeded" and status.success, status.error
     knocked, *later = status.iterations
     assert not knocked.grasp_success and knocked.grasp_shift_m > 0.1  # it fell over
-    assert later[0].relocated or later[0].resegmented  # its first view no longer fits
-    assert later[-1].grasp_success and later[-1].metrics.chamfer_mm < 10
+    # found where it fell (by tracking from where the hand pushed it, relocation or a new
+    # view): the shape of its next attempt lies on it
+    assert later[0].metrics.chamfer_mm < 10
+    assert later[-1].grasp_success
 
 
 def test_a_run_with_explore_sets_the_held_box_down_and_touches_where_it_is_least_certain(api, box):
