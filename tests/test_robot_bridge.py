@@ -278,6 +278,21 @@ def test_grasps_under_the_table_outside_the_workspace_or_blocked_are_refused(rob
     assert robot.execute_grasp(top_grasp(0.10)).contact  # and the robot still works
 
 
+def test_a_cone_stood_on_its_tip_has_toppled_and_lies_still_when_the_scene_is_ready(
+    robot, tmp_path
+):
+    cone = tmp_path / "cone_on_its_tip.obj"
+    trimesh.creation.cone(0.03, 0.12).apply_transform(
+        trimesh.transformations.rotation_matrix(np.pi, (1, 0, 0))
+    ).export(cone)
+    robot.scene(SceneRequest(object=str(cone)))
+    ready = robot.ground_truth(GroundTruthRequest()).poses[0]
+    assert abs(Rotation.from_quat(ready.orientation).as_matrix()[2, 2]) < 0.5  # on its side
+    robot.world.settle(1.0)
+    later = robot.ground_truth(GroundTruthRequest()).poses[0]
+    assert np.linalg.norm(np.subtract(later.position, ready.position)) < 1e-3
+
+
 def test_the_simulated_world_is_deterministic_under_a_seed(tmp_path):
     results = []
     for _ in range(2):

@@ -179,7 +179,7 @@ class SimulatedRobot:
         self._toppling_grasps = request.toppling_grasps
         self._dropping_carries = request.dropping_carries
         self._forget_grasp()
-        self.world.settle(0.5)
+        self.world.come_to_rest()
         poses = [self.world.ground_truth_pose(i) for i in range(len(self.world.bodies))]
         return SceneReady(
             object=request.object,

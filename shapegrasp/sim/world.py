@@ -28,6 +28,8 @@ TABLE_SIZE = (1.2, 0.8, 0.05)
 BIN_DEPTH = -1.0
 """m: where an object let go of beside the table rests, in the bin there"""
 FAR_FRACTION = 0.999
+STILL = (0.002, 0.02)
+"""an object moving slower than this (m/s, rad/s) is at rest"""
 
 
 @dataclass(frozen=True)
@@ -254,6 +256,23 @@ class SimWorld:
     def settle(self, seconds: float = 1.0) -> None:
         for _ in range(int(seconds / self.TIME_STEP)):
             self.client.stepSimulation()
+
+    def come_to_rest(self, at_least: float = 0.5, at_most: float = 5.0) -> None:
+        """Step until every object is still (`STILL`), `at_least` seconds and at most
+        `at_most`: an object placed upright on a base it cannot stand on topples first, as it
+        would have before a real camera saw the table."""
+        self.settle(at_least)
+        waited = at_least
+        while waited < at_most and not self._still():
+            self.settle(0.1)
+            waited += 0.1
+
+    def _still(self) -> bool:
+        for placed in self.bodies:
+            linear, angular = self.client.getBaseVelocity(placed.body)
+            if np.linalg.norm(linear) > STILL[0] or np.linalg.norm(angular) > STILL[1]:
+                return False
+        return True
 
     def render(
         self,
