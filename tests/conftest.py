@@ -35,11 +35,16 @@ def private_cache(tmp_path_factory: pytest.TempPathFactory, worker_id: str) -> N
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Modules with slow tests first: two workers take whole modules in this order (`make
-    test`: loadfile, no reordering), so the long ones start at once and the quick ones fill
-    in at the end."""
-    slow = {item.path for item in items if item.get_closest_marker("slow")}
-    items.sort(key=lambda item: item.path not in slow)
+    """Modules with slow tests first, the longest first (`slow(seconds=S)` on the module or
+    any of its tests: about what the module takes in `make test`): two workers take whole
+    modules in this order (loadfile, no reordering), so the long ones start at once and the
+    quick ones fill in at the end."""
+    cost: dict[Path, float] = {}
+    for item in items:
+        marker = item.get_closest_marker("slow")
+        seconds = 0.0 if marker is None else float(marker.kwargs.get("seconds", 1.0))
+        cost[item.path] = max(cost.get(item.path, 0.0), seconds)
+    items.sort(key=lambda item: -cost[item.path])
 
 
 def wait_until(predicate: Callable[[], object], timeout: float, what: str) -> object:

@@ -12,7 +12,7 @@ import pytest
 
 from .conftest import answers, free_port, wait_until
 
-pytestmark = pytest.mark.slow  # a real API process, fuzzed for half a minute
+pytestmark = pytest.mark.slow(seconds=50)  # a real API process, fuzzed for half a minute
 
 ROOT = Path(__file__).resolve().parents[1]
 FUZZER = Path(sys.executable).parent / "st"

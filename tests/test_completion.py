@@ -306,7 +306,7 @@ def test_procedural_shapes_are_closed_solids_standing_on_the_table():
         assert 0.03 < mesh.extents.max() < 0.32
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=60)
 def test_every_completion_of_held_out_objects_is_a_watertight_mesh(completer, tmp_path):
     for index, path in enumerate(held_out_objects(tmp_path)):
         cloud, camera, tactile, gripper, _ = observe(path, with_grasp=True)
@@ -376,7 +376,7 @@ def test_training_checkpoints_and_resumes(tmp_path):
     Completer(out)  # the written weights load
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=60)
 def test_the_service_completes_over_zenoh(hub, endpoint, spawn, tmp_path):
     spawn("worker", "completion", "--connect", endpoint, "--data-dir", str(tmp_path))
     assert hub.reachable(keys.COMPLETION_COMPLETE, 60.0)

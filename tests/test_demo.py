@@ -9,7 +9,7 @@ import trimesh
 
 from .conftest import free_port
 
-pytestmark = pytest.mark.slow  # every test here runs real service processes
+pytestmark = pytest.mark.slow(seconds=22)  # every test here runs real service processes
 
 
 def test_demo_runs_a_grasp_and_complete_loop_prints_the_table_and_exits_0(tmp_path):

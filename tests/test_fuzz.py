@@ -24,7 +24,7 @@ from shapegrasp.schemas import Empty, ErrorCode, ErrorReply, Message
 
 from .conftest import SMALL, answers, finished, start_run, wait_until
 
-pytestmark = pytest.mark.slow  # every test here runs real service processes
+pytestmark = pytest.mark.slow(seconds=21)  # every test here runs real service processes
 
 
 FIELD_NAMES = sorted(

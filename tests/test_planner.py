@@ -65,7 +65,7 @@ def left_out_before_physics(plan: PlanResult) -> int:
     )
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=110)
 @pytest.mark.parametrize("gripper", ["robotiq_2f85", "barrett"])
 @pytest.mark.parametrize("shape", ["box", "cylinder"])
 def test_the_top_planned_grasp_holds_the_object_in_the_robots_world(tmp_path, gripper, shape):
@@ -378,7 +378,7 @@ def test_a_requester_that_gives_up_its_plan_ends_at_once_and_withdraws_the_job(h
     assert hub.call_all(keys.PLANNER_JOB_OPEN, Empty(), job_id=job.job_id, timeout=1.0) == []
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=110)
 @pytest.mark.parametrize("doomed", ["first", "second"])
 def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     hub, endpoint, spawn, tmp_path, caplog, doomed
@@ -414,7 +414,7 @@ def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     assert "chunk requeued" in caplog.text  # the dead worker's lease went back to the queue
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=110)
 def test_sixteen_plans_asked_at_once_of_one_planner_all_complete_and_are_right(
     hub, endpoint, spawn, tmp_path
 ):

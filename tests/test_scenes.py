@@ -135,23 +135,31 @@ def test_a_grasp_between_two_neighbours_that_would_hit_one_is_rejected_naming_it
     assert "box_b" in check.reason or "box_c" in check.reason, check.reason
 
 
-def test_a_run_with_target_all_clears_three_objects_from_the_table(api, member, boxes):
+@pytest.mark.slow(seconds=110)
+def test_a_run_with_target_all_clears_three_objects_one_dropped_on_the_way_grasped_again(
+    api, member, boxes
+):
     body = {
         "object": str(boxes[0]),
         "others": [{"object": str(path)} for path in boxes[1:]],
         "target": "all",
         "depth": "active_stereo",
+        "dropping_carries": 1,
         **SMALL,
     }
     status = finished(api, start_run(api, body))
     notes = [(o.object_id, o.success, o.note, o.centre) for o in status.objects]
     assert status.state == "succeeded" and status.success, (status.error, notes)
-    assert [o.object_id for o in status.objects] == [1, 2, 3]
+    assert [o.object_id for o in status.objects] == [1, 2, 3]  # the dropped one keeps its id
     for record in status.objects:
-        assert record.success and 1 <= record.attempts <= SMALL["max_iters"]
+        assert record.success and record.placed and 1 <= record.attempts <= SMALL["max_iters"]
         assert record.metrics is not None and record.hull is not None
         assert record.metrics.chamfer_mm < 2 * record.hull.chamfer_mm
     assert {it.object_id for it in status.iterations} == {1, 2, 3}
+    first = [it for it in status.iterations if it.object_id == 1]
+    assert first[0].grasp_success and first[0].note == "dropped on the way to the drop zone"
+    assert first[-1].grasp_success and first[-1].note is None
+    assert status.objects[0].attempts == len(first) >= 2  # grasped again where it fell
     truth = robot(member, keys.ROBOT_GROUND_TRUTH, GroundTruthRequest())
     in_bin = [pose.position[2] < -0.5 for pose in truth.poses]  # in the bin beside the table
     assert all(in_bin), (truth.poses, status.objects, status.iterations[-1])
@@ -160,28 +168,6 @@ def test_a_run_with_target_all_clears_three_objects_from_the_table(api, member, 
     mesh = api.get(f"/runs/{status.run_id}/objects/2/mesh")
     assert mesh.status_code == 200 and mesh.text.startswith(("v ", "#"))
     assert api.get(f"/runs/{status.run_id}/objects/9/mesh").status_code == 404
-
-
-def test_an_object_dropped_on_the_way_to_the_drop_zone_is_grasped_again_where_it_fell(
-    api, member, boxes
-):
-    body = {
-        "object": str(boxes[0]),
-        "others": [{"object": str(boxes[1])}],
-        "target": "all",
-        "dropping_carries": 1,
-        **SMALL,
-    }
-    status = finished(api, start_run(api, body))
-    assert status.state == "succeeded" and status.success, status.error
-    first = [it for it in status.iterations if it.object_id == 1]
-    assert first[0].grasp_success and first[0].note == "dropped on the way to the drop zone"
-    assert first[-1].grasp_success and first[-1].note is None
-    dropped = next(o for o in status.objects if o.object_id == 1)
-    assert dropped.success and dropped.placed and dropped.attempts == len(first) >= 2
-    assert [o.object_id for o in status.objects] == [1, 2]  # found again under its own id
-    truth = robot(member, keys.ROBOT_GROUND_TRUTH, GroundTruthRequest())
-    assert all(pose.position[2] < -0.5 for pose in truth.poses)
 
 
 def test_an_object_hidden_from_the_table_camera_is_found_from_above_and_cleared(

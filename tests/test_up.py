@@ -14,7 +14,7 @@ from shapegrasp.schemas import RunRequest, RunStatus, ServiceInfo, Workers
 
 from .conftest import SMALL, answers, free_port, wait_until
 
-pytestmark = pytest.mark.slow  # every test here runs real service processes
+pytestmark = pytest.mark.slow(seconds=100)  # every test here runs real service processes
 
 
 def test_a_run_posted_as_soon_as_the_api_answers_succeeds_and_ctrl_c_stops_every_process(
