@@ -1,4 +1,4 @@
-"""Depth images to points: pinhole deprojection into the world frame."""
+"""Depth images to points and back: pinhole deprojection into the world frame, projection."""
 
 from __future__ import annotations
 
@@ -22,3 +22,19 @@ def deproject(depth: np.ndarray, intrinsics: CameraIntrinsics, camera_pose: Pose
     camera_points = pixel_rays(intrinsics) * depth[..., None]
     transform = camera_pose.matrix()
     return transformed(camera_points, transform)
+
+
+def project(
+    points: np.ndarray, intrinsics: CameraIntrinsics, camera_pose: Pose
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(u, v, depth, inside) of N×3 world points: the pixel each falls on (−1 behind the
+    camera), its depth along the optical axis, and whether it lies ahead inside the image."""
+    camera = transformed(points, np.linalg.inv(camera_pose.matrix()))
+    k, depth = intrinsics, camera[:, 2]
+    ahead = depth > 1e-6
+    u = np.full(len(points), -1)
+    v = np.full(len(points), -1)
+    u[ahead] = np.round(k.fx * camera[ahead, 0] / depth[ahead] + k.cx).astype(int)
+    v[ahead] = np.round(k.fy * camera[ahead, 1] / depth[ahead] + k.cy).astype(int)
+    inside = ahead & (u >= 0) & (u < k.width) & (v >= 0) & (v < k.height)
+    return u, v, depth, inside

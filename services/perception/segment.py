@@ -24,8 +24,7 @@ from scipy.spatial import cKDTree
 
 from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import CameraIntrinsics, Pose, RGBDFrame, WorkspaceBox
-from shapegrasp.schemas.geometry import transformed
-from shapegrasp.services.perception.deproject import deproject
+from shapegrasp.services.perception.deproject import deproject, project
 
 
 def in_workspace(workspace: WorkspaceBox, points: np.ndarray) -> np.ndarray:
@@ -205,13 +204,18 @@ def _substantial(labels: np.ndarray, config: SegmentConfig) -> np.ndarray:
     return np.flatnonzero(sizes >= config.min_cluster_share * sizes.max())
 
 
+def _workspace_centre(config: SegmentConfig) -> np.ndarray:
+    """(x, y) of the workspace's centre."""
+    workspace = config.workspace
+    return (np.array(workspace.minimum[:2]) + np.array(workspace.maximum[:2])) / 2
+
+
 def _by_distance_from_centre(
     coarse: np.ndarray, labels: np.ndarray, chosen: np.ndarray, config: SegmentConfig
 ) -> np.ndarray:
     """`chosen` labels ordered by how far their clusters' centres lie from the workspace's
     centre (x, y), nearest first."""
-    workspace = config.workspace
-    centre = (np.array(workspace.minimum[:2]) + np.array(workspace.maximum[:2])) / 2
+    centre = _workspace_centre(config)
     distances = [np.linalg.norm(coarse[labels == k, :2].mean(axis=0) - centre) for k in chosen]
     return chosen[np.argsort(distances, kind="stable")]
 
@@ -366,8 +370,7 @@ def _joined_behind_others(
         np.any([m for m, g in zip(masks, groups, strict=True) if g == k], axis=0)
         for k in np.unique(groups)
     ]
-    workspace = config.workspace
-    centre = (np.array(workspace.minimum[:2]) + np.array(workspace.maximum[:2])) / 2
+    centre = _workspace_centre(config)
     return sorted(
         joined, key=lambda mask: float(np.linalg.norm(world[mask][:, :2].mean(axis=0) - centre))
     )
@@ -407,13 +410,8 @@ class _Pieces:
         j = int(np.argmin(gap))
         start, end = self.samples[a][nearest[j]], self.samples[b][j]
         line = start + np.linspace(0.0, 1.0, 12)[1:-1, None] * (end - start)
-        camera = transformed(line, np.linalg.inv(self.frame.camera_pose.matrix()))
-        k = self.frame.intrinsics
-        if (camera[:, 2] <= 0).any():
-            return False
-        u = np.round(k.fx * camera[:, 0] / camera[:, 2] + k.cx).astype(int)
-        v = np.round(k.fy * camera[:, 1] / camera[:, 2] + k.cy).astype(int)
-        if ((u < 0) | (u >= k.width) | (v < 0) | (v >= k.height)).any():
+        u, v, _, inside = project(line, self.frame.intrinsics, self.frame.camera_pose)
+        if not inside.all():
             return False
         eye = np.array(self.frame.camera_pose.position)
         whose = self.owner[v, u]

@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation
 
 from shapegrasp.schemas import RGBDFrame
 from shapegrasp.schemas.geometry import transformed
+from shapegrasp.services.perception.deproject import project
 
 reg = o3d.pipelines.registration
 
@@ -339,17 +340,11 @@ def seen_through(
     wide, moves points along the object's edge onto the table behind it, which says nothing
     about the pose.
     """
-    world_to_camera = np.linalg.inv(frame.camera_pose.matrix())
-    camera = transformed(points, world_to_camera)
-    k, depth = frame.intrinsics, camera[:, 2]
+    k = frame.intrinsics
+    u, v, depth, inside = project(points, k, frame.camera_pose)
     ahead = depth > 1e-6
     if not ahead.any():
         return 0.0
-    u = np.full(len(points), -1)
-    v = np.full(len(points), -1)
-    u[ahead] = np.round(k.fx * camera[ahead, 0] / depth[ahead] + k.cx).astype(int)
-    v[ahead] = np.round(k.fy * camera[ahead, 1] / depth[ahead] + k.cy).astype(int)
-    inside = ahead & (u >= 0) & (u < k.width) & (v >= 0) & (v < k.height)
     returned = np.isfinite(frame.depth) & (frame.depth > 0)  # no return (a dropout) says nothing
     nearest = np.where(returned, frame.depth, np.inf)
     radius = int(np.ceil(k.fx * tolerance / np.median(depth[ahead])))
