@@ -123,8 +123,14 @@ def _look_at(camera: LookAtCamera, what: str) -> CameraView:
             "undefined; give K and pose instead",
             ["eye", "target"],
         )
-    intrinsics = CameraIntrinsics.from_field_of_view(camera.width, camera.height, camera.fov_deg)
-    return CameraView(intrinsics=intrinsics, pose=optical_pose(eye, target))
+    try:  # a field of view or eye so extreme that the focal length or pose overflows
+        fov = CameraIntrinsics.from_field_of_view(camera.width, camera.height, camera.fov_deg)
+        return CameraView(intrinsics=fov, pose=optical_pose(eye, target))
+    except (ValueError, ArithmeticError) as error:
+        raise InvalidRequest(
+            f"{what}: no camera has this eye, target and field of view ({error})",
+            ["eye", "target", "fov_deg"],
+        ) from None
 
 
 def _matrices(camera: MatrixCamera, what: str) -> CameraView:
