@@ -1,5 +1,6 @@
 """`shapegrasp up` as a user runs it: a run posted at once works, every service is listed,
-Ctrl-C leaves nothing behind, and whatever process dies is started again."""
+whatever process dies is started again, and Ctrl-C or a killed supervisor leaves nothing
+behind."""
 
 import signal
 import time
@@ -15,57 +16,6 @@ from shapegrasp.schemas import RunRequest, RunStatus, ServiceInfo, Workers
 from .conftest import SMALL, answers, free_port, wait_until
 
 pytestmark = pytest.mark.slow(seconds=100)  # every test here runs real service processes
-
-
-def test_a_run_posted_as_soon_as_the_api_answers_succeeds_and_ctrl_c_stops_every_process(
-    spawn, tmp_path, box
-):
-    port = free_port()
-    up = spawn(
-        "up",
-        "--port",
-        str(port),
-        "--zenoh",
-        f"tcp/127.0.0.1:{free_port()}",
-        "--data-dir",
-        str(tmp_path / "runs"),
-    )
-
-    api = f"http://127.0.0.1:{port}"
-    with httpx.Client(base_url=api, timeout=2) as client:
-        wait_until(lambda: answers(client), 30, "the API to answer")
-    body = {"object": str(box), **SMALL}
-    run_id = httpx.post(f"{api}/runs", json=body).json()["run_id"]
-
-    def run_state() -> str | None:
-        state = httpx.get(f"{api}/runs/{run_id}").json()["state"]
-        return state if state in ("succeeded", "failed", "cancelled") else None
-
-    assert wait_until(run_state, 180, "the run to end") == "succeeded"
-    assert httpx.get(f"{api}/health").json()["ready"]
-
-    def services() -> set[str]:
-        try:
-            workers = httpx.get(f"{api}/workers", timeout=2).json()["workers"]
-        except httpx.TransportError:
-            return set()
-        return {w["service"] for w in workers if w["info"]}
-
-    wait_until(lambda: services() == {*SERVICES, "api"}, 30, "every process in /workers")
-    children = psutil.Process(up.pid).children(recursive=True)
-    named = [*SERVICES, "api"]  # each process named after its service (`ps -o comm`)
-    assert sorted(c.name() for c in children if c.name() in named) == sorted(named)
-    others = [c for c in children if c.name() not in named]  # they fork from a server
-    assert others and all("multiprocessing" in " ".join(c.cmdline()) for c in others)
-
-    up.send_signal(signal.SIGINT)
-    assert up.wait(20) == 0
-    _, alive = psutil.wait_procs(children, timeout=5)
-    assert alive == []
-    printed = (tmp_path / "child-0.log").read_text().splitlines()
-    assert any(line.startswith("shapegrasp up: ready in ") for line in printed)
-    summary = printed[-1]
-    assert summary == "shapegrasp up: stopped " + ", ".join(f"{s}=0" for s in [*SERVICES, "api"])
 
 
 def test_a_supervisor_killed_outright_leaves_no_process_behind(spawn, tmp_path):
@@ -95,14 +45,26 @@ RECOVERY_S = 60.0
 """a bound for a loaded machine; bench/recovery.py measures the seconds to ready"""
 
 
-def test_each_process_killed_under_up_is_restarted_and_a_run_posted_meanwhile_succeeds(
+def test_up_serves_a_run_posted_at_once_restarts_each_process_killed_and_stops_on_ctrl_c(
     spawn, tmp_path, box
 ):
+    """A run posted as soon as the API answers succeeds; whatever process is killed (each
+    service, the orchestrator, the API, the fork server) is started again and a run posted
+    during the outage succeeds; Ctrl-C then stops every process."""
     port = free_port()
     up = spawn("up", "--port", str(port), "--zenoh", f"tcp/127.0.0.1:{free_port()}",
                "--data-dir", str(tmp_path / "runs"))  # fmt: skip
     with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=5) as api:
-        wait_until(lambda: ready(api), 90, "the cluster to be ready")
+        wait_until(lambda: answers(api), 30, "the API to answer")
+        first = submit(api, RunRequest.model_validate({"object": str(box), **SMALL}))
+        status = wait_until(lambda: ended(api, first), 180, "the run posted at once")
+        assert status.state == "succeeded", status.error
+        wait_until(lambda: ready(api), 30, "every process in /workers")
+        children = psutil.Process(up.pid).children(recursive=True)
+        named = [*SERVICES, "api"]  # each process named after its service (`ps -o comm`)
+        assert sorted(c.name() for c in children if c.name() in named) == sorted(named)
+        others = [c for c in children if c.name() not in named]  # they fork from a server
+        assert others and all("multiprocessing" in " ".join(c.cmdline()) for c in others)
         rounds = [
             ("completion", "planner", "perception", "robot_bridge", "viewer"),
             ("orchestrator",),
@@ -131,8 +93,16 @@ def test_each_process_killed_under_up_is_restarted_and_a_run_posted_meanwhile_su
                 assert after[name].pid != before[name], f"{name} was not restarted"
                 assert after[name].restarts >= 1 and after[name].last_exit_code is not None
         assert fork_server(up.pid).pid != server.pid, "no new fork server"
-    printed = (tmp_path / "child-0.log").read_text()
+    children = psutil.Process(up.pid).children(recursive=True)
+    up.send_signal(signal.SIGINT)
+    assert up.wait(20) == 0
+    _, alive = psutil.wait_procs(children, timeout=5)
+    assert alive == []
+    printed = (tmp_path / "child-0.log").read_text().splitlines()
+    assert any(line.startswith("shapegrasp up: ready in ") for line in printed)
     assert "shapegrasp: completion exited with -9; restarting in 1 s" in printed
+    [summary] = [line for line in printed if line.startswith("shapegrasp up: stopped")]
+    assert summary == "shapegrasp up: stopped " + ", ".join(f"{s}=0" for s in [*SERVICES, "api"])
 
 
 def ready(api: httpx.Client) -> bool:

@@ -5,7 +5,9 @@ seven times over on the same cores when every child starts its own interpreter. 
 supervisor's children come from a multiprocessing fork server that imported all of them once
 (`PRELOADED`): a child is a copy-on-write fork that runs `shapegrasp ARGS` at once. The server
 runs no Python threads and has opened no Zenoh session, so forking it is safe; it lives as
-long as the supervisor (`forked_lifeline`), so a restarted child forks from it too.
+long as the thread that started it (`forked_lifeline`), so a restarted child forks from it
+too. A server that died is started anew by the next `start`, in the caller's thread: the
+supervisor's watcher, which therefore outlives every child's stop.
 
 `start` returns a `Child`, which answers as `subprocess.Popen` does (pid, poll, wait, kill,
 send_signal, returncode). A child starts in the caller's working directory with the caller's

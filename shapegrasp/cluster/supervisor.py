@@ -282,10 +282,12 @@ def running(cluster: Cluster) -> Iterator[tuple[Node, dict[str, int]]]:
                 watcher.start()
             yield node, codes
     finally:
+        # the children first: a fork server started anew by a restart dies with the thread
+        # that started it (the kernel's parent-death signal), taking their exit codes along
+        codes.update(cluster.stop())
         watching.set()
         if watcher.is_alive():
             watcher.join()
-        codes.update(cluster.stop())
 
 
 def _supervise(cluster: Cluster, stop: threading.Event) -> None:
