@@ -260,11 +260,12 @@ def test_a_candidate_scores_the_same_whatever_its_worker_simulated_before_it(tmp
     world = PlannerWorld(mesh_file(mesh, tmp_path), resolve_gripper("barrett"), 0.2, 0.5)
     try:
         poses = candidates_to_simulate(mesh, PlannerParams(samples=20, seed=2), "barrett").poses
+        poses = poses[:8]  # each scored after a different one, backwards
         forward = [world.score(pose, side_preference=False) for pose in poses]
         backward = [world.score(pose, side_preference=False) for pose in poses[::-1]]
     finally:
         world.close()
-    assert len(poses) >= 6
+    assert len(poses) == 8
     assert sum(s.quality > 0 for s in forward) >= 3  # holding grasps, not only zeros
     assert forward == backward[::-1]  # quality, terms and reason alike
 

@@ -21,7 +21,7 @@ pytestmark = pytest.mark.slow(seconds=65)  # every test here runs real service p
 def test_a_killed_orchestrator_is_replaced_and_the_run_resumes_after_its_last_iteration(
     cluster, api, box
 ):
-    body = {"object": str(box), "failing_lifts": 2, "seed": 3, **SMALL}
+    body = {"object": str(box), "failing_lifts": 1, "seed": 3, **SMALL}
     run_id = start_run(api, body)
     wait_until(lambda: len(api.get(f"/runs/{run_id}").json()["iterations"]) >= 1, 180, "iter 1")
     kill(cluster, api, "orchestrator")

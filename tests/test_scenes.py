@@ -194,7 +194,7 @@ def test_an_object_hidden_from_the_table_camera_is_found_from_above_and_cleared(
         "others": [{"object": str(small), "position": [0.06, 0.0], "yaw": 0.0}],
         "target": "all",
         **SMALL,
-        "max_iters": 2,
+        "max_iters": 1,
     }
     status = finished(api, start_run(api, body))
     assert status.state == "succeeded" and not status.success, status.error

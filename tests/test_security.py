@@ -45,14 +45,6 @@ def joined(cluster: Cluster, config: Path) -> Node:
     return Node(NetworkConfig(connect=[cluster.zenoh_endpoint], config_file=config))
 
 
-def test_a_run_through_the_secured_router_holds_the_box(cluster: Cluster, box: Path) -> None:
-    with httpx.Client(base_url=f"http://127.0.0.1:{cluster.api_port}", timeout=30) as api:
-        wait_until(lambda: answers(api), 30, "API")
-        status = finished(api, start_run(api, {"object": str(box), **SMALL}), 180)
-    assert status.state.value == "succeeded", status.error
-    assert status.success
-
-
 def test_no_session_joins_without_the_ca_and_a_valid_password(
     cluster: Cluster, secure: Path, tmp_path: Path
 ) -> None:
@@ -108,9 +100,11 @@ def test_only_planner_credentials_lease_the_chunks_of_a_requesters_job(
             intruder.call(keys.PLANNER_JOB_LEASE, LeaseRequest(worker="intruder"), 3, **job)
 
 
-def test_after_the_router_dies_it_is_restarted_every_service_reconnects_and_a_run_works(
+def test_after_the_router_dies_it_is_restarted_and_a_run_through_it_holds_the_box(
     cluster: Cluster, secure: Path, box: Path
 ) -> None:
+    """Every service reconnects to the restarted router, and a run through the secured
+    network (TLS, a password and the ACL per role) works end to end."""
     killed = cluster.children["router"]
     killed.kill()
     killed.wait(10)
@@ -118,7 +112,11 @@ def test_after_the_router_dies_it_is_restarted_every_service_reconnects_and_a_ru
     cluster.wait_for_router()
     with joined(cluster, secure / "operator.json5") as operator:
         wait_for_services(operator, cluster.announced(), 60)
-    test_a_run_through_the_secured_router_holds_the_box(cluster, box)
+    with httpx.Client(base_url=f"http://127.0.0.1:{cluster.api_port}", timeout=30) as api:
+        wait_until(lambda: answers(api), 30, "API")
+        status = finished(api, start_run(api, {"object": str(box), **SMALL}), 180)
+    assert status.state.value == "succeeded", status.error
+    assert status.success
 
 
 def test_no_role_can_announce_itself_as_another_service(cluster: Cluster, secure: Path) -> None:
