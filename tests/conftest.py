@@ -131,10 +131,11 @@ SMALL = {
     "planner_samples": 30,
     "planner_min_candidates": 30,
     "planner_first_k": 4,
-    "planner_robust_trials": 2,
+    "planner_robust_trials": 0,
 }
 """small settings: a box is held by the hand alone within a few seconds of planning (the
-floor of candidates has its own tests in test_planner.py, the arm in test_arm.py)"""
+floor of candidates has its own tests in test_planner.py, the arm in test_arm.py, the
+choice of the most robust grasp in test_runs.py)"""
 
 
 @pytest.fixture(scope="module")

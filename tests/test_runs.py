@@ -46,7 +46,8 @@ pytestmark = pytest.mark.slow(seconds=230)  # every test here runs real service 
 
 
 def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box):
-    run_id = start_run(api, {"object": str(box), "object_yaw": 0.3, **SMALL})
+    body = {"object": str(box), "object_yaw": 0.3, **SMALL, "planner_robust_trials": 2}
+    run_id = start_run(api, body)
     status = finished(api, run_id)
     assert status.state == "succeeded", status.error
     assert status.success
