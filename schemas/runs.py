@@ -198,7 +198,13 @@ class RunRequest(Message):
         default_factory=EvidenceLimits,
         description="a grasp's evidence is left out when the pose that places it fits worse",
     )
-    time_limit_s: float = Field(600.0, gt=0.0, le=86_400.0)
+    time_limit_s: float = Field(
+        600.0,
+        gt=0.0,
+        le=86_400.0,
+        description="s the run may take; `target: all` may take this long for each object of "
+        "the request (`time_limit`)",
+    )
     ready_wait_s: float = Field(
         120.0,
         ge=0.0,
@@ -243,6 +249,12 @@ class RunRequest(Message):
         """Whether the run deals with several objects: it sees every one, tracks each by its
         id, and plans around the others."""
         return bool(self.others) or self.target != 1
+
+    @property
+    def time_limit(self) -> float:
+        """s the whole run may take: `time_limit_s`, once for each object when it clears the
+        table (five objects take five times as long as one)."""
+        return self.time_limit_s * (1 + len(self.others) if self.target == "all" else 1)
 
     def scene(self) -> SceneRequest:
         """The simulated scene this run starts from."""

@@ -220,6 +220,20 @@ def test_a_scene_request_that_cannot_be_gets_422_saying_why(api, boxes, extra, w
     assert any(words in d["msg"] for d in response.json()["detail"]), response.json()
 
 
+def test_a_run_that_clears_the_table_may_take_its_time_limit_once_for_each_object(api, boxes):
+    body = {
+        "object": str(boxes[0]),
+        "others": [{"object": str(path)} for path in boxes[1:]],
+        "target": "all",
+        "time_limit_s": 1.5,
+        **SMALL,
+    }
+    status = finished(api, start_run(api, body))
+    assert status.state == "failed"
+    assert status.error.endswith("the run's time limit of 4.5 s (1.5 s for each object) is spent")
+    assert 4.5 <= status.timing.total_s < 30, status.timing
+
+
 def seen_at(*centres: tuple[float, float]) -> SegmentResult:
     """A view of small square patches standing at `centres` (x, y), 5 cm up."""
     grid = np.stack(np.meshgrid(np.linspace(-0.02, 0.02, 5), np.linspace(-0.02, 0.02, 5)), -1)

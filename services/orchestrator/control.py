@@ -80,8 +80,10 @@ class RunControl:
             raise Interrupted
         if self.store.cancel_requested(self.run_id):
             raise Cancelled
-        if time.time() - (self.status.started_at or time.time()) > self.request.time_limit_s:
-            raise Timeout(f"the run's time limit of {self.request.time_limit_s:g} s is spent")
+        limit, each = self.request.time_limit, self.request.time_limit_s
+        if time.time() - (self.status.started_at or time.time()) > limit:
+            share = f" ({each:g} s for each object)" if limit != each else ""
+            raise Timeout(f"the run's time limit of {limit:g} s{share} is spent")
 
     def look(
         self, frame: RGBDFrame, target: int | None = None, whole: bool = True
