@@ -48,8 +48,8 @@ RECOVERY_S = 60.0
 def test_up_serves_a_run_posted_at_once_restarts_each_process_killed_and_stops_on_ctrl_c(
     spawn, tmp_path, box
 ):
-    """A run posted as soon as the API answers succeeds; whatever process is killed (each
-    service, the orchestrator, the API, the fork server) is started again and a run posted
+    """A run posted as soon as the API answers succeeds; every process killed (each service
+    and the API, then the fork server they come from) is started again, and a run posted
     during the outage succeeds; Ctrl-C then stops every process."""
     port = free_port()
     up = spawn("up", "--port", str(port), "--zenoh", f"tcp/127.0.0.1:{free_port()}",
@@ -65,12 +65,7 @@ def test_up_serves_a_run_posted_at_once_restarts_each_process_killed_and_stops_o
         assert sorted(c.name() for c in children if c.name() in named) == sorted(named)
         others = [c for c in children if c.name() not in named]  # they fork from a server
         assert others and all("multiprocessing" in " ".join(c.cmdline()) for c in others)
-        rounds = [
-            ("completion", "planner", "perception", "robot_bridge", "viewer"),
-            ("orchestrator",),
-            ("api",),
-            ("the fork server",),
-        ]
+        rounds = [(*SERVICES, "api"), ("the fork server",)]  # each process, then their server
         for victims in rounds:
             before, server = pids(api), fork_server(up.pid)
             doomed = [
