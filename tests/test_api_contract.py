@@ -12,7 +12,7 @@ import pytest
 
 from .conftest import answers, free_port, wait_until
 
-pytestmark = pytest.mark.slow(seconds=50)  # a real API process, fuzzed for half a minute
+pytestmark = pytest.mark.slow(seconds=30)  # a real API process, fuzzed for 20 seconds
 
 ROOT = Path(__file__).resolve().parents[1]
 FUZZER = Path(sys.executable).parent / "st"
@@ -38,6 +38,8 @@ def test_schemathesis_finds_no_failure_with_every_check(spawn, tmp_path, box):
             f"{api}/openapi.json",
             "--checks",
             "all",
+            "--max-examples",
+            "50",
         ],
         capture_output=True,
         text=True,

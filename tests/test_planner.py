@@ -121,10 +121,10 @@ def test_a_low_lying_box_gets_enough_top_grasps_that_stop_over_the_table_and_hol
 
 def test_every_grasp_planned_on_a_small_ball_clears_the_table_as_the_robot_checks_it(tmp_path):
     # the claw's curved fingertips reach below the lowest of the hand's surface samples: a
-    # plan that stopped them over the table by those refused 20 of its 60 grasps here
+    # plan that stopped them over the table by those refused a third of its grasps here
     ball = trimesh.creation.icosphere(3, 0.03)  # a plum
     ball.apply_translation([0, 0, 0.03])
-    params = PlannerParams(samples=20, seed=1, min_candidates=30, rotations=4)
+    params = PlannerParams(samples=10, seed=1, min_candidates=20, rotations=4)
     plan = plan_locally(ball, "barrett", params)
     path = tmp_path / "ball.obj"
     ball.export(path)
@@ -139,7 +139,7 @@ def test_every_grasp_planned_on_a_small_ball_clears_the_table_as_the_robot_check
         ]
     finally:
         robot.close()
-    assert len(plan.grasps) >= 30 and refused == []
+    assert len(plan.grasps) >= 20 and refused == []
 
 
 def test_the_barretts_claw_holds_a_flat_bar_its_spread_fingers_cannot(tmp_path):

@@ -15,7 +15,7 @@ from shapegrasp.services.orchestrator.store import RunStore
 
 from .conftest import SMALL, answers, event_messages, finished, start_run, wait_until
 
-pytestmark = pytest.mark.slow(seconds=65)  # every test here runs real service processes
+pytestmark = pytest.mark.slow(seconds=50)  # every test here runs real service processes
 
 
 def test_a_killed_orchestrator_is_replaced_and_the_run_resumes_after_its_last_iteration(

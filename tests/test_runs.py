@@ -42,7 +42,7 @@ from shapegrasp.services.planner.robustness import most_robust
 
 from .conftest import SMALL, event_messages, finished, start_run, wait_until
 
-pytestmark = pytest.mark.slow(seconds=230)  # every test here runs real service processes
+pytestmark = pytest.mark.slow(seconds=185)  # every test here runs real service processes
 
 
 def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box):

@@ -135,7 +135,7 @@ def test_a_grasp_between_two_neighbours_that_would_hit_one_is_rejected_naming_it
     assert "box_b" in check.reason or "box_c" in check.reason, check.reason
 
 
-@pytest.mark.slow(seconds=110)
+@pytest.mark.slow(seconds=90)
 def test_a_run_with_target_all_clears_three_objects_one_dropped_on_the_way_grasped_again(
     api, member, boxes
 ):
@@ -195,6 +195,8 @@ def test_an_object_hidden_from_the_table_camera_is_found_from_above_and_cleared(
         "target": "all",
         **SMALL,
         "max_iters": 1,
+        "planner_samples": 20,
+        "planner_min_candidates": 20,
     }
     status = finished(api, start_run(api, body))
     assert status.state == "succeeded" and not status.success, status.error

@@ -19,7 +19,7 @@ from shapegrasp.services.robot_bridge.picture import top_grasp
 
 from .conftest import SMALL, answers, finished, start_run, wait_until
 
-pytestmark = pytest.mark.slow(seconds=35)  # every test here runs real service processes
+pytestmark = pytest.mark.slow(seconds=15)  # every test here runs real service processes
 
 
 ROBOT = "sim"

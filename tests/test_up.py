@@ -15,7 +15,7 @@ from shapegrasp.schemas import RunRequest, RunStatus, ServiceInfo, Workers
 
 from .conftest import SMALL, answers, free_port, wait_until
 
-pytestmark = pytest.mark.slow(seconds=100)  # every test here runs real service processes
+pytestmark = pytest.mark.slow(seconds=60)  # every test here runs real service processes
 
 
 def test_a_supervisor_killed_outright_leaves_no_process_behind(spawn, tmp_path):
