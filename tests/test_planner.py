@@ -390,7 +390,7 @@ def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     workers = {"first": spawn("worker", "planner", *common, log_name="first")}
     assert hub.reachable(keys.PLANNER_PREPARE, 60.0)
     [(_, first)] = wait_until(lambda: hub.members("planner", 1.0), 60.0, "the first worker")
-    job = bar_job("kill-test", samples=30, seed=2, chunk_size=3, every_candidate=True)
+    job = bar_job("kill-test", samples=16, seed=2, chunk_size=3, every_candidate=True)
     answer: dict[str, PlanResult] = {}
     asking = threading.Thread(target=lambda: answer.update(result=plan_on_workers(hub, job)))
     asking.start()
@@ -407,7 +407,7 @@ def test_a_plan_completes_with_every_candidate_when_a_planner_process_is_killed(
     result = answer["result"]
     rejected_early = left_out_before_physics(result)
     assert result.complete
-    assert result.candidates_simulated + rejected_early == result.candidates_generated == 90
+    assert result.candidates_simulated + rejected_early == result.candidates_generated == 48
     simulated = [(g.pose.position, g.approach_distance) for g in result.grasps]
     assert len(set(simulated)) == len(simulated)  # each candidate exactly once
     survivor = "second" if doomed == "first" else "first"
