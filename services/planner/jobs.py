@@ -40,7 +40,8 @@ from shapegrasp.services.planner.board import JobBoard, Usable
 log = logging.getLogger(__name__)
 
 LEASE_S = 60.0
-POLL_S = 0.2
+POLL_S = 0.05
+"""s between a requester's looks at its job's board"""
 JOB_TIMEOUT_S = 1800.0
 NO_WORKER_S = 30.0
 """a job with no live planner worker for this long fails, naming the planner"""

@@ -42,7 +42,7 @@ log = logging.getLogger(__name__)
 
 class PlannerSettings(ServiceSettings):
     poll_s: float = Field(
-        0.2, gt=0.0, le=10.0, description="a worker's wait between looks for open jobs, s"
+        0.05, gt=0.0, le=10.0, description="a worker's wait between looks for open jobs, s"
     )
 
 
