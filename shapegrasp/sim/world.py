@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from shapegrasp.geometry.meshes import load_mesh
 from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import CameraIntrinsics, CameraView, Pose, RGBDFrame
-from shapegrasp.schemas.geometry import optical_pose, vertical
+from shapegrasp.schemas.geometry import optical_pose, transformed, vertical
 from shapegrasp.sim.collision import convex_parts
 from shapegrasp.sim.depth_model import ActiveStereo, active_stereo_depth
 
@@ -416,8 +416,10 @@ class SimWorld:
 
     def nearest_body(self, point: np.ndarray) -> int:
         """The index of the object whose true surface lies nearest `point`, world."""
-        distances = [
-            float(self.ground_truth_mesh(i).nearest.on_surface([point])[1][0])
-            for i in range(len(self.bodies))
-        ]
+        if len(self.bodies) == 1:
+            return 0
+        distances = []
+        for i, body in enumerate(self.bodies):  # in its own frame, where its mesh keeps its tree
+            local = transformed(point, np.linalg.inv(self.ground_truth_pose(i).matrix()))
+            distances.append(float(body.mesh.nearest.on_surface([local])[1][0]))
         return int(np.argmin(distances))
