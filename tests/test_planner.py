@@ -19,6 +19,7 @@ from shapegrasp.schemas import (
     GraspCandidate,
     GraspRequest,
     LiftRequest,
+    PlanChunk,
     PlanJob,
     PlannerParams,
     PlanResult,
@@ -325,6 +326,48 @@ def test_an_early_answer_is_the_same_whichever_chunks_finished_first():
     for order in (list(range(8)), [7, 6, 5, 4, 3, 2, 1, 0]):
         early = answer(order, usable=lambda g: g.quality in reachable)
         assert early == [9.0, 7.0, 5.0, 3.0, 0.0, 0.0]  # chunks 0-5: 9 and 3 are usable
+
+
+def test_a_gated_board_simulates_only_what_the_robot_accepts_and_answers_as_an_ungated_one():
+    qualities = [0.0, 5.0, 0.0, 7.0, 9.0, 3.0, 8.0, 6.0]
+    poses = [np.eye(4) for _ in qualities]
+    for i, pose in enumerate(poses):
+        pose[0, 3] = i  # the candidate's index, as the robot sees it
+    unreachable = {1, 4, 5}
+
+    def refusal(candidate: GraspCandidate) -> str | None:
+        return "out of reach" if round(candidate.pose.position[0]) in unreachable else None
+
+    def board(gated: bool) -> JobBoard:
+        return JobBoard("j", poses, [0.1] * 8, ["open"] * 8, 2, 60.0, gated=gated)
+
+    def simulated(chunk: PlanChunk) -> ChunkResult:
+        grasps = [
+            GraspCandidate(pose=p, approach_distance=0.1, quality=qualities[round(p.position[0])])
+            for p in chunk.poses
+        ]
+        return ChunkResult(
+            job_id="j", chunk_id=chunk.chunk_id, worker="w", grasps=grasps, simulate_s=0.0
+        )
+
+    gated = board(gated=True)
+    assert gated.lease("w") is None and gated.ready == 0  # nothing is asked yet
+    while gated.undecided:
+        gated.decide(refusal)
+    assert gated.refusals == {"out of reach": 3} and gated.ready == 3  # chunk 2: all refused
+    leased = []
+    while (chunk := gated.lease("w")) is not None:
+        leased += [round(p.position[0]) for p in chunk.poses]
+        gated.finish(simulated(chunk))
+    assert leased == [0, 2, 3, 6, 7] and gated.done
+
+    ungated = board(gated=False)
+    while (chunk := ungated.lease("w")) is not None:
+        ungated.finish(simulated(chunk))
+    usable = lambda g: refusal(g) is None  # noqa: E731
+    for k, share in ((2, 0.0), (1, 0.75), (3, 0.0)):
+        want = [g.quality for g in ungated.first_good(k, share, usable) if usable(g)]
+        assert [g.quality for g in gated.first_good(k, share)] == want
 
 
 def test_meshes_that_cannot_be_closed_are_refused():

@@ -1,6 +1,7 @@
-"""Which grasp an attempt executes: a plan on the shape at its current pose, the robot's checks
-of its grasps, passing over grasps that repeat one that failed, a wider plan after a try that
-taught nothing, and the most robust of the best feasible grasps in perturbed trials."""
+"""Which grasp an attempt executes: a plan on the shape at its current pose that simulates only
+the candidates the robot can execute (its checks come first), passing over grasps that repeat
+one that failed, a wider plan after a try that taught nothing, and the most robust of the best
+feasible grasps in perturbed trials."""
 
 from __future__ import annotations
 
@@ -160,7 +161,7 @@ def plan_once(
             record.plan_change = plan.change
             run.info(f"attempt {r} plans differently: {plan.change}", iteration=r)
         job = plan_job(run, r, plan, pose, index)
-        planned = run.services.plan(job, usable)
+        planned = run.services.plan(job, usable, checks.refusal)
     record.planned = planned.grasps[:PLANNED_KEPT]
     good = [g for g in planned.grasps if g.quality > 0]
     new = [g for g in good if fresh(g)]
@@ -175,13 +176,12 @@ def plan_once(
         feasible = list(islice(filter(checks.feasible, new), ROBUST_GRASPS))
     if feasible:
         record.note = None
-        return most_robust_of(run, r, job, feasible, usable, record), plan.widens
-    refused = checks.said()
+        return most_robust_of(run, r, job, feasible, checks, usable, record), plan.widens
     record.note = planned.reason or (
         f"no feasible grasp: {len(good)} of {planned.candidates_simulated} simulated "
         "candidates held the object"
         + (f", {repeated} repeating a grasp that failed" if repeated else "")
-        + (f", the robot refused each: {refused}" if refused else "")
+        + checks.refused_before_simulation()
     )
     run.info(record.note, iteration=r)
     return None, plan.widens
@@ -218,7 +218,7 @@ def plan_touch(
     with run.stage(Stage.plan, r):
         plan = planning(run, gathered, [])
         job = plan_job(run, r, plan, pose).model_copy(update={"first_k": None})
-        planned = run.services.plan(job)
+        planned = run.services.plan(job, refusal=checks.refusal)
     record.planned = planned.grasps[:PLANNED_KEPT]
     closing = [(g, in_canonical(g.pose, pose)) for g in planned.grasps if g.quality > 0]
     fresh = [(g, palm) for g, palm in closing if not repeats(palm, gathered.touched)]
@@ -231,10 +231,9 @@ def plan_touch(
     with run.stage(Stage.check, r):
         chosen = next(((v, g) for v, g in ranked if checks.feasible(g)), None)
     if chosen is None:
-        refused = checks.said()
         record.note = planned.reason or (
             f"touch {r}: no feasible grasp of {len(good)} that close on the shape and repeat "
-            "no earlier touch" + (f", the robot refused each: {refused}" if refused else "")
+            "no earlier touch" + checks.refused_before_simulation()
         )
         run.info(record.note, iteration=r)
         return None
@@ -253,6 +252,7 @@ def most_robust_of(
     r: int,
     job: PlanJob,
     feasible: list[GraspCandidate],
+    checks: RobotChecks,
     usable: Callable[[GraspCandidate], bool],
     record: IterationRecord,
 ) -> GraspCandidate:
@@ -266,7 +266,7 @@ def most_robust_of(
     with run.stage(Stage.verify, r):
         tried = tried_in_trials(run, job, feasible, record)
     if record.robustness[-1] < 1.0:
-        tried += searched_further(run, r, job, usable, record)
+        tried += searched_further(run, r, job, checks, usable, record)
     shares = record.robustness
     chosen = most_robust(shares)
     if chosen:
@@ -298,6 +298,7 @@ def searched_further(
     run: RunControl,
     r: int,
     job: PlanJob,
+    checks: RobotChecks,
     usable: Callable[[GraspCandidate], bool],
     record: IterationRecord,
 ) -> list[GraspCandidate]:
@@ -322,7 +323,7 @@ def searched_further(
     )
     run.info(f"attempt {r} {why}", iteration=r)
     with run.stage(Stage.plan, r):
-        planned = run.services.plan(search, usable)
+        planned = run.services.plan(search, usable, checks.refusal)
     with run.stage(Stage.check, r):
         good = (g for g in planned.grasps if g.quality > 0)
         more = list(islice(filter(usable, good), ROBUST_GRASPS))
@@ -336,19 +337,26 @@ def searched_further(
 
 
 class RobotChecks:
-    """The robot's feasibility check of planned grasps, each asked once."""
+    """The robot's feasibility check of grasps, each asked once (a pose to 1 µm, as a planner
+    worker hands back the pose it was leased)."""
 
     def __init__(self, run: RunControl) -> None:
         self.run = run
         self.reasons: dict[tuple, str | None] = {}
 
-    def feasible(self, grasp: GraspCandidate) -> bool:
-        key = (*grasp.pose.position, *grasp.pose.orientation, grasp.preshape)
+    def refusal(self, grasp: GraspCandidate) -> str | None:
+        """The kind of the robot's refusal of `grasp` (`refusal_kind`), or None."""
+        position, orientation = grasp.pose.position, grasp.pose.orientation
+        key = (*np.round(position, 6), *np.round(orientation, 6), grasp.preshape)
         if key not in self.reasons:
             request = GraspRequest(pose=grasp.pose, preshape=grasp.preshape)
             check = self.run.services.check_grasp(request)
             self.reasons[key] = None if check.feasible else (check.reason or "no reason given")
-        return self.reasons[key] is None
+        reason = self.reasons[key]
+        return None if reason is None else refusal_kind(reason)
+
+    def feasible(self, grasp: GraspCandidate) -> bool:
+        return self.refusal(grasp) is None
 
     def refusals(self) -> Counter[str]:
         """How many grasps were refused, by kind of refusal."""
@@ -357,6 +365,14 @@ class RobotChecks:
     def said(self) -> str:
         """The refusals as a note says them: 'N × kind; ...', most frequent first."""
         return "; ".join(f"{n} × {kind}" for kind, n in self.refusals().most_common())
+
+    def refused_before_simulation(self) -> str:
+        """What a note adds when the robot refused candidates: '; the robot refused N
+        candidates before simulation: ...', or nothing."""
+        if not (refused := self.said()):
+            return ""
+        count = sum(self.refusals().values())
+        return f"; the robot refused {count} candidates before simulation: {refused}"
 
 
 def refusal_kind(reason: str) -> str:

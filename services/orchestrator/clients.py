@@ -46,7 +46,7 @@ from shapegrasp.schemas import (
     TrackResult,
     TransformRequest,
 )
-from shapegrasp.services.planner.board import Usable
+from shapegrasp.services.planner.board import Refusal, Usable
 from shapegrasp.services.planner.jobs import plan_on_workers
 from shapegrasp.services.planner.robustness import held_share, perturbed, trial_seed
 
@@ -208,12 +208,17 @@ class Services:
     def complete(self, request: CompletionRequest) -> CompletionResult:
         return self._call(keys.COMPLETION_COMPLETE, request)
 
-    def plan(self, job: PlanJob, usable: Usable | None = None) -> PlanResult:
+    def plan(
+        self, job: PlanJob, usable: Usable | None = None, refusal: Refusal | None = None
+    ) -> PlanResult:
         """Prepared by a planner instance, then held by this process while the planner pool
         simulates it: the loss of any planner process does not lose the job. An early answer
-        (`first_k`) counts only the grasps `usable` accepts, where given."""
+        (`first_k`) counts only the grasps `usable` accepts, where given; with `refusal`, the
+        robot's check, only the candidates it accepts are simulated."""
         prepared = self._call(keys.PLANNER_PREPARE, job)
-        return plan_on_workers(self.node, job, prepared, usable=usable, check=self.check)
+        return plan_on_workers(
+            self.node, job, prepared, usable=usable, check=self.check, refusal=refusal
+        )
 
     def robustness(self, job: PlanJob, grasp: GraspCandidate, trials: int, index: int) -> float:
         """The share of `trials` from perturbed palm poses (`services.planner.robustness`) in

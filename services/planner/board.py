@@ -3,6 +3,9 @@
 Pure bookkeeping, no network: the requester that holds the job hands out leases, takes
 results, and requeues the chunks of workers that vanished or overran their lease. The first
 result of a chunk counts; a late duplicate from a worker whose lease had expired is ignored.
+A gated board leases a chunk only once the robot has been asked about each of its
+candidates (`decide`), and then only those it can execute: the arm's feasibility first, the
+physics after, so that no worker simulates a grasp the robot would refuse.
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ from shapegrasp.schemas import ChunkResult, GraspCandidate, PlanChunk, Pose
 
 Usable = Callable[[GraspCandidate], bool]
 """whether the robot can execute a planned grasp (its arm reaches it, nothing collides)"""
+Refusal = Callable[[GraspCandidate], str | None]
+"""why the robot cannot execute a candidate (a kind of refusal, without figures), or None"""
 
 
 @dataclass
@@ -35,6 +40,8 @@ class JobBoard:
     preshapes: list[str]
     chunk_size: int
     lease_s: float
+    gated: bool = False
+    """chunks wait for `decide` before they may be leased"""
     queued: list[int] = field(init=False)
     leased: dict[int, _Leased] = field(default_factory=dict, init=False)
     results: dict[int, ChunkResult] = field(default_factory=dict, init=False)
@@ -44,12 +51,49 @@ class JobBoard:
             range(i, min(i + self.chunk_size, len(self.poses)))
             for i in range(0, len(self.poses), self.chunk_size)
         ]
-        self.queued = list(range(len(self.chunks)))
+        self.members: list[list[int]] = [list(span) for span in self.chunks]
+        """the candidates of each chunk that a worker simulates"""
+        self.undecided = list(range(len(self.chunks))) if self.gated else []
+        self.queued = [] if self.gated else list(range(len(self.chunks)))
+        self.refusals: Counter[str] = Counter()
+        """candidates the robot refused before simulation, by the kind of refusal"""
+        self._refused: set[int] = set()
+        """chunks whose every candidate the robot refused: done, with no result"""
         self._lock = threading.Lock()
 
     @property
     def remaining(self) -> int:
-        return len(self.chunks) - len(self.results)
+        return len(self.chunks) - len(self.results) - len(self._refused)
+
+    @property
+    def ready(self) -> int:
+        """Chunks that may be leased now."""
+        with self._lock:
+            return len(self.queued)
+
+    def decide(self, refusal: Refusal) -> None:
+        """Ask `refusal` about each candidate of the next undecided chunk (in order): the
+        chunk may then be leased, with the candidates the robot accepts, or is done at once
+        when it accepts none. Called by the requester's thread, never under the lock (the
+        robot's answer takes a network call)."""
+        chunk = self.undecided.pop(0)
+        kept = []
+        for i in self.chunks[chunk]:
+            candidate = GraspCandidate(
+                pose=Pose.from_matrix(self.poses[i]),
+                approach_distance=self.distances[i],
+                preshape=self.preshapes[i],
+            )
+            if (why := refusal(candidate)) is None:
+                kept.append(i)
+            else:
+                self.refusals[why] += 1
+        with self._lock:
+            self.members[chunk] = kept
+            if kept:
+                self.queued.append(chunk)
+            else:
+                self._refused.add(chunk)
 
     @property
     def done(self) -> bool:
@@ -68,7 +112,7 @@ class JobBoard:
                 return None
             chunk = self.queued.pop(0)
             self.leased[chunk] = _Leased(worker, (now or time.monotonic()) + self.lease_s)
-        span = self.chunks[chunk]
+        span = self.members[chunk]
         return PlanChunk(
             job_id=self.job_id,
             chunk_id=chunk,
@@ -112,23 +156,28 @@ class JobBoard:
     def first_good(
         self, k: int, share: float = 0.0, usable: Usable | None = None
     ) -> list[GraspCandidate] | None:
-        """The candidates of the shortest run of chunks 0, 1, … m, all done, that holds `k`
-        good grasps (quality > 0, and `usable` where given: the robot can execute them) and at
-        least `share` of the job's candidates, best first; None while there is no such run.
-        Whichever worker finished first, the same job gives the same answer."""
+        """The simulated candidates of the shortest run of chunks 0, 1, … m, all done, that
+        holds `k` good grasps (quality > 0, and `usable` where given: the robot can execute
+        them) and spans at least `share` of the job's candidates (those a gated board left out
+        count), best first; None while there is no such run. Whichever worker finished first,
+        the same job gives the same answer."""
         enough = share * len(self.poses)
         with self._lock:
             done = []
             for chunk in range(len(self.chunks)):
-                if chunk not in self.results:
+                if chunk in self._refused:
+                    done.append((len(self.chunks[chunk]), []))
+                elif chunk in self.results:
+                    done.append((len(self.chunks[chunk]), self.results[chunk].grasps))
+                else:
                     break
-                done.append(self.results[chunk].grasps)
         prefix: list[GraspCandidate] = []
-        good = 0
-        for grasps in done:  # `usable` may ask the robot: never under the lock
+        good = spanned = 0
+        for span, grasps in done:  # `usable` may ask the robot: never under the lock
             prefix.extend(grasps)
+            spanned += span
             good += sum(g.quality > 0 and (usable is None or usable(g)) for g in grasps)
-            if good >= k and len(prefix) >= enough:
+            if good >= k and spanned >= enough:
                 return sorted(prefix, key=lambda g: -g.quality)
         return None
 

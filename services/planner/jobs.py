@@ -35,7 +35,7 @@ from shapegrasp.schemas import (
     PreparedJob,
     Timing,
 )
-from shapegrasp.services.planner.board import JobBoard, Usable
+from shapegrasp.services.planner.board import JobBoard, Refusal, Usable
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +45,10 @@ POLL_S = 0.05
 JOB_TIMEOUT_S = 1800.0
 NO_WORKER_S = 30.0
 """a job with no live planner worker for this long fails, naming the planner"""
+DECIDED_AHEAD = 2
+"""a gated job keeps this many chunks per live worker checked by the robot and ready to lease"""
+REFUSED = "refused by the robot: "
+"""how a plan counts the candidates a gated job left out (followed by the kind of refusal)"""
 
 
 def plan_result(
@@ -53,10 +57,12 @@ def plan_result(
     chunks_by_worker: dict[str, list[int]],
     timing: Timing,
     complete: bool = True,
+    refused: Counter[str] | None = None,
 ) -> PlanResult:
     """The answer to a plan job: the simulated candidates best first, every other one counted
-    by the reason it was left out."""
+    by the reason it was left out (`refused`: by the robot, before simulation)."""
     rejected = Counter(prepared.rejected_by_reason)
+    rejected.update({REFUSED + kind: n for kind, n in (refused or Counter()).items()})
     rejected.update(g.rejected for g in simulated if g.rejected)
     return PlanResult(
         job_id=prepared.job_id,
@@ -78,12 +84,15 @@ def plan_on_workers(
     lease_s: float = LEASE_S,
     usable: Usable | None = None,
     check: Callable[[], None] = lambda: None,
+    refusal: Refusal | None = None,
 ) -> PlanResult:
     """Prepare `job` on a planner instance (unless `prepared` is given), hold its board until
     every chunk is simulated (or `job.first_k` good grasps are known, of those `usable`
     accepts where given) and answer it. The job is announced first, so workers build its
-    world while its candidates are made. `check`, called at every poll of the board, may
-    raise to give the job up (the requester's run is cancelled or its process stops)."""
+    world while its candidates are made. With `refusal` (the robot's check), only the
+    candidates the robot accepts are simulated, each asked in rank order a few chunks ahead
+    of the workers. `check`, called at every poll of the board, may raise to give the job
+    up (the requester's run is cancelled or its process stops)."""
     started, opened = time.perf_counter(), time.time()
     boards: list[JobBoard] = []
 
@@ -108,6 +117,7 @@ def plan_on_workers(
             prepared.preshapes,
             job.chunk_size,
             lease_s,
+            gated=refusal is not None,
         )
         served += [
             node.serve(
@@ -119,7 +129,7 @@ def plan_on_workers(
         ]
         boards.append(board)
         simulating = time.perf_counter()
-        early = _hold(node, board, job, usable, check)
+        early = _hold(node, board, job, usable, check, refusal)
     finally:
         for entity in served:
             node.withdraw(entity)
@@ -130,14 +140,22 @@ def plan_on_workers(
         simulate_s=done - simulating,
     )
     grasps = board.grasps() if early is None else early
-    return plan_result(prepared, grasps, board.chunks_by_worker(), timing, early is None)
+    return plan_result(
+        prepared, grasps, board.chunks_by_worker(), timing, early is None, board.refusals
+    )
 
 
 def _hold(
-    node: Node, board: JobBoard, job: PlanJob, usable: Usable | None, check: Callable[[], None]
+    node: Node,
+    board: JobBoard,
+    job: PlanJob,
+    usable: Usable | None,
+    check: Callable[[], None],
+    refusal: Refusal | None,
 ) -> list[GraspCandidate] | None:
     """Wait for the job: None once every chunk is done, or the early answer of `first_k`
-    (`JobBoard.first_good`, the same whatever the workers' timing)."""
+    (`JobBoard.first_good`, the same whatever the workers' timing). A gated board's chunks
+    are decided with `refusal` while fewer than `DECIDED_AHEAD` per live worker are ready."""
     deadline = time.monotonic() + JOB_TIMEOUT_S
     seen_worker = time.monotonic()
     while not board.done:
@@ -154,6 +172,9 @@ def _hold(
             raise Unreachable(f"planner job {job.job_id}: no planner worker for {NO_WORKER_S:g} s")
         for chunk in board.requeue(alive):
             log.warning("chunk requeued", extra={"job": job.job_id, "chunk": chunk})
+        if refusal and board.undecided and board.ready < DECIDED_AHEAD * max(1, len(alive)):
+            board.decide(refusal)
+            continue
         time.sleep(POLL_S)
     return board.first_good(job.first_k, job.early_share, usable) if job.first_k else None
 

@@ -377,6 +377,11 @@ class SimulatedRobot:
             return f"palm position {np.round(position, 3).tolist()} is outside the workspace"
         if position[2] < 0.0:
             return "palm position is below the table"
+        root = self.gripper.root_in_palm
+        pre_grasp = backed_off(palm, request.pre_grasp_distance) @ root
+        spans = {"pre-grasp": pre_grasp, "grasp": palm @ root}
+        if self.arm is not None and (refused := self.arm.span_refusal(spans)):
+            return refused  # the cheapest of the arm's checks, before any collision's
         self.gripper.use_preshape(request.preshape)
         aimed_at = self.world.bodies[self._aimed_at(palm)].body
         with self.gripper.trial():
@@ -394,10 +399,9 @@ class SimulatedRobot:
                     return f"the hand at pre-grasp would hit the {name}"
         if self.arm is None:
             return None
-        root = self.gripper.root_in_palm
         depth = self.gripper.press_depth(palm)
         return self.arm.refusal(
-            backed_off(palm, request.pre_grasp_distance) @ root,
+            pre_grasp,
             palm @ root,
             {"table": self.world.table, **self._objects()},
             backed_off(palm, -depth) @ root if depth > 0.0 else None,

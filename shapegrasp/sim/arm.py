@@ -126,6 +126,18 @@ class Arm:
         tolerance = REACH_POSITION + abs(self.wrist_offset) * REACH_ANGLE
         return float(np.linalg.norm(wrist - self.shoulder) - self.span - tolerance)
 
+    def span_refusal(self, poses: dict[str, np.ndarray]) -> str | None:
+        """Why no joints reach one of the named flange poses (4×4, world), by geometry alone:
+        its wrist would stand beyond the arm's span from the shoulder; None when each is
+        within it."""
+        for name, pose in poses.items():
+            if (beyond := self.beyond_reach(pose)) > 0.0:
+                return (
+                    f"the arm cannot reach the {name} pose: its wrist would stand "
+                    f"{beyond * 1e3:.0f} mm beyond the arm's {self.span:.2f} m from the shoulder"
+                )
+        return None
+
     def mount(self, hand: int) -> None:
         """Carry `hand` (a body): the two never collide, as a hand bolted to the flange."""
         for arm_link in [-1, *self.joints]:
@@ -276,12 +288,9 @@ class Arm:
             poses.append(("pressed grasp", pressed))
         start = None
         for name, pose in poses:
+            if refused := self.span_refusal({name: pose}):
+                return refused
             found = self.reach(pose, bodies)
-            if (beyond := self.beyond_reach(pose)) > 0.0:
-                return (
-                    f"the arm cannot reach the {name} pose: its wrist would stand "
-                    f"{beyond * 1e3:.0f} mm beyond the arm's {self.span:.2f} m from the shoulder"
-                )
             if not found.reached:
                 return (
                     f"the arm cannot reach the {name} pose: IK ends "
