@@ -3,16 +3,17 @@
 Starts every service on this host (as `shapegrasp up`), posts runs over REST and reads the
 run's events: the first grasp attempt is the start of the `grasp` stage of iteration 1.
 The paper's pipeline takes about 5 s to complete and 5.6–7 s to plan on a 20-core
-workstation with a GPU; the goal here is under 10 s on this machine.
+workstation with a GPU; the goal is a median under 8 s with active-stereo depth, on 2 cores.
 
     .venv/bin/python bench/first_grasp.py [--seeds 3] [--gripper robotiq_2f85]
-        [--depth perfect|active_stereo] [--planners 1]
+        [--depth perfect|active_stereo] [--planners N] [--report docs/results]
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -22,6 +23,8 @@ import httpx
 from shapegrasp.app.client import events, submit
 from shapegrasp.app.demo import DEMO_OBJECT
 from shapegrasp.cluster.supervisor import Cluster, running, wait_for_services, with_planners
+from shapegrasp.evaluation.report import BenchReport, save
+from shapegrasp.platform.runtime import host_planners
 from shapegrasp.schemas import EventKind, RunRequest
 from shapegrasp.schemas.robot import DepthModel
 
@@ -52,7 +55,13 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--gripper", default="robotiq_2f85")
     parser.add_argument("--depth", type=DepthModel, default=DepthModel.perfect)
-    parser.add_argument("--planners", type=int, default=1, help="planner worker processes")
+    parser.add_argument(
+        "--planners",
+        type=int,
+        default=host_planners(),
+        help="planner worker processes (default: as `shapegrasp up`, one per CPU core)",
+    )
+    parser.add_argument("--report", type=Path, help="also write the headline for the docs here")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as scratch:
         cluster = Cluster.on_free_ports(
@@ -73,16 +82,17 @@ def main() -> None:
                         depth=args.depth,
                     )
                     rows.append((name, seed, time_to_first_grasp(api, request)))
+    setting = (
+        f"{args.gripper} on the {RunRequest.model_fields['arm'].default}, {args.depth} depth, "
+        f"{args.planners} planner workers"
+    )
     print(
-        f"\nPOST /runs → first grasp attempt, {args.gripper} on the "
-        f"{RunRequest.model_fields['arm'].default}, {args.depth} depth, {args.planners} planner "
-        f"workers, default settings (planner "
-        f"samples {RunRequest.model_fields['planner_samples'].default}, first_k "
+        f"\nPOST /runs → first grasp attempt, {setting}, default settings (planner samples "
+        f"{RunRequest.model_fields['planner_samples'].default}, first_k "
         f"{RunRequest.model_fields['planner_first_k'].default})"
     )
     header = ["object", "seed", "first grasp s", *[f"{s} s" for s in BEFORE_GRASP]]
-    print(" | ".join(header))
-    print(" | ".join("---" for _ in header))
+    lines = [" | ".join(header), " | ".join("---" for _ in header)]
     for name, seed, t in rows:
         first = t["first_grasp_s"]
         cells = [
@@ -91,12 +101,29 @@ def main() -> None:
             "no grasp" if first is None else f"{first:.2f}",
             *[f"{t.get(s, 0.0):.2f}" for s in BEFORE_GRASP],
         ]
-        print(" | ".join(cells))
+        lines.append(" | ".join(cells))
+    table = "\n".join(f"| {line} |" for line in lines)
+    print(table)
     firsts = [t["first_grasp_s"] for _, _, t in rows if t["first_grasp_s"] is not None]
-    print(
-        f"\nmedian {statistics.median(firsts):.2f} s, worst {max(firsts):.2f} s (goal < 10 s; "
-        "the paper: ≈ 5 s completion + 5.6–7 s planning, 20 cores + GPU)"
-    )
+    median, worst = statistics.median(firsts), max(firsts)
+    print(f"\nmedian {median:.2f} s, worst {worst:.2f} s")
+    if args.report:
+        headline = {
+            "runs": str(len(rows)),
+            "with a grasp": str(len(firsts)),
+            "median s": f"{median:.2f}",
+            "worst s": f"{worst:.2f}",
+            "median plan s": f"{statistics.median(t.get('plan', 0.0) for _, _, t in rows):.2f}",
+            "median verify s": f"{statistics.median(t.get('verify', 0.0) for _, _, t in rows):.2f}",
+        }
+        report = BenchReport(
+            area="speed",
+            name=f"first-grasp-{args.gripper}-{args.depth}".replace("_", "-").lower(),
+            rows={f"{setting}, the bottle and the mug": headline},
+            details=table,
+            command="python bench/first_grasp.py " + " ".join(sys.argv[1:]),
+        )
+        print(f"wrote {save(report, args.report)}")
 
 
 if __name__ == "__main__":

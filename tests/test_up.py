@@ -53,7 +53,7 @@ def test_up_serves_a_run_posted_at_once_restarts_each_process_killed_and_stops_o
     during the outage succeeds; Ctrl-C then stops every process."""
     port = free_port()
     up = spawn("up", "--port", str(port), "--zenoh", f"tcp/127.0.0.1:{free_port()}",
-               "--data-dir", str(tmp_path / "runs"))  # fmt: skip
+               "--data-dir", str(tmp_path / "runs"), "--planners", "1")  # fmt: skip
     with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=5) as api:
         wait_until(lambda: answers(api), 30, "the API to answer")
         first = submit(api, RunRequest.model_validate({"object": str(box), **SMALL}))

@@ -11,7 +11,7 @@ from typing import TypeVar
 
 from shapegrasp import __version__
 from shapegrasp.platform.errors import ShapeGraspError
-from shapegrasp.platform.runtime import SERVICES
+from shapegrasp.platform.runtime import SERVICES, host_planners
 from shapegrasp.platform.transport import DEFAULT_ENDPOINT, NetworkConfig
 from shapegrasp.schemas import (
     DEFAULT_SOURCES,
@@ -22,6 +22,7 @@ from shapegrasp.schemas import (
 )
 
 ARMS = [arm.value for arm in ArmName]
+PLANNERS = "planner worker processes (default: one per CPU core, at most 8: %(default)s here)"
 
 
 def _network_options(parser: argparse.ArgumentParser, modes: bool = True) -> None:
@@ -97,7 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="routed over TLS with a password per role and the ACL of `secure-setup DIR`",
     )
-    up.add_argument("--planners", type=int, default=1, help="planner worker processes", metavar="N")
+    up.add_argument("--planners", type=int, default=host_planners(), help=PLANNERS, metavar="N")
 
     demo = commands.add_parser(
         "demo", help="start the services, one grasp-and-complete run, the iteration table"
@@ -185,8 +186,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--planners",
         type=int,
-        default=1,
-        help="planner workers of the cluster it starts",
+        default=host_planners(),
+        help="planner workers of the cluster it starts (default: one per CPU core, at most 8: "
+        "%(default)s here)",
         metavar="N",
     )
     bench.add_argument(
@@ -462,12 +464,18 @@ def _up(args: argparse.Namespace) -> int:
 
 def _demo(args: argparse.Namespace) -> int:
     from shapegrasp.app.demo import run_demo
-    from shapegrasp.cluster.supervisor import Cluster
+    from shapegrasp.cluster.supervisor import Cluster, with_planners
     from shapegrasp.platform.logs import configure_logging
 
     configure_logging("demo", "supervisor", logging.WARNING)
     return run_demo(
-        Cluster(args.data_dir, args.zenoh, api_port=args.port, log_dir=args.data_dir / "logs")
+        Cluster(
+            args.data_dir,
+            args.zenoh,
+            api_port=args.port,
+            log_dir=args.data_dir / "logs",
+            services=with_planners(host_planners()),
+        )
     )
 
 
@@ -554,7 +562,7 @@ def _run(args: argparse.Namespace) -> int:
 
     from shapegrasp.app.client import follow, iteration_table, object_table
     from shapegrasp.app.demo import local_run
-    from shapegrasp.cluster.supervisor import Cluster
+    from shapegrasp.cluster.supervisor import Cluster, with_planners
     from shapegrasp.geometry.meshes import object_file_problem
     from shapegrasp.platform.errors import InvalidRequest
     from shapegrasp.platform.logs import configure_logging
@@ -586,7 +594,9 @@ def _run(args: argparse.Namespace) -> int:
         status = follow(args.api, request)
     else:
         configure_logging("run", "supervisor", logging.WARNING)
-        cluster = Cluster.on_free_ports(args.data_dir, log_dir=args.data_dir / "logs")
+        cluster = Cluster.on_free_ports(
+            args.data_dir, log_dir=args.data_dir / "logs", services=with_planners(host_planners())
+        )
         status, _, _ = local_run(cluster, request)
     print(iteration_table(status))
     if status.objects:

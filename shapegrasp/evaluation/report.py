@@ -22,11 +22,12 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-Area = Literal["completion", "planner", "grasp", "touch", "scenes", "startup"]
+Area = Literal["completion", "planner", "grasp", "speed", "touch", "scenes", "startup"]
 AREAS: dict[Area, str] = {
     "completion": "Shape completion",
     "planner": "The planner against the authors' planner",
     "grasp": "Grasp success with the arm",
+    "speed": "Time to the first grasp",
     "touch": "Touches after the hold",
     "scenes": "Several objects on the table",
     "startup": "Start-up",

@@ -30,6 +30,15 @@ SERVICES: dict[str, str] = {
     "orchestrator": "shapegrasp.services.orchestrator.service:OrchestratorService",
     "viewer": "shapegrasp.services.viewer.service:ViewerService",
 }
+MAX_HOST_PLANNERS = 8
+
+
+def host_planners() -> int:
+    """The planner workers a host runs unless told: one per CPU core this process may use
+    (a plan's chunks and trials spread over them), at most `MAX_HOST_PLANNERS`."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(MAX_HOST_PLANNERS, cores or 1))
+
 
 log = logging.getLogger(__name__)
 
