@@ -10,7 +10,8 @@ import psutil
 import pytest
 
 from shapegrasp.app.client import submit
-from shapegrasp.platform.runtime import SERVICES
+from shapegrasp.cluster.supervisor import Cluster, with_planners
+from shapegrasp.platform.runtime import SERVICES, host_planners
 from shapegrasp.schemas import RunRequest, RunStatus, ServiceInfo, Workers
 
 from .conftest import SMALL, answers, free_port, wait_until
@@ -23,9 +24,12 @@ def test_a_supervisor_killed_outright_leaves_no_process_behind(spawn, tmp_path):
     args = ("--port", str(free_port()), "--zenoh", endpoint, "--data-dir", str(tmp_path / "r"))
     up = spawn("up", *args)
 
+    by_default = Cluster(tmp_path, endpoint, services=with_planners(host_planners()))
+    expected = set(by_default.commands())  # a planner worker per core: planner-1, planner-2, …
+
     def started() -> list[psutil.Process]:
         found = psutil.Process(up.pid).children(recursive=True)
-        return found if {*SERVICES, "api"} <= {c.name() for c in found} else []
+        return found if expected <= {c.name() for c in found} else []
 
     children = wait_until(started, 60, "every service's process")
     up.kill()  # no SIGTERM, no chance to stop its children
