@@ -16,6 +16,7 @@ import trimesh
 
 from shapegrasp.platform.errors import InvalidRequest
 from shapegrasp.schemas import (
+    ArmName,
     CompletionRequest,
     GraspCandidate,
     GraspRequest,
@@ -36,6 +37,7 @@ from shapegrasp.services.orchestrator.evidence import (
     pressed_onto_table,
 )
 from shapegrasp.services.orchestrator.probing import probe_values
+from shapegrasp.services.planner.board import Refusal
 from shapegrasp.services.planner.robustness import most_robust
 
 PLANNED_KEPT = 20
@@ -161,7 +163,7 @@ def plan_once(
             record.plan_change = plan.change
             run.info(f"attempt {r} plans differently: {plan.change}", iteration=r)
         job = plan_job(run, r, plan, pose, index)
-        planned = run.services.plan(job, usable, checks.refusal)
+        planned = run.services.plan(job, usable, checks.first())
     record.planned = planned.grasps[:PLANNED_KEPT]
     good = [g for g in planned.grasps if g.quality > 0]
     new = [g for g in good if fresh(g)]
@@ -218,7 +220,7 @@ def plan_touch(
     with run.stage(Stage.plan, r):
         plan = planning(run, gathered, [])
         job = plan_job(run, r, plan, pose).model_copy(update={"first_k": None})
-        planned = run.services.plan(job, refusal=checks.refusal)
+        planned = run.services.plan(job, refusal=checks.first())
     record.planned = planned.grasps[:PLANNED_KEPT]
     closing = [(g, in_canonical(g.pose, pose)) for g in planned.grasps if g.quality > 0]
     fresh = [(g, palm) for g, palm in closing if not repeats(palm, gathered.touched)]
@@ -323,7 +325,7 @@ def searched_further(
     )
     run.info(f"attempt {r} {why}", iteration=r)
     with run.stage(Stage.plan, r):
-        planned = run.services.plan(search, usable, checks.refusal)
+        planned = run.services.plan(search, usable, checks.first())
     with run.stage(Stage.check, r):
         good = (g for g in planned.grasps if g.quality > 0)
         more = list(islice(filter(usable, good), ROBUST_GRASPS))
@@ -357,6 +359,13 @@ class RobotChecks:
 
     def feasible(self, grasp: GraspCandidate) -> bool:
         return self.refusal(grasp) is None
+
+    def first(self) -> Refusal | None:
+        """The check a plan asks before its physics, where that pays: a hand on an arm is
+        refused most candidates (out of the arm's reach, the arm against the table); the hand
+        alone hardly any that the planner's own rejection left, so then only the plan's good
+        grasps are asked (`usable`)."""
+        return None if self.run.request.arm is ArmName.none else self.refusal
 
     def refusals(self) -> Counter[str]:
         """How many grasps were refused, by kind of refusal."""
