@@ -53,6 +53,8 @@ PLAN_NAMES = ("", ", second plan", ", third plan")
 """how a try names which of its attempt's plans it was (the ladder has three rungs)"""
 ROBUST_SEARCH_SEED = 900
 """added to a plan's seed for the plan that searches it for a more robust grasp"""
+KINDS_SAID = 3
+"""the kinds of refusal a note names; the others it counts"""
 REPEAT_DISTANCE = 0.03
 """a planned palm pose this close to that of a grasp that failed (m, canonical frame) ..."""
 REPEAT_ANGLE = np.radians(30.0)
@@ -372,8 +374,13 @@ class RobotChecks:
         return Counter(refusal_kind(why) for why in self.reasons.values() if why is not None)
 
     def said(self) -> str:
-        """The refusals as a note says them: 'N × kind; ...', most frequent first."""
-        return "; ".join(f"{n} × {kind}" for kind, n in self.refusals().most_common())
+        """The refusals as a note says them: 'N × kind; ...', the `KINDS_SAID` most frequent
+        first, then how many of other kinds (a note stays short enough for the record)."""
+        kinds = self.refusals().most_common()
+        said = [f"{n} × {kind}" for kind, n in kinds[:KINDS_SAID]]
+        if others := kinds[KINDS_SAID:]:
+            said.append(f"{sum(n for _, n in others)} of {len(others)} other kinds")
+        return "; ".join(said)
 
     def refused_before_simulation(self) -> str:
         """What a note adds when the robot refused candidates: '; the robot refused N
@@ -385,5 +392,8 @@ class RobotChecks:
 
 
 def refusal_kind(reason: str) -> str:
-    """A robot's refusal without its figures, so that like refusals count together."""
-    return re.sub(r" \[[^\]]*\]", "", reason.split(":")[0])
+    """A robot's refusal without its figures and the links it names, so that like refusals
+    count together: 'the arm at the pre-grasp pose would touch table (lbr_iiwa_link_5), table
+    (lbr_iiwa_link_6)' is 'the arm at the pre-grasp pose would touch table'."""
+    kind = re.sub(r" \[[^\]]*\]", "", reason.split(":")[0])
+    return kind.split(" (")[0]
