@@ -16,6 +16,7 @@ def test_refusals_differing_only_in_figures_or_links_are_one_kind():
     assert refusal_kind(beyond) == "the arm cannot reach the grasp pose"
     outside = "palm position [0.9, 0.0, 0.1] is outside the workspace"
     assert refusal_kind(outside) == "palm position is outside the workspace"
+    assert len(refusal_kind("the hand would " + "stop " * 100)) == 100  # a robot's own words
 
 
 def test_a_note_of_hundreds_of_refusals_of_many_kinds_fits_the_record():

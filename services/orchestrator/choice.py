@@ -55,6 +55,7 @@ ROBUST_SEARCH_SEED = 900
 """added to a plan's seed for the plan that searches it for a more robust grasp"""
 KINDS_SAID = 3
 """the kinds of refusal a note names; the others it counts"""
+KIND_CHARACTERS = 100
 REPEAT_DISTANCE = 0.03
 """a planned palm pose this close to that of a grasp that failed (m, canonical frame) ..."""
 REPEAT_ANGLE = np.radians(30.0)
@@ -394,6 +395,7 @@ class RobotChecks:
 def refusal_kind(reason: str) -> str:
     """A robot's refusal without its figures and the links it names, so that like refusals
     count together: 'the arm at the pre-grasp pose would touch table (lbr_iiwa_link_5), table
-    (lbr_iiwa_link_6)' is 'the arm at the pre-grasp pose would touch table'."""
+    (lbr_iiwa_link_6)' is 'the arm at the pre-grasp pose would touch table'. At most
+    `KIND_CHARACTERS` long: a robot's reason may run to 512."""
     kind = re.sub(r" \[[^\]]*\]", "", reason.split(":")[0])
-    return kind.split(" (")[0]
+    return kind.split(" (")[0][:KIND_CHARACTERS]
