@@ -26,7 +26,7 @@ def test_a_note_of_hundreds_of_refusals_of_many_kinds_fits_the_record():
         body = f"object mesh_{i % 7}" if i % 3 else "table"
         checks.reasons[(i,)] = f"the arm at the {pose} pose would touch {body} (lbr_iiwa_link_{i})"
     note = "no feasible grasp: 0 of 12 simulated candidates held the object"
-    note += checks.refused_before_simulation()
+    note += checks.said()
     assert note.count(" × ") == 3 and "of 13 other kinds" in note
     record = IterationRecord(iteration=1, note=note, replanned=f"{note}; then {note}")
     assert record.note == note

@@ -186,7 +186,7 @@ def plan_once(
         f"no feasible grasp: {len(good)} of {planned.candidates_simulated} simulated "
         "candidates held the object"
         + (f", {repeated} repeating a grasp that failed" if repeated else "")
-        + checks.refused_before_simulation()
+        + checks.said()
     )
     run.info(record.note, iteration=r)
     return None, plan.widens
@@ -238,7 +238,7 @@ def plan_touch(
     if chosen is None:
         record.note = planned.reason or (
             f"touch {r}: no feasible grasp of {len(good)} that close on the shape and repeat "
-            "no earlier touch" + checks.refused_before_simulation()
+            "no earlier touch" + checks.said()
         )
         run.info(record.note, iteration=r)
         return None
@@ -375,21 +375,16 @@ class RobotChecks:
         return Counter(refusal_kind(why) for why in self.reasons.values() if why is not None)
 
     def said(self) -> str:
-        """The refusals as a note says them: 'N × kind; ...', the `KINDS_SAID` most frequent
-        first, then how many of other kinds (a note stays short enough for the record)."""
+        """What a note adds when the robot refused grasps: '; the robot refused N grasps:
+        M × kind; ...', the `KINDS_SAID` most frequent kinds first, then how many of other
+        kinds (a note stays short enough for the record); or nothing."""
         kinds = self.refusals().most_common()
+        if not kinds:
+            return ""
         said = [f"{n} × {kind}" for kind, n in kinds[:KINDS_SAID]]
         if others := kinds[KINDS_SAID:]:
             said.append(f"{sum(n for _, n in others)} of {len(others)} other kinds")
-        return "; ".join(said)
-
-    def refused_before_simulation(self) -> str:
-        """What a note adds when the robot refused candidates: '; the robot refused N
-        candidates before simulation: ...', or nothing."""
-        if not (refused := self.said()):
-            return ""
-        count = sum(self.refusals().values())
-        return f"; the robot refused {count} candidates before simulation: {refused}"
+        return f"; the robot refused {sum(n for _, n in kinds)} grasps: {'; '.join(said)}"
 
 
 def refusal_kind(reason: str) -> str:
