@@ -40,6 +40,12 @@ OBJECT_SETS = ("household-test", "household-train", "urdfs-test")
 """names that `objects_of` takes for sets of objects the project has"""
 
 
+def bench_yaw(path: Path, seed: int) -> float:
+    """The yaw (rad) at which a bench places `path` in its run of `seed`: drawn from both, so
+    that each seed of each object stands its own way, the same in every bench."""
+    return float(np.random.default_rng([seed, len(path.stem)]).uniform(-np.pi, np.pi))
+
+
 def objects_of(names: list[str]) -> list[Path]:
     """Object files, where a name of `OBJECT_SETS` stands for its files: the household
     test or train split (`services/completion/household.py`), or `BENCH_URDFS`."""
@@ -95,13 +101,12 @@ def planned_runs(config: BenchConfig) -> list[Planned]:
     out = []
     for path in config.objects:
         for seed in range(config.runs):
-            yaw = float(np.random.default_rng([seed, len(path.stem)]).uniform(-np.pi, np.pi))
             base = {
                 "object": str(path.resolve()),
                 "gripper": config.gripper,
                 "arm": config.arm,
                 "seed": seed,
-                "object_yaw": yaw,
+                "object_yaw": bench_yaw(path, seed),
                 "planner_samples": config.planner_samples,
                 "depth": config.depth,
                 "camera": config.camera,
