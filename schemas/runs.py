@@ -326,7 +326,8 @@ class IterationRecord(Message):
         max_length=32,
         description="of the best feasible grasps, best-ranked first, the share of perturbed "
         "trials that held, up to the first that held in all, then those of `robust_search`'s "
-        "plan; `grasp` is the first with the highest",
+        "plan; `grasp` is the first with the highest. A grasp's trials stop once it cannot beat "
+        "the highest before it: its share is of the trials done",
     )
     robust_search: str | None = Field(
         None,

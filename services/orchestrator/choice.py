@@ -288,10 +288,13 @@ def tried_in_trials(
     run: RunControl, job: PlanJob, grasps: list[GraspCandidate], record: IterationRecord
 ) -> list[GraspCandidate]:
     """The first of `grasps` (all of them, or up to the first that holds in every trial), each
-    simulated from perturbed palm poses; their shares are appended to the record's."""
+    simulated from perturbed palm poses until it holds in all or can no longer beat the most
+    robust of the record's (`given_up_after`); their shares are appended to the record's."""
+    trials = run.request.planner_robust_trials
     tried: list[GraspCandidate] = []
     for grasp in grasps:
-        share = run.services.robustness(job, grasp, run.request.planner_robust_trials, len(tried))
+        to_beat = round(max(record.robustness) * trials) if record.robustness else -1
+        share = run.services.robustness(job, grasp, trials, len(tried), to_beat)
         record.robustness.append(share)
         tried.append(grasp)
         if share == 1.0:

@@ -48,7 +48,12 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.services.planner.board import Refusal, Usable
 from shapegrasp.services.planner.jobs import plan_on_workers
-from shapegrasp.services.planner.robustness import held_share, perturbed, trial_seed
+from shapegrasp.services.planner.robustness import (
+    given_up_after,
+    held_share,
+    perturbed,
+    trial_seed,
+)
 
 MAX_CLOUDS_PER_TRANSFORM = 256
 
@@ -220,10 +225,15 @@ class Services:
             self.node, job, prepared, usable=usable, check=self.check, refusal=refusal
         )
 
-    def robustness(self, job: PlanJob, grasp: GraspCandidate, trials: int, index: int) -> float:
+    def robustness(
+        self, job: PlanJob, grasp: GraspCandidate, trials: int, index: int, to_beat: int = -1
+    ) -> float:
         """The share of `trials` from perturbed palm poses (`services.planner.robustness`) in
         which `grasp`, the `index`-th of `job`'s plan that is checked, holds: simulated on the
-        planner pool as a job of its own whose candidates are those poses, one per chunk."""
+        planner pool as a job of its own whose candidates are those poses, one per chunk. Once
+        its first trials show that it cannot hold in more than `to_beat` of them, the rest are
+        given up and the share is that of the trials done (`given_up_after`: the same trials
+        whichever worker ran which)."""
         palms = perturbed(grasp.pose.matrix(), trials, trial_seed(job.params.seed, index))
         poses = [Pose.from_matrix(p) for p in palms]
         robust = job.model_copy(
@@ -241,9 +251,23 @@ class Services:
             preshapes=[grasp.preshape] * trials,
             candidates_generated=trials,
         )
-        planned = plan_on_workers(self.node, robust, prepared, check=self.check).grasps
-        quality = {_position(g.pose): g.quality for g in planned}
-        return held_share([quality[_position(p)] for p in poses])
+
+        def in_order(simulated: list[GraspCandidate]) -> list[float]:
+            """The qualities of the first trials, in trial order, up to one not yet done."""
+            quality = {_position(g.pose): g.quality for g in simulated}
+            done: list[float] = []
+            for pose in poses:
+                if (q := quality.get(_position(pose))) is None:
+                    break
+                done.append(q)
+            return done
+
+        def settled(simulated: list[GraspCandidate]) -> bool:
+            return given_up_after(in_order(simulated), trials, to_beat) is not None
+
+        planned = plan_on_workers(self.node, robust, prepared, check=self.check, settled=settled)
+        qualities = in_order(planned.grasps)
+        return held_share(qualities[: given_up_after(qualities, trials, to_beat)])
 
 
 def _position(pose: Pose) -> tuple[float, ...]:

@@ -85,10 +85,12 @@ def plan_on_workers(
     usable: Usable | None = None,
     check: Callable[[], None] = lambda: None,
     refusal: Refusal | None = None,
+    settled: Callable[[list[GraspCandidate]], bool] | None = None,
 ) -> PlanResult:
     """Prepare `job` on a planner instance (unless `prepared` is given), hold its board until
     every chunk is simulated (or `job.first_k` good grasps are known, of those `usable`
-    accepts where given) and answer it. The job is announced first, so workers build its
+    accepts where given, or `settled` says the candidates simulated so far are enough) and
+    answer it. The job is announced first, so workers build its
     world while its candidates are made. With `refusal` (the robot's check), only the
     candidates the robot accepts are simulated, each asked in rank order a few chunks ahead
     of the workers. `check`, called at every poll of the board, may raise to give the job
@@ -129,7 +131,7 @@ def plan_on_workers(
         ]
         boards.append(board)
         simulating = time.perf_counter()
-        early = _hold(node, board, job, usable, check, refusal)
+        early = _hold(node, board, job, usable, check, refusal, settled)
     finally:
         for entity in served:
             node.withdraw(entity)
@@ -152,9 +154,11 @@ def _hold(
     usable: Usable | None,
     check: Callable[[], None],
     refusal: Refusal | None,
+    settled: Callable[[list[GraspCandidate]], bool] | None = None,
 ) -> list[GraspCandidate] | None:
     """Wait for the job: None once every chunk is done, or the early answer of `first_k`
-    (`JobBoard.first_good`, the same whatever the workers' timing). A gated board's chunks
+    (`JobBoard.first_good`, the same whatever the workers' timing), or the candidates simulated
+    once `settled` accepts them. A gated board's chunks
     are decided with `refusal` while fewer than `DECIDED_AHEAD` per live worker are ready."""
     deadline = time.monotonic() + JOB_TIMEOUT_S
     seen_worker = time.monotonic()
@@ -163,6 +167,8 @@ def _hold(
         early = board.first_good(job.first_k, job.early_share, usable) if job.first_k else None
         if early is not None:
             return early
+        if settled is not None and settled(simulated := board.grasps()):
+            return simulated
         if time.monotonic() > deadline:
             raise Timeout(f"planner job {job.job_id} did not finish in {JOB_TIMEOUT_S:g} s")
         alive = {instance for _, instance in node.members("planner", 1.0)}

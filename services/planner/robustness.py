@@ -9,6 +9,10 @@ that holds only where it was tried, and the run executes the first kind::
 
     poses = perturbed(palm, trials=6, seed=7)       # 6 × 4×4, palm frame jittered
     share = held_share(qualities)                   # of the trials' q, the share > 0
+
+A grasp whose trials so far show it cannot hold in more of them than the most robust grasp
+before it is given up (`given_up_after`): it could at best tie, and the better-ranked of
+equals is executed, so the choice is that of all trials, for fewer simulations.
 """
 
 from __future__ import annotations
@@ -41,6 +45,18 @@ def trial_seed(plan_seed: int, index: int) -> int:
 def held_share(qualities: list[float]) -> float:
     """The share of trials that held the object (q > 0: every trial that drops it scores 0)."""
     return float(np.mean(np.asarray(qualities) > 0.0)) if qualities else 0.0
+
+
+def given_up_after(qualities: list[float], trials: int, to_beat: int) -> int | None:
+    """The fewest of a grasp's first trials (`qualities`: those done, in trial order) after
+    which it can no longer hold in more than `to_beat` of its `trials`; None while it still
+    can (`to_beat` < 0: no grasp to beat)."""
+    held = 0
+    for done, quality in enumerate(qualities, start=1):
+        held += quality > 0.0
+        if to_beat >= 0 and held + trials - done <= to_beat:
+            return done
+    return None
 
 
 def most_robust(shares: list[float]) -> int:
