@@ -90,11 +90,11 @@ def plan_on_workers(
     """Prepare `job` on a planner instance (unless `prepared` is given), hold its board until
     every chunk is simulated (or `job.first_k` good grasps are known, of those `usable`
     accepts where given, or `settled` says the candidates simulated so far are enough) and
-    answer it. The job is announced first, so workers build its
-    world while its candidates are made. With `refusal` (the robot's check), only the
-    candidates the robot accepts are simulated, each asked in rank order a few chunks ahead
-    of the workers. `check`, called at every poll of the board, may raise to give the job
-    up (the requester's run is cancelled or its process stops)."""
+    answer it. The job is announced first, so workers build its world while its candidates
+    are made. With `refusal` (the robot's check), only the candidates the robot accepts are
+    simulated, each asked in rank order a few chunks ahead of the workers. `check`, called at
+    every poll of the board, may raise to give the job up (the requester's run is cancelled or
+    its process stops)."""
     started, opened = time.perf_counter(), time.time()
     boards: list[JobBoard] = []
 
@@ -158,8 +158,8 @@ def _hold(
 ) -> list[GraspCandidate] | None:
     """Wait for the job: None once every chunk is done, or the early answer of `first_k`
     (`JobBoard.first_good`, the same whatever the workers' timing), or the candidates simulated
-    once `settled` accepts them. A gated board's chunks
-    are decided with `refusal` while fewer than `DECIDED_AHEAD` per live worker are ready."""
+    once `settled` accepts them. A gated board's chunks are decided with `refusal` while fewer
+    than `DECIDED_AHEAD` per live worker are ready."""
     deadline = time.monotonic() + JOB_TIMEOUT_S
     seen_worker = time.monotonic()
     while not board.done:
