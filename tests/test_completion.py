@@ -162,7 +162,10 @@ def test_the_completion_passes_through_the_view_and_stays_out_of_seen_empty_spac
     assert np.mean(occupied(scene, seen_empty)) < 0.01
 
 
-def test_a_view_the_camera_did_not_take_does_not_shape_its_field(completer):
+def test_a_view_from_behind_bounds_the_shape_as_the_cameras_view_does(completer):
+    """The pitcher's back and handle, seen by another camera (no camera file: the viewpoint
+    its normals imply), are in the shape's hull, and the space that camera saw empty carves
+    it: the shape comes out far closer, and none of it lies deep inside the pitcher."""
     pitcher = household.HOUSEHOLD / "pitcher.ply"  # its handle faces away from the camera
     robot = SimulatedRobot()
     try:
@@ -182,9 +185,9 @@ def test_a_view_the_camera_did_not_take_does_not_shape_its_field(completer):
     both = complete(CompletionRequest(cloud=cloud, views=[other], camera=frame.view()), completer)
     shapes = [trimesh.Trimesh(r.mesh.vertices, r.mesh.faces) for r in (alone, both)]
     scores = [shape_metrics(m, truth).chamfer_mm for m in shapes]
-    assert both.watertight and scores[1] < scores[0] + 0.5, scores  # it does no harm
+    assert both.watertight and scores[1] < 0.7 * scores[0], scores  # 6.5 against 12.4 mm
     inner = trimesh.proximity.signed_distance(truth, shapes[1].sample(2000, seed=0))
-    assert np.mean(inner > 0.005) < 0.05  # 61 % of it lay deep inside, merged into the cloud
+    assert np.mean(inner > 0.005) < 0.05
 
 
 def test_where_the_hand_felt_the_object_bounds_the_shape_unless_the_camera_saw_it_empty(
@@ -278,7 +281,7 @@ def test_the_hands_skin_carves_the_shape_only_outside_the_hull_of_what_was_seen(
     seen = shaft_seen(height=0.03)
     support = Support(seen, np.zeros((0, 3)), InferenceConfig().touch_reach)
     inside, outside = [0.1, 0.0, 0.015], [0.1, 0.012, 0.015]
-    bounds = Bounds(support, None, np.array([inside, outside]), InferenceConfig())
+    bounds = Bounds(support, [], np.array([inside, outside]), InferenceConfig())
     free = bounds.known_free(np.array([inside, outside]))
     assert free[0] <= 0 < free[1]
 

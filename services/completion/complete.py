@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import open3d as o3d
@@ -21,7 +22,7 @@ from shapegrasp.services.completion.baselines import convex_hull, mirror
 from shapegrasp.services.completion.camera_space import CameraSpace, CameraSpaceConfig
 from shapegrasp.services.completion.infer import Completer
 from shapegrasp.services.completion.smoothing import onto_local_planes
-from shapegrasp.services.completion.viewpoint import viewpoint_camera
+from shapegrasp.services.completion.viewpoint import implied_viewpoint, viewpoint_camera
 
 MIN_POINTS = 50
 MAX_EXTENT = 0.6
@@ -109,6 +110,42 @@ def touched_support(
     return inside[~seen_empty], int(seen_empty.sum())
 
 
+@dataclass(frozen=True)
+class OtherView:
+    """A view besides the request's cloud (`CompletionRequest.views`): its points (smoothed as
+    the fit sees them), and the free space of a camera at the viewpoint its normals imply."""
+
+    points: np.ndarray
+    camera: CameraSpace
+
+
+def other_views(
+    request: CompletionRequest,
+    points: np.ndarray,
+    occluders: np.ndarray | None,
+    config: CameraSpaceConfig | None,
+) -> list[OtherView]:
+    """Each of the request's other views whose normals face one viewpoint (a camera's do:
+    `viewpoint.implied_viewpoint`), as an `OtherView`; `points`: the evidence after the
+    cloud's, the views' first. A view without normals, or whose normals face no viewpoint,
+    adds its points to the fit only."""
+    out, start = [], 0
+    for view in request.views:
+        seen = points[start : start + len(view.points)]
+        start += len(view.points)
+        if view.normals is None:
+            continue
+        try:
+            eye = implied_viewpoint(seen, view.normals)
+            camera = viewpoint_camera(seen, eye)
+        except InvalidRequest:
+            continue
+        out.append(
+            OtherView(seen, CameraSpace(seen, camera, config or CameraSpaceConfig(), occluders))
+        )
+    return out
+
+
 def complete(
     request: CompletionRequest,
     completer: Completer | None,
@@ -136,6 +173,7 @@ def complete(
             if view is None
             else CameraSpace(seen, view, camera_space or CameraSpaceConfig(), occluders)
         )
+        others = other_views(request, points[len(seen) :], occluders, camera_space)
         touched, contradicted = touched_support(request.tactile, camera)
         result = completer.complete(
             points,
@@ -147,6 +185,8 @@ def complete(
             request.seed,
             seen,
             touched,
+            np.concatenate([other.points for other in others]) if others else None,
+            tuple(other.camera for other in others),
         )
         mesh, warnings = result.mesh, result.warnings
         if contradicted:

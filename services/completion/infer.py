@@ -191,13 +191,17 @@ class Completer:
         seed: int = 0,
         seen: np.ndarray | None = None,
         touched: np.ndarray | None = None,
+        also_seen: np.ndarray | None = None,
+        other_cameras: tuple[CameraSpace, ...] = (),
     ) -> Completion:
         """A watertight mesh explaining the evidence (all in one frame, table at z = 0).
 
-        `seen` (default: all `points`) are what the cameras saw, of which the shape's hull is
-        made; `touched`, where the hand felt the object (`complete.touched_support`: one point
-        per contact, not a pad's whole patch, which lies flat against a curved surface), each
-        of which bounds the shape with a local hull (support.py).
+        `seen` (default: all `points`) are what the camera saw, of which the shape's hull is
+        made, with `also_seen`, what other views saw (the wrist camera's), whose free space
+        `other_cameras` give; `touched`, where the hand felt the object
+        (`complete.touched_support`: one point per contact, not a pad's whole patch, which
+        lies flat against a curved surface), each of which bounds the shape with a local hull
+        (support.py).
         """
         started = time.perf_counter()
         free_space = free_space.reshape(-1, 3)
@@ -207,8 +211,10 @@ class Completer:
             self.config.touch_reach,
             None if camera is None else camera.origin,
             self.config.skin_depth,
+            also_seen,
         )
-        bounds = Bounds(support, camera, free_space, self.config)
+        cameras = [*([] if camera is None else [camera]), *other_cameras]
+        bounds = Bounds(support, cameras, free_space, self.config)
         samples = bounds.samples(np.random.default_rng(seed))
         volume = self.config.volume_weight if camera is None else self.config.camera_volume_weight
         prepared = time.perf_counter()
@@ -364,12 +370,12 @@ class Bounds:
     def __init__(
         self,
         support: Support,
-        camera: CameraSpace | None,
+        cameras: list[CameraSpace],
         free_space: np.ndarray,
         config: InferenceConfig,
     ) -> None:
         self.config = config
-        self.support, self.camera = support, camera
+        self.support, self.cameras = support, cameras
         self.free_space = free_space[support.seen_distance(free_space) > -config.hull_depth]
         self.to_hull = support.distance
         self._hand = cKDTree(self.free_space) if len(self.free_space) else None
@@ -380,8 +386,7 @@ class Bounds:
     def known_free(self, points: np.ndarray) -> np.ndarray:
         """> 0 where the evidence says empty (m): below the table, seen empty, the hand's."""
         bounds = [-points[:, 2]]
-        if self.camera is not None:
-            bounds.append(self.camera.free(points))
+        bounds += [camera.free(points) for camera in self.cameras]
         if self._hand is not None:
             bounds.append(self.config.free_radius - self._hand.query(points)[0])
         return np.max(bounds, axis=0)
@@ -390,8 +395,9 @@ class Bounds:
         c = self.config
         box = rng.uniform(self.low, self.high, (4 * c.camera_free_samples, 3))
         seen_free = np.zeros((0, 3))
-        if self.camera is not None:
-            seen_free = box[self.camera.free(box) > 0][: c.camera_free_samples]
+        if self.cameras:
+            seen = np.max([camera.free(box) for camera in self.cameras], axis=0)
+            seen_free = box[seen > 0][: c.camera_free_samples]
         within = rng.uniform(self.support.low, self.support.high, (4 * c.hull_samples, 3))
         box = rng.uniform(self.low, self.high, (4 * c.open_samples, 3))
         unseen = box[(self.to_hull(box) > 0) & (self.known_free(box) <= 0)]

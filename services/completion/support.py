@@ -91,12 +91,16 @@ class Support:
         reach: float,
         viewpoint: np.ndarray | None = None,
         skin_depth: float = 0.0,
+        also_seen: np.ndarray | None = None,
     ) -> None:
-        """`viewpoint`: where the camera that saw `seen` was (no skin without it)."""
-        self.seen_hull = convex_hull(seen)
+        """`viewpoint`: where the camera that saw `seen` was (no skin without it);
+        `also_seen`: what other views saw (the wrist camera's), in the hull but without skin
+        (the skin is that of the camera at `viewpoint`)."""
+        every_view = seen if also_seen is None else np.concatenate([seen, also_seen])
+        self.seen_hull = convex_hull(every_view)
         self.seen_distance = hull_distance(self.seen_hull)
-        """Signed distance to the hull of what the camera saw alone, m."""
-        local = touch_hulls(np.concatenate([seen, touched]), touched, reach)
+        """Signed distance to the hull of what the cameras saw alone, m."""
+        local = touch_hulls(np.concatenate([every_view, touched]), touched, reach)
         self._local = [
             (piece.bounds[0] - NEAR, piece.bounds[1] + NEAR, hull_distance(piece))
             for piece in local
