@@ -24,6 +24,9 @@ class Source(StrEnum):
     gripper_free_space = "gripper_free_space"
     tactile = "tactile"
     wrist = "wrist"
+    far_side = "far_side"
+    """the wrist camera's look at the object from the side the table camera cannot see,
+    after an attempt that did not hold it, and before the touches of `explore`"""
 
 
 DEFAULT_SOURCES = (
@@ -31,6 +34,7 @@ DEFAULT_SOURCES = (
     Source.camera_free_space,
     Source.gripper_free_space,
     Source.tactile,
+    Source.far_side,
 )
 """What a run feeds its completions unless asked otherwise (`POST /runs`, `shapegrasp run`)."""
 
@@ -95,9 +99,10 @@ class RunRequest(Message):
         0,
         ge=0,
         le=10,
-        description="touches after the hold, for the best shape: the object is set down, and "
-        "each touch closes the hand where the shape is least certain, senses, opens and "
-        "backs away (0: the run ends once the object is held)",
+        description="touches after the hold, for the best shape: the object is set down, the "
+        "wrist camera looks at its far side, and each touch closes the hand where the shape "
+        "is least certain, senses, opens and backs away (0: the run ends once the object is "
+        "held)",
     )
     sources: list[Source] = Field(
         default_factory=lambda: list(DEFAULT_SOURCES),
@@ -371,10 +376,22 @@ class IterationRecord(Message):
         "held, setting the object down in the drop zone moved the other objects, the most of "
         "any, m",
     )
+    far_side_points: int = Field(
+        0,
+        ge=0,
+        description="of the object seen by the wrist camera from its far side before the "
+        "attempt planned (after a failed attempt, and before the first touch: "
+        "`Source.far_side`)",
+    )
+    far_side_mesh: str | None = Field(
+        None,
+        description="path of O_{r-1} completed again with that view: the shape the attempt "
+        "planned on (`mesh` too when no grasp followed)",
+    )
     tactile_points: int = Field(0, ge=0)
     free_space_points: int = Field(0, ge=0)
     input_points: int = Field(0, ge=0, description="points the re-completion was given")
-    mesh: str | None = Field(None, description="path of O_r")
+    mesh: str | None = Field(None, description="path of O_r, the attempt's last shape")
     metrics: ShapeMetrics | None = None
     variants: dict[str, ShapeMetrics] = Field(
         default_factory=dict, description="metrics of each ablation variant's completion"
@@ -492,6 +509,11 @@ class RunCheckpoint(Message):
         None, description="the camera of that capture (its optical frame in the canonical frame)"
     )
     wrist: list[PointCloud] = Field(default_factory=list)
+    far_side: list[PointCloud] = Field(
+        default_factory=list,
+        description="the wrist camera's views from the far side, one after each failed "
+        "attempt and before the touches",
+    )
     tactile: TactileReading = Field(default_factory=TactileReading)
     gripper_free_space: list[FreeSpace] = Field(default_factory=list)
     mesh: TriangleMesh = Field(description="O_r, the latest completion")

@@ -30,6 +30,11 @@ from shapegrasp.services.orchestrator.evidence import (
     pressed_onto_table,
     with_grasp,
 )
+from shapegrasp.services.orchestrator.viewing import (
+    FAR_SIDE_DISTANCE,
+    FAR_SIDE_ELEVATION,
+    far_side_palm,
+)
 
 SENSED = [Source.gripper_free_space, Source.tactile]
 WRIST = [Source.wrist]
@@ -178,6 +183,34 @@ def test_the_camera_of_the_first_capture_is_the_camera_free_space_of_a_completio
     request = completion_request(gathered(camera), [Source.visual, Source.camera_free_space], 0)
     assert request.camera == camera and request.free_space == []
     assert completion_request(gathered(camera), [Source.visual], 0).camera is None
+
+
+def test_the_far_side_views_are_completed_with_as_other_views_when_the_run_uses_them():
+    back = PointCloud(frame="canonical", points=can()[:100])
+    wrist = PointCloud(frame="canonical", points=can()[100:150])
+    both = gathered().model_copy(update={"far_side": [back], "wrist": [wrist]})
+    assert {Source.far_side, Source.wrist} <= available(both)
+    request = completion_request(both, [Source.visual, Source.far_side, Source.wrist], 0)
+    assert [len(v.points) for v in request.views] == [50, 100]
+    assert completion_request(both, [Source.visual, Source.wrist], 0).views == [wrist]
+
+
+def test_the_far_side_camera_stands_beyond_the_object_looking_down_at_its_centre():
+    camera = CameraView(
+        intrinsics=CameraIntrinsics(width=640, height=480, fx=600, fy=600, cx=319.5, cy=239.5),
+        pose=Pose(position=(-0.5, 0.0, 0.3)),
+    )
+    moved_by = Pose(position=(0.05, 0.1, 0.0))  # T_r: the object was pushed since the view
+    palm = far_side_palm(gathered(camera), moved_by).matrix()
+    centre = (can().min(axis=0) + can().max(axis=0)) / 2 + [0.05, 0.1, 0.0]
+    eye, forward = palm[:3, 3], palm[:3, 2]
+    assert np.linalg.norm(eye - centre) == pytest.approx(FAR_SIDE_DISTANCE)
+    assert np.allclose(forward, (centre - eye) / FAR_SIDE_DISTANCE)
+    assert np.degrees(np.arcsin(-forward[2])) == pytest.approx(np.degrees(FAR_SIDE_ELEVATION))
+    table_camera = np.array([-0.5 + 0.05, 0.1])  # moved by T_r as the object is
+    away = (centre[:2] - table_camera) / np.linalg.norm(centre[:2] - table_camera)
+    assert (eye[:2] - centre[:2]) @ away > 0.99 * FAR_SIDE_DISTANCE * np.cos(FAR_SIDE_ELEVATION)
+    assert palm[2, 1] < 0, "the image is upright: its y (down) points down in the world"
 
 
 def test_left_out_evidence_is_not_gathered_and_the_rest_is():

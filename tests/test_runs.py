@@ -94,7 +94,7 @@ def test_run_on_a_box_holds_it_and_records_every_stage_file_and_metric(api, box)
 def test_a_tall_box_the_first_approach_knocks_over_is_found_again_and_held(api, tmp_path_factory):
     tall = tmp_path_factory.mktemp("tall") / "tall.obj"
     trimesh.creation.box((0.045, 0.06, 0.18)).export(tall)
-    body = {"object": str(tall), "object_yaw": 0.3, "toppling_grasps": 1, **SMALL, "max_iters": 2}
+    body = {"object": str(tall), "object_yaw": 0.3, "toppling_grasps": 1, **SMALL}
     status = finished(api, start_run(api, body))
     assert status.state == "succeeded" and status.success, status.error
     knocked, *later = status.iterations
@@ -106,9 +106,10 @@ def test_a_tall_box_the_first_approach_knocks_over_is_found_again_and_held(api, 
 
 
 def test_a_run_with_explore_sets_the_held_box_down_and_touches_where_it_is_least_certain(api, box):
-    """`explore: 2`: once held, the box is set down, and each touch closes where the shape is
-    least certain, senses, opens without a lift, and completes the shape again; the run
-    stays a success, the touches count as no attempt, and every shape is published."""
+    """`explore: 2`: once held, the box is set down, the wrist camera looks at its far side,
+    and each touch closes where the shape is least certain, senses, opens without a lift, and
+    completes the shape again; the run stays a success, the touches count as no attempt, and
+    every shape is published."""
     body = {"object": str(box), "object_yaw": 0.3, **SMALL, "explore": 2}
     run_id = start_run(api, body)
     status = finished(api, run_id)
@@ -127,10 +128,11 @@ def test_a_run_with_explore_sets_the_held_box_down_and_touches_where_it_is_least
     assert [m.split(" closes")[0] for m in said] == [f"touch {t.iteration}" for t in touches]
     stages = [(e["iteration"], e["stage"]) for e in events if e["kind"] == "stage_started"]
     first_touch = [s for i, s in stages if i == touches[0].iteration and s != "metrics"]
-    assert first_touch[:3] == ["place", "capture", "track"]
+    assert first_touch[:6] == ["place", "capture", "track", "wrist", "complete", "plan"]
     assert first_touch[-4:] == ["sense", "retrack", "release", "complete"]
     assert "lift" not in first_touch
-    assert sum(e["kind"] == "shape" for e in events) == 1 + len(status.iterations)
+    assert touches[0].far_side_points > 0 and touches[1].far_side_points == 0
+    assert sum(e["kind"] == "shape" for e in events) == 2 + len(status.iterations)
 
 
 KEEP_EVIDENCE = {
@@ -215,7 +217,7 @@ def failed_lift_run(cluster, api, failed_lift: dict, tmp_path_factory) -> Watche
             if reply.ok is not None
         ]
         status = finished(api, start_run(api, failed_lift))
-        completed = [status.initial, *(it for it in status.iterations if it.mesh)]
+        completed = published_shapes(status)
         restarts = sum(it.resegmented for it in status.iterations)
         wait_until(
             lambda: len(received.read_text().splitlines()) > len(completed) + restarts, 10, "shapes"
@@ -228,6 +230,15 @@ def failed_lift_run(cluster, api, failed_lift: dict, tmp_path_factory) -> Watche
     return Watched(status, updates, ros_samples, tokens)
 
 
+def published_shapes(status: RunStatus) -> list[tuple[int, str]]:
+    """(iteration, mesh path) of every shape a run published, in order: O_0, then per attempt
+    its far-side completion (after a failed attempt) and O_r."""
+    shapes = [(0, status.initial.mesh)]
+    for it in status.iterations:
+        shapes += [(it.iteration, m) for m in dict.fromkeys([it.far_side_mesh, it.mesh]) if m]
+    return shapes
+
+
 def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_again(failed_lift_run):
     status = failed_lift_run.status
     assert status.state == "succeeded", status.error
@@ -237,12 +248,30 @@ def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_agai
     assert second.track_fitness is not None and second.track_fitness > 0.6
     assert second.grasp is not None and second.contact is not None
     assert not second.resegmented
-    assert second.input_points == first.input_points + second.tactile_points
+    assert first.far_side_points == 0 and second.far_side_points > 100
+    grown = first.input_points + second.far_side_points + second.tactile_points
+    assert second.input_points == grown
     checkpoint = RunCheckpoint.model_validate_json(
         (Path(first.mesh).parent / "checkpoint.json").read_text()
     )
     assert len(checkpoint.gripper_free_space) >= 2  # one per attempt, both in the last O_r
+    assert [len(view.points) for view in checkpoint.far_side] == [second.far_side_points]
+    assert (Path(first.mesh).parent / "far_side_cloud_02.ply").is_file()
     assert Path(first.mesh).read_bytes() != Path(second.mesh).read_bytes()
+
+
+def test_after_a_failed_attempt_the_wrist_camera_looks_at_the_far_side_before_the_next_plan(
+    api, failed_lift_run
+):
+    status = failed_lift_run.status
+    second = status.iterations[1]
+    assert second.far_side_mesh is not None and second.far_side_mesh != second.mesh
+    assert trimesh.load(second.far_side_mesh).is_watertight
+    events = event_messages(api, status.run_id)
+    stages = [e["stage"] for e in events if e["kind"] == "stage_started" and e["iteration"] == 2]
+    stages = [s for s in stages if s != "metrics"]
+    assert stages[:5] == ["capture", "track", "wrist", "complete", "plan"], stages
+    assert sum(e["kind"] == "shape" and e["iteration"] == 2 for e in events) == 2
 
 
 def test_the_attempt_after_a_failed_grasp_passes_over_the_grasps_that_repeat_it(
@@ -295,15 +324,19 @@ def test_a_plan_without_a_feasible_grasp_is_followed_by_a_different_one_that_say
     assert status.state == "succeeded" and status.success is False, status.error
     first, second, third = status.iterations
     assert first.grasp is None and first.note.startswith("no feasible grasp")
-    # the attempt planned twice more at once: with more samples, then on the view's hull
+    # the first plan found nothing: the wrist camera looked at the far side, and the attempt
+    # planned anew on the shape completed with it, then with more samples
+    assert first.far_side_points > 0 and first.far_side_mesh == first.mesh
     earlier = first.replanned.split("; then ")
     assert len(earlier) == 2 and all(n.startswith("no feasible grasp") for n in earlier)
-    assert first.plan_change.startswith("2 tries taught nothing (attempt 1, second plan: no")
-    assert "convex hull of the view with 18 surface samples" in first.plan_change
+    assert first.plan_change.startswith("1 try taught nothing (attempt 1, second plan: no")
+    assert first.plan_change.endswith("planned on the latest completion with 18 surface samples")
+    # nothing touched the can since: no look again, and the ladder goes on to the views' hull
+    assert second.far_side_points == third.far_side_points == 0
     assert second.grasp is None and second.replanned is None
-    assert second.plan_change.startswith("3 tries taught nothing (attempt 1, third plan: no")
-    assert "convex hull of the view with 18 surface samples" in second.plan_change
-    assert third.plan_change.startswith("4 tries taught nothing (attempt 2: no feasible")
+    assert second.plan_change.startswith("2 tries taught nothing (attempt 1, third plan: no")
+    assert "convex hull of the views with 18 surface samples" in second.plan_change
+    assert third.plan_change.startswith("3 tries taught nothing (attempt 2: no feasible")
     messages = [e["message"] for e in event_messages(api, status.run_id)]
     for r in (1, 2, 3):
         assert any(m.startswith(f"attempt {r} plans differently: ") for m in messages)
@@ -464,9 +497,9 @@ def test_a_subscriber_in_another_process_receives_every_shape_update(failed_lift
     updates = [
         (int(r), int(n), sources) for _, r, restart, n, sources in lines if restart == "False"
     ]
-    assert [r for r, _, _ in updates] == [0, *(it.iteration for it in status.iterations if it.mesh)]
-    meshes = [status.initial.mesh, *(it.mesh for it in status.iterations if it.mesh)]
-    assert [n for _, n, _ in updates] == [len(trimesh.load(m).vertices) for m in meshes]
+    shapes = published_shapes(status)
+    assert [r for r, _, _ in updates] == [r for r, _ in shapes]
+    assert [n for _, n, _ in updates] == [len(trimesh.load(m).vertices) for _, m in shapes]
     assert updates[0][2] == "visual,camera_free_space" and "tactile" in updates[1][2]
 
 
@@ -497,7 +530,7 @@ def test_a_zenoh_subscriber_decodes_every_ros2_topic_of_a_run_on_rmw_zenohs_keys
     markers = [from_cdr(p, SHAPE.msgtype) for k, p, _ in samples if k == SHAPE.key(0)]
     assert all(m.type == m.TRIANGLE_LIST and m.header.frame_id == "world" for m in markers)
     if not any(it.resegmented for it in status.iterations):  # a marker per mesh, 3 corners a face
-        meshes = [status.initial.mesh, *(it.mesh for it in status.iterations if it.mesh)]
+        meshes = [path for _, path in published_shapes(status)]
         assert [len(m.points) for m in markers] == [3 * len(trimesh.load(p).faces) for p in meshes]
     clouds = [from_cdr(p, CLOUD.msgtype) for k, p, _ in samples if k == CLOUD.key(0)]
     assert len(cloud_points(clouds[0])) == clouds[0].width > 100

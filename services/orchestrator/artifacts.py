@@ -74,3 +74,6 @@ class Artifacts:
 
     def write_wrist_view(self, r: int, cloud: PointCloud) -> None:
         write_cloud(cloud, self.folder / f"wrist_cloud_{r:02d}.ply")
+
+    def write_far_side_view(self, r: int, cloud: PointCloud) -> None:
+        write_cloud(cloud, self.folder / f"far_side_cloud_{r:02d}.ply")

@@ -31,6 +31,7 @@ from shapegrasp.schemas import (
 )
 from shapegrasp.services.orchestrator.control import RunControl
 from shapegrasp.services.orchestrator.evidence import (
+    CANONICAL,
     in_canonical,
     merged,
     moved,
@@ -91,8 +92,9 @@ def planning(run: RunControl, gathered: RunCheckpoint, fruitless: list[str]) -> 
     """The plan after `fruitless` tries in a row that taught nothing (a plan without a
     feasible grasp, or a grasp without contact), a rung of a ladder: none, the default plan;
     one, more samples and more good grasps to check; two or more, that on the convex hull of
-    what the camera saw, which passes through the view where the completion may have bloated
-    it (on the true mesh, the wider plan is the top)."""
+    what the cameras saw (the table camera's view, and the far-side views), which passes
+    through the views where the completion may have bloated it (on the true mesh, the wider
+    plan is the top)."""
     q = run.request
     mesh, shape = gathered.mesh, "the latest completion"
     top = 1 if q.plan_on_ground_truth else 2
@@ -104,8 +106,10 @@ def planning(run: RunControl, gathered: RunCheckpoint, fruitless: list[str]) -> 
         return Planning(mesh, q.planner_samples, q.planner_first_k, None, widens=True)
     samples, first_k = wider(q)
     if len(fruitless) >= 2 and not q.plan_on_ground_truth:
-        hull = CompletionRequest(cloud=gathered.visual, method="convex_hull")
-        mesh, shape = run.services.complete(hull).mesh, "the convex hull of the view"
+        seen = merged([gathered.visual, *gathered.far_side], CANONICAL)
+        hull = CompletionRequest(cloud=seen, method="convex_hull")
+        views = "the view" if not gathered.far_side else "the views"
+        mesh, shape = run.services.complete(hull).mesh, f"the convex hull of {views}"
     tries = "1 try" if len(fruitless) == 1 else f"{len(fruitless)} tries"
     why = f"{tries} taught nothing ({fruitless[-1]})"
     change = f"{why}: planned on {shape} with {samples} surface samples"
@@ -119,23 +123,36 @@ def wider(request: RunRequest) -> tuple[int, int | None]:
 
 
 def plan_and_choose(
-    run: RunControl, r: int, gathered: RunCheckpoint, pose: Pose, record: IterationRecord
-) -> tuple[GraspCandidate | None, list[str]]:
-    """The best grasp the robot finds feasible on the mesh at its current pose, and the tries
-    of this attempt that taught nothing. While the plan has none and the next rung of the
-    ladder plans differently, the attempt plans again that way at once: nothing was touched,
-    so a lost attempt would only have led to that plan an attempt later."""
+    run: RunControl,
+    r: int,
+    gathered: RunCheckpoint,
+    pose: Pose,
+    record: IterationRecord,
+    look: Callable[[RunCheckpoint], RunCheckpoint] | None = None,
+) -> tuple[GraspCandidate | None, list[str], RunCheckpoint]:
+    """The best grasp the robot finds feasible on the mesh at its current pose, the tries of
+    this attempt that taught nothing, and what was gathered. While the plan has none and the
+    next rung of the ladder plans differently, the attempt plans again that way at once:
+    nothing was touched, so a lost attempt would only have led to that plan an attempt later.
+    Before its second plan, the attempt may `look` once (the far side, `RunLoop._far_side`):
+    a look that added a view (it returns a new checkpoint, its ladder at the foot) has the
+    next plan made on the shape completed with it."""
     tried: list[str] = []
     for index in range(len(PLAN_NAMES)):
         fruitless = [*gathered.fruitless, *tried]
         grasp, widens = plan_once(run, r, gathered, pose, fruitless, index, record)
         if grasp is not None:
-            return grasp, tried
+            return grasp, tried, gathered
         tried.append(f"attempt {r}{PLAN_NAMES[index]}: {record.note}")
-        if not widens:
+        seen, look = (gathered, None) if look is None else (look(gathered), None)
+        if seen is not gathered:
+            gathered, tried = seen, []
+        elif not widens:
             break
-        record.replanned = record.note if index == 0 else f"{record.replanned}; then {record.note}"
-    return None, tried
+        if index + 1 < len(PLAN_NAMES):  # another plan follows
+            note = record.note
+            record.replanned = note if index == 0 else f"{record.replanned}; then {note}"
+    return None, tried, gathered
 
 
 def plan_once(
@@ -228,7 +245,8 @@ def plan_touch(
     closing = [(g, in_canonical(g.pose, pose)) for g in planned.grasps if g.quality > 0]
     fresh = [(g, palm) for g, palm in closing if not repeats(palm, gathered.touched)]
     good, palms = [g for g, _ in fresh], [palm for _, palm in fresh]
-    observed = merged([gathered.visual, *(p.patch for p in gathered.tactile.patches)]).points
+    views = [gathered.visual, *gathered.far_side, *gathered.wrist]
+    observed = merged([*views, *(p.patch for p in gathered.tactile.patches)]).points
     shape = trimesh.Trimesh(gathered.mesh.vertices, gathered.mesh.faces, process=False)
     distances = [g.approach_distance for g in good]
     values = probe_values(shape, observed, palms, distances, run.request.seed)

@@ -45,12 +45,13 @@ class Variant:
     method: str = "igr"
 
 
-V, CFS, GFS, T, W = (
+V, CFS, GFS, T, W, F = (
     Source.visual,
     Source.camera_free_space,
     Source.gripper_free_space,
     Source.tactile,
     Source.wrist,
+    Source.far_side,
 )
 VARIANTS: dict[str, Variant] = {
     "visual_only": Variant((V,)),
@@ -58,14 +59,15 @@ VARIANTS: dict[str, Variant] = {
     "tactile": Variant((V, T)),
     "visuo_haptic": Variant((V, T, GFS)),
     "camera_free_space": Variant((V, CFS)),
-    "all": Variant((V, CFS, GFS, T)),
+    "all": Variant((V, CFS, GFS, T, F)),
     "wrist": Variant((V, W)),
     "wrist_tactile": Variant((V, W, T)),
     "convex_hull": Variant((V,), "convex_hull"),
     "mirror": Variant((V,), "mirror"),
 }
 """The paper's variants (Visual-Only, Free Space, Tactile, Visuo-Haptic, Wrist, Wrist-Tactile),
-camera free space alone and with everything (this project's), and the two baselines."""
+camera free space alone and with everything (this project's: with the far-side views after
+failed attempts), and the two baselines."""
 
 
 def available(gathered: RunCheckpoint) -> set[Source]:
@@ -79,6 +81,8 @@ def available(gathered: RunCheckpoint) -> set[Source]:
         have.add(Source.tactile)
     if gathered.wrist:
         have.add(Source.wrist)
+    if gathered.far_side:
+        have.add(Source.far_side)
     return have
 
 
@@ -99,14 +103,17 @@ def completion_request(
 ) -> CompletionRequest:
     """The completion of X_r (camera cloud, wrist clouds, tactile) with FS_r, per `sources`:
     the camera's free space is the first capture's camera, which the completion carves with;
-    the wrist's clouds are other views, which that camera did not see."""
+    the wrist's clouds (at pre-grasp, from the far side) are other views, which that camera
+    did not see."""
     use = set(sources)
     camera = gathered.camera if Source.camera_free_space in use else None
     free_space = gathered.gripper_free_space if Source.gripper_free_space in use else []
     tactile = gathered.tactile if Source.tactile in use and gathered.tactile.patches else None
+    wrist = gathered.wrist if Source.wrist in use else []
+    far_side = gathered.far_side if Source.far_side in use else []
     return CompletionRequest(
         cloud=gathered.visual,
-        views=gathered.wrist if Source.wrist in use else [],
+        views=[*wrist, *far_side],
         camera=camera,
         tactile=tactile,
         free_space=free_space,
@@ -250,9 +257,7 @@ def grasp_doubts(
     closed on it (ICP from T_r), or why that failed; `limits`: `EvidenceLimits()` if None.
     """
     limits = limits or EvidenceLimits()
-    before = []
-    if tracked is not None:
-        before = _fit_doubts("T_r", tracked, limits, limits.min_fitness)
+    before = pose_doubts(tracked, limits)
     if isinstance(closed, str):
         return Doubts(
             None,
@@ -268,6 +273,12 @@ def grasp_doubts(
     if after:
         return Doubts(None, before, after)
     return Doubts(closed.pose, before, [], shift_between(canonical, pose, closed.pose))
+
+
+def pose_doubts(tracked: TrackResult | None, limits: EvidenceLimits) -> list[str]:
+    """Why T_r, tracked by `tracked`, cannot place evidence taken before the grasp (a wrist
+    view); none when T_r is exact (`tracked` None)."""
+    return [] if tracked is None else _fit_doubts("T_r", tracked, limits, limits.min_fitness)
 
 
 def _fit_doubts(

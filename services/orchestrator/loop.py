@@ -1,9 +1,10 @@
 """Algorithm 2 for one run, over the services.
 
 capture → segment (the camera turned to the object should it reach the image's edge) →
-complete O_0 → for r = 1..R: track T_r (from the second attempt, or
-after a restart) → plan on T_r · O_{r-1} → the first grasp the robot finds feasible →
-optional wrist capture at pre-grasp → grasp → free space (always) and tactile (on contact)
+complete O_0 → for r = 1..R: track T_r (from the second attempt, or after a restart) → after
+a failed attempt, the wrist camera's look at the object's far side, and O_{r-1} completed
+again with it → plan on T_r · O_{r-1} → the first grasp the robot finds feasible → optional
+wrist capture at pre-grasp → grasp → free space (always) and tactile (on contact)
 → the object tracked again with the hand closed (closing pushes it), and what the hand sensed
 moved by the inverse of that pose into the canonical frame → lift → re-complete O_r → stop
 once held.
@@ -63,10 +64,12 @@ from shapegrasp.services.orchestrator.evidence import (
     kept_shape,
     merged,
     new_evidence,
+    pose_doubts,
     with_grasp,
 )
 from shapegrasp.services.orchestrator.scene import Table
 from shapegrasp.services.orchestrator.viewing import (
+    far_side_view,
     relocate,
     seen_whole,
     survey,
@@ -126,10 +129,17 @@ class RunLoop:
         if track:
             gathered, tracked = self._found_again(r, gathered, record)
         pose = Pose() if tracked is None else tracked.pose
+        if track and self._looks_at_far_side(touch):
+            gathered = self._far_side(r, gathered, tracked, pose, record)
         if touch:
             grasp, taught_nothing = plan_touch(run, r, gathered, pose, record), []
         else:
-            grasp, taught_nothing = plan_and_choose(run, r, gathered, pose, record)
+            seen_far_side = record.far_side_points > 0 or self._far_side_seen()
+
+            def look(seen: RunCheckpoint) -> RunCheckpoint:
+                return seen if seen_far_side else self._far_side(r, seen, tracked, pose, record)
+
+            grasp, taught_nothing, gathered = plan_and_choose(run, r, gathered, pose, record, look)
         fruitless = [*gathered.fruitless, *taught_nothing]
         if grasp is None:
             gathered = gathered.model_copy(update={"iteration": r, "fruitless": fruitless})
@@ -213,6 +223,63 @@ class RunLoop:
         record.input_points = input_points(request)
         run.finished(record, gathered)
         return gathered, touch or held
+
+    def _looks_at_far_side(self, touch: bool) -> bool:
+        """Whether this iteration looks at the object's far side before it plans: after an
+        attempt at this object that did not hold it, and before the first touch (`explore`),
+        once the held object is set down; not when nothing touched the object since it was
+        last seen so (`_far_side_seen`)."""
+        iterations = self.run.status.iterations
+        last = iterations[-1] if iterations else None
+        if last is None or last.object_id != self.run.object_id or last.touch:
+            return False
+        return (touch or last.grasp_success is False) and not self._far_side_seen()
+
+    def _far_side_seen(self) -> bool:
+        """Whether the wrist camera saw this object's far side since a grasp last closed on it:
+        a look now would show the same."""
+        for earlier in reversed(self.run.status.iterations):
+            if earlier.object_id != self.run.object_id or earlier.grasp is not None:
+                return False
+            if earlier.far_side_points:
+                return True
+        return False
+
+    def _far_side(
+        self,
+        r: int,
+        gathered: RunCheckpoint,
+        tracked: TrackResult | None,
+        pose: Pose,
+        record: IterationRecord,
+    ) -> RunCheckpoint:
+        """The object seen by the wrist camera from the side the table camera cannot see
+        (`Source.far_side`), placed with T_r, and O_{r-1} completed again with it: attempt
+        (or touch) r plans on what the object's back shows. Nothing changes when T_r is
+        doubtful (the view would be misplaced) or the view shows no object, and in a run that
+        plans on the true mesh, whose plans no view changes."""
+        run = self.run
+        unused = Source.far_side not in self.sources or run.request.plan_on_ground_truth
+        if unused or gathered.camera is None:
+            return gathered
+        if doubts := pose_doubts(tracked, run.request.evidence):
+            run.info(f"no far-side view: {'; '.join(doubts)}", iteration=r)
+            return gathered
+        views = far_side_view(run, r, gathered, pose)
+        if not views:
+            return gathered
+        record.far_side_points = len(views[0].points)
+        # a new view teaches something: the ladder of plans starts again at its foot
+        update = {"far_side": [*gathered.far_side, *views], "fruitless": []}
+        gathered = gathered.model_copy(update=update)
+        request = completion_request(gathered, self.sources, run.request.seed)
+        tag = f"{self.tag(r)}_far_side"
+        gathered, record.metrics = self._complete(
+            gathered, self.sources, request, r, tag, pose=pose
+        )
+        record.mesh = record.far_side_mesh = str(run.artifacts.mesh(tag))
+        record.input_points = input_points(request)
+        return gathered
 
     def _found_again(
         self, r: int, gathered: RunCheckpoint, record: IterationRecord

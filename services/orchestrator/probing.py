@@ -1,6 +1,6 @@
 """Where a touch teaches most about a shape: the part of it that nothing sensed yet.
 
-A completed shape is only certain where something observed its surface: the camera's points
+A completed shape is only certain where something observed its surface: the cameras' points
 and the hand's tactile contacts. Elsewhere it is the prior's guess, and the farther a part lies
 from anything observed, the less certain it is. A grasp's fingers touch the shape around the
 point its approach aims at (the palm's pose plus the approach distance along its z axis), so

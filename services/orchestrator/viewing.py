@@ -1,7 +1,7 @@
 """Keeping the object in view and knowing where it is: the table camera turned to an object at
-the image's edge, the wrist view at pre-grasp, the wrist camera's survey of the table from
-above, tracking under the closed hand, and finding the object again from its shape when the
-first view no longer registers."""
+the image's edge, the wrist view at pre-grasp, the wrist camera's look at the object's far
+side after a failed attempt, its survey of the table from above, tracking under the closed
+hand, and finding the object again from its shape when the first view no longer registers."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ from shapegrasp.schemas import (
     Stage,
     TrackResult,
 )
+from shapegrasp.schemas.geometry import optical_pose, transformed
 from shapegrasp.services.orchestrator.control import RunControl
 
 SHAPE_SAMPLES = 4000
@@ -32,6 +33,10 @@ a tipped shape at its true pose), a wrong pose puts many where the table shows""
 SURVEY_HEIGHT = 0.6
 """m above the table from which the wrist camera, looking straight down, surveys it: its view
 (42° high, 55° wide) spans 0.46 × 0.62 m there"""
+FAR_SIDE_DISTANCE = 0.4
+"""m from the object's centre to the wrist camera that looks at its far side"""
+FAR_SIDE_ELEVATION = np.radians(35.0)
+"""how far above the horizontal that camera looks down at the object's centre"""
 AIM_TRIES = 2
 """how often the table camera turns towards an object that reaches the image's edge: the
 first turn centres the part it saw, the second the whole that this turn brought into view"""
@@ -41,20 +46,64 @@ def wrist_view(run: RunControl, r: int, grasp: GraspCandidate, pose: Pose) -> li
     """The object seen by the wrist camera at pre-grasp, in the canonical frame; with several
     on the table, the one seen nearest where the table camera last saw it."""
     with run.stage(Stage.wrist, r):
-        frame = run.services.capture(grasp.pose.backed_off(MOTION.pre_grasp_distance))
-        several = run.table is not None
-        try:
-            found = run.services.segment(frame, all_objects=several)
-        except ShapeGraspError as error:
-            run.info(f"wrist view not used: {error.message}", iteration=r)
-            return []
-        seen = run.table.nearest(found, run.object_id) if several else found.cloud
-        if seen is None:
-            run.info("wrist view not used: no object in it", iteration=r)
-            return []
-        [cloud] = run.services.to_canonical([seen], pose)
-    run.artifacts.write_wrist_view(r, cloud)
-    return [cloud]
+        palm = grasp.pose.backed_off(MOTION.pre_grasp_distance)
+        seen = _seen_by_wrist(run, r, palm, pose, "wrist view")
+    if seen:
+        run.artifacts.write_wrist_view(r, seen[0])
+    return seen
+
+
+def far_side_pose(centre: np.ndarray, camera: np.ndarray) -> Pose:
+    """The optical frame of a camera looking at the far side of an object centred at `centre`
+    from a camera at `camera` (world, m): `FAR_SIDE_DISTANCE` from the centre, beyond it as
+    that camera sees it, looking down at it from `FAR_SIDE_ELEVATION`."""
+    away = (centre[:2] - camera[:2]) / np.linalg.norm(centre[:2] - camera[:2])
+    eye = centre + FAR_SIDE_DISTANCE * np.array(
+        [*(np.cos(FAR_SIDE_ELEVATION) * away), np.sin(FAR_SIDE_ELEVATION)]
+    )
+    return optical_pose(eye, centre)
+
+
+def far_side_palm(gathered: RunCheckpoint, pose: Pose) -> Pose:
+    """Where the wrist camera looks at the object's far side from (`far_side_pose`): the
+    centre of O_{r-1}'s box and the first capture's camera, both at T_r (`pose`)."""
+    shape = gathered.mesh.vertices if len(gathered.mesh.faces) else gathered.visual.points
+    to_world = pose.matrix()
+    centre = transformed((shape.min(axis=0) + shape.max(axis=0))[None] / 2, to_world)[0]
+    return far_side_pose(centre, (to_world @ gathered.camera.pose.matrix())[:3, 3])
+
+
+def far_side_view(run: RunControl, r: int, gathered: RunCheckpoint, pose: Pose) -> list[PointCloud]:
+    """The object seen by the wrist camera from its far side (`far_side_palm`), in the
+    canonical frame: the side the table camera cannot see, which a failed attempt often
+    failed on. Empty, with why, when the robot cannot take that view or it shows no object."""
+    with run.stage(Stage.wrist, r):
+        seen = _seen_by_wrist(run, r, far_side_palm(gathered, pose), pose, "far-side view")
+    if seen:
+        run.artifacts.write_far_side_view(r, seen[0])
+    return seen
+
+
+def _seen_by_wrist(run: RunControl, r: int, palm: Pose, pose: Pose, what: str) -> list[PointCloud]:
+    """The object in a frame of the wrist camera at `palm`, moved by T_r^-1 (`pose`) into the
+    canonical frame; with several on the table, the one seen nearest where the table camera
+    last saw it. Empty, with why, when there is none."""
+    several = run.table is not None
+    try:
+        frame = run.services.capture(palm)
+    except (InvalidRequest, Infeasible) as error:  # a robot that cannot take this view
+        run.info(f"{what} not taken: {error.message}", iteration=r)
+        return []
+    try:
+        found = run.services.segment(frame, all_objects=several)
+    except ShapeGraspError as error:
+        run.info(f"{what} not used: {error.message}", iteration=r)
+        return []
+    seen = run.table.nearest(found, run.object_id) if several else found.cloud
+    if seen is None:
+        run.info(f"{what} not used: no object in it", iteration=r)
+        return []
+    return run.services.to_canonical([seen], pose)
 
 
 def survey(run: RunControl, r: int, over: tuple[float, float, float]) -> RGBDFrame | None:

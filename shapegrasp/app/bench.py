@@ -29,7 +29,13 @@ from shapegrasp.evaluation.tables import (
     result_of,
 )
 from shapegrasp.platform.errors import InvalidRequest
-from shapegrasp.schemas import ArmName, CameraPlacement, RunRequest, RunStatus, Source
+from shapegrasp.schemas import (
+    DEFAULT_SOURCES,
+    ArmName,
+    CameraPlacement,
+    RunRequest,
+    RunStatus,
+)
 from shapegrasp.schemas.robot import DepthModel
 from shapegrasp.services.completion import household
 from shapegrasp.services.completion.dataset import RANDOM_URDFS
@@ -61,8 +67,9 @@ def objects_of(names: list[str]) -> list[Path]:
     return out
 
 
-BENCH_SOURCES = [Source.visual, Source.camera_free_space, Source.gripper_free_space, Source.tactile]
-"""what each run gathers and feeds its own re-completions (the variants pick from it)"""
+BENCH_SOURCES = list(DEFAULT_SOURCES)
+"""what each run gathers and feeds its own re-completions (the variants pick from it): what a
+run uses by default"""
 
 
 @dataclass(frozen=True)
