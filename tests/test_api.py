@@ -61,6 +61,7 @@ def test_post_run_stores_it_and_hands_it_to_the_orchestrator(orchestrator, clien
         "camera_free_space",
         "gripper_free_space",
         "tactile",
+        "far_side",
     ]
     store = RunStore(client.app.state.store.data_dir)
     accepted = wait_until(
