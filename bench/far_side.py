@@ -11,8 +11,8 @@ sees it; then the wrist camera looks at its far side as a run does after a faile
 - far side: the same with the far-side view as another view (its points, and the free space of
   the viewpoint its normals imply);
 - hull of both: the convex hull of both views' points.
-Prints per object and in the mean the Chamfer distance (mm) and Jaccard similarity of each,
-and the far side's mean CD as a share of the table's.
+Prints per object and in the mean the Chamfer distance (mm) and Jaccard similarity of each;
+the report's headline row gives the table camera's ("camera") and the far side's.
 """
 
 from __future__ import annotations
@@ -85,12 +85,11 @@ def report(rows: list[dict]) -> tuple[str, dict[str, str]]:
     jaccard = {m: np.mean([r[m]["jaccard"] for r in rows]) for m in METHODS}
     cells = [f"**{means[m]:.1f} / {jaccard[m]:.2f}**" for m in METHODS]
     lines.append(f"| **mean of {len(rows)}** | " + " | ".join(cells) + " |")
-    ratio = means["far side"] / means["table"]
     headline = {
-        "objects": str(len(rows)),
-        "table CD mm": f"{means['table']:.1f}",
-        "with the far side CD mm": f"{means['far side']:.1f} ({ratio:.2f} ×)",
-        "hull of both CD mm": f"{means['hull of both']:.1f}",
+        "camera CD mm": f"{means['table']:.1f}",
+        "far side CD mm": f"{means['far side']:.1f}",
+        "camera JS": f"{jaccard['table']:.2f}",
+        "far side JS": f"{jaccard['far side']:.2f}",
     }
     return "\n".join(lines), headline
 
@@ -123,9 +122,11 @@ def main() -> None:
     if args.report:
         command = "python bench/far_side.py " + " ".join(sys.argv[1:])
         name = f"far-side-{args.split}-{args.depth}"
-        rows = {f"household {args.split}, {args.depth}, table camera and far side": headline}
+        split = "" if args.split == "test" else f" {args.split}"
+        label = f"household{split}, {args.depth} depth, with the far side ({len(rows)} objects)"
+        table = {label: headline}
         found = BenchReport(
-            area="completion", name=name, rows=rows, details=tables, command=command
+            area="completion", name=name, rows=table, details=tables, command=command
         )
         print(f"wrote {save(found, args.report)}")
 

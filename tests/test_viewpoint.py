@@ -11,7 +11,14 @@ import trimesh
 
 from shapegrasp.app.cli import main
 from shapegrasp.geometry.files import read_cloud, read_viewpoint, write_cloud
-from shapegrasp.schemas import CaptureRequest, LookAtCamera, PointCloud, SceneRequest
+from shapegrasp.schemas import (
+    CaptureRequest,
+    CompletionRequest,
+    LookAtCamera,
+    PointCloud,
+    SceneRequest,
+)
+from shapegrasp.services.completion.complete import other_views
 from shapegrasp.services.completion.viewpoint import implied_viewpoint
 from shapegrasp.services.perception.segment import segment
 from shapegrasp.services.robot_bridge.backend import SimulatedRobot
@@ -50,6 +57,20 @@ def test_the_viewpoint_a_clouds_normals_face_lies_towards_its_camera(can):
     towards, truly = found - centre, eye - centre
     cosine = towards @ truly / np.linalg.norm(towards) / np.linalg.norm(truly)
     assert np.degrees(np.arccos(cosine)) < 30
+
+
+def test_another_view_carves_from_the_viewpoint_its_normals_face_and_one_without_does_not(can):
+    path, eye = can
+    cloud = read_cloud(path)
+    bare = PointCloud(points=cloud.points)
+    request = CompletionRequest(cloud=cloud, views=[bare, cloud])
+    others = other_views(request, np.vstack([bare.points, cloud.points]), None, None)
+    [view] = others  # the bare view is surface evidence only
+    assert np.allclose(view.points, cloud.points)
+    before_the_top = np.array([[0.0, 0.0, CAN_HEIGHT + 0.02]])  # seen empty above the top
+    inside = np.array([[0.0, 0.0, CAN_HEIGHT / 2]])
+    assert view.camera.free(before_the_top)[0] > 0 and view.camera.free(inside)[0] <= 0
+    assert np.linalg.norm(view.camera.origin - eye) < 0.5  # the side the can was seen from
 
 
 def test_a_can_seen_from_a_little_above_and_completed_from_its_cloud_alone_is_no_taller(
