@@ -8,8 +8,8 @@ Each household object (`--split validation`: the train split, which tuning may l
 sees it; then the wrist camera looks at its far side as a run does after a failed attempt
 (`viewing.far_side_pose`: 0.4 m from its centre, 35° down). On the same segmented clouds:
 - table: the learned completion with the table camera (a run's O_0);
-- far side: the same with the far-side view as another view (its points, and the free space of
-  the viewpoint its normals imply);
+- far side: the same with the far-side view as another view (its points, in the hull, and the
+  space its camera saw empty);
 - hull of both: the convex hull of both views' points.
 Prints per object and in the mean the Chamfer distance (mm) and Jaccard similarity of each;
 the report's headline row gives the table camera's ("camera") and the far side's.
@@ -56,14 +56,21 @@ def evaluate(path: Path, yaw: float, depth: DepthModel, completer: Completer, se
         frame = robot.capture(CaptureRequest())
         near = segment(frame)
         palm = far_side_pose(near.points.mean(axis=0), np.array(frame.camera_pose.position))
-        far = segment(robot.capture(CaptureRequest(camera=CameraName.wrist, palm=palm)))
+        wrist = robot.capture(CaptureRequest(camera=CameraName.wrist, palm=palm))
+        far = segment(wrist)
     finally:
         robot.close()
     table, other = (PointCloud(points=v.points, normals=v.normals) for v in (near, far))
     both = PointCloud(points=np.vstack([near.points, far.points]))
     requests = {
         "table": CompletionRequest(cloud=table, camera=frame.view(), seed=seed),
-        "far side": CompletionRequest(cloud=table, views=[other], camera=frame.view(), seed=seed),
+        "far side": CompletionRequest(
+            cloud=table,
+            views=[other],
+            view_cameras=[wrist.view()],
+            camera=frame.view(),
+            seed=seed,
+        ),
         "hull of both": CompletionRequest(cloud=both, method="convex_hull"),
     }
     row: dict = {"object": path.stem, "yaw": yaw, "points": [len(near.points), len(far.points)]}

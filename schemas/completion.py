@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Self
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from .arrays import ArraySpec
 from .base import Message, Timing, Vector3
@@ -40,9 +40,16 @@ class CompletionRequest(Message):
     views: list[PointCloud] = Field(
         default_factory=list,
         max_length=16,
-        description="other views of the object in the cloud's frame (the wrist camera's): "
-        "surface points the shape passes through, which `camera` did not see, so they neither "
-        "shape its field nor bound the shape",
+        description="other views of the object in the cloud's frame (the wrist camera's), "
+        "never merged into `cloud`: surface points the shape passes through, in its hull, and "
+        "the space each view's camera saw empty bounds the shape too (a view without normals "
+        "or a camera: its points only)",
+    )
+    view_cameras: list[CameraView | None] = Field(
+        default_factory=list,
+        max_length=16,
+        description="the camera that took each of `views`, in order, in the cloud's frame "
+        "(missing or None: a camera at the viewpoint the view's normals face)",
     )
     tactile: TactileReading | None = None
     free_space: list[FreeSpace] = Field(default_factory=list, max_length=64)
@@ -52,6 +59,15 @@ class CompletionRequest(Message):
     )
     method: str = Field("igr", pattern="^(igr|convex_hull|mirror)$")
     seed: int = Field(0, ge=0)
+
+    @model_validator(mode="after")
+    def _a_camera_per_view_at_most(self) -> Self:
+        if len(self.view_cameras) > len(self.views):
+            raise ValueError(
+                f"{len(self.view_cameras)} view_cameras for {len(self.views)} views: at most "
+                "one camera per view"
+            )
+        return self
 
 
 class CompletionResult(Message):

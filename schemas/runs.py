@@ -514,6 +514,10 @@ class RunCheckpoint(Message):
         description="the wrist camera's views from the far side, one after each failed "
         "attempt and before the touches",
     )
+    far_side_cameras: list[CameraView] = Field(
+        default_factory=list,
+        description="the camera of each of `far_side`, in the canonical frame",
+    )
     tactile: TactileReading = Field(default_factory=TactileReading)
     gripper_free_space: list[FreeSpace] = Field(default_factory=list)
     mesh: TriangleMesh = Field(description="O_r, the latest completion")

@@ -163,9 +163,10 @@ def test_the_completion_passes_through_the_view_and_stays_out_of_seen_empty_spac
 
 
 def test_a_view_from_behind_bounds_the_shape_as_the_cameras_view_does(completer):
-    """The pitcher's back and handle, seen by another camera (no camera file: the viewpoint
-    its normals imply), are in the shape's hull, and the space that camera saw empty carves
-    it: the shape comes out far closer, and none of it lies deep inside the pitcher."""
+    """The pitcher's back and handle, seen by another camera (without its camera: one at the
+    viewpoint their normals face), are in the shape's hull, and the space that camera saw
+    empty carves it: the shape comes out far closer, and none of it lies deep inside the
+    pitcher; with the camera that took the view, too."""
     pitcher = household.HOUSEHOLD / "pitcher.ply"  # its handle faces away from the camera
     robot = SimulatedRobot()
     try:
@@ -188,6 +189,12 @@ def test_a_view_from_behind_bounds_the_shape_as_the_cameras_view_does(completer)
     assert both.watertight and scores[1] < 0.7 * scores[0], scores  # 6.5 against 12.4 mm
     inner = trimesh.proximity.signed_distance(truth, shapes[1].sample(2000, seed=0))
     assert np.mean(inner > 0.005) < 0.05
+    request = CompletionRequest(
+        cloud=cloud, views=[other], view_cameras=[wrist.view()], camera=frame.view()
+    )
+    with_camera = complete(request, completer)  # the camera that took it, not the implied one
+    mesh = trimesh.Trimesh(with_camera.mesh.vertices, with_camera.mesh.faces)
+    assert shape_metrics(mesh, truth).chamfer_mm < 0.8 * scores[0]
 
 
 def test_where_the_hand_felt_the_object_bounds_the_shape_unless_the_camera_saw_it_empty(

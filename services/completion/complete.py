@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass
 
@@ -113,7 +114,7 @@ def touched_support(
 @dataclass(frozen=True)
 class OtherView:
     """A view besides the request's cloud (`CompletionRequest.views`): its points (smoothed as
-    the fit sees them), and the free space of a camera at the viewpoint its normals imply."""
+    the fit sees them), and the free space of its camera."""
 
     points: np.ndarray
     camera: CameraSpace
@@ -125,20 +126,19 @@ def other_views(
     occluders: np.ndarray | None,
     config: CameraSpaceConfig | None,
 ) -> list[OtherView]:
-    """Each of the request's other views whose normals face one viewpoint (a camera's do:
-    `viewpoint.implied_viewpoint`), as an `OtherView`; `points`: the evidence after the
-    cloud's, the views' first. A view without normals, or whose normals face no viewpoint,
-    adds its points to the fit only."""
+    """Each of the request's other views with its camera (`view_cameras`), or else with one
+    at the viewpoint its normals face (a camera's do: `viewpoint.implied_viewpoint`), as an
+    `OtherView`; `points`: the evidence after the cloud's, the views' first. A view with
+    neither a camera nor normals that face one viewpoint adds its points to the fit only."""
     out, start = [], 0
-    for view in request.views:
+    cameras = [*request.view_cameras, *[None] * (len(request.views) - len(request.view_cameras))]
+    for view, camera in zip(request.views, cameras, strict=True):
         seen = points[start : start + len(view.points)]
         start += len(view.points)
-        if view.normals is None:
-            continue
-        try:
-            eye = implied_viewpoint(seen, view.normals)
-            camera = viewpoint_camera(seen, eye)
-        except InvalidRequest:
+        if camera is None and view.normals is not None:
+            with contextlib.suppress(InvalidRequest):  # the normals face no one viewpoint
+                camera = viewpoint_camera(seen, implied_viewpoint(seen, view.normals))
+        if camera is None:
             continue
         out.append(
             OtherView(seen, CameraSpace(seen, camera, config or CameraSpaceConfig(), occluders))

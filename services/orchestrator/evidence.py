@@ -110,10 +110,11 @@ def completion_request(
     free_space = gathered.gripper_free_space if Source.gripper_free_space in use else []
     tactile = gathered.tactile if Source.tactile in use and gathered.tactile.patches else None
     wrist = gathered.wrist if Source.wrist in use else []
-    far_side = gathered.far_side if Source.far_side in use else []
+    far = Source.far_side in use
     return CompletionRequest(
         cloud=gathered.visual,
-        views=[*wrist, *far_side],
+        views=[*wrist, *(gathered.far_side if far else [])],
+        view_cameras=[*[None] * len(wrist), *(gathered.far_side_cameras if far else [])],
         camera=camera,
         tactile=tactile,
         free_space=free_space,

@@ -265,12 +265,16 @@ class RunLoop:
         if doubts := pose_doubts(tracked, run.request.evidence):
             run.info(f"no far-side view: {'; '.join(doubts)}", iteration=r)
             return gathered
-        views = far_side_view(run, r, gathered, pose)
-        if not views:
+        seen = far_side_view(run, r, gathered, pose)
+        if seen is None:
             return gathered
-        record.far_side_points = len(views[0].points)
+        record.far_side_points = len(seen.cloud.points)
         # a new view teaches something: the ladder of plans starts again at its foot
-        update = {"far_side": [*gathered.far_side, *views], "fruitless": []}
+        update = {
+            "far_side": [*gathered.far_side, seen.cloud],
+            "far_side_cameras": [*gathered.far_side_cameras, seen.camera],
+            "fruitless": [],
+        }
         gathered = gathered.model_copy(update=update)
         request = completion_request(gathered, self.sources, run.request.seed)
         tag = f"{self.tag(r)}_far_side"

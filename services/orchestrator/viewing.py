@@ -5,6 +5,8 @@ hand, and finding the object again from its shape when the first view no longer 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
@@ -12,6 +14,7 @@ from scipy.spatial.transform import Rotation
 from shapegrasp.platform.errors import Infeasible, InvalidRequest, ShapeGraspError
 from shapegrasp.schemas import (
     MOTION,
+    CameraView,
     GraspCandidate,
     PointCloud,
     Pose,
@@ -48,9 +51,18 @@ def wrist_view(run: RunControl, r: int, grasp: GraspCandidate, pose: Pose) -> li
     with run.stage(Stage.wrist, r):
         palm = grasp.pose.backed_off(MOTION.pre_grasp_distance)
         seen = _seen_by_wrist(run, r, palm, pose, "wrist view")
-    if seen:
-        run.artifacts.write_wrist_view(r, seen[0])
-    return seen
+    if seen is None:
+        return []
+    run.artifacts.write_wrist_view(r, seen.cloud)
+    return [seen.cloud]
+
+
+@dataclass(frozen=True)
+class WristView:
+    """What the wrist camera saw of the object, and that camera, both in the canonical frame."""
+
+    cloud: PointCloud
+    camera: CameraView
 
 
 def far_side_pose(centre: np.ndarray, camera: np.ndarray) -> Pose:
@@ -73,37 +85,40 @@ def far_side_palm(gathered: RunCheckpoint, pose: Pose) -> Pose:
     return far_side_pose(centre, (to_world @ gathered.camera.pose.matrix())[:3, 3])
 
 
-def far_side_view(run: RunControl, r: int, gathered: RunCheckpoint, pose: Pose) -> list[PointCloud]:
+def far_side_view(run: RunControl, r: int, gathered: RunCheckpoint, pose: Pose) -> WristView | None:
     """The object seen by the wrist camera from its far side (`far_side_palm`), in the
     canonical frame: the side the table camera cannot see, which a failed attempt often
-    failed on. Empty, with why, when the robot cannot take that view or it shows no object."""
+    failed on. None, with why, when the robot cannot take that view or it shows no object."""
     with run.stage(Stage.wrist, r):
         seen = _seen_by_wrist(run, r, far_side_palm(gathered, pose), pose, "far-side view")
-    if seen:
-        run.artifacts.write_far_side_view(r, seen[0])
+    if seen is not None:
+        run.artifacts.write_far_side_view(r, seen.cloud)
     return seen
 
 
-def _seen_by_wrist(run: RunControl, r: int, palm: Pose, pose: Pose, what: str) -> list[PointCloud]:
-    """The object in a frame of the wrist camera at `palm`, moved by T_r^-1 (`pose`) into the
-    canonical frame; with several on the table, the one seen nearest where the table camera
-    last saw it. Empty, with why, when there is none."""
+def _seen_by_wrist(run: RunControl, r: int, palm: Pose, pose: Pose, what: str) -> WristView | None:
+    """The object in a frame of the wrist camera at `palm`, and that camera, moved by T_r^-1
+    (`pose`) into the canonical frame; with several on the table, the object seen nearest
+    where the table camera last saw it. None, with why, when there is none."""
     several = run.table is not None
     try:
         frame = run.services.capture(palm)
     except (InvalidRequest, Infeasible) as error:  # a robot that cannot take this view
         run.info(f"{what} not taken: {error.message}", iteration=r)
-        return []
+        return None
     try:
         found = run.services.segment(frame, all_objects=several)
     except ShapeGraspError as error:
         run.info(f"{what} not used: {error.message}", iteration=r)
-        return []
+        return None
     seen = run.table.nearest(found, run.object_id) if several else found.cloud
     if seen is None:
         run.info(f"{what} not used: no object in it", iteration=r)
-        return []
-    return run.services.to_canonical([seen], pose)
+        return None
+    [cloud] = run.services.to_canonical([seen], pose)
+    camera = frame.view()
+    to_canonical = np.linalg.inv(pose.matrix()) @ camera.pose.matrix()
+    return WristView(cloud, camera.model_copy(update={"pose": Pose.from_matrix(to_canonical)}))
 
 
 def survey(run: RunControl, r: int, over: tuple[float, float, float]) -> RGBDFrame | None:
