@@ -58,6 +58,33 @@ def test_the_span_check_passes_every_pose_the_arm_takes_and_refuses_one_past_it(
         robot.close()
 
 
+def world_state(robot: SimulatedRobot) -> np.ndarray:
+    """Every body's base pose and velocity and every joint's position and velocity."""
+    client, state = robot.world.client, []
+    for body in range(client.getNumBodies()):
+        state += [*np.concatenate(client.getBasePositionAndOrientation(body))]
+        state += [*np.concatenate(client.getBaseVelocity(body))]
+        for joint in client.getJointStates(body, range(client.getNumJoints(body))) or []:
+            state += joint[:2]
+    return np.array(state)
+
+
+def test_checking_grasps_leaves_the_world_as_it_was_hand_and_arm_included(tmp_path):
+    robot = SimulatedRobot()
+    try:
+        robot.scene(box_scene(tmp_path))
+        robot.world.settle(0.2)
+        before = world_state(robot)
+        height = float(robot.world.object_mesh.extents[2])
+        into_the_box = top_grasp(height, depth=0.0)  # the hand, open, in the box
+        beyond = GraspRequest(pose=Pose(position=(-0.33, 0.33, 0.25), orientation=DOWN))
+        checks = [robot.check_grasp(g) for g in (top_grasp(height), into_the_box, beyond)]
+        assert [c.feasible for c in checks] == [True, False, False], checks
+        assert np.allclose(world_state(robot), before, rtol=0.0, atol=1e-9)
+    finally:
+        robot.close()
+
+
 def test_a_top_grasp_on_a_box_is_reached_by_the_arm_and_holds(tmp_path):
     robot = SimulatedRobot()
     try:

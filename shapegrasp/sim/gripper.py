@@ -172,15 +172,24 @@ class SimGripper:
 
     @contextlib.contextmanager
     def trial(self) -> Iterator[None]:
-        """Try poses inside the block; on exit the whole world is as it was, hand included.
-        A carrier does not follow the poses tried."""
-        state, targets = self.client.saveState(), self._targets.copy()
+        """Try poses inside the block by placing the hand (`teleport`, never a step): on exit
+        the hand is where and as it was (its base, joints, velocities and controls), and so
+        is the world, which placing the hand leaves alone. A carrier does not follow the poses
+        tried. (PyBullet's `saveState` would copy the whole world: about 10 ms in every grasp
+        check, against a fifth of a millisecond for the hand's own state.)"""
+        client, body = self.client, self.body
+        base, velocity = client.getBasePositionAndOrientation(body), client.getBaseVelocity(body)
+        joints = list(range(client.getNumJoints(body)))
+        states = client.getJointStates(body, joints)
+        targets = self._targets.copy()
         carrier, self.carrier = self.carrier, None
         try:
             yield
         finally:
-            self.client.restoreState(state)
-            self.client.removeState(state)
+            client.resetBasePositionAndOrientation(body, *base)
+            client.resetBaseVelocity(body, *velocity)
+            for joint, (position, speed, *_) in zip(joints, states, strict=True):
+                client.resetJointState(body, joint, position, speed)
             self._targets, self.carrier = targets, carrier
             self._hold(link_frames(self.client, self.body, [BASE])[BASE] @ self.com_in_root)
             self._control()
