@@ -128,7 +128,7 @@ def main() -> None:
     print(tables)
     if args.report:
         command = "python bench/far_side.py " + " ".join(sys.argv[1:])
-        name = f"far-side-{args.split}-{args.depth}"
+        name = f"{args.split}-far-side-{args.depth}"
         split = "" if args.split == "test" else f" {args.split}"
         label = f"household{split}, {args.depth} depth, with the far side ({len(rows)} objects)"
         table = {label: headline}
