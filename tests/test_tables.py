@@ -5,6 +5,7 @@ from __future__ import annotations
 from shapegrasp.evaluation.tables import (
     Result,
     grasp_table,
+    headline,
     outcome,
     result_of,
     run_for_run_table,
@@ -91,3 +92,23 @@ def test_the_true_mesh_bounds_both_gsr_at_1_and_gsr_over_as_many_attempts():
         table[-1]
         == "| **all** | 2 | **0.50** | **1.00** | **2.0** | **0.0 ± 0.0** | **0.00** | **0.50** |"
     )
+
+
+def _finished_at(result: Result, last_mm: float) -> Result:
+    """`result` with its last attempt's shape `last_mm` off."""
+    status = result.status
+    metrics = status.initial.metrics.model_copy(update={"chamfer_mm": last_mm})
+    last = status.iterations[-1].model_copy(update={"metrics": metrics})
+    iterations = [*status.iterations[:-1], last]
+    return result_of(status.model_copy(update={"iterations": iterations}))
+
+
+def test_the_headline_says_how_far_the_runs_whose_first_attempt_failed_improved_their_o_0():
+    runs = [
+        _finished_at(_run(0, 1, 5.0), 5.0),  # held at once: not counted
+        _finished_at(_run(1, 2, 6.0), 3.0),
+        _finished_at(_run(2, None, 4.0), 4.0),
+    ]
+    row = headline(runs)
+    assert row["final CD, first attempt failed"] == "0.70 × O_0 (2 runs)"  # 7 of 10 mm
+    assert headline(runs[:1])["final CD, first attempt failed"] == "—"

@@ -156,20 +156,29 @@ def _grasp_row(name: str, results: list[Result], bold: bool = False) -> str:
 
 
 def headline(results: list[Result]) -> dict[str, str]:
-    """A bench in one row: runs, grasp success against its true-mesh bound, and the shape at
-    the start and the end of the runs (mean Chamfer distance)."""
+    """A bench in one row: runs, grasp success against its true-mesh bound, the shape at the
+    start and the end of the runs (mean Chamfer distance), and over the runs whose first
+    attempt did not hold, the mean final Chamfer distance as a share of their mean O_0's."""
     runs = [r.status for r in _runs(results)]
     first, within = _held(runs)
     bound_first, bound_within = _held([r.status for r in results if r.bound])
     attempts = [sum(it.grasp is not None and not it.touch for it in s.iterations) for s in runs]
     shapes = [
-        (s.initial.metrics.chamfer_mm, last.metrics.chamfer_mm if last else None)
-        for s in runs
+        (s.initial.metrics.chamfer_mm, last.metrics.chamfer_mm if last else None, held)
+        for s, held in zip(runs, first, strict=True)
         if s.initial and s.initial.metrics
         for last in [next((it for it in reversed(s.iterations) if it.metrics), None)]
     ]
-    initial = [a for a, _ in shapes]
-    final = [b if b is not None else a for a, b in shapes]
+    initial = [a for a, _, _ in shapes]
+    final = [b if b is not None else a for a, b, _ in shapes]
+    held_first = [held for *_, held in shapes]
+    failed = [(a, b) for a, b, held in zip(initial, final, held_first, strict=True) if not held]
+    after_failing = (
+        f"{np.mean([b for _, b in failed]) / np.mean([a for a, _ in failed]):.2f} × O_0 "
+        f"({len(failed)} runs)"
+        if failed
+        else "—"
+    )
     return {
         "runs": str(len(runs)),
         "GSR@1": f"{np.mean(first):.2f}",
@@ -179,6 +188,7 @@ def headline(results: list[Result]) -> dict[str, str]:
         "true mesh GSR": f"{np.mean(bound_within):.2f}" if bound_within else "—",
         "O_0 CD mm": f"{np.mean(initial):.2f}" if initial else "—",
         "final CD mm": f"{np.mean(final):.2f}" if final else "—",
+        "final CD, first attempt failed": after_failing,
     }
 
 
