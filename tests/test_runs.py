@@ -103,6 +103,25 @@ def test_a_tall_box_the_first_approach_knocks_over_is_found_again_and_held(api, 
     # view): the shape of its next attempt lies on it
     assert later[0].metrics.chamfer_mm < 10
     assert later[-1].grasp_success
+    # before it planned, the wrist camera looked at the fallen box's far side, and the box
+    # was completed again with that view
+    assert knocked.far_side_points == 0 and later[0].far_side_points > 100
+    assert later[0].far_side_mesh not in (None, later[0].mesh)
+    assert trimesh.load(later[0].far_side_mesh).is_watertight
+    folder = Path(later[0].far_side_mesh).parent
+    checkpoint = RunCheckpoint.model_validate_json((folder / "checkpoint.json").read_text())
+    assert len(checkpoint.far_side) == len(checkpoint.far_side_cameras) >= 1
+    assert (folder / "far_side_cloud_02.ply").is_file()
+    events = event_messages(api, status.run_id)
+    stages = [e["stage"] for e in events if e["kind"] == "stage_started" and e["iteration"] == 2]
+    stages = [s for s in stages if s != "metrics"]
+    assert stages[stages.index("wrist") - 1 : stages.index("plan") + 1] == [
+        "track",
+        "wrist",
+        "complete",
+        "plan",
+    ], stages
+    assert sum(e["kind"] == "shape" and e["iteration"] == 2 for e in events) == 2
 
 
 def test_a_run_with_explore_sets_the_held_box_down_and_touches_where_it_is_least_certain(api, box):
@@ -144,6 +163,10 @@ KEEP_EVIDENCE = {
 """evidence limits that trust every pose: a grasp's evidence is always used"""
 
 
+WITHOUT_FAR_SIDE = ["visual", "camera_free_space", "gripper_free_space", "tactile"]
+"""the default sources but the far-side look: attempt 2 plans on what attempt 1 sensed alone"""
+
+
 @pytest.fixture(scope="module")
 def failed_lift(box: Path) -> dict:
     """The request of a box run whose first lift loses the grip (`failed_lift_run` runs it;
@@ -156,6 +179,7 @@ def failed_lift(box: Path) -> dict:
         "failing_lifts": 1,
         "seed": 1,
         "evidence": KEEP_EVIDENCE,
+        "sources": WITHOUT_FAR_SIDE,
         **SMALL,
     }
 
@@ -248,30 +272,12 @@ def test_a_failed_lift_is_retracked_recompleted_with_its_contacts_and_tried_agai
     assert second.track_fitness is not None and second.track_fitness > 0.6
     assert second.grasp is not None and second.contact is not None
     assert not second.resegmented
-    assert first.far_side_points == 0 and second.far_side_points > 100
-    grown = first.input_points + second.far_side_points + second.tactile_points
-    assert second.input_points == grown
+    assert second.input_points == first.input_points + second.tactile_points
     checkpoint = RunCheckpoint.model_validate_json(
         (Path(first.mesh).parent / "checkpoint.json").read_text()
     )
     assert len(checkpoint.gripper_free_space) >= 2  # one per attempt, both in the last O_r
-    assert [len(view.points) for view in checkpoint.far_side] == [second.far_side_points]
-    assert (Path(first.mesh).parent / "far_side_cloud_02.ply").is_file()
     assert Path(first.mesh).read_bytes() != Path(second.mesh).read_bytes()
-
-
-def test_after_a_failed_attempt_the_wrist_camera_looks_at_the_far_side_before_the_next_plan(
-    api, failed_lift_run
-):
-    status = failed_lift_run.status
-    second = status.iterations[1]
-    assert second.far_side_mesh is not None and second.far_side_mesh != second.mesh
-    assert trimesh.load(second.far_side_mesh).is_watertight
-    events = event_messages(api, status.run_id)
-    stages = [e["stage"] for e in events if e["kind"] == "stage_started" and e["iteration"] == 2]
-    stages = [s for s in stages if s != "metrics"]
-    assert stages[:5] == ["capture", "track", "wrist", "complete", "plan"], stages
-    assert sum(e["kind"] == "shape" and e["iteration"] == 2 for e in events) == 2
 
 
 def test_the_attempt_after_a_failed_grasp_passes_over_the_grasps_that_repeat_it(

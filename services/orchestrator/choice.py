@@ -144,8 +144,9 @@ def plan_and_choose(
         if grasp is not None:
             return grasp, tried, gathered
         tried.append(f"attempt {r}{PLAN_NAMES[index]}: {record.note}")
-        seen, look = (gathered, None) if look is None else (look(gathered), None)
-        if seen is not gathered:
+        seen = gathered if look is None else look(gathered)
+        look = None  # once per attempt
+        if seen is not gathered:  # a new view: the next plan is made on its shape
             gathered, tried = seen, []
         elif not widens:
             break
